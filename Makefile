@@ -1,0 +1,42 @@
+# Two set-up commands a user types (README): `make demo` and `make test`.
+# Everything lives in a local virtual environment, .venv/, made on first use.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+# The CPU build of torch, installed before the project so that the project's own
+# `torch>=2.3` is already satisfied and pip never fetches a multi-GB CUDA build.
+TORCH_SPEC ?= torch==2.13.0
+PYTEST_ARGS ?=
+
+.PHONY: demo test lint check bench clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(VENV)/.installed: pyproject.toml | $(BIN)/python
+	$(BIN)/pip install --quiet "$(TORCH_SPEC)"
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $@
+
+## demo: install, then fly the main job on the embedded defaults
+demo: $(VENV)/.installed
+	$(BIN)/a3d demo
+
+## test: install, lint, type-check and run the fast test suite
+test: $(VENV)/.installed lint
+	@# pytest exits 5 when it collected nothing: a suite that ran no test has not passed.
+	@$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
+	  if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; fi; exit $$rc
+
+lint: $(VENV)/.installed
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+
+## bench: the benchmarks whose numbers the docs quote
+bench: $(VENV)/.installed
+	$(BIN)/a3d bench all
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,56 @@
+"""The ``a3d`` command line: one entry point, one subcommand per job.
+
+Each package contributes its subcommands through a ``register(subparsers)`` function
+in its own ``cli`` module. They are looked up by name here, so the kernel has no
+import-time dependency on ``onboard``, ``groundstation`` or ``hil``, and ``a3d --help``
+stays fast: heavy imports (torch, MAVSDK) happen inside the handlers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Callable, Sequence
+
+from a3d import __version__
+from a3d.errors import A3DError
+
+# Modules with a ``register(subparsers)`` function, in the order their commands are listed.
+COMMAND_MODULES: tuple[str, ...] = ()
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="a3d",
+        description="A3D flight stack: edge-assisted autonomous drone navigation.",
+    )
+    parser.add_argument("--version", action="version", version=f"a3d {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    ns = parser.parse_args(argv)
+    level = logging.WARNING - 10 * min(ns.verbose, 2)
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    handler: Handler = ns.func
+    try:
+        return handler(ns)
+    except A3DError as exc:
+        print(f"a3d: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("a3d: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

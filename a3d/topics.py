@@ -1,0 +1,137 @@
+"""The topic registry: every topic's name, message type, nominal rate, logging and depth.
+
+One table, as openpilot's ``cereal/services.py``: processes talk only through these
+topics, the flight log records the ones marked ``logged``, and a depth of 1 means
+"latest value wins" (as uORB); deeper queues are only for events that must not be lost.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from google.protobuf.message import Message
+
+from a3d import msgs
+from a3d.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    msg_type: type[Message]
+    rate_hz: float  # nominal; 0 for event topics
+    logged: bool
+    depth: int  # 1 = latest value only
+    doc: str
+
+    @property
+    def schema_name(self) -> str:
+        return self.msg_type.DESCRIPTOR.full_name
+
+
+_TOPICS: tuple[Topic, ...] = (
+    Topic(
+        "/camera/frame",
+        msgs.Frame,
+        30.0,
+        False,
+        1,
+        "raw camera frames for the onboard pipeline (the HIL camera publishes here)",
+    ),
+    Topic(
+        "/camera/image",
+        CompressedImage,
+        0.0,
+        True,
+        4,
+        "the frame each decision was made from, for review (foxglove.CompressedImage)",
+    ),
+    Topic(
+        "/sim/vehicle_pose",
+        msgs.VehicleState,
+        50.0,
+        True,
+        1,
+        "simulator ground-truth pose (HIL only): what the simulated camera renders from",
+    ),
+    Topic(
+        "/vehicle/state",
+        msgs.VehicleState,
+        20.0,
+        True,
+        1,
+        "vehicle state as the autopilot reports it through MAVSDK",
+    ),
+    Topic(
+        "/vehicle/mode",
+        msgs.FlightModeChange,
+        0.0,
+        True,
+        16,
+        "flight mode changes (pilot takeover, failsafes)",
+    ),
+    Topic(
+        "/control/setpoint",
+        msgs.VelocitySetpoint,
+        20.0,
+        True,
+        1,
+        "body velocity + yaw rate setpoints as sent to the autopilot",
+    ),
+    Topic(
+        "/nav/decision",
+        msgs.NavDecision,
+        0.0,
+        True,
+        16,
+        "navigation model outputs with their timing trail",
+    ),
+    Topic(
+        "/scheduler/state",
+        msgs.SchedulerState,
+        0.2,
+        True,
+        4,
+        "scheduler state <c, d, b, s> every tau",
+    ),
+    Topic(
+        "/scheduler/action",
+        msgs.SchedulerAction,
+        0.2,
+        True,
+        4,
+        "scheduler action <resolution, location, jpeg quality> every tau",
+    ),
+    Topic(
+        "/link/sample",
+        msgs.LinkSample,
+        1.0,
+        True,
+        16,
+        "drone-edge link measurements (transfers, interface counters, trace)",
+    ),
+    Topic(
+        "/edge/allocation",
+        msgs.EdgeAllocation,
+        0.2,
+        True,
+        4,
+        "the edge's core allocation for this drone (state sync)",
+    ),
+)
+
+TOPICS: dict[str, Topic] = {t.name: t for t in _TOPICS}
+
+
+def topic(name: str) -> Topic:
+    """The registered topic ``name``; a clear error for an unknown one."""
+    try:
+        return TOPICS[name]
+    except KeyError:
+        known = ", ".join(sorted(TOPICS))
+        raise ConfigError(f"unknown topic {name!r}; registered topics: {known}") from None
+
+
+def logged_topics() -> list[Topic]:
+    return [t for t in _TOPICS if t.logged]

@@ -1,0 +1,54 @@
+"""Typed topics over real ZeroMQ sockets on loopback."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import zmq
+
+from a3d import msgs
+from a3d.bus import Publisher, Subscriber, decode, encode
+from a3d.errors import InputError
+from a3d.topics import topic
+
+
+def test_encode_rejects_the_wrong_type() -> None:
+    with pytest.raises(TypeError, match=r"carries a3d\.msgs\.NavDecision"):
+        encode(topic("/nav/decision"), msgs.Frame())
+
+
+def test_decode_names_a_corrupt_payload() -> None:
+    t = topic("/nav/decision")
+    with pytest.raises(InputError, match=r"corrupt a3d\.msgs\.NavDecision"):
+        decode(t, b"/nav/decision\x00\xff\xff\xff")
+
+
+def test_depth_one_topic_keeps_only_the_newest() -> None:
+    ctx = zmq.Context()
+    t = topic("/vehicle/state")
+    pub = Publisher(ctx, "tcp://127.0.0.1:*")
+    sub: Subscriber[msgs.VehicleState] = Subscriber(ctx, pub.endpoint, t)
+    try:
+        # PUB/SUB drops messages until the subscription has propagated: publish until one
+        # arrives, bounded by a deadline.
+        deadline = time.monotonic() + 5.0
+        got = None
+        while got is None and time.monotonic() < deadline:
+            pub.publish(t, msgs.VehicleState(timestamp_ns=1))
+            got = sub.recv(timeout_s=0.05)
+        assert got is not None, "subscription never connected"
+        for i in range(2, 50):
+            pub.publish(t, msgs.VehicleState(timestamp_ns=i))
+        last = None
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            m = sub.recv(timeout_s=0.2)
+            if m is None:
+                break
+            last = m
+        assert last is not None and last.timestamp_ns == 49
+    finally:
+        sub.close()
+        pub.close()
+        ctx.term()
