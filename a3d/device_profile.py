@@ -1,0 +1,185 @@
+"""Device profiles: how long the navigation model takes on a given computer.
+
+A desk machine is far faster than an UP Core or a Jetson Nano, so HIL pads each measured
+compute time up to the profile's, and the numerical environment draws latencies from
+profiles. Two kinds:
+
+* ``onboard``: latency per input resolution on the drone's computer;
+* ``edge``: latency per resolution and allocated CPU cores on the edge server.
+
+Profiles are JSON files (schema below); the shipped ones live in ``a3d/profiles/``.
+``a3d edge profile`` / ``a3d profile`` measure a real machine and write the same format::
+
+    {"name": "jetson_nano", "kind": "onboard", "source": "where the numbers come from",
+     "latency_s": {"448": 0.70, "224": 0.25, "112": 0.11}}
+    {"name": "paper_workstation", "kind": "edge", "source": "...",
+     "cores": [0.5, 1, 2, 4, 8], "latency_s": {"448": [...], "224": [...], "112": [...]}}
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from a3d.errors import ConfigError
+
+RESOLUTIONS_PX: tuple[int, ...] = (448, 224, 112)
+
+
+@dataclass(frozen=True)
+class OnboardProfile:
+    name: str
+    latency_s: dict[int, float]
+    source: str = ""
+
+    def latency(self, resolution_px: int) -> float:
+        try:
+            return self.latency_s[resolution_px]
+        except KeyError:
+            raise ConfigError(
+                f"onboard profile {self.name!r} has no latency for {resolution_px} px "
+                f"(it has {sorted(self.latency_s)})"
+            ) from None
+
+
+@dataclass(frozen=True)
+class EdgeProfile:
+    name: str
+    cores: tuple[float, ...]
+    latency_s: dict[int, tuple[float, ...]]
+    source: str = ""
+    _log_cores: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_log_cores", np.log(np.asarray(self.cores, dtype=float)))
+
+    def latency(self, resolution_px: int, cores: float) -> float:
+        """Latency at ``cores`` (interpolated in log-log; clamped to the measured range).
+
+        Zero cores means no service: infinite latency.
+        """
+        if not cores > 0:
+            return math.inf
+        try:
+            lat = self.latency_s[resolution_px]
+        except KeyError:
+            raise ConfigError(
+                f"edge profile {self.name!r} has no latency for {resolution_px} px "
+                f"(it has {sorted(self.latency_s)})"
+            ) from None
+        x = math.log(min(max(cores, self.cores[0]), self.cores[-1]))
+        return float(np.exp(np.interp(x, self._log_cores, np.log(np.asarray(lat)))))
+
+
+Profile = OnboardProfile | EdgeProfile
+
+
+def _positive(where: str, v: Any) -> float:
+    if not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+        raise ConfigError(f"{where}: expected a positive number of seconds, got {v!r}")
+    return float(v)
+
+
+def parse_profile(data: Any, origin: str = "<profile>") -> Profile:
+    """Validate a profile's JSON object; errors name the file and the bad entry."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{origin}: a profile is a JSON object")
+    name, kind = data.get("name"), data.get("kind")
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"{origin}: missing 'name'")
+    lat = data.get("latency_s")
+    if not isinstance(lat, dict) or not lat:
+        raise ConfigError(f"{origin}: missing 'latency_s' (resolution -> seconds)")
+    try:
+        res_keys = {int(k): v for k, v in lat.items()}
+    except ValueError:
+        raise ConfigError(f"{origin}: latency_s keys must be resolutions in px") from None
+    source = str(data.get("source", ""))
+    if kind == "onboard":
+        return OnboardProfile(
+            name,
+            {r: _positive(f"{origin}: latency_s[{r}]", v) for r, v in res_keys.items()},
+            source,
+        )
+    if kind == "edge":
+        cores = data.get("cores")
+        if not isinstance(cores, list) or len(cores) < 1:
+            raise ConfigError(f"{origin}: an edge profile needs 'cores': [c0, c1, ...]")
+        c = tuple(_positive(f"{origin}: cores[{i}]", v) for i, v in enumerate(cores))
+        if any(b <= a for a, b in itertools.pairwise(c)):
+            raise ConfigError(f"{origin}: 'cores' must increase strictly")
+        table: dict[int, tuple[float, ...]] = {}
+        for r, row in res_keys.items():
+            if not isinstance(row, list) or len(row) != len(c):
+                raise ConfigError(f"{origin}: latency_s[{r}] needs one value per core count")
+            table[r] = tuple(
+                _positive(f"{origin}: latency_s[{r}][{i}]", v) for i, v in enumerate(row)
+            )
+        return EdgeProfile(name, c, table, source)
+    raise ConfigError(f"{origin}: 'kind' must be 'onboard' or 'edge', got {kind!r}")
+
+
+def profile_to_json(p: Profile) -> dict[str, Any]:
+    if isinstance(p, OnboardProfile):
+        return {
+            "name": p.name,
+            "kind": "onboard",
+            "source": p.source,
+            "latency_s": {str(r): v for r, v in sorted(p.latency_s.items(), reverse=True)},
+        }
+    return {
+        "name": p.name,
+        "kind": "edge",
+        "source": p.source,
+        "cores": list(p.cores),
+        "latency_s": {str(r): list(v) for r, v in sorted(p.latency_s.items(), reverse=True)},
+    }
+
+
+def shipped_profiles() -> list[str]:
+    root = resources.files("a3d") / "profiles"
+    return sorted(p.name.removesuffix(".json") for p in root.iterdir() if p.name.endswith(".json"))
+
+
+def load_profile(name_or_path: str | Path) -> Profile:
+    """A shipped profile by name (``jetson_nano``) or a profile file by path."""
+    path = Path(name_or_path)
+    if path.suffix == ".json" or path.exists():
+        origin = str(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ConfigError(f"cannot read device profile {path}: {exc.strerror}") from None
+    else:
+        res = resources.files("a3d") / "profiles" / f"{name_or_path}.json"
+        if not res.is_file():
+            raise ConfigError(
+                f"no device profile {name_or_path!r}; shipped: {', '.join(shipped_profiles())}"
+            )
+        origin, text = f"a3d/profiles/{name_or_path}.json", res.read_text()
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{origin}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    return parse_profile(data, origin)
+
+
+def load_onboard_profile(name_or_path: str | Path) -> OnboardProfile:
+    p = load_profile(name_or_path)
+    if not isinstance(p, OnboardProfile):
+        raise ConfigError(f"{name_or_path}: is an edge profile, an onboard one is needed")
+    return p
+
+
+def load_edge_profile(name_or_path: str | Path) -> EdgeProfile:
+    p = load_profile(name_or_path)
+    if not isinstance(p, EdgeProfile):
+        raise ConfigError(f"{name_or_path}: is an onboard profile, an edge one is needed")
+    return p
