@@ -1,0 +1,324 @@
+"""Flight logs: one MCAP file a flight, protobuf on every channel.
+
+Every channel is a registered topic (``a3d.topics``) with its protobuf schema embedded,
+so Foxglove and Rerun decode the file without our code. Camera frames go on
+``/camera/image`` as ``foxglove.CompressedImage``.
+
+Times: our messages carry monotonic nanoseconds. MCAP viewers expect wall-clock log
+times, so the writer records one (unix, monotonic) pair when it opens the file and logs
+each message at ``timestamp_ns + offset``; the offset is in the file's metadata, so a
+reader gets the monotonic time back exactly.
+
+Crash safety: chunks are closed and the file flushed at least every ``flush_interval_s``
+of log time, so a crash loses at most that much; a reader stops cleanly at a truncated
+tail and says so (``FlightLogReader.truncated``).
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import struct
+import threading
+import time
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from google.protobuf.message import DecodeError, Message
+from mcap.exceptions import McapError
+from mcap.records import Attachment, Channel, Metadata, Schema
+from mcap.records import Message as McapMessage
+from mcap.stream_reader import StreamReader
+from mcap.well_known import MessageEncoding
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+from mcap_protobuf.schema import register_schema
+
+from a3d.errors import ConfigError
+from a3d.topics import TOPICS, topic
+
+log = logging.getLogger(__name__)
+
+FLIGHT_METADATA = "a3d.flight"
+OFFSET_KEY = "monotonic_to_unix_offset_ns"
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class FlightLogWriter:
+    """Writes registered topics into one MCAP file. Not thread-safe: one writer thread.
+
+    ``metadata`` (route, policy, seed, versions ...) is stored as the ``a3d.flight``
+    metadata record together with the clock offset.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        metadata: Mapping[str, str] | None = None,
+        chunk_size: int = 256 * 1024,
+        flush_interval_s: float = 1.0,
+        monotonic_ns: int | None = None,
+        unix_ns: int | None = None,
+    ) -> None:
+        self.path = Path(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        except OSError as exc:
+            raise ConfigError(f"cannot create flight log {self.path}: {exc.strerror}") from None
+        mono = time.monotonic_ns() if monotonic_ns is None else monotonic_ns
+        unix = time.time_ns() if unix_ns is None else unix_ns
+        self.offset_ns = unix - mono
+        # mcap's writer is untyped: hold it as Any rather than sprinkle ignores.
+        self._writer: Any = McapWriter(
+            self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD
+        )
+        self._writer.start(profile="", library="a3d")
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self._sequence: dict[str, int] = {}
+        self._flush_interval_ns = round(flush_interval_s * 1e9)
+        self._last_flush_ns = mono
+        self._closed = False
+        meta = dict(metadata or {})
+        meta[OFFSET_KEY] = str(self.offset_ns)
+        self._writer.add_metadata(FLIGHT_METADATA, meta)
+        self.messages_written = 0
+
+    def _channel(self, topic_name: str, msg: Message) -> int:
+        t = topic(topic_name)
+        if not isinstance(msg, t.msg_type):
+            raise TypeError(f"{topic_name} carries {t.schema_name}, not {type(msg).__name__}")
+        ch = self._channels.get(topic_name)
+        if ch is not None:
+            return ch
+        name = t.schema_name
+        schema_id = self._schemas.get(name)
+        if schema_id is None:
+            schema_id = register_schema(self._writer, t.msg_type)
+            self._schemas[name] = schema_id
+        ch = self._writer.register_channel(
+            topic=topic_name,
+            message_encoding=MessageEncoding.Protobuf,
+            schema_id=schema_id,
+            metadata={"rate_hz": str(t.rate_hz)},
+        )
+        self._channels[topic_name] = ch
+        return ch
+
+    def write(self, topic_name: str, msg: Message, time_ns: int | None = None) -> None:
+        """Log ``msg`` on ``topic_name`` at monotonic ``time_ns`` (default: its timestamp)."""
+        if self._closed:
+            raise ValueError(f"flight log {self.path} is closed")
+        ch = self._channel(topic_name, msg)
+        if time_ns is None:
+            time_ns = _message_time_ns(msg)
+        seq = self._sequence.get(topic_name, 0)
+        self._sequence[topic_name] = seq + 1
+        log_time = max(0, time_ns + self.offset_ns)
+        self._writer.add_message(
+            channel_id=ch,
+            log_time=log_time,
+            publish_time=log_time,
+            data=msg.SerializeToString(),
+            sequence=seq,
+        )
+        self.messages_written += 1
+        if time_ns - self._last_flush_ns >= self._flush_interval_ns:
+            self.flush()
+            self._last_flush_ns = time_ns
+
+    def write_image(
+        self, capture_time_ns: int, data: bytes, fmt: str = "jpeg", frame_id: str = "camera"
+    ) -> None:
+        """Log an encoded camera image (jpeg or png) as ``foxglove.CompressedImage``."""
+        img = CompressedImage(data=data, format=fmt, frame_id=frame_id)
+        unix = capture_time_ns + self.offset_ns
+        img.timestamp.seconds, img.timestamp.nanos = divmod(max(0, unix), 1_000_000_000)
+        self.write("/camera/image", img, capture_time_ns)
+
+    def attach(self, name: str, media_type: str, data: bytes, time_ns: int = 0) -> None:
+        """Attach a file (e.g. the route flown) to the log."""
+        t = max(0, time_ns + self.offset_ns)
+        self._writer.add_attachment(
+            create_time=t, log_time=t, name=name, media_type=media_type, data=data
+        )
+
+    def flush(self) -> None:
+        """Close the open chunk and push everything to the OS."""
+        self._writer.flush()
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._writer.finish()
+        finally:
+            self._file.close()
+
+
+def _message_time_ns(msg: Message) -> int:
+    if isinstance(msg, CompressedImage):
+        return msg.timestamp.seconds * 1_000_000_000 + msg.timestamp.nanos
+    t = getattr(msg, "timestamp_ns", None)
+    if not isinstance(t, int):
+        raise TypeError(f"{type(msg).__name__} has no timestamp_ns: pass time_ns")
+    return t
+
+
+class BackgroundFlightLog:
+    """A :class:`FlightLogWriter` on its own thread, so disk and compression never block
+    the caller (the decision loop). ``write`` only enqueues; nothing is dropped: a full
+    queue makes the caller wait, which is better than a log with holes.
+    """
+
+    _STOP = object()
+
+    def __init__(self, writer: FlightLogWriter, max_queue: int = 10_000) -> None:
+        self.writer = writer
+        self.path = writer.path
+        self.offset_ns = writer.offset_ns
+        self._q: queue.Queue[Any] = queue.Queue(maxsize=max_queue)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="flight-log", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            item = self._q.get()
+            if item is self._STOP:
+                break
+            if self._error is not None:
+                continue  # keep draining so producers never block on a dead writer
+            kind, args = item
+            try:
+                if kind == "msg":
+                    self.writer.write(*args)
+                elif kind == "img":
+                    self.writer.write_image(*args)
+                elif kind == "att":
+                    self.writer.attach(*args)
+            except BaseException as exc:  # surfaced to the caller on the next call
+                self._error = exc
+                log.error("flight log %s: writing failed: %s", self.path, exc)
+
+    def _put(self, item: Any) -> None:
+        if self._error is not None:
+            raise RuntimeError(f"flight log {self.path} failed: {self._error}") from self._error
+        self._q.put(item)
+
+    def write(self, topic_name: str, msg: Message, time_ns: int | None = None) -> None:
+        self._put(("msg", (topic_name, msg, time_ns)))
+
+    def write_image(
+        self, capture_time_ns: int, data: bytes, fmt: str = "jpeg", frame_id: str = "camera"
+    ) -> None:
+        self._put(("img", (capture_time_ns, data, fmt, frame_id)))
+
+    def attach(self, name: str, media_type: str, data: bytes, time_ns: int = 0) -> None:
+        self._put(("att", (name, media_type, data, time_ns)))
+
+    def close(self, timeout_s: float = 30.0) -> None:
+        self._q.put(self._STOP)
+        self._thread.join(timeout_s)
+        self.writer.close()
+        if self._error is not None:
+            raise RuntimeError(f"flight log {self.path} failed: {self._error}") from self._error
+
+
+@dataclass(frozen=True)
+class LogRecord:
+    topic: str
+    time_ns: int  # monotonic, as the message was stamped when written
+    msg: Message
+
+
+class FlightLogReader:
+    """Reads a flight log written by :class:`FlightLogWriter`, also a truncated one.
+
+    Messages on registered topics are decoded with our own message classes; channels of
+    unknown topics are counted and skipped.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        try:
+            with open(self.path, "rb") as f:
+                head = f.read(len(_MCAP_MAGIC))
+        except OSError as exc:
+            raise ConfigError(f"cannot read flight log {self.path}: {exc.strerror}") from None
+        if head != _MCAP_MAGIC:
+            raise ConfigError(f"{self.path} is not an MCAP file (bad magic bytes)")
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.attachments: dict[str, bytes] = {}
+        self.truncated = False
+        self.skipped: dict[str, int] = {}
+        self._records: list[LogRecord] | None = None
+        self._load()
+
+    @property
+    def offset_ns(self) -> int:
+        self._load()
+        return int(self.metadata.get(FLIGHT_METADATA, {}).get(OFFSET_KEY, "0"))
+
+    def _load(self) -> list[LogRecord]:
+        if self._records is not None:
+            return self._records
+        records: list[LogRecord] = []
+        channels: dict[int, Channel] = {}
+        schemas: dict[int, Schema] = {}
+        raw: list[tuple[str, int, bytes]] = []
+        with open(self.path, "rb") as f:
+            try:
+                for rec in StreamReader(f, validate_crcs=True).records:
+                    if isinstance(rec, Schema):
+                        schemas[rec.id] = rec
+                    elif isinstance(rec, Channel):
+                        channels[rec.id] = rec
+                    elif isinstance(rec, McapMessage):
+                        ch = channels.get(rec.channel_id)
+                        if ch is not None:
+                            raw.append((ch.topic, rec.log_time, rec.data))
+                    elif isinstance(rec, Metadata):
+                        self.metadata[rec.name] = dict(rec.metadata)
+                    elif isinstance(rec, Attachment):
+                        self.attachments[rec.name] = bytes(rec.data)
+            except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
+                # A crash leaves a tail without footer (or a half chunk): keep what is whole.
+                self.truncated = True
+                log.warning("%s: log ends early (%s); reading what is complete", self.path, exc)
+        offset = int(self.metadata.get(FLIGHT_METADATA, {}).get(OFFSET_KEY, "0"))
+        for topic_name, log_time, data in raw:
+            t = TOPICS.get(topic_name)
+            if t is None:
+                self.skipped[topic_name] = self.skipped.get(topic_name, 0) + 1
+                continue
+            msg = t.msg_type()
+            try:
+                msg.ParseFromString(data)
+            except DecodeError:
+                self.skipped[topic_name] = self.skipped.get(topic_name, 0) + 1
+                continue
+            records.append(LogRecord(topic_name, log_time - offset, msg))
+        records.sort(key=lambda r: r.time_ns)
+        self._records = records
+        return records
+
+    def messages(self, *topics: str) -> Iterator[LogRecord]:
+        """Decoded records in time order, of the given topics (default: all)."""
+        wanted = set(topics)
+        for r in self._load():
+            if not wanted or r.topic in wanted:
+                yield r
+
+    def count(self, topic_name: str) -> int:
+        return sum(1 for r in self._load() if r.topic == topic_name)
+
+    def flight_metadata(self) -> dict[str, str]:
+        self._load()
+        return self.metadata.get(FLIGHT_METADATA, {})
