@@ -18,7 +18,10 @@ from a3d import __version__
 from a3d.errors import A3DError
 
 # Modules with a ``register(subparsers)`` function, in the order their commands are listed.
-COMMAND_MODULES: tuple[str, ...] = ("hil.cli",)
+COMMAND_MODULES: tuple[str, ...] = (
+    "a3d.review",
+    "hil.cli",
+)
 
 Handler = Callable[[argparse.Namespace], int]
 

@@ -119,6 +119,22 @@ _TOPICS: tuple[Topic, ...] = (
         4,
         "the edge's core allocation for this drone (state sync)",
     ),
+    Topic(
+        "/analysis/truth",
+        msgs.DecisionTruth,
+        0.0,
+        True,
+        16,
+        "post-flight: each applied decision against its ground truth (HIL)",
+    ),
+    Topic(
+        "/analysis/qon",
+        msgs.QonWindow,
+        0.2,
+        True,
+        16,
+        "post-flight: QoN of each window tau (HIL)",
+    ),
 )
 
 TOPICS: dict[str, Topic] = {t.name: t for t in _TOPICS}

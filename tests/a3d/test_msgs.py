@@ -16,6 +16,8 @@ from a3d.topics import TOPICS, logged_topics, topic
 REPO = Path(__file__).resolve().parents[2]
 
 ALL_MESSAGES = [
+    msgs.DecisionTruth,
+    msgs.QonWindow,
     msgs.Frame,
     msgs.NavDecision,
     msgs.SchedulerAction,
