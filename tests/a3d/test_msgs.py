@@ -37,6 +37,7 @@ _DIMENSIONLESS = {
     "x",
     "y",
     "z",
+    "qon",
     "complexity",
     "dynamics",
     "edge_cores",
