@@ -24,15 +24,31 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x13\x61\x33\x64/msgs/edge.proto\x12\x08\x61\x33\x64.msgs\"\xba\x01\n\x0e\x45\x64geAllocation\x12\x14\n\x0ctimestamp_ns\x18\x01 \x01(\x03\x12\x10\n\x08\x64rone_id\x18\x02 \x01(\t\x12\x17\n\x0f\x61llocated_cores\x18\x03 \x01(\x01\x12\x16\n\x0e\x65nforced_cores\x18\x04 \x01(\x01\x12\x13\n\x0btotal_cores\x18\x05 \x01(\x01\x12\x11\n\tallocator\x18\x06 \x01(\t\x12\r\n\x05\x65poch\x18\x07 \x01(\x04\x12\x18\n\x10\x62\x61ndwidth_mbit_s\x18\x08 \x01(\x01\"}\n\nLinkSample\x12\x14\n\x0ctimestamp_ns\x18\x01 \x01(\x03\x12\x18\n\x10\x62\x61ndwidth_mbit_s\x18\x02 \x01(\x01\x12\r\n\x05rtt_s\x18\x03 \x01(\x01\x12\x11\n\tloss_frac\x18\x04 \x01(\x01\x12\x0e\n\x06source\x18\x05 \x01(\t\x12\r\n\x05\x62ytes\x18\x06 \x01(\x04\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x13\x61\x33\x64/msgs/edge.proto\x12\x08\x61\x33\x64.msgs\"\xba\x01\n\x0e\x45\x64geAllocation\x12\x14\n\x0ctimestamp_ns\x18\x01 \x01(\x03\x12\x10\n\x08\x64rone_id\x18\x02 \x01(\t\x12\x17\n\x0f\x61llocated_cores\x18\x03 \x01(\x01\x12\x16\n\x0e\x65nforced_cores\x18\x04 \x01(\x01\x12\x13\n\x0btotal_cores\x18\x05 \x01(\x01\x12\x11\n\tallocator\x18\x06 \x01(\t\x12\r\n\x05\x65poch\x18\x07 \x01(\x04\x12\x18\n\x10\x62\x61ndwidth_mbit_s\x18\x08 \x01(\x01\"}\n\nLinkSample\x12\x14\n\x0ctimestamp_ns\x18\x01 \x01(\x03\x12\x18\n\x10\x62\x61ndwidth_mbit_s\x18\x02 \x01(\x01\x12\r\n\x05rtt_s\x18\x03 \x01(\x01\x12\x11\n\tloss_frac\x18\x04 \x01(\x01\x12\x0e\n\x06source\x18\x05 \x01(\t\x12\r\n\x05\x62ytes\x18\x06 \x01(\x04\"h\n\x10\x45\x64geWorkerConfig\x12\x14\n\x0ctimestamp_ns\x18\x01 \x01(\x03\x12\x0f\n\x07threads\x18\x02 \x01(\r\x12\x16\n\x0e\x65nforced_cores\x18\x03 \x01(\x01\x12\x15\n\rprofile_cores\x18\x04 \x01(\x01\"}\n\x10\x45\x64geWorkerStatus\x12\x14\n\x0ctimestamp_ns\x18\x01 \x01(\x03\x12\x0b\n\x03pid\x18\x02 \x01(\x05\x12\x0e\n\x06\x65ngine\x18\x03 \x01(\t\x12\x0f\n\x07threads\x18\x04 \x01(\r\x12\x16\n\x0e\x65nforced_cores\x18\x05 \x01(\x01\x12\r\n\x05\x65rror\x18\x06 \x01(\t\"\xa1\x02\n\x0e\x45\x64geDroneStats\x12\x10\n\x08\x64rone_id\x18\x01 \x01(\t\x12\x10\n\x08requests\x18\x02 \x01(\x04\x12\x0e\n\x06served\x18\x03 \x01(\x04\x12\x34\n\x06\x65rrors\x18\x04 \x03(\x0b\x32$.a3d.msgs.EdgeDroneStats.ErrorsEntry\x12\x17\n\x0fworker_restarts\x18\x05 \x01(\r\x12\x17\n\x0f\x61llocated_cores\x18\x06 \x01(\x01\x12\x16\n\x0e\x65nforced_cores\x18\x07 \x01(\x01\x12\x18\n\x10\x62\x61ndwidth_mbit_s\x18\x08 \x01(\x01\x12\x12\n\ncpu_time_s\x18\t \x01(\x01\x1a-\n\x0b\x45rrorsEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x04:\x02\x38\x01\"\xdf\x01\n\tEdgeStats\x12\x14\n\x0ctimestamp_ns\x18\x01 \x01(\x03\x12\x33\n\x08\x63ounters\x18\x02 \x03(\x0b\x32!.a3d.msgs.EdgeStats.CountersEntry\x12(\n\x06\x64rones\x18\x03 \x03(\x0b\x32\x18.a3d.msgs.EdgeDroneStats\x12\x18\n\x10\x61llocation_epoch\x18\x04 \x01(\x04\x12\x12\n\ncontroller\x18\x05 \x01(\t\x1a/\n\rCountersEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x04:\x02\x38\x01\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'a3d.msgs.edge_pb2', _globals)
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
+  _globals['_EDGEDRONESTATS_ERRORSENTRY']._loaded_options = None
+  _globals['_EDGEDRONESTATS_ERRORSENTRY']._serialized_options = b'8\001'
+  _globals['_EDGESTATS_COUNTERSENTRY']._loaded_options = None
+  _globals['_EDGESTATS_COUNTERSENTRY']._serialized_options = b'8\001'
   _globals['_EDGEALLOCATION']._serialized_start=34
   _globals['_EDGEALLOCATION']._serialized_end=220
   _globals['_LINKSAMPLE']._serialized_start=222
   _globals['_LINKSAMPLE']._serialized_end=347
+  _globals['_EDGEWORKERCONFIG']._serialized_start=349
+  _globals['_EDGEWORKERCONFIG']._serialized_end=453
+  _globals['_EDGEWORKERSTATUS']._serialized_start=455
+  _globals['_EDGEWORKERSTATUS']._serialized_end=580
+  _globals['_EDGEDRONESTATS']._serialized_start=583
+  _globals['_EDGEDRONESTATS']._serialized_end=872
+  _globals['_EDGEDRONESTATS_ERRORSENTRY']._serialized_start=827
+  _globals['_EDGEDRONESTATS_ERRORSENTRY']._serialized_end=872
+  _globals['_EDGESTATS']._serialized_start=875
+  _globals['_EDGESTATS']._serialized_end=1098
+  _globals['_EDGESTATS_COUNTERSENTRY']._serialized_start=1051
+  _globals['_EDGESTATS_COUNTERSENTRY']._serialized_end=1098
 # @@protoc_insertion_point(module_scope)

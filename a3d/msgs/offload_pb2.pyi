@@ -1,6 +1,8 @@
+from a3d.msgs import edge_pb2 as _edge_pb2
 from google.protobuf.internal import enum_type_wrapper as _enum_type_wrapper
 from google.protobuf import descriptor as _descriptor
 from google.protobuf import message as _message
+from collections.abc import Mapping as _Mapping
 from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
 
 DESCRIPTOR: _descriptor.FileDescriptor
@@ -28,7 +30,7 @@ class OffloadRequest(_message.Message):
     def __init__(self, protocol_version: _Optional[int] = ..., drone_id: _Optional[str] = ..., sequence: _Optional[int] = ..., capture_time_ns: _Optional[int] = ..., resolution_px: _Optional[int] = ..., jpeg_quality: _Optional[int] = ..., deadline_after_ns: _Optional[int] = ..., bandwidth_mbit_s: _Optional[float] = ..., timestamp_ns: _Optional[int] = ...) -> None: ...
 
 class OffloadReply(_message.Message):
-    __slots__ = ("protocol_version", "drone_id", "sequence", "capture_time_ns", "steering_rad", "collision_prob", "queue_time_ns", "decode_time_ns", "inference_time_ns", "allocated_cores", "error", "error_detail", "timestamp_ns")
+    __slots__ = ("protocol_version", "drone_id", "sequence", "capture_time_ns", "steering_rad", "collision_prob", "queue_time_ns", "decode_time_ns", "inference_time_ns", "allocated_cores", "error", "error_detail", "timestamp_ns", "allocation", "inference_cpu_time_ns", "padding_time_ns", "worker_restarts", "worker_threads")
     class Error(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
         __slots__ = ()
         ERROR_NONE: _ClassVar[OffloadReply.Error]
@@ -68,6 +70,11 @@ class OffloadReply(_message.Message):
     ERROR_FIELD_NUMBER: _ClassVar[int]
     ERROR_DETAIL_FIELD_NUMBER: _ClassVar[int]
     TIMESTAMP_NS_FIELD_NUMBER: _ClassVar[int]
+    ALLOCATION_FIELD_NUMBER: _ClassVar[int]
+    INFERENCE_CPU_TIME_NS_FIELD_NUMBER: _ClassVar[int]
+    PADDING_TIME_NS_FIELD_NUMBER: _ClassVar[int]
+    WORKER_RESTARTS_FIELD_NUMBER: _ClassVar[int]
+    WORKER_THREADS_FIELD_NUMBER: _ClassVar[int]
     protocol_version: int
     drone_id: str
     sequence: int
@@ -81,4 +88,9 @@ class OffloadReply(_message.Message):
     error: OffloadReply.Error
     error_detail: str
     timestamp_ns: int
-    def __init__(self, protocol_version: _Optional[int] = ..., drone_id: _Optional[str] = ..., sequence: _Optional[int] = ..., capture_time_ns: _Optional[int] = ..., steering_rad: _Optional[float] = ..., collision_prob: _Optional[float] = ..., queue_time_ns: _Optional[int] = ..., decode_time_ns: _Optional[int] = ..., inference_time_ns: _Optional[int] = ..., allocated_cores: _Optional[float] = ..., error: _Optional[_Union[OffloadReply.Error, str]] = ..., error_detail: _Optional[str] = ..., timestamp_ns: _Optional[int] = ...) -> None: ...
+    allocation: _edge_pb2.EdgeAllocation
+    inference_cpu_time_ns: int
+    padding_time_ns: int
+    worker_restarts: int
+    worker_threads: int
+    def __init__(self, protocol_version: _Optional[int] = ..., drone_id: _Optional[str] = ..., sequence: _Optional[int] = ..., capture_time_ns: _Optional[int] = ..., steering_rad: _Optional[float] = ..., collision_prob: _Optional[float] = ..., queue_time_ns: _Optional[int] = ..., decode_time_ns: _Optional[int] = ..., inference_time_ns: _Optional[int] = ..., allocated_cores: _Optional[float] = ..., error: _Optional[_Union[OffloadReply.Error, str]] = ..., error_detail: _Optional[str] = ..., timestamp_ns: _Optional[int] = ..., allocation: _Optional[_Union[_edge_pb2.EdgeAllocation, _Mapping]] = ..., inference_cpu_time_ns: _Optional[int] = ..., padding_time_ns: _Optional[int] = ..., worker_restarts: _Optional[int] = ..., worker_threads: _Optional[int] = ...) -> None: ...
