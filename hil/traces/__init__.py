@@ -1,0 +1,21 @@
+"""Bandwidth traces: loaders for both HSDPA formats and a seeded synthetic generator."""
+
+from hil.traces.loaders import is_trace_file, load_trace, load_trace_dir, save_trace
+from hil.traces.markov import MarkovTraceModel, fit_markov_model, load_model, save_model
+from hil.traces.sets import heldout_traces, hsdpa_split, training_traces
+from hil.traces.trace import BandwidthTrace
+
+__all__ = [
+    "BandwidthTrace",
+    "MarkovTraceModel",
+    "fit_markov_model",
+    "heldout_traces",
+    "hsdpa_split",
+    "is_trace_file",
+    "load_model",
+    "load_trace",
+    "load_trace_dir",
+    "save_model",
+    "save_trace",
+    "training_traces",
+]
