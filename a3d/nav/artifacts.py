@@ -1,0 +1,131 @@
+"""The shipped model files and their manifest.
+
+A weight set is a folder with ``manifest.json`` naming its files (state dict,
+TorchScript, one ONNX graph per resolution) with their SHA-256. The default set lives
+inside the package (``a3d/nav/weights/``) and is read through ``importlib.resources``,
+so ``pip install`` carries it and nothing is ever downloaded. A truncated or edited
+file is caught by its checksum before any parser sees it, and reported by name.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from importlib import resources
+from importlib.resources.abc import Traversable
+from pathlib import Path
+from typing import Any
+
+from a3d.errors import ConfigError
+
+MANIFEST_NAME = "manifest.json"
+MANIFEST_FORMAT = 1
+STATE_DICT_NAME = "dronet_spp.state.pt"
+TORCHSCRIPT_NAME = "dronet_spp.ts.pt"
+
+
+def onnx_name(resolution_px: int) -> str:
+    return f"dronet_spp_{resolution_px}.onnx"
+
+
+def default_weights_dir() -> Traversable:
+    return resources.files("a3d.nav").joinpath("weights")
+
+
+def sha256_hex(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+@dataclass(frozen=True)
+class WeightSet:
+    """A folder of model files described by its manifest."""
+
+    root: Traversable | Path
+    manifest: dict[str, Any] = field(repr=False)
+
+    @property
+    def trained(self) -> bool:
+        return bool(self.manifest.get("trained", False))
+
+    @property
+    def resolutions_px(self) -> tuple[int, ...]:
+        return tuple(int(r) for r in self.manifest["resolutions_px"])
+
+    def describe(self) -> str:
+        return f"{self.root} ({'trained' if self.trained else 'UNTRAINED'} weights)"
+
+    def _read(self, name: str) -> bytes:
+        files: dict[str, Any] = self.manifest["files"]
+        if name not in files:
+            raise ConfigError(f"{self.root / MANIFEST_NAME}: lists no file {name!r}")
+        path = self.root / name
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise ConfigError(f"model file {path} cannot be read: {exc}") from exc
+        expected = files[name]["sha256"]
+        actual = sha256_hex(data)
+        if actual != expected:
+            raise ConfigError(
+                f"model file {path} is corrupt: sha256 {actual[:12]}..., "
+                f"manifest says {expected[:12]}... (re-export with `a3d model export`)"
+            )
+        return data
+
+    def path_of(self, name: str) -> str:
+        return str(self.root / name)
+
+    def state_dict_bytes(self) -> bytes:
+        return self._read(STATE_DICT_NAME)
+
+    def torchscript_bytes(self) -> bytes:
+        return self._read(TORCHSCRIPT_NAME)
+
+    def onnx_bytes(self, resolution_px: int) -> bytes:
+        return self._read(onnx_name(resolution_px))
+
+
+def load_weight_set(directory: str | Path | None = None) -> WeightSet:
+    """Open the shipped weight set, or the one in ``directory``."""
+    root: Traversable | Path = default_weights_dir() if directory is None else Path(directory)
+    manifest_path = root / MANIFEST_NAME
+    try:
+        text = manifest_path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"model manifest {manifest_path} cannot be read: {exc}") from exc
+    try:
+        manifest = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(
+            f"model manifest {manifest_path} is not valid JSON (line {exc.lineno}): {exc.msg}"
+        ) from exc
+    if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
+        raise ConfigError(
+            f"model manifest {manifest_path}: expected an object with format {MANIFEST_FORMAT}"
+        )
+    for key in ("files", "resolutions_px"):
+        if key not in manifest:
+            raise ConfigError(f"model manifest {manifest_path}: missing key {key!r}")
+    return WeightSet(root, manifest)
+
+
+def load_model(directory: str | Path | None = None) -> Any:
+    """The :class:`~a3d.nav.model.DroNetSPP` of a weight set, in eval mode."""
+    import io
+
+    import torch
+
+    from a3d.nav.model import DroNetSPP
+
+    ws = load_weight_set(directory)
+    data = ws.state_dict_bytes()
+    try:
+        state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+        model = DroNetSPP()
+        model.load_state_dict(state)
+    except Exception as exc:  # torch raises many types for a bad pickle/zip
+        raise ConfigError(
+            f"model file {ws.path_of(STATE_DICT_NAME)} is not a DroNetSPP state dict: {exc}"
+        ) from exc
+    return model.eval()

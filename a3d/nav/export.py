@@ -1,0 +1,124 @@
+"""Export a trained :class:`DroNetSPP` into a weight set: state dict, TorchScript, ONNX.
+
+TorchScript keeps the adaptive SPP and so serves every resolution from one file. ONNX
+gets one static-shape graph per resolution: ONNX Runtime plans memory and picks its
+blocked (NCHWc) kernels per shape, and the SPP windows are spelled out for that shape
+(:class:`WindowedSpatialPyramidPool`), since adaptive pooling exports for one input size
+only.
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import json
+import warnings
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from a3d.nav.artifacts import (
+    MANIFEST_FORMAT,
+    MANIFEST_NAME,
+    STATE_DICT_NAME,
+    TORCHSCRIPT_NAME,
+    onnx_name,
+    sha256_hex,
+)
+from a3d.nav.model import DroNetSPP, WindowedSpatialPyramidPool, count_macs, feature_map_size
+from a3d.nav.preprocess import RESOLUTIONS_PX
+
+ONNX_OPSET = 17
+INPUT_NAME = "image"
+OUTPUT_NAMES = ("steering_rad", "collision_prob")
+
+
+class FixedSizeDroNet(nn.Module):
+    """A copy of the model whose SPP has fixed windows for one input resolution."""
+
+    def __init__(self, model: DroNetSPP, resolution_px: int) -> None:
+        super().__init__()
+        self.net = copy.deepcopy(model).eval()
+        side = feature_map_size(resolution_px)
+        self.net.spp = WindowedSpatialPyramidPool(side, side)
+
+    def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        out: tuple[Tensor, Tensor] = self.net(x)
+        return out
+
+
+def state_dict_bytes(model: DroNetSPP) -> bytes:
+    buf = io.BytesIO()
+    torch.save(model.state_dict(), buf)
+    return buf.getvalue()
+
+
+def torchscript_bytes(model: DroNetSPP) -> bytes:
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        scripted = torch.jit.script(copy.deepcopy(model).eval())
+        torch.jit.save(scripted, buf)
+    return buf.getvalue()
+
+
+def onnx_bytes(model: DroNetSPP, resolution_px: int) -> bytes:
+    fixed = FixedSizeDroNet(model, resolution_px).eval()
+    example = torch.zeros(1, 1, resolution_px, resolution_px)
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        # The TorchScript-based exporter is the one that writes plain static graphs
+        # quickly; torch marks it deprecated in favour of the dynamo exporter.
+        warnings.simplefilter("ignore", DeprecationWarning)
+        warnings.simplefilter("ignore", FutureWarning)
+        torch.onnx.export(
+            fixed,
+            (example,),
+            buf,  # type: ignore[arg-type]  # torch writes to any binary file object
+            input_names=[INPUT_NAME],
+            output_names=list(OUTPUT_NAMES),
+            opset_version=ONNX_OPSET,
+            do_constant_folding=True,
+            dynamo=False,
+        )
+    return buf.getvalue()
+
+
+def export_weight_set(
+    model: DroNetSPP,
+    out_dir: str | Path,
+    *,
+    trained: bool,
+    info: dict[str, Any] | None = None,
+    resolutions_px: tuple[int, ...] = RESOLUTIONS_PX,
+) -> Path:
+    """Write every file of a weight set and its manifest into ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    model = model.eval()
+    blobs: dict[str, bytes] = {
+        STATE_DICT_NAME: state_dict_bytes(model),
+        TORCHSCRIPT_NAME: torchscript_bytes(model),
+    }
+    for r in resolutions_px:
+        blobs[onnx_name(r)] = onnx_bytes(model, r)
+    for name, data in blobs.items():
+        (out / name).write_bytes(data)
+    manifest: dict[str, Any] = {
+        "format": MANIFEST_FORMAT,
+        "model": "DroNet ResNet-8 + SPP(1, 2, 4), grayscale input in [0, 1]",
+        "trained": trained,
+        "resolutions_px": list(resolutions_px),
+        "macs": {str(r): count_macs(r) for r in resolutions_px},
+        "parameters": sum(p.numel() for p in model.parameters()),
+        "torch_version": torch.__version__,
+        "onnx_opset": ONNX_OPSET,
+        "files": {
+            name: {"sha256": sha256_hex(data), "bytes": len(data)} for name, data in blobs.items()
+        },
+        "info": info or {},
+    }
+    (out / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+    return out
