@@ -174,3 +174,64 @@ def test_namespace_link_shapes_the_drone_side() -> None:
         link.destroy()
     out = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
     assert link.namespace not in out
+
+
+def test_trace_specs() -> None:
+    from a3d.errors import ConfigError
+    from hil.link.trace_spec import resolve_trace
+
+    assert resolve_trace("const:0").mean_mbit_s() == 0.0
+    b1, b4 = resolve_trace("synthetic:synth_b1_0"), resolve_trace("synthetic:synth_b4_0")
+    assert b1.mean_mbit_s() > b4.mean_mbit_s() > 0
+    seeded = resolve_trace("synthetic:5x2")
+    assert seeded.mean_mbit_s() > 1.5 * resolve_trace("synthetic:5").mean_mbit_s()
+    with pytest.raises(ConfigError, match="no trace file"):
+        resolve_trace("/nope/trace.txt")
+    with pytest.raises(ConfigError, match="const needs"):
+        resolve_trace("const:fast")
+
+
+@pytest.mark.hil
+def test_link_process_forwards_through_the_trace() -> None:
+    from hil.scenario.processes import ProcessGroup, a3d_command, free_port, wait_until
+
+    srv = socket.create_server(("127.0.0.1", 0))
+    port = srv.getsockname()[1]
+    listen = free_port()
+    with ProcessGroup() as g:
+        child = g.start(
+            "link",
+            a3d_command(
+                "hil",
+                "link",
+                "--upstream",
+                f"127.0.0.1:{port}",
+                "--listen",
+                f"127.0.0.1:{listen}",
+                "--trace",
+                "const:8",
+            ),
+        )
+        sock = None
+
+        def connected() -> bool:
+            nonlocal sock
+            try:
+                sock = socket.create_connection(("127.0.0.1", listen), timeout=1)
+            except OSError:
+                return False
+            return True
+
+        wait_until(connected, 30, "the link process to listen", g)
+        assert sock is not None
+        sock.sendall(b"q" * 100_000)
+        sock.shutdown(socket.SHUT_WR)
+        srv.settimeout(10)
+        conn, _ = srv.accept()
+        got = b""
+        while chunk := conn.recv(65536):
+            got += chunk
+        assert len(got) == 100_000
+        conn.close()
+        sock.close()
+        assert child.returncode is None  # still serving
