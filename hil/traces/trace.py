@@ -103,7 +103,7 @@ class BandwidthTrace:
         return self._b[bisect.bisect_right(self._t, x) - 1]
 
     def cumulative_mbit(self, t_s: float) -> float:
-        """Mbit deliverable from time 0 to ``t_s`` (``t_s`` >= 0)."""
+        """Mbit deliverable from time 0 to ``t_s`` (negative before time 0)."""
         n, x = divmod(t_s, self.period_s)
         i = bisect.bisect_right(self._t, x) - 1
         return n * self._mbit_per_period + self._cum[i] + self._b[i] * (x - self._t[i])
@@ -118,15 +118,17 @@ class BandwidthTrace:
         return self.mbit_between(t0_s, t1_s) / (t1_s - t0_s)
 
     def time_at_cumulative(self, mbit: float) -> float:
-        """Earliest time by which ``mbit`` have been deliverable since time 0."""
-        if mbit <= 0.0:
-            return 0.0
+        """Earliest time by which ``mbit`` have been deliverable since time 0.
+
+        Negative amounts and times continue the loop backwards, so windows may start
+        before time 0.
+        """
         per = self._mbit_per_period
         if per <= 0.0:
-            return math.inf
+            return math.inf if mbit > 0.0 else 0.0
         n, rest = divmod(mbit, per)
-        if rest == 0.0 and n > 0:
-            # exactly a whole number of periods: the end of the last one
+        if rest == 0.0:
+            # exactly a whole number of periods: the end of the previous one
             n, rest = n - 1, per
         # cum[i] < rest <= cum[i + 1]: segment i carries mass, so its rate is > 0
         i = bisect.bisect_left(self._cum, rest) - 1

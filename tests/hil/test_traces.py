@@ -129,7 +129,7 @@ def test_zero_bandwidth_never_delivers() -> None:
 @given(
     rates=st.lists(st.floats(0.05, 20.0), min_size=1, max_size=12),
     gaps=st.lists(st.floats(0.1, 3.0), min_size=12, max_size=12),
-    start=st.floats(0.0, 100.0),
+    start=st.floats(-100.0, 100.0),
     mbit=st.floats(0.0, 50.0),
 )
 def test_transfer_end_inverts_the_integral(

@@ -1,0 +1,168 @@
+"""Trained scheduler policies run with plain numpy (no torch on the drone's hot path).
+
+A policy file is a small ``.npz`` holding the actor's (or Q-network's) layers and what
+it expects as input::
+
+    layer{i}_w  float32 (in, out)     layer{i}_b  float32 (out,)     (i = 0 .. n-1)
+    activation  "tanh" | "relu"       (between hidden layers; the last layer is linear)
+    encoding    "eie" | "raw"         (a3d.scheduler.observation)
+    encoder_version  int
+    meta_json   JSON text: algorithm, reward, seed, timesteps, training traces ...
+
+The action is the argmax of the last layer (a categorical policy's mode, or the greedy
+action of a Q-network): the deterministic action SB3 returns for the same state.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from a3d.errors import ConfigError
+from a3d.scheduler.actions import ACTIONS, N_ACTIONS, Action
+from a3d.scheduler.observation import (
+    ENCODER_VERSION,
+    ENCODINGS,
+    OBS_DIM,
+    Encoding,
+    SchedulerObservation,
+    encode,
+)
+
+Activation = Literal["tanh", "relu"]
+SHIPPED_POLICIES: tuple[str, ...] = ("a3d", "a3d-noeie", "a3d-lat", "dqn")
+Layer = tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]
+
+
+class MLPPolicy:
+    """A feed-forward policy; ``act`` maps an observation to an :class:`Action`."""
+
+    def __init__(
+        self,
+        name: str,
+        layers: Sequence[Layer],
+        activation: Activation,
+        encoding: Encoding,
+        meta: Mapping[str, Any] | None = None,
+    ) -> None:
+        if not layers:
+            raise ConfigError(f"policy {name!r} has no layers")
+        if activation not in ("tanh", "relu"):
+            raise ConfigError(f"policy {name!r}: unknown activation {activation!r}")
+        if encoding not in ENCODINGS:
+            raise ConfigError(f"policy {name!r}: unknown observation encoding {encoding!r}")
+        ws: list[npt.NDArray[np.float32]] = []
+        bs: list[npt.NDArray[np.float32]] = []
+        width = OBS_DIM
+        for i, (w, b) in enumerate(layers):
+            w = np.ascontiguousarray(w, dtype=np.float32)
+            b = np.ascontiguousarray(b, dtype=np.float32).reshape(-1)
+            if w.ndim != 2 or w.shape[0] != width or b.shape != (w.shape[1],):
+                raise ConfigError(
+                    f"policy {name!r}: layer {i} has shape {w.shape} / {b.shape}, "
+                    f"expected ({width}, n) / (n,)"
+                )
+            width = w.shape[1]
+            ws.append(w)
+            bs.append(b)
+        if width != N_ACTIONS:
+            raise ConfigError(f"policy {name!r}: {width} outputs, the action space has {N_ACTIONS}")
+        self.name = name
+        self.activation: Activation = activation
+        self.encoding: Encoding = encoding
+        self.meta: dict[str, Any] = dict(meta or {})
+        self._ws = ws
+        self._bs = bs
+        self._act = np.tanh if activation == "tanh" else _relu
+
+    @property
+    def layers(self) -> list[Layer]:
+        return list(zip(self._ws, self._bs, strict=True))
+
+    def outputs(self, x: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+        """Logits (or Q-values) for one encoded observation or a batch of them."""
+        h = np.asarray(x, dtype=np.float32)
+        last = len(self._ws) - 1
+        for i, (w, b) in enumerate(zip(self._ws, self._bs, strict=True)):
+            h = h @ w + b
+            if i < last:
+                h = self._act(h)
+        return h
+
+    def act_index(self, x: npt.NDArray[np.float32]) -> int:
+        return int(np.argmax(self.outputs(x)))
+
+    def act_batch(self, x: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
+        return np.argmax(self.outputs(x), axis=-1)
+
+    def act(self, observation: SchedulerObservation) -> Action:
+        return ACTIONS[self.act_index(encode(observation, self.encoding))]
+
+    def save(self, path: str | Path) -> None:
+        arrays: dict[str, Any] = {}
+        for i, (w, b) in enumerate(zip(self._ws, self._bs, strict=True)):
+            arrays[f"layer{i}_w"] = w
+            arrays[f"layer{i}_b"] = b
+        arrays["activation"] = np.array(self.activation)
+        arrays["encoding"] = np.array(self.encoding)
+        arrays["encoder_version"] = np.array(ENCODER_VERSION)
+        arrays["meta_json"] = np.array(json.dumps(self.meta, sort_keys=True))
+        with Path(path).open("wb") as f:
+            np.savez_compressed(f, **arrays)
+
+    @classmethod
+    def load(cls, path: str | Path, name: str | None = None) -> MLPPolicy:
+        p = Path(path)
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                return cls._from_arrays(dict(z.items()), name or p.stem, str(p))
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"cannot read policy file {p}: {exc}") from None
+
+    @classmethod
+    def _from_arrays(cls, z: dict[str, Any], name: str, origin: str) -> MLPPolicy:
+        try:
+            version = int(z["encoder_version"])
+            activation = str(z["activation"])
+            encoding = str(z["encoding"])
+            meta = json.loads(str(z["meta_json"]))
+        except KeyError as exc:
+            raise ConfigError(f"{origin}: not a scheduler policy file (no {exc})") from None
+        if version != ENCODER_VERSION:
+            raise ConfigError(
+                f"{origin}: trained for observation encoder v{version}, this is "
+                f"v{ENCODER_VERSION}: retrain it (a3d scheduler train)"
+            )
+        layers: list[Layer] = []
+        while f"layer{len(layers)}_w" in z:
+            i = len(layers)
+            layers.append((z[f"layer{i}_w"], z[f"layer{i}_b"]))
+        return cls(name, layers, activation, encoding, meta)  # type: ignore[arg-type]
+
+
+def _relu(x: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+    return np.maximum(x, 0.0, dtype=np.float32)
+
+
+def shipped_policy_path(name: str) -> Path:
+    if name not in SHIPPED_POLICIES:
+        raise ConfigError(f"no shipped policy {name!r}; shipped: {', '.join(SHIPPED_POLICIES)}")
+    res = resources.files("a3d.scheduler") / "data" / f"{name}.npz"
+    return Path(str(res))
+
+
+def load_shipped_policy(name: str) -> MLPPolicy:
+    """A trained policy shipped in the package (``a3d``, ``a3d-noeie``, ``a3d-lat``, ``dqn``)."""
+    p = shipped_policy_path(name)
+    if not p.is_file():
+        raise ConfigError(
+            f"the package ships no trained {name!r} policy yet ({p}): train it with "
+            "`a3d scheduler train`"
+        )
+    return MLPPolicy.load(p, name)

@@ -1,0 +1,253 @@
+"""One drone's decision loop, simulated frame by frame over a prediction table. Pure.
+
+Within each scheduler step (a window of tau = 5 s) the navigation pipeline runs back to
+back, as on board:
+
+* when the pipeline is free at time t it takes the newest camera frame (captured at
+  ``floor(t * fps) / fps``; if that frame was already used it waits for the next one);
+* onboard: the decision is ready after the onboard profile's latency at the resolution;
+  offload: the JPEG is sent at t and has arrived when the trace has delivered its bytes
+  (the bandwidth may change during the transfer), then the round trip and the edge
+  inference at the allocated cores follow. An offload not back within the deadline falls
+  back to onboard inference of the same frame at the same resolution (the onboard
+  executor does the same), so it costs deadline + onboard latency;
+* the decision is applied when it is ready; its error is its steering minus the ground
+  truth (448 px / JPEG 95, zero latency) at the frame nearest to the apply time, and the
+  next decision starts then.
+
+The step's reward is the QoN (Eq. 2) of the decisions applied inside the window. A step
+is self-contained: its action takes effect at the window's start with a fresh decision,
+and a decision still in flight when the window ends is dropped. So a step's outcome
+depends on its own action and the world only, and the best action per step in
+hindsight (the oracle) is the exact optimum of an episode.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from a3d.eie import dynamics
+from a3d.errors import ConfigError, InputError
+from a3d.qon import EPSILON_RAD, WINDOW_S, qon
+from a3d.scheduler.actions import ACTIONS, LOCAL_448, N_ACTIONS, Action
+from a3d.scheduler.latency import LatencyModel
+from a3d.scheduler.observation import SchedulerObservation
+from hil.sim_env.table import TRUTH_ACTION, PredictionTable
+from hil.traces.trace import BandwidthTrace
+
+# Issue 5's executor falls back to local when the edge is late; this is its deadline.
+DEFAULT_OFFLOAD_DEADLINE_S = 1.0
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    latency: LatencyModel
+    window_s: float = WINDOW_S
+    epsilon_rad: float = EPSILON_RAD
+    offload_deadline_s: float = DEFAULT_OFFLOAD_DEADLINE_S
+
+    def __post_init__(self) -> None:
+        if not self.window_s > 0:
+            raise ConfigError(f"window must be > 0 s, got {self.window_s}")
+        if not self.offload_deadline_s > 0:
+            raise ConfigError(f"offload deadline must be > 0 s, got {self.offload_deadline_s}")
+
+    @classmethod
+    def default(cls) -> SimConfig:
+        return cls(LatencyModel.default())
+
+
+@dataclass
+class WindowResult:
+    """What one step of the decision loop did."""
+
+    action: int
+    edge_cores: float
+    qon: float
+    latencies_s: list[float] = field(default_factory=list)  # end to end: applied - captured
+    errors_rad: list[float] = field(default_factory=list)  # |applied - truth at apply time|
+    steering_rad: list[float] = field(default_factory=list)  # the applied decisions
+    collision_prob: list[float] = field(default_factory=list)
+    fallbacks: int = 0  # offloads that missed the deadline and ran onboard
+
+    @property
+    def n_decisions(self) -> int:
+        return len(self.latencies_s)
+
+    @property
+    def offload(self) -> bool:
+        return ACTIONS[self.action].offload
+
+    @property
+    def mean_latency_s(self) -> float:
+        return float(np.mean(self.latencies_s)) if self.latencies_s else math.inf
+
+
+class DroneSim:
+    """A drone flying a stretch of one recorded flight under one bandwidth trace."""
+
+    def __init__(self, table: PredictionTable, config: SimConfig) -> None:
+        self.table = table
+        self.config = config
+        self._fps = table.fps
+        self._truth = table.truth_rad
+        self._local_s = [config.latency.local_s(a.resolution_px) for a in ACTIONS]
+        self._local_col = [Action(a.resolution_px, False).index for a in ACTIONS]
+        self._trace: BandwidthTrace | None = None
+        self._f0 = 0
+        self._lo = 0
+        self._hi = 0
+        self._trace_offset_s = 0.0
+        self.t_s = 0.0
+        self.last: WindowResult | None = None
+
+    def reset(
+        self, start_frame: int, trace: BandwidthTrace, trace_offset_s: float, warmup: bool = True
+    ) -> None:
+        """Start at table frame ``start_frame`` (time 0) with the trace ``trace_offset_s`` in.
+
+        With ``warmup``, the window before time 0 is flown with 448 px onboard so that the
+        first observation has dynamics, as a drone already flying would.
+        """
+        flight = int(np.searchsorted(self.table.flight_start, start_frame, side="right")) - 1
+        if not 0 <= flight < self.table.n_flights:
+            raise InputError(f"start frame {start_frame} is outside the table")
+        self._lo, self._hi = self.table.flight_frames(flight)
+        self._f0 = start_frame
+        self._trace = trace
+        w = self.config.window_s
+        self._trace_offset_s = trace_offset_s % trace.period_s
+        self.t_s = 0.0
+        self.last = None
+        if warmup and start_frame - self._lo >= math.ceil(w * self._fps) + 1:
+            self.last = self.simulate(-w, LOCAL_448.index, 0.0)
+
+    def frames_left_s(self) -> float:
+        return (self._hi - self._f0) / self._fps - self.t_s
+
+    def observation(self, edge_cores: float) -> SchedulerObservation:
+        """What the drone knows at the current step boundary (``edge_cores``: s, pushed)."""
+        assert self._trace is not None, "reset() first"
+        k = self._f0 + math.floor(self.t_s * self._fps + 1e-9)
+        k = min(max(k, self._lo), self._hi - 1)
+        w = self.config.window_s
+        off = self._trace_offset_s
+        b = self._trace.mean_between(off + self.t_s - w, off + self.t_s)
+        last = self.last
+        if last is not None and last.n_decisions:
+            d = dynamics(last.steering_rad, last.collision_prob)
+            theta, p = last.steering_rad[-1], last.collision_prob[-1]
+        else:
+            d = theta = p = math.nan
+        return SchedulerObservation(
+            complexity=float(self.table.complexity[k]),
+            dynamics=d,
+            bandwidth_mbit_s=b,
+            edge_cores=edge_cores,
+            steering_rad=theta,
+            collision_prob=p,
+        )
+
+    def step(self, action: int, edge_cores: float) -> WindowResult:
+        """Fly the next window with ``action`` while the edge gives this drone ``edge_cores``."""
+        return self.advance(self.simulate(self.t_s, action, edge_cores))
+
+    def advance(self, result: WindowResult) -> WindowResult:
+        """Commit a window simulated at the current time (as :meth:`best_action` returns)."""
+        self.t_s += self.config.window_s
+        self.last = result
+        return result
+
+    def simulate(self, t0_s: float, action: int, edge_cores: float) -> WindowResult:
+        """The window starting at ``t0_s`` under ``action``, without moving the drone."""
+        if not 0 <= action < N_ACTIONS:
+            raise InputError(f"action index {action} is outside 0..{N_ACTIONS - 1}")
+        trace = self._trace
+        assert trace is not None, "reset() first"
+        cfg = self.config
+        fps = self._fps
+        end = t0_s + cfg.window_s
+        k0 = math.floor(t0_s * fps + 1e-9)
+        k1 = math.ceil(end * fps) + 1
+        a0, a1 = self._f0 + k0, self._f0 + k1 + 1
+        if a0 < self._lo or a1 > self._hi:
+            raise InputError(
+                f"window [{t0_s:.2f}, {end:.2f}) s runs past the recorded flight "
+                f"(frames {a0}..{a1} of {self._lo}..{self._hi})"
+            )
+        act = ACTIONS[action]
+        truth = self._truth[a0:a1].tolist()
+        pred = self.table.steering_rad[a0:a1, action].tolist()
+        coll = self.table.collision_prob[a0:a1, action].tolist()
+        local = self._local_s[action]
+        if act.offload:
+            lc = self._local_col[action]
+            pred_fb = self.table.steering_rad[a0:a1, lc].tolist()
+            coll_fb = self.table.collision_prob[a0:a1, lc].tolist()
+            mbit = (self.table.jpeg_bytes[a0:a1, action] * 8e-6).tolist()
+            edge = cfg.latency.edge_compute_s(act.resolution_px, edge_cores) + cfg.latency.rtt_s
+            deadline = cfg.offload_deadline_s
+            off = self._trace_offset_s
+            transfer_end = trace.transfer_end
+        res = WindowResult(action, edge_cores, 0.0)
+        lat, err, st, cp = res.latencies_s, res.errors_rad, res.steering_rad, res.collision_prob
+        applied: list[float] = []
+        truths: list[float] = []
+        fallbacks = 0
+        inv = 1.0 / fps
+        t = t0_s
+        last_k = k0 - 1
+        while True:
+            k = math.floor(t * fps + 1e-9)
+            if k <= last_k:
+                k = last_k + 1
+                t = max(t, k * inv)
+            i = k - k0
+            if act.offload:
+                back = transfer_end(off + t, mbit[i]) - off - t + edge
+                fell_back = back > deadline
+                if fell_back:
+                    done, s, p = t + deadline + local, pred_fb[i], coll_fb[i]
+                else:
+                    done, s, p = t + back, pred[i], coll[i]
+            else:
+                fell_back = False
+                done, s, p = t + local, pred[i], coll[i]
+            if done >= end - 1e-9:  # lands on or after the boundary: dropped
+                break
+            fallbacks += fell_back
+            g = truth[math.floor(done * fps + 0.5) - k0]
+            applied.append(s)
+            truths.append(g)
+            lat.append(done - k * inv)
+            err.append(abs(s - g))
+            st.append(s)
+            cp.append(p)
+            last_k = k
+            t = done
+        res.qon = qon(applied, truths, cfg.epsilon_rad)
+        res.fallbacks = fallbacks
+        return res
+
+    def best_action(self, edge_cores: float) -> tuple[int, WindowResult]:
+        """The oracle: the action with the highest QoN for the next window, in hindsight.
+
+        Ties go to the lower mean latency, then to the lower index.
+        """
+        best: tuple[int, WindowResult] | None = None
+        for a in range(N_ACTIONS):
+            r = self.simulate(self.t_s, a, edge_cores)
+            if (
+                best is None
+                or r.qon > best[1].qon
+                or (r.qon == best[1].qon and r.mean_latency_s < best[1].mean_latency_s)
+            ):
+                best = (a, r)
+        assert best is not None
+        return best
+
+
+__all__ = ["TRUTH_ACTION", "DroneSim", "SimConfig", "WindowResult"]

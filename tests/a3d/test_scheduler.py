@@ -1,0 +1,183 @@
+"""The scheduler kernel: action space, observation encodings, latency model, baselines."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from a3d.device_profile import load_edge_profile
+from a3d.errors import ConfigError, InputError
+from a3d.scheduler import (
+    ACTIONS,
+    LOCAL_448,
+    N_ACTIONS,
+    OFFLOAD_448_Q95,
+    Action,
+    DynamicPolicy,
+    LatencyModel,
+    MLPPolicy,
+    Policy,
+    SchedulerObservation,
+    action_from_index,
+    encode,
+    make_policy,
+    one_hot,
+)
+from a3d.scheduler.jpeg_sizes import jpeg_sizes_to_json, parse_jpeg_sizes
+from a3d.scheduler.observation import ENCODER_VERSION, observation_bounds
+
+
+def test_twelve_actions_in_a_fixed_order() -> None:
+    assert N_ACTIONS == 12
+    assert [a.index for a in ACTIONS] == list(range(12))
+    assert ACTIONS[0] == LOCAL_448 == Action(448, False)
+    assert ACTIONS[1] == OFFLOAD_448_Q95 == Action(448, True, 95)
+    assert ACTIONS[11] == Action(112, True, 10)
+    assert len({a.label for a in ACTIONS}) == 12
+    for a in ACTIONS:
+        assert Action.parse(a.label) == a
+        assert Action.parse(str(a.index)) == a
+        assert Action.from_proto(a.to_proto(5, "x")) == a
+        v = one_hot(a.index)
+        assert v.sum() == 1.0 and v[a.index] == 1.0 and set(v.tolist()) <= {0.0, 1.0}
+    assert ACTIONS[4].to_proto().jpeg_quality == 0  # 224 onboard: raw frame
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: Action(300, False), "300 px is not one of"),
+        (lambda: Action(448, True, 50), "JPEG quality in"),
+        (lambda: Action(448, False, 95), "jpeg_quality must be 0"),
+        (lambda: action_from_index(12), "outside 0..11"),
+        (lambda: Action.parse("448/cloud"), "cannot parse action"),
+    ],
+)
+def test_bad_actions_are_clear_errors(make: object, message: str) -> None:
+    with pytest.raises(InputError, match=message):
+        make()  # type: ignore[operator]
+
+
+def test_encodings() -> None:
+    obs = SchedulerObservation(0.1, 0.05, 2.0, 4.0, -0.25, 0.3)
+    eie = encode(obs, "eie")
+    raw = encode(obs, "raw")
+    assert eie.dtype == np.float32 and eie.shape == (4,)
+    assert eie[:2].tolist() == pytest.approx([0.5, 0.25])
+    assert raw[:2].tolist() == pytest.approx([-0.5, 0.3])
+    assert eie[2] == raw[2] == pytest.approx(math.log(2.0) / 2.0)
+    assert eie[3] == pytest.approx(0.5)
+    lo, hi = observation_bounds()
+    # unknown values: safe defaults, inside the bounds
+    fresh = encode(SchedulerObservation(), "eie")
+    assert fresh.tolist() == pytest.approx([0.0, 0.0, math.log(0.01) / 2.0, 0.0])
+    huge = encode(SchedulerObservation(100.0, 100.0, 1e9, 1e9, 9.0, 9.0), "raw")
+    for v in (fresh, huge):
+        assert (v >= lo).all() and (v <= hi).all()
+    with pytest.raises(InputError, match="unknown observation encoding"):
+        encode(obs, "pixels")  # type: ignore[arg-type]
+    assert SchedulerObservation.from_proto(obs.to_proto(7)) == obs
+
+
+def test_latency_model() -> None:
+    m = LatencyModel.default()
+    assert m.local_s(448) == pytest.approx(0.709)
+    edge = load_edge_profile("paper_workstation")
+    assert m.edge_compute_s(448, 4.0) == pytest.approx(edge.latency(448, 4.0))
+    # below the profile's smallest core count the CPU quota throttles: 1 / cores
+    assert m.edge_compute_s(448, 0.25) == pytest.approx(edge.latency(448, 0.5) * 2)
+    assert math.isinf(m.edge_compute_s(448, 0.0))
+    # 40 kB at 1 Mbit/s = 0.32 s, + round trip + edge
+    assert m.offload_s(224, 40_000, 1.0, 2.0) == pytest.approx(
+        m.rtt_s + 0.32 + edge.latency(224, 2.0)
+    )
+    assert math.isinf(m.transmit_s(1000, 0.0))
+    assert m.expected_s(LOCAL_448, 40_000, 0.0, 0.0) == m.local_s(448)
+    with pytest.raises(ConfigError):
+        LatencyModel(m.onboard, m.edge, rtt_s=-1.0)
+
+
+def test_dynamic_picks_the_faster_location() -> None:
+    m = LatencyModel.default()
+    dyn = DynamicPolicy(m, 40_000)
+    assert isinstance(dyn, Policy)
+    rich = SchedulerObservation(bandwidth_mbit_s=5.0, edge_cores=4.0)
+    poor = SchedulerObservation(bandwidth_mbit_s=0.3, edge_cores=4.0)
+    starved = SchedulerObservation(bandwidth_mbit_s=5.0, edge_cores=0.0)
+    assert dyn.act(rich) == OFFLOAD_448_Q95  # 0.05 + 0.064 + 0.074 s < 0.709 s
+    assert dyn.act(poor) == LOCAL_448  # 1.07 s of transfer alone
+    assert dyn.act(starved) == LOCAL_448
+    assert dyn.act(SchedulerObservation()) == LOCAL_448  # nothing measured yet
+    local, edge = dyn.expected_latencies_s(rich)
+    assert local == pytest.approx(0.709) and edge == pytest.approx(
+        m.rtt_s + 40_000 * 8e-6 / 5.0 + m.edge_compute_s(448, 4.0)
+    )
+
+
+def test_policy_registry() -> None:
+    sizes = {(r, q): 1000.0 * r / 112 for r in (448, 224, 112) for q in (95, 60, 10)}
+    assert make_policy("local").act(SchedulerObservation()) == LOCAL_448
+    assert make_policy("offload").act(SchedulerObservation()) == OFFLOAD_448_Q95
+    assert make_policy("dynamic", jpeg_sizes=sizes).name == "dynamic"
+    fixed = make_policy("fixed", action=Action(224, True, 60))
+    assert fixed.act(SchedulerObservation()) == Action(224, True, 60)
+    with pytest.raises(ConfigError, match="needs an action"):
+        make_policy("fixed")
+    with pytest.raises(ConfigError, match="unknown scheduler policy 'best'"):
+        make_policy("best")
+
+
+def test_jpeg_size_table_format() -> None:
+    sizes = {(r, q): float(r * q) for r in (448, 224, 112) for q in (95, 60, 10)}
+    assert parse_jpeg_sizes(jpeg_sizes_to_json(sizes, "test"), "x") == sizes
+    with pytest.raises(ConfigError, match="no median size for 448 px at JPEG 95"):
+        parse_jpeg_sizes({"median_bytes": {}}, "x")
+
+
+def _random_policy(encoding: str, activation: str, seed: int = 0) -> MLPPolicy:
+    rng = np.random.default_rng(seed)
+    dims = [4, 128, 128, 12]
+    layers = [
+        (
+            rng.normal(size=(a, b)).astype(np.float32) / math.sqrt(a),
+            rng.normal(size=b).astype(np.float32),
+        )
+        for a, b in itertools.pairwise(dims)
+    ]
+    return MLPPolicy("test", layers, activation, encoding, {"note": "random"})  # type: ignore[arg-type]
+
+
+def test_mlp_policy_file_round_trip(tmp_path: Path) -> None:
+    pol = _random_policy("raw", "relu")
+    pol.save(tmp_path / "p.npz")
+    back = MLPPolicy.load(tmp_path / "p.npz")
+    assert back.name == "p" and back.encoding == "raw" and back.activation == "relu"
+    assert back.meta == {"note": "random"}
+    x = np.random.default_rng(1).uniform(-3, 3, size=(200, 4)).astype(np.float32)
+    assert np.array_equal(back.act_batch(x), pol.act_batch(x))
+    assert np.array_equal(back.outputs(x), pol.outputs(x))
+    # single observations go through the same encoder as the environment's
+    obs = SchedulerObservation(0.1, 0.02, 1.5, 2.0, 0.1, 0.2)
+    assert back.act(obs) == ACTIONS[pol.act_index(encode(obs, "raw"))]
+
+
+def test_mlp_policy_rejects_bad_files(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="layer 0 has shape"):
+        MLPPolicy("x", [(np.zeros((5, 12), np.float32), np.zeros(12, np.float32))], "tanh", "eie")
+    with pytest.raises(ConfigError, match="6 outputs"):
+        MLPPolicy("x", [(np.zeros((4, 6), np.float32), np.zeros(6, np.float32))], "tanh", "eie")
+    (tmp_path / "bad.npz").write_bytes(b"junk")
+    with pytest.raises(ConfigError, match="cannot read policy file"):
+        MLPPolicy.load(tmp_path / "bad.npz")
+    pol = _random_policy("eie", "tanh")
+    pol.save(tmp_path / "old.npz")
+    with np.load(tmp_path / "old.npz") as z:
+        arrays = dict(z.items())
+    arrays["encoder_version"] = np.array(ENCODER_VERSION + 1)
+    np.savez(tmp_path / "old.npz", **arrays)
+    with pytest.raises(ConfigError, match="retrain it"):
+        MLPPolicy.load(tmp_path / "old.npz")

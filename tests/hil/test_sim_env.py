@@ -1,0 +1,257 @@
+"""The numerical environment: contract, determinism, a hand-built step, the oracle bound."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from stable_baselines3.common.env_checker import check_env
+
+from a3d.device_profile import EdgeProfile, OnboardProfile
+from a3d.errors import ConfigError, InputError
+from a3d.qon import windowed_qon
+from a3d.scheduler.actions import ACTIONS, LOCAL_448, N_ACTIONS, Action
+from a3d.scheduler.latency import LatencyModel
+from a3d.scheduler.observation import Encoding, SchedulerObservation
+from a3d.scheduler.policies import (
+    DynamicPolicy,
+    FixedPolicy,
+    LocalPolicy,
+    OffloadPolicy,
+    Policy,
+)
+from hil.sim_env.env import EpisodeConfig, Reward, SchedulerEnv
+from hil.sim_env.evaluate import run_episode, scenarios_for_trace, summarize
+from hil.sim_env.sim import DroneSim, SimConfig
+from hil.sim_env.synthetic_table import make_synthetic_table
+from hil.sim_env.table import TRUTH_ACTION, PredictionTable
+from hil.traces import BandwidthTrace, training_traces
+
+
+@pytest.fixture(scope="module")
+def table() -> PredictionTable:
+    return make_synthetic_table(seed=1, flights=3, duration_s=130.0)
+
+
+@pytest.fixture(scope="module")
+def traces() -> list[BandwidthTrace]:
+    return training_traces(4)
+
+
+def test_env_passes_sb3_check_env(table: PredictionTable, traces: list[BandwidthTrace]) -> None:
+    encodings: tuple[Encoding, ...] = ("eie", "raw")
+    rewards: tuple[Reward, ...] = ("qon", "latency")
+    for encoding in encodings:
+        for reward in rewards:
+            check_env(SchedulerEnv(table, traces, encoding=encoding, reward=reward), warn=True)
+
+
+def test_episode_is_100_s_of_5_s_steps(
+    table: PredictionTable, traces: list[BandwidthTrace]
+) -> None:
+    env = SchedulerEnv(table, traces)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (4,) and obs.dtype == np.float32
+    flags = []
+    for _ in range(20):
+        obs, r, term, trunc, info = env.step(1)
+        assert 0.0 <= r <= 1.0 and r == info["qon"]
+        assert not term
+        flags.append(trunc)
+    assert flags == [False] * 19 + [True]
+
+
+def _rollout(env: SchedulerEnv, seed: int) -> list[tuple[list[float], float]]:
+    obs, _ = env.reset(seed=seed)
+    out = []
+    actions = np.random.default_rng(99).integers(0, N_ACTIONS, size=40)
+    for a in actions:
+        obs, r, _, trunc, _ = env.step(int(a))
+        out.append((obs.tolist(), r))
+        if trunc:
+            obs, _ = env.reset()
+    return out
+
+
+def test_env_is_deterministic_for_a_seed(
+    table: PredictionTable, traces: list[BandwidthTrace]
+) -> None:
+    a = _rollout(SchedulerEnv(table, traces), 7)
+    b = _rollout(SchedulerEnv(table, traces), 7)
+    c = _rollout(SchedulerEnv(table, traces), 8)
+    assert a == b
+    assert a != c
+
+
+def _ramp_table() -> PredictionTable:
+    """One 20 s flight at 10 fps. Truth is 0 rad until 12.5 s (frame 125 in the table),
+    then rises by 0.03 rad a frame; every action predicts the truth of its own frame."""
+    n = 200
+    k = np.arange(n)
+    truth = np.where(k < 125, 0.0, 0.03 * (k - 125))
+    steer = np.repeat(truth[:, None], N_ACTIONS, axis=1)
+    jpeg = np.zeros((n, N_ACTIONS))
+    for a in ACTIONS:
+        if a.offload:
+            jpeg[:, a.index] = 12_500  # 0.1 Mbit
+    return PredictionTable(
+        fps=10.0,
+        steering_rad=steer.astype(np.float16),
+        collision_prob=np.zeros((n, N_ACTIONS), dtype=np.float16),
+        jpeg_bytes=jpeg.astype(np.uint32),
+        flight_start=np.array([0, n]),
+        flight_route=("ramp",),
+        flight_split=("eval",),
+        flight_speed_m_s=(3.0,),
+    )
+
+
+def _round_latencies() -> LatencyModel:
+    onboard = OnboardProfile("hand", {448: 0.5, 224: 0.25, 112: 0.1})
+    edge = EdgeProfile("hand", (1.0, 2.0), {r: (0.05, 0.05) for r in (448, 224, 112)})
+    return LatencyModel(onboard, edge, rtt_s=0.05)
+
+
+def test_qon_reward_on_a_hand_built_step() -> None:
+    table = _ramp_table()
+    sim = DroneSim(table, SimConfig(_round_latencies(), offload_deadline_s=1.0))
+    one_mbit = BandwidthTrace("1M", [0.0], [1.0])
+    # time 0 is frame 100: the window [0, 5) sees the ramp start at 2.5 s
+    sim.reset(100, one_mbit, 0.0, warmup=False)
+    r = sim.simulate(0.0, LOCAL_448.index, 0.0)
+    # onboard 448: captures at 0, 0.5, ..., 4.0 s, each applied 0.5 s later; the one
+    # captured at 4.5 s would land at 5.0 s, outside the window. Captures up to 2.0 s
+    # meet a truth that has not moved; from 2.5 s the truth moved 5 frames x 0.03 = 0.15
+    # rad > 0.13 by the time the decision lands.
+    assert r.n_decisions == 9
+    assert r.latencies_s == pytest.approx([0.5] * 9)
+    assert r.errors_rad == pytest.approx([0.0] * 5 + [0.15] * 4, abs=2e-3)
+    assert r.qon == pytest.approx(5 / 9)
+    # the same window through the kernel's windowed QoN
+    applied_at = np.arange(9) * 0.5 + 0.5
+    truth_at = table.truth_rad[100 + np.round(applied_at * 10).astype(int)]
+    pred = table.steering_rad[100 + np.arange(9) * 5, LOCAL_448.index]
+    assert windowed_qon(applied_at, pred, truth_at, 0.0, 5.0)[0] == pytest.approx(r.qon)
+
+    # offload 448/q95 at 1 Mbit/s: 0.1 Mbit takes 0.1 s, + 0.05 s round trip + 0.05 s
+    # edge = 0.2 s; a truth step of 2 frames x 0.03 rad stays inside epsilon: QoN 1.
+    edge = Action(448, True, 95).index
+    r = sim.simulate(0.0, edge, 1.0)
+    assert r.n_decisions == 24  # captures 0, 0.2, ..., 4.6 s
+    assert r.latencies_s == pytest.approx([0.2] * 24)
+    assert r.qon == 1.0 and r.fallbacks == 0
+    # no edge cores: every offload misses its 1 s deadline and runs onboard: 1.5 s each
+    r = sim.simulate(0.0, edge, 0.0)
+    assert r.fallbacks == r.n_decisions == 3
+    assert r.latencies_s == pytest.approx([1.5] * 3)
+
+
+def test_transfer_follows_the_trace_during_a_step() -> None:
+    table = _ramp_table()
+    sim = DroneSim(table, SimConfig(_round_latencies(), offload_deadline_s=10.0))
+    # 0.1 Mbit/s for 0.5 s from the episode's start (5 s into the trace), then 1 Mbit/s:
+    # the first 0.1 Mbit needs 0.05 Mbit by 0.5 s and 0.05 s more = 0.55 s of transfer
+    tr = BandwidthTrace("step", [0.0, 5.0, 5.5], [1.0, 0.1, 1.0], period_s=1000.0)
+    sim.reset(100, tr, 5.0, warmup=False)
+    r = sim.simulate(0.0, Action(448, True, 95).index, 1.0)
+    assert r.latencies_s[0] == pytest.approx(0.55 + 0.1)
+
+
+def test_oracle_is_at_least_every_policy_on_the_same_episode(
+    table: PredictionTable, traces: list[BandwidthTrace]
+) -> None:
+    cfg = SimConfig.default()
+    sim = DroneSim(table, cfg)
+    sizes = table.median_jpeg_bytes()
+    policies: list[Policy] = [
+        LocalPolicy(),
+        OffloadPolicy(),
+        DynamicPolicy(cfg.latency, sizes[(448, 95)]),
+    ]
+    policies += [FixedPolicy(a) for a in ACTIONS]
+
+    class RandomPolicy:
+        name = "random"
+
+        def __init__(self) -> None:
+            self.rng = np.random.default_rng(5)
+
+        def act(self, observation: SchedulerObservation) -> Action:
+            return ACTIONS[int(self.rng.integers(N_ACTIONS))]
+
+    policies.append(RandomPolicy())
+    for trace in traces[:2]:
+        for cores in (0.0, 1.0, 4.0):
+            for scen in scenarios_for_trace(table, trace, cfg, 100.0, cores)[:2]:
+                oracle = run_episode(sim, scen, None, "oracle")
+                for pol in policies:
+                    rec = run_episode(sim, scen, pol, pol.name)
+                    assert oracle.qon >= rec.qon - 1e-12, (pol.name, cores)
+                    for o, p in zip(oracle.steps, rec.steps, strict=True):
+                        assert o.qon >= p.qon - 1e-12
+
+
+def test_eval_rows_have_the_cli_keys(table: PredictionTable, traces: list[BandwidthTrace]) -> None:
+    cfg = SimConfig.default()
+    sim = DroneSim(table, cfg)
+    recs = [
+        run_episode(sim, s, LocalPolicy(), "local")
+        for s in scenarios_for_trace(table, traces[0], cfg)
+    ]
+    row = summarize(recs)
+    assert set(row) == {
+        "policy",
+        "trace",
+        "qon",
+        "latency_ms_mean",
+        "latency_ms_p95",
+        "offload_ratio",
+    }
+    assert row["offload_ratio"] == 0.0
+    # the Jetson Nano's 448 px latency plus the age of the newest frame (< 1/fps)
+    assert 709.0 <= row["latency_ms_mean"] <= 709.0 + 1000 / table.fps
+
+
+def test_latency_reward_is_minus_mean_latency(
+    table: PredictionTable, traces: list[BandwidthTrace]
+) -> None:
+    env = SchedulerEnv(table, traces, reward="latency", episode=EpisodeConfig(zero_cores_prob=0))
+    env.reset(seed=3)
+    _, r, *_, info = env.step(LOCAL_448.index)
+    assert r == pytest.approx(-info["latency_s_mean"])
+
+
+def test_table_round_trip_and_validation(table: PredictionTable, tmp_path: Path) -> None:
+    p = tmp_path / "t.npz"
+    table.save(p)
+    back = PredictionTable.load(p)
+    assert np.array_equal(back.steering_rad, table.steering_rad)
+    assert back.flight_split == table.flight_split and back.fps == table.fps
+    assert np.array_equal(back.truth_rad, table.steering_rad[:, TRUTH_ACTION].astype(np.float64))
+    with pytest.raises(ConfigError, match="no prediction table"):
+        PredictionTable.load(tmp_path / "missing.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(ConfigError, match="not a prediction table"):
+        PredictionTable.load(tmp_path / "junk.npz")
+    with pytest.raises(ConfigError, match="flight_start"):
+        PredictionTable(
+            10.0,
+            table.steering_rad,
+            table.collision_prob,
+            table.jpeg_bytes,
+            np.array([0, 5]),
+            ("a",),
+            ("train",),
+            (3.0,),
+        )
+
+
+def test_sim_rejects_windows_past_the_flight(table: PredictionTable) -> None:
+    sim = DroneSim(table, SimConfig.default())
+    _, hi = table.flight_frames(0)
+    sim.reset(hi - 10, BandwidthTrace("c", [0.0], [1.0]), 0.0)
+    with pytest.raises(InputError, match="runs past the recorded flight"):
+        sim.step(0, 1.0)
+    assert math.isfinite(sim.frames_left_s())
