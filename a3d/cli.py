@@ -21,6 +21,7 @@ from a3d.errors import A3DError
 COMMAND_MODULES: tuple[str, ...] = (
     "a3d.review",
     "hil.cli",
+    "hil.model_cli",
 )
 
 Handler = Callable[[argparse.Namespace], int]

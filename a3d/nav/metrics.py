@@ -1,0 +1,105 @@
+"""DroNet's evaluation metrics: steering RMSE and EVA, collision accuracy and F1."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from a3d.errors import InputError
+
+ArrayLike = npt.ArrayLike
+COLLISION_THRESHOLD = 0.5
+
+
+def _pair(pred: ArrayLike, true: ArrayLike, what: str) -> tuple[np.ndarray, np.ndarray]:
+    p = np.asarray(pred, dtype=np.float64).ravel()
+    t = np.asarray(true, dtype=np.float64).ravel()
+    if p.shape != t.shape:
+        raise InputError(f"{what}: {p.size} predictions for {t.size} labels")
+    if p.size == 0:
+        raise InputError(f"{what}: no samples")
+    for name, a in (("predictions", p), ("labels", t)):
+        if not np.all(np.isfinite(a)):
+            i = int(np.flatnonzero(~np.isfinite(a))[0])
+            raise InputError(f"{what}: {name}[{i}] is {a[i]}")
+    return p, t
+
+
+def rmse(pred: ArrayLike, true: ArrayLike) -> float:
+    p, t = _pair(pred, true, "rmse")
+    return float(np.sqrt(np.mean((p - t) ** 2)))
+
+
+def explained_variance(pred: ArrayLike, true: ArrayLike) -> float:
+    """DroNet's EVA: ``1 - Var[true - pred] / Var[true]``; NaN when the labels are constant."""
+    p, t = _pair(pred, true, "explained_variance")
+    var_t = float(np.var(t))
+    if var_t == 0.0:
+        return math.nan
+    return float(1.0 - np.var(t - p) / var_t)
+
+
+def binary_counts(prob: ArrayLike, label: ArrayLike) -> tuple[int, int, int, int]:
+    """(tp, fp, fn, tn) with the prediction ``prob >= 0.5``, as DroNet's evaluation."""
+    p, t = _pair(prob, label, "collision")
+    if not np.all((t == 0) | (t == 1)):
+        raise InputError("collision labels must be 0 or 1")
+    yhat = p >= COLLISION_THRESHOLD
+    y = t == 1
+    return (
+        int(np.sum(yhat & y)),
+        int(np.sum(yhat & ~y)),
+        int(np.sum(~yhat & y)),
+        int(np.sum(~yhat & ~y)),
+    )
+
+
+def accuracy(prob: ArrayLike, label: ArrayLike) -> float:
+    tp, fp, fn, tn = binary_counts(prob, label)
+    return (tp + tn) / (tp + fp + fn + tn)
+
+
+def f1_score(prob: ArrayLike, label: ArrayLike) -> float:
+    """F1 of the positive (collision) class; 0 when there is no true positive (as sklearn)."""
+    tp, fp, fn, _ = binary_counts(prob, label)
+    return 0.0 if tp == 0 else 2 * tp / (2 * tp + fp + fn)
+
+
+@dataclass(frozen=True)
+class NavMetrics:
+    resolution: int
+    jpeg_quality: int  # 0 = raw
+    rmse: float
+    eva: float
+    collision_acc: float
+    collision_f1: float
+    samples: int
+
+    def as_json(self) -> dict[str, float | int | None]:
+        """A JSON-safe dict (NaN becomes null)."""
+        return {
+            k: (None if isinstance(v, float) and math.isnan(v) else v)
+            for k, v in asdict(self).items()
+        }
+
+
+def nav_metrics(
+    resolution: int,
+    jpeg_quality: int,
+    steer_pred: ArrayLike,
+    steer_true: ArrayLike,
+    coll_prob: ArrayLike,
+    coll_true: ArrayLike,
+) -> NavMetrics:
+    return NavMetrics(
+        resolution=resolution,
+        jpeg_quality=jpeg_quality,
+        rmse=rmse(steer_pred, steer_true),
+        eva=explained_variance(steer_pred, steer_true),
+        collision_acc=accuracy(coll_prob, coll_true),
+        collision_f1=f1_score(coll_prob, coll_true),
+        samples=int(np.asarray(steer_true).size),
+    )

@@ -1,0 +1,230 @@
+"""Training the navigation model: DroNet's loss and schedule, multi-resolution batches.
+
+The loss is DroNet's (Loquercio et al. 2018, uzh-rpg ``utils.py``/``log_utils.py``)::
+
+    L = L_mse^hard(k_mse) + beta * L_bce^hard(k_bce) + l2 * sum ||W_block||^2
+
+where a hard-mined loss sums the ``k`` largest per-sample losses of the batch and
+divides by ``k``; ``beta = max(0, 1 - exp(-(e - 10) / 10))`` phases the collision loss
+in after epoch 10 and ``k = B - (B - k_min) * max(0, 1 - exp(-(e - 30) / 30))`` shrinks
+from the batch size towards 10 (steering) and 5 (collision) after epoch 30, with ``e``
+DroNet's epoch index out of its 100. A short CPU run maps its progress onto those 100
+epochs (``e = 100 * step / total_steps``), so the phases keep their proportions.
+
+Each batch is drawn at one random resolution (448/224/112), downscaled from the
+448 px renders with the runtime's interpolation and JPEG-augmented (:mod:`a3d.nav.data`).
+No wall clock inside: a run is a fixed number of steps and repeats with its seed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from a3d.nav.data import AugmentConfig, NavDataset, downscale, jpeg_roundtrip, make_batch
+from a3d.nav.metrics import NavMetrics, nav_metrics
+from a3d.nav.model import DroNetSPP, PreActResidualBlock
+from a3d.nav.preprocess import RESOLUTIONS_PX, to_unit_float
+
+DRONET_EPOCHS = 100.0
+
+
+def dronet_beta(dronet_epoch: float) -> float:
+    """Weight of the collision loss at DroNet epoch ``e`` (0 until epoch 10)."""
+    return max(0.0, 1.0 - math.exp(-(dronet_epoch - 10.0) / 10.0))
+
+
+def dronet_k(dronet_epoch: float, batch_size: int, k_min: int) -> int:
+    """Number of samples kept by hard mining at DroNet epoch ``e`` (all until epoch 30)."""
+    shrink = max(0.0, 1.0 - math.exp(-(dronet_epoch - 30.0) / 30.0))
+    return max(1, round(batch_size - (batch_size - k_min) * shrink))
+
+
+def _hard_mined(per_sample: Tensor, k: int, mask: Tensor | None) -> Tensor:
+    if mask is not None:
+        per_sample = per_sample * mask
+        n_valid = int(mask.sum().item())
+    else:
+        n_valid = per_sample.numel()
+    if n_valid == 0:
+        return per_sample.sum() * 0.0  # keeps the graph; no valid sample, no loss
+    top = torch.topk(per_sample, min(k, n_valid)).values
+    # DroNet divides by k, not by the number kept, when fewer valid samples exist.
+    return top.sum() / k
+
+
+def hard_mined_mse(pred: Tensor, true: Tensor, k: int, mask: Tensor | None = None) -> Tensor:
+    """Mean of the ``k`` largest squared steering errors (DroNet's ``hard_mining_mse``)."""
+    return _hard_mined((pred - true) ** 2, k, mask)
+
+
+def hard_mined_bce(logit: Tensor, label: Tensor, k: int, mask: Tensor | None = None) -> Tensor:
+    """Mean of the ``k`` largest collision cross-entropies (``hard_mining_entropy``)."""
+    bce = F.binary_cross_entropy_with_logits(logit, label, reduction="none")
+    return _hard_mined(bce, k, mask)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    epochs: int = 12
+    steps_per_epoch: int = 150
+    batch_size: int = 32
+    lr: float = 1e-3
+    lr_final_fraction: float = 0.05  # cosine decay to this share of lr
+    l2: float = 1e-4  # DroNet's kernel_regularizer on the block convolutions
+    resolutions_px: tuple[int, ...] = RESOLUTIONS_PX
+    resolution_weights: tuple[float, ...] = (1.0, 1.0, 1.0)
+    k_mse_min: int = 10
+    k_bce_min: int = 5
+    seed: int = 0
+    threads: int = 2
+    val_samples: int = 400
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    step: int
+    epoch: int
+    resolution_px: int
+    loss: float
+    mse: float
+    bce: float
+    beta: float
+    k_mse: int
+    k_bce: int
+    lr: float
+
+
+@dataclass(frozen=True)
+class EpochRecord:
+    epoch: int
+    train_loss: float
+    val_loss: float
+    val: tuple[NavMetrics, ...]
+
+
+@dataclass
+class TrainHistory:
+    steps: list[StepRecord] = field(default_factory=list)
+    epochs: list[EpochRecord] = field(default_factory=list)
+
+
+def predict(
+    model: DroNetSPP, gray: np.ndarray, batch_size: int = 64
+) -> tuple[np.ndarray, np.ndarray]:
+    """Steering and collision probability for uint8 images ``[N, r, r]`` (eager, eval)."""
+    model.eval()
+    steer, prob = [], []
+    with torch.no_grad():
+        for i in range(0, len(gray), batch_size):
+            x = torch.from_numpy(to_unit_float(gray[i : i + batch_size])[:, None])
+            s, p = model(x.contiguous(memory_format=torch.channels_last))
+            steer.append(s[:, 0].numpy())
+            prob.append(p[:, 0].numpy())
+    return np.concatenate(steer), np.concatenate(prob)
+
+
+def evaluate_dataset(
+    model: DroNetSPP, data: NavDataset, resolution_px: int, jpeg_quality: int = 0
+) -> NavMetrics:
+    gray = np.stack(
+        [jpeg_roundtrip(downscale(im, resolution_px), jpeg_quality) for im in data.images]
+    )
+    steer, prob = predict(model, gray)
+    return nav_metrics(resolution_px, jpeg_quality, steer, data.steering_rad, prob, data.collision)
+
+
+def _l2_penalty(model: DroNetSPP) -> Tensor:
+    total = torch.zeros(())
+    for block in model.blocks:
+        if isinstance(block, PreActResidualBlock):
+            total = total + block.conv1.weight.pow(2).sum() + block.conv2.weight.pow(2).sum()
+    return total
+
+
+def train(
+    cfg: TrainConfig,
+    train_data: NavDataset,
+    val_data: NavDataset | None = None,
+    on_epoch: Callable[[EpochRecord], None] | None = None,
+) -> tuple[DroNetSPP, TrainHistory]:
+    """Train from scratch; returns the model (eval mode, contiguous) and its history."""
+    if len(train_data) < cfg.batch_size:
+        raise ValueError(f"need at least {cfg.batch_size} training samples, got {len(train_data)}")
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    rng = np.random.default_rng(cfg.seed)
+    weights = np.asarray(cfg.resolution_weights, dtype=np.float64)
+    weights /= weights.sum()
+    model = DroNetSPP().to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    total = cfg.epochs * cfg.steps_per_epoch
+    history = TrainHistory()
+    val = None
+    if val_data is not None and len(val_data) > 0:
+        keep = rng.permutation(len(val_data))[: cfg.val_samples]
+        val = val_data.subset(np.sort(keep))
+    order = rng.permutation(len(train_data))
+    cursor = 0
+    for epoch in range(cfg.epochs):
+        model.train()
+        losses = []
+        for _ in range(cfg.steps_per_epoch):
+            step = len(history.steps)
+            if cursor + cfg.batch_size > len(order):
+                order, cursor = rng.permutation(len(train_data)), 0
+            index = order[cursor : cursor + cfg.batch_size]
+            cursor += cfg.batch_size
+            r = int(rng.choice(cfg.resolutions_px, p=weights))
+            x, s, c = make_batch(train_data, index, r, rng, cfg.augment)
+            e = DRONET_EPOCHS * step / total
+            beta = dronet_beta(e)
+            k_mse = dronet_k(e, cfg.batch_size, cfg.k_mse_min)
+            k_bce = dronet_k(e, cfg.batch_size, cfg.k_bce_min)
+            lr = cfg.lr * (
+                cfg.lr_final_fraction
+                + (1 - cfg.lr_final_fraction) * 0.5 * (1 + math.cos(math.pi * step / total))
+            )
+            for group in opt.param_groups:
+                group["lr"] = lr
+            xt = torch.from_numpy(x).contiguous(memory_format=torch.channels_last)
+            steer, logit = model.forward_logits(xt)
+            l_mse = hard_mined_mse(steer[:, 0], torch.from_numpy(s), k_mse)
+            l_bce = hard_mined_bce(logit[:, 0], torch.from_numpy(c), k_bce)
+            loss = l_mse + beta * l_bce + cfg.l2 * _l2_penalty(model)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()  # type: ignore[no-untyped-call]
+            opt.step()
+            rec = StepRecord(
+                step, epoch, r, loss.item(), l_mse.item(), l_bce.item(), beta, k_mse, k_bce, lr
+            )
+            history.steps.append(rec)
+            losses.append(rec.loss)
+        val_metrics: tuple[NavMetrics, ...] = ()
+        val_loss = math.nan
+        if val is not None:
+            results = [_validate(model, val, r) for r in cfg.resolutions_px]
+            val_metrics = tuple(m for m, _ in results)
+            # DroNet's loss at full weight (beta = 1, k = all), averaged over resolutions.
+            val_loss = float(np.mean([m.rmse**2 + bce for m, bce in results]))
+        record = EpochRecord(epoch, float(np.mean(losses)), val_loss, val_metrics)
+        history.epochs.append(record)
+        if on_epoch is not None:
+            on_epoch(record)
+    model = model.eval().to(memory_format=torch.contiguous_format)
+    return model, history
+
+
+def _validate(model: DroNetSPP, val: NavDataset, r: int) -> tuple[NavMetrics, float]:
+    steer, prob = predict(model, np.stack([downscale(im, r) for im in val.images]))
+    p = np.clip(prob.astype(np.float64), 1e-7, 1 - 1e-7)
+    y = val.collision.astype(np.float64)
+    bce = float(np.mean(-(y * np.log(p) + (1 - y) * np.log(1 - p))))
+    return nav_metrics(r, 0, steer, val.steering_rad, prob, val.collision), bce

@@ -1,0 +1,169 @@
+"""DroNet's loss (hard mining, beta and k schedules), metrics, data and a tiny training run."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from a3d.errors import ConfigError, InputError
+from a3d.nav.data import AugmentConfig, NavDataset, jpeg_roundtrip, load_shards, make_batch
+from a3d.nav.metrics import accuracy, explained_variance, f1_score, nav_metrics, rmse
+from a3d.nav.training import (
+    TrainConfig,
+    dronet_beta,
+    dronet_k,
+    hard_mined_bce,
+    hard_mined_mse,
+    train,
+)
+
+
+def test_hard_mined_mse_keeps_the_k_largest_and_divides_by_k() -> None:
+    pred = torch.tensor([0.0, 1.0, 0.5, -2.0, 0.1])
+    true = torch.tensor([0.0, 0.0, 0.0, 0.0, 0.0])
+    # squared errors 0, 1, 0.25, 4, 0.01 -> top 2 = 4 + 1
+    assert hard_mined_mse(pred, true, 2).item() == pytest.approx(5.0 / 2)
+    assert hard_mined_mse(pred, true, 5).item() == pytest.approx(5.26 / 5)
+    # k larger than the valid samples: DroNet still divides by k
+    mask = torch.tensor([1.0, 1.0, 0.0, 0.0, 0.0])
+    assert hard_mined_mse(pred, true, 3, mask).item() == pytest.approx(1.0 / 3)
+    assert hard_mined_mse(pred, true, 3, torch.zeros(5)).item() == 0.0
+
+
+def test_hard_mined_bce_on_a_hand_built_batch() -> None:
+    p = torch.tensor([0.9, 0.2, 0.6, 0.5])
+    label = torch.tensor([1.0, 1.0, 0.0, 1.0])
+    logit = torch.log(p / (1 - p))
+    per = [-math.log(0.9), -math.log(0.2), -math.log(0.4), -math.log(0.5)]
+    top2 = sorted(per, reverse=True)[:2]
+    assert hard_mined_bce(logit, label, 2).item() == pytest.approx(sum(top2) / 2, rel=1e-5)
+    loss = hard_mined_bce(logit.requires_grad_(), label, 1)
+    loss.backward()  # type: ignore[no-untyped-call]
+    assert logit.grad is not None
+    # only the hardest sample (p=0.2 for a collision) gets a gradient
+    assert torch.count_nonzero(logit.grad).item() == 1 and logit.grad[1] < 0
+
+
+def test_dronet_schedules() -> None:
+    assert dronet_beta(0) == 0.0 and dronet_beta(10) == 0.0
+    assert dronet_beta(20) == pytest.approx(1 - math.exp(-1))
+    assert dronet_beta(100) == pytest.approx(1 - math.exp(-9))
+    assert dronet_k(0, 32, 10) == 32 and dronet_k(30, 32, 10) == 32
+    assert dronet_k(60, 32, 10) == round(32 - 22 * (1 - math.exp(-1)))
+    assert dronet_k(100, 32, 5) == round(32 - 27 * (1 - math.exp(-70 / 30)))
+    assert dronet_k(1e6, 32, 5) == 5
+
+
+def test_metrics_on_hand_worked_numbers() -> None:
+    true = [0.0, 0.2, -0.2, 0.4]
+    pred = [0.1, 0.2, -0.1, 0.2]
+    assert rmse(pred, true) == pytest.approx(math.sqrt((0.01 + 0 + 0.01 + 0.04) / 4))
+    # residuals -0.1, 0, -0.1, 0.2: var 0.015; var(true) = 0.05
+    assert explained_variance(pred, true) == pytest.approx(1 - 0.015 / 0.05)
+    assert math.isnan(explained_variance([1.0, 2.0], [3.0, 3.0]))
+    prob = [0.9, 0.6, 0.4, 0.1, 0.7, 0.5]
+    label = [1, 0, 1, 0, 1, 1]
+    # predicted 1: idx 0, 1, 4, 5 -> tp 3, fp 1, fn 1, tn 1
+    assert accuracy(prob, label) == pytest.approx(4 / 6)
+    assert f1_score(prob, label) == pytest.approx(2 * 3 / (2 * 3 + 1 + 1))
+    assert f1_score([0.1, 0.2], [0, 0]) == 0.0
+    m = nav_metrics(224, 60, pred, true, prob[:4], label[:4])
+    assert set(m.as_json()) >= {
+        "resolution",
+        "jpeg_quality",
+        "rmse",
+        "eva",
+        "collision_acc",
+        "collision_f1",
+    }
+
+
+def test_metrics_reject_bad_input() -> None:
+    with pytest.raises(InputError, match="predictions for"):
+        rmse([0.0], [0.0, 1.0])
+    with pytest.raises(InputError, match=r"predictions\[1\] is nan"):
+        rmse([0.0, math.nan], [0.0, 1.0])
+    with pytest.raises(InputError, match="0 or 1"):
+        accuracy([0.5], [2])
+
+
+def synthetic(n: int, seed: int = 0) -> NavDataset:
+    """Frames whose bright bar's column encodes the steering; collision = a big blob."""
+    rng = np.random.default_rng(seed)
+    steer = rng.uniform(-0.8, 0.8, n).astype(np.float32)
+    coll = (rng.random(n) < 0.4).astype(np.uint8)
+    imgs = rng.integers(40, 90, (n, 448, 448), dtype=np.uint8)
+    for i in range(n):
+        c = int(224 + steer[i] * 200)
+        imgs[i, :, c - 24 : c + 24] = 220
+        if coll[i]:
+            imgs[i, 150:300, 150:300] = 10
+    return NavDataset(imgs, steer, coll)
+
+
+def write_shard(path: Path, d: NavDataset) -> Path:
+    np.savez(path, images=d.images, steering_rad=d.steering_rad, collision=d.collision)
+    return path
+
+
+def test_shards_load_and_bad_shards_are_named(tmp_path: Path) -> None:
+    d = synthetic(4)
+    good = write_shard(tmp_path / "a.npz", d)
+    assert len(load_shards([good, good])) == 8
+    bad = tmp_path / "b.npz"
+    np.savez(bad, images=d.images, steering_rad=d.steering_rad)
+    with pytest.raises(ConfigError, match=r"b\.npz: missing arrays \['collision'\]"):
+        load_shards([good, bad])
+    broken = tmp_path / "c.npz"
+    broken.write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(ConfigError, match=r"c\.npz cannot be read"):
+        load_shards([broken])
+    with pytest.raises(ConfigError, match="no dataset shards"):
+        load_shards([])
+
+
+def test_batches_downscale_and_compress_as_at_run_time() -> None:
+    d = synthetic(6)
+    rng = np.random.default_rng(0)
+    x, s, _c = make_batch(d, np.arange(6), 112, rng, AugmentConfig(raw_prob=0.0, flip_prob=0.0))
+    assert x.shape == (6, 1, 112, 112) and x.dtype == np.float32
+    assert x.min() >= 0.0 and x.max() <= 1.0
+    np.testing.assert_array_equal(s, d.steering_rad)
+    flipped = make_batch(d, np.arange(6), 224, rng, AugmentConfig(raw_prob=1.0, flip_prob=1.0))
+    np.testing.assert_allclose(flipped[1], -d.steering_rad)
+    img = d.images[0]
+    assert jpeg_roundtrip(img, 0) is img
+    assert (
+        np.abs(jpeg_roundtrip(img, 10).astype(int) - img).mean()
+        > np.abs(jpeg_roundtrip(img, 95).astype(int) - img).mean()
+    )
+    with pytest.raises(InputError, match="quality"):
+        jpeg_roundtrip(img, 101)
+
+
+def test_training_is_seeded_and_learns_a_visible_rule() -> None:
+    d = synthetic(64)
+    cfg = TrainConfig(
+        epochs=2,
+        steps_per_epoch=20,
+        batch_size=16,
+        resolutions_px=(112,),
+        resolution_weights=(1.0,),
+        threads=1,
+        val_samples=32,
+        augment=AugmentConfig(raw_prob=0.5, flip_prob=0.5),
+    )
+    val = synthetic(32, seed=1)
+    _, h1 = train(cfg, d, val)
+    _, h2 = train(cfg, d, val)
+    assert [s.loss for s in h1.steps] == [s.loss for s in h2.steps]
+    first = np.mean([s.mse for s in h1.steps[:5]])
+    last = np.mean([s.mse for s in h1.steps[-5:]])
+    assert last < 0.7 * first
+    assert h1.epochs[-1].val[0].resolution == 112
+    assert h1.steps[0].beta == 0.0 and h1.steps[-1].beta > 0.0
+    assert h1.steps[0].k_mse == 16 and h1.steps[-1].k_mse < 16
