@@ -87,3 +87,47 @@ class FlightModeChange(_message.Message):
     current: FlightMode
     reason: str
     def __init__(self, timestamp_ns: _Optional[int] = ..., previous: _Optional[_Union[FlightMode, str]] = ..., current: _Optional[_Union[FlightMode, str]] = ..., reason: _Optional[str] = ...) -> None: ...
+
+class AutopilotFault(_message.Message):
+    __slots__ = ("timestamp_ns", "kind", "duration_s", "battery_remaining_frac", "link")
+    class Kind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+        __slots__ = ()
+        KIND_UNSPECIFIED: _ClassVar[AutopilotFault.Kind]
+        PILOT_TAKEOVER: _ClassVar[AutopilotFault.Kind]
+        LINK_LOSS: _ClassVar[AutopilotFault.Kind]
+        GPS_LOSS: _ClassVar[AutopilotFault.Kind]
+        LOW_BATTERY: _ClassVar[AutopilotFault.Kind]
+        REBOOT: _ClassVar[AutopilotFault.Kind]
+        RC_LOSS: _ClassVar[AutopilotFault.Kind]
+        CLEAR: _ClassVar[AutopilotFault.Kind]
+    KIND_UNSPECIFIED: AutopilotFault.Kind
+    PILOT_TAKEOVER: AutopilotFault.Kind
+    LINK_LOSS: AutopilotFault.Kind
+    GPS_LOSS: AutopilotFault.Kind
+    LOW_BATTERY: AutopilotFault.Kind
+    REBOOT: AutopilotFault.Kind
+    RC_LOSS: AutopilotFault.Kind
+    CLEAR: AutopilotFault.Kind
+    TIMESTAMP_NS_FIELD_NUMBER: _ClassVar[int]
+    KIND_FIELD_NUMBER: _ClassVar[int]
+    DURATION_S_FIELD_NUMBER: _ClassVar[int]
+    BATTERY_REMAINING_FRAC_FIELD_NUMBER: _ClassVar[int]
+    LINK_FIELD_NUMBER: _ClassVar[int]
+    timestamp_ns: int
+    kind: AutopilotFault.Kind
+    duration_s: float
+    battery_remaining_frac: float
+    link: str
+    def __init__(self, timestamp_ns: _Optional[int] = ..., kind: _Optional[_Union[AutopilotFault.Kind, str]] = ..., duration_s: _Optional[float] = ..., battery_remaining_frac: _Optional[float] = ..., link: _Optional[str] = ...) -> None: ...
+
+class AutopilotFaultReply(_message.Message):
+    __slots__ = ("timestamp_ns", "accepted", "message", "sim_time_s")
+    TIMESTAMP_NS_FIELD_NUMBER: _ClassVar[int]
+    ACCEPTED_FIELD_NUMBER: _ClassVar[int]
+    MESSAGE_FIELD_NUMBER: _ClassVar[int]
+    SIM_TIME_S_FIELD_NUMBER: _ClassVar[int]
+    timestamp_ns: int
+    accepted: bool
+    message: str
+    sim_time_s: float
+    def __init__(self, timestamp_ns: _Optional[int] = ..., accepted: _Optional[bool] = ..., message: _Optional[str] = ..., sim_time_s: _Optional[float] = ...) -> None: ...
