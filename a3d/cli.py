@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "a3d.review",
     "hil.cli",
     "hil.model_cli",
+    "hil.scheduler_cli",
 )
 
 Handler = Callable[[argparse.Namespace], int]

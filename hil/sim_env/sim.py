@@ -103,6 +103,11 @@ class DroneSim:
         self._trace_offset_s = 0.0
         self.t_s = 0.0
         self.last: WindowResult | None = None
+        # What the drone knows of its latest decisions; an empty window keeps the last
+        # values, as the onboard scheduler runtime does.
+        self._dynamics = math.nan
+        self._steering = math.nan
+        self._collision = math.nan
 
     def reset(
         self, start_frame: int, trace: BandwidthTrace, trace_offset_s: float, warmup: bool = True
@@ -122,8 +127,9 @@ class DroneSim:
         self._trace_offset_s = trace_offset_s % trace.period_s
         self.t_s = 0.0
         self.last = None
+        self._dynamics = self._steering = self._collision = math.nan
         if warmup and start_frame - self._lo >= math.ceil(w * self._fps) + 1:
-            self.last = self.simulate(-w, LOCAL_448.index, 0.0)
+            self._remember(self.simulate(-w, LOCAL_448.index, 0.0))
 
     def frames_left_s(self) -> float:
         return (self._hi - self._f0) / self._fps - self.t_s
@@ -136,20 +142,20 @@ class DroneSim:
         w = self.config.window_s
         off = self._trace_offset_s
         b = self._trace.mean_between(off + self.t_s - w, off + self.t_s)
-        last = self.last
-        if last is not None and last.n_decisions:
-            d = dynamics(last.steering_rad, last.collision_prob)
-            theta, p = last.steering_rad[-1], last.collision_prob[-1]
-        else:
-            d = theta = p = math.nan
         return SchedulerObservation(
             complexity=float(self.table.complexity[k]),
-            dynamics=d,
+            dynamics=self._dynamics,
             bandwidth_mbit_s=b,
             edge_cores=edge_cores,
-            steering_rad=theta,
-            collision_prob=p,
+            steering_rad=self._steering,
+            collision_prob=self._collision,
         )
+
+    def _remember(self, r: WindowResult) -> None:
+        self.last = r
+        if r.n_decisions:
+            self._dynamics = dynamics(r.steering_rad, r.collision_prob)
+            self._steering, self._collision = r.steering_rad[-1], r.collision_prob[-1]
 
     def step(self, action: int, edge_cores: float) -> WindowResult:
         """Fly the next window with ``action`` while the edge gives this drone ``edge_cores``."""
@@ -158,7 +164,7 @@ class DroneSim:
     def advance(self, result: WindowResult) -> WindowResult:
         """Commit a window simulated at the current time (as :meth:`best_action` returns)."""
         self.t_s += self.config.window_s
-        self.last = result
+        self._remember(result)
         return result
 
     def simulate(self, t0_s: float, action: int, edge_cores: float) -> WindowResult:

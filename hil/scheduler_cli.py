@@ -1,0 +1,363 @@
+"""``a3d scheduler ...``: train and evaluate the neural scheduler, make bandwidth traces;
+``a3d profile``: measure this machine's navigation-model latency as a device profile.
+
+Heavy imports (torch, SB3, the simulator) happen inside the handlers so that
+``a3d --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from a3d.errors import ConfigError
+
+DEFAULT_OUT = Path("artifacts/scheduler")
+EVAL_POLICIES = ("a3d", "a3d-noeie", "a3d-lat", "dqn", "local", "offload", "dynamic", "oracle")
+
+
+def _sim_options(p: argparse.ArgumentParser) -> None:
+    from a3d.scheduler.latency import DEFAULT_EDGE_PROFILE, DEFAULT_ONBOARD_PROFILE, DEFAULT_RTT_S
+
+    g = p.add_argument_group("simulated hardware")
+    g.add_argument("--table", type=Path, help="prediction table .npz (default: the shipped one)")
+    g.add_argument(
+        "--onboard-profile",
+        default=DEFAULT_ONBOARD_PROFILE,
+        help="onboard device profile, name or file (default: %(default)s)",
+    )
+    g.add_argument(
+        "--edge-profile",
+        default=DEFAULT_EDGE_PROFILE,
+        help="edge device profile, name or file (default: %(default)s)",
+    )
+    g.add_argument(
+        "--rtt-s",
+        type=float,
+        default=DEFAULT_RTT_S,
+        help="drone-edge round trip besides the image transfer (default: %(default)s s)",
+    )
+    g.add_argument(
+        "--deadline-s",
+        type=float,
+        default=1.0,
+        help="an offload later than this falls back to onboard (default: %(default)s s)",
+    )
+
+
+def register(sub: argparse._SubParsersAction[Any]) -> None:
+    p = sub.add_parser(
+        "scheduler",
+        help="the neural scheduler: train, evaluate, bandwidth traces",
+        description="Train and evaluate the DRL scheduler in the numerical environment.",
+    )
+    ssub = p.add_subparsers(dest="scheduler_command", metavar="COMMAND", required=True)
+
+    tr = ssub.add_parser(
+        "train",
+        help="train a scheduler policy (SB3 A2C/DQN) in the numerical environment",
+        description=(
+            "Train one variant (a3d: A2C with EIE and the QoN reward; a3d-noeie; a3d-lat: "
+            "latency reward; dqn; dqn-noeie) on synthetic training traces. Writes the SB3 "
+            "model, the numpy policy, the training curve and a summary to OUT/VARIANT/."
+        ),
+    )
+    tr.add_argument(
+        "--variant",
+        default="a3d",
+        help="a3d, a3d-noeie, a3d-lat, dqn, dqn-noeie, or 'all' (default: %(default)s)",
+    )
+    tr.add_argument("--timesteps", type=int, default=300_000, help="default: %(default)s")
+    tr.add_argument("--envs", type=int, default=8, help="vectorised envs (default: %(default)s)")
+    tr.add_argument("--seed", type=int, default=0, help="default: %(default)s")
+    tr.add_argument(
+        "--train-traces",
+        type=int,
+        default=64,
+        help="number of synthetic training traces (default: %(default)s)",
+    )
+    tr.add_argument(
+        "--traces",
+        type=Path,
+        help="train on the traces in this folder instead of synthetic ones",
+    )
+    tr.add_argument("--out", type=Path, default=DEFAULT_OUT, help="default: %(default)s")
+    tr.add_argument(
+        "--install",
+        action="store_true",
+        help="also copy the numpy policy into the package (a3d/scheduler/data/)",
+    )
+    _sim_options(tr)
+    tr.set_defaults(func=_train)
+
+    ev = ssub.add_parser(
+        "eval",
+        help="QoN, latency and offload ratio of each policy on each trace",
+        description=(
+            "Fly every policy on the same scenarios of every trace (held-out flights of the "
+            "prediction table, consecutive 100 s windows of the trace) and report per trace "
+            "and policy the QoN, mean and p95 end-to-end latency and offloading ratio."
+        ),
+    )
+    ev.add_argument(
+        "--traces",
+        type=Path,
+        help="folder of trace files (default: the shipped synthetic held-out set)",
+    )
+    ev.add_argument(
+        "--policies",
+        default=",".join(EVAL_POLICIES),
+        help="comma-separated (default: %(default)s)",
+    )
+    ev.add_argument(
+        "--policy-dir",
+        type=Path,
+        help="take trained policies from DIR/NAME/policy.npz (a train --out) instead of "
+        "the shipped ones",
+    )
+    ev.add_argument("--edge-cores", type=float, default=4.0, help="default: %(default)s")
+    ev.add_argument("--episode-s", type=float, default=100.0, help="default: %(default)s")
+    ev.add_argument("--json", action="store_true", help="print a JSON list of result rows")
+    _sim_options(ev)
+    ev.set_defaults(func=_eval)
+
+    tc = ssub.add_parser("traces", help="write synthetic traces or fit the trace generator")
+    tsub = tc.add_subparsers(dest="traces_command", metavar="COMMAND", required=True)
+    sy = tsub.add_parser(
+        "synth",
+        help="write seeded synthetic traces (two-column format)",
+        description="Write synthetic traces from the shipped HSDPA fit (or --model).",
+    )
+    sy.add_argument("--out", type=Path, required=True, help="folder to write into")
+    sy.add_argument("-n", type=int, default=1, help="how many (default: %(default)s)")
+    sy.add_argument("--seed", type=int, default=0, help="first seed (default: %(default)s)")
+    sy.add_argument("--scale", type=float, default=1.0, help="throughput factor")
+    sy.add_argument("--duration-s", type=float, default=300.0, help="default: %(default)s")
+    sy.add_argument("--model", type=Path, help="a fitted model JSON (default: the shipped)")
+    sy.add_argument(
+        "--heldout",
+        action="store_true",
+        help="write the evaluation's synthetic held-out set instead",
+    )
+    sy.set_defaults(func=_synth)
+    fi = tsub.add_parser(
+        "fit",
+        help="fit the Markov-modulated generator to a folder of traces",
+        description="Fit the generator to the traces in a folder (both formats).",
+    )
+    fi.add_argument("folder", type=Path)
+    fi.add_argument("--out", type=Path, required=True, help="model JSON to write")
+    fi.add_argument("--states", type=int, default=8, help="default: %(default)s")
+    fi.add_argument(
+        "--hsdpa-split",
+        action="store_true",
+        help="fit on two thirds only, holding every third trace out (as the shipped fit)",
+    )
+    fi.set_defaults(func=_fit)
+
+    pr = sub.add_parser(
+        "profile",
+        help="measure the navigation model's latency here, as an onboard device profile",
+        description=(
+            "Time the shipped navigation model at 448, 224 and 112 px on this machine and "
+            "write an onboard device profile (the edge server's is `a3d edge profile`)."
+        ),
+    )
+    pr.add_argument("--out", type=Path, required=True, help="profile JSON to write")
+    pr.add_argument("--name", default="this_machine", help="profile name")
+    pr.add_argument("--engine", default="fastest", help="onnx, torchscript or fastest")
+    pr.add_argument("--threads", type=int, default=1, help="default: %(default)s")
+    pr.add_argument("--runs", type=int, default=50, help="timed runs each (default: %(default)s)")
+    pr.set_defaults(func=_profile)
+
+
+def _sim(ns: argparse.Namespace) -> Any:
+    from hil.sim_env.defaults import sim_config
+
+    return sim_config(ns.onboard_profile, ns.edge_profile, ns.rtt_s, ns.deadline_s)
+
+
+def _train(ns: argparse.Namespace) -> int:
+    import shutil
+
+    from a3d.scheduler.mlp import SHIPPED_POLICIES, shipped_policy_path
+    from hil.sim_env.defaults import load_table
+    from hil.sim_env.training import VARIANTS, TrainConfig, train
+    from hil.traces import load_trace_dir, training_traces
+
+    variants = list(VARIANTS) if ns.variant == "all" else [ns.variant]
+    for v in variants:
+        if v not in VARIANTS:
+            raise ConfigError(f"unknown variant {v!r}; known: {', '.join(VARIANTS)}, all")
+    table = load_table(ns.table)
+    traces = load_trace_dir(ns.traces) if ns.traces else training_traces(ns.train_traces)
+    sim = _sim(ns)
+    for v in variants:
+        cfg = TrainConfig(v, timesteps=ns.timesteps, n_envs=ns.envs, seed=ns.seed)
+        out = ns.out / v
+        print(f"training {v} for {cfg.timesteps} steps -> {out}", flush=True)
+
+        def show(row: dict[str, Any], v: str = v) -> None:
+            print(
+                f"  {v} {row['timesteps']:>8d} steps {row['wall_s']:>7.1f} s  "
+                f"train QoN {row['train_qon']:.3f}  validation QoN {row['val_qon']:.3f}",
+                flush=True,
+            )
+
+        s = train(cfg, table, traces, out, sim, progress=show)
+        print(
+            f"{v}: {s['timesteps']} steps in {s['wall_s']:.0f} s, validation QoN "
+            f"{s['final_val_qon']:.3f}"
+        )
+        if ns.install:
+            if v not in SHIPPED_POLICIES:
+                print(f"  ({v} is not a shipped policy: not installed)")
+                continue
+            dest = shipped_policy_path(v)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(out / "policy.npz", dest)
+            print(f"  installed {dest}")
+    return 0
+
+
+def _load_policies(
+    names: list[str], ns: argparse.Namespace, table: Any, sim: Any
+) -> dict[str, Any]:
+    from a3d.scheduler.mlp import SHIPPED_POLICIES, MLPPolicy
+    from a3d.scheduler.policies import make_policy
+
+    out: dict[str, Any] = {}
+    sizes = table.median_jpeg_bytes()
+    for n in names:
+        if n == "oracle":
+            out[n] = None
+        elif n in SHIPPED_POLICIES and ns.policy_dir is not None:
+            out[n] = MLPPolicy.load(ns.policy_dir / n / "policy.npz", n)
+        else:
+            out[n] = make_policy(n, latency=sim.latency, jpeg_sizes=sizes)
+    return out
+
+
+def _fmt_ms(v: float) -> str:
+    return "inf" if math.isinf(v) else f"{v:.0f}"
+
+
+def _eval(ns: argparse.Namespace) -> int:
+    from hil.sim_env.defaults import load_table
+    from hil.sim_env.evaluate import evaluate
+    from hil.traces import heldout_traces, load_model, load_trace_dir
+
+    names = [n.strip() for n in ns.policies.split(",") if n.strip()]
+    bad = [n for n in names if n not in EVAL_POLICIES and n != "fixed"]
+    if bad:
+        raise ConfigError(f"unknown policy {bad[0]!r}; known: {', '.join(EVAL_POLICIES)}")
+    table = load_table(ns.table)
+    sim = _sim(ns)
+    traces = load_trace_dir(ns.traces) if ns.traces else heldout_traces()
+    fitted = set(load_model().fitted_on)
+    seen = [t.name for t in traces if t.name in fitted]
+    policies = _load_policies(names, ns, table, sim)
+    rows, _ = evaluate(table, traces, policies, sim, ns.episode_s, ns.edge_cores)
+    if seen:
+        print(
+            f"note: {len(seen)} of these traces were used to fit the synthetic generator the "
+            "shipped policies trained on (marked *); the other ones are held out",
+            file=sys.stderr,
+        )
+    if ns.json:
+        print(json.dumps(rows, indent=1))
+        return 0
+    print(f"{'trace':<22} {'policy':<10} {'QoN':>6} {'lat ms':>7} {'p95 ms':>7} {'offload':>7}")
+    for r in sorted(rows, key=lambda r: (r["trace"], names.index(r["policy"]))):
+        mark = "*" if r["trace"] in fitted else ""
+        print(
+            f"{r['trace'] + mark:<22} {r['policy']:<10} {r['qon']:>6.3f} "
+            f"{_fmt_ms(r['latency_ms_mean']):>7} {_fmt_ms(r['latency_ms_p95']):>7} "
+            f"{r['offload_ratio']:>7.2f}"
+        )
+    print("\nmean over traces")
+    for n in names:
+        sel = [r for r in rows if r["policy"] == n]
+        q = sum(r["qon"] for r in sel) / len(sel)
+        lat = sum(r["latency_ms_mean"] for r in sel) / len(sel)
+        off = sum(r["offload_ratio"] for r in sel) / len(sel)
+        print(f"  {n:<10} QoN {q:.3f}  latency {_fmt_ms(lat):>5} ms  offload {off:.2f}")
+    return 0
+
+
+def _synth(ns: argparse.Namespace) -> int:
+    from hil.traces import heldout_traces, load_model, save_trace
+
+    model = load_model(ns.model)
+    ns.out.mkdir(parents=True, exist_ok=True)
+    if ns.heldout:
+        traces = heldout_traces(model)
+    else:
+        if ns.n < 1:
+            raise ConfigError(f"-n must be >= 1, got {ns.n}")
+        traces = [
+            model.generate(ns.seed + i, ns.duration_s, ns.scale, name=f"synthetic_{ns.seed + i}")
+            for i in range(ns.n)
+        ]
+    for t in traces:
+        save_trace(t, ns.out / t.name)
+        print(f"{ns.out / t.name}: {t.period_s:.0f} s, mean {t.mean_mbit_s():.2f} Mbit/s")
+    return 0
+
+
+def _fit(ns: argparse.Namespace) -> int:
+    from hil.traces import fit_markov_model, hsdpa_split, load_trace_dir, save_model
+
+    traces = load_trace_dir(ns.folder)
+    if ns.hsdpa_split:
+        fit, _ = hsdpa_split([t.name for t in traces])
+        traces = [t for t in traces if t.name in fit]
+    model = fit_markov_model(
+        traces,
+        ns.states,
+        source=f"fitted by `a3d scheduler traces fit` on {len(traces)} traces of {ns.folder.name}",
+    )
+    save_model(model, ns.out)
+    print(f"{ns.out}: {model.n_states} states fitted on {len(traces)} traces")
+    return 0
+
+
+def _profile(ns: argparse.Namespace) -> int:
+    import platform
+    import time
+
+    import numpy as np
+
+    from a3d.device_profile import OnboardProfile, profile_to_json
+    from a3d.nav import load_engine
+
+    if ns.runs < 3:
+        raise ConfigError(f"--runs must be >= 3, got {ns.runs}")
+    rng = np.random.default_rng(0)
+    frame = rng.integers(0, 256, size=(448, 448, 3), dtype=np.uint8)
+    lat: dict[int, float] = {}
+    with load_engine(ns.engine, threads=ns.threads) as engine:
+        for res in (448, 224, 112):
+            for _ in range(3):
+                engine.infer(frame, res)
+            times = []
+            for _ in range(ns.runs):
+                t0 = time.perf_counter()
+                engine.infer(frame, res)
+                times.append(time.perf_counter() - t0)
+            lat[res] = float(np.median(times))
+            print(f"{res} px: median {lat[res] * 1e3:.2f} ms over {ns.runs} runs")
+        desc = engine.describe()
+    source = (
+        f"measured by `a3d profile` on {platform.node()} ({platform.machine()}, "
+        f"{platform.processor() or 'cpu'}): {desc}; median of "
+        f"{ns.runs} runs of resize + inference on a 448x448 frame"
+    )
+    prof = OnboardProfile(ns.name, lat, source)
+    ns.out.write_text(json.dumps(profile_to_json(prof), indent=2) + "\n")
+    print(f"wrote {ns.out}")
+    return 0

@@ -1,0 +1,280 @@
+"""Train the scheduler with SB3 in the numerical environment (paper Sec. V-C, VIII-A).
+
+Variants (the paper's policy and its comparisons):
+
+========== ===== ======== ========= =================================================
+name       algo  state    reward    what for
+========== ===== ======== ========= =================================================
+a3d        A2C   c,d,b,s  QoN       the A3D scheduler
+a3d-noeie  A2C   th,p,b,s QoN       ablation without EIE
+a3d-lat    A2C   c,d,b,s  -latency  "A3D w/ Lat." (latency as the reward)
+dqn        DQN   c,d,b,s  QoN       A2C vs DQN
+dqn-noeie  DQN   th,p,b,s QoN       training curve of DQN without EIE
+========== ===== ======== ========= =================================================
+
+A2C is the paper's best row of Table II: RMSprop, learning rate 7e-4, gamma 0.99, actor
+[128, 128], critic [64, 64]. Training runs on synthetic training traces and the table's
+training flights; every ``eval_every`` steps the deterministic policy is scored on a
+validation set (other synthetic seeds, the table's eval flights) - never on the
+held-out traces of ``a3d scheduler eval``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from a3d.errors import ConfigError
+from a3d.scheduler.observation import Encoding
+from hil.sim_env.env import EpisodeConfig, Reward, SchedulerEnv
+from hil.sim_env.evaluate import Scenario, run_episode, scenarios_for_trace
+from hil.sim_env.sim import DroneSim, SimConfig
+from hil.sim_env.table import PredictionTable
+from hil.traces.markov import load_model
+from hil.traces.trace import BandwidthTrace
+
+log = logging.getLogger(__name__)
+
+Algo = Literal["a2c", "dqn"]
+VALIDATION_SEED_BASE = 500_000
+
+
+@dataclass(frozen=True)
+class Variant:
+    algo: Algo
+    encoding: Encoding
+    reward: Reward
+
+
+VARIANTS: dict[str, Variant] = {
+    "a3d": Variant("a2c", "eie", "qon"),
+    "a3d-noeie": Variant("a2c", "raw", "qon"),
+    "a3d-lat": Variant("a2c", "eie", "latency"),
+    "dqn": Variant("dqn", "eie", "qon"),
+    "dqn-noeie": Variant("dqn", "raw", "qon"),
+}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    variant: str = "a3d"
+    timesteps: int = 300_000
+    n_envs: int = 8
+    seed: int = 0
+    eval_every: int = 10_000
+    a2c_n_steps: int = 5
+    a2c_ent_coef: float = 0.01
+    dqn_learning_rate: float = 5e-4
+    dqn_buffer_size: int = 100_000
+    dqn_learning_starts: int = 2_000
+    dqn_exploration_fraction: float = 0.2
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ConfigError(f"unknown variant {self.variant!r}; known: {', '.join(VARIANTS)}")
+        if self.timesteps < 1 or self.n_envs < 1 or self.eval_every < 1:
+            raise ConfigError("timesteps, n_envs and eval_every must be >= 1")
+
+
+def validation_traces(n: int = 8, duration_s: float = 300.0) -> list[BandwidthTrace]:
+    """Synthetic traces for the training-time validation curve (not the eval set)."""
+    m = load_model()
+    rng = np.random.default_rng(VALIDATION_SEED_BASE)
+    return [
+        m.generate(
+            VALIDATION_SEED_BASE + i,
+            duration_s,
+            float(math.exp(rng.uniform(math.log(0.2), math.log(2.5)))),
+            name=f"val_{i}",
+        )
+        for i in range(n)
+    ]
+
+
+def validation_scenarios(
+    table: PredictionTable, traces: Sequence[BandwidthTrace], sim: SimConfig
+) -> list[Scenario]:
+    rng = np.random.default_rng(VALIDATION_SEED_BASE + 1)
+    out = []
+    for t in traces:
+        for s in scenarios_for_trace(table, t, sim, 100.0, 4.0)[:3]:
+            cores = tuple(float(c) for c in rng.choice([0.0, 1.0, 2.0, 4.0, 8.0], 20))
+            out.append(Scenario(s.trace, s.start_frame, s.trace_offset_s, cores))
+    return out
+
+
+def _make_model(cfg: TrainConfig, vec_env: Any) -> Any:
+    import torch
+    from stable_baselines3 import A2C, DQN
+
+    v = VARIANTS[cfg.variant]
+    if v.algo == "a2c":
+        return A2C(
+            "MlpPolicy",
+            vec_env,
+            learning_rate=7e-4,
+            gamma=0.99,
+            n_steps=cfg.a2c_n_steps,
+            ent_coef=cfg.a2c_ent_coef,
+            use_rms_prop=True,  # RMSprop, as the paper
+            policy_kwargs={"net_arch": {"pi": [128, 128], "vf": [64, 64]}},
+            seed=cfg.seed,
+            device="cpu",
+            verbose=0,
+        )
+    return DQN(
+        "MlpPolicy",
+        vec_env,
+        learning_rate=cfg.dqn_learning_rate,
+        gamma=0.99,
+        buffer_size=cfg.dqn_buffer_size,
+        learning_starts=cfg.dqn_learning_starts,
+        batch_size=64,
+        train_freq=4,
+        target_update_interval=2_000,
+        exploration_fraction=cfg.dqn_exploration_fraction,
+        exploration_final_eps=0.02,
+        policy_kwargs={"net_arch": [128, 128], "optimizer_class": torch.optim.RMSprop},
+        seed=cfg.seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
+def train(
+    cfg: TrainConfig,
+    table: PredictionTable,
+    traces: Sequence[BandwidthTrace],
+    out_dir: Path,
+    sim: SimConfig | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Train one variant; write ``model.zip``, ``policy.npz``, ``curve.csv`` and
+    ``summary.json`` into ``out_dir``; return the summary."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from hil.sim_env.export import export_policy
+
+    torch.set_num_threads(1)
+    set_random_seed(cfg.seed)
+    sim_cfg = sim or SimConfig.default()
+    v = VARIANTS[cfg.variant]
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    def make(i: int) -> Callable[[], SchedulerEnv]:
+        def f() -> SchedulerEnv:
+            env = SchedulerEnv(
+                table, traces, sim_cfg, EpisodeConfig(), encoding=v.encoding, reward=v.reward
+            )
+            env.reset(seed=cfg.seed * 1000 + i)
+            return env
+
+        return f
+
+    vec = DummyVecEnv([make(i) for i in range(cfg.n_envs)])
+    vec.seed(cfg.seed)
+    model = _make_model(cfg, vec)
+    val_sim = DroneSim(table, sim_cfg)
+    val_scen = validation_scenarios(table, validation_traces(), sim_cfg)
+    meta_base = {
+        "variant": cfg.variant,
+        "algorithm": v.algo.upper(),
+        "encoding": v.encoding,
+        "reward": v.reward,
+        "seed": cfg.seed,
+        "train_traces": len(traces),
+        "table": table.meta.get("source", "synthetic" if table.meta.get("synthetic") else ""),
+    }
+
+    def validate() -> float:
+        pol = export_policy(model, cfg.variant, v.encoding, meta_base)
+        return float(np.mean([run_episode(val_sim, s, pol, cfg.variant).qon for s in val_scen]))
+
+    rows: list[dict[str, Any]] = []
+    t_start = time.monotonic()
+
+    class Curve(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.qon = np.zeros(cfg.n_envs)
+            self.ret = np.zeros(cfg.n_envs)
+            self.steps = np.zeros(cfg.n_envs)
+            self.ep_qon: list[float] = []
+            self.ep_ret: list[float] = []
+            self.next_eval = 0
+
+        def _on_step(self) -> bool:
+            infos = self.locals["infos"]
+            rewards = self.locals["rewards"]
+            dones = self.locals["dones"]
+            for i, info in enumerate(infos):
+                self.qon[i] += info["qon"]
+                self.ret[i] += rewards[i]
+                self.steps[i] += 1
+                if dones[i]:
+                    self.ep_qon.append(self.qon[i] / self.steps[i])
+                    self.ep_ret.append(self.ret[i])
+                    self.qon[i] = self.ret[i] = self.steps[i] = 0
+            if self.num_timesteps >= self.next_eval:
+                self.next_eval += cfg.eval_every
+                row = {
+                    "timesteps": self.num_timesteps,
+                    "wall_s": round(time.monotonic() - t_start, 2),
+                    "episodes": len(self.ep_qon),
+                    "train_qon": float(np.mean(self.ep_qon[-100:])) if self.ep_qon else math.nan,
+                    "train_return": float(np.mean(self.ep_ret[-100:])) if self.ep_ret else math.nan,
+                    "val_qon": validate(),
+                }
+                rows.append(row)
+                if progress:
+                    progress(row)
+            return True
+
+    model.learn(total_timesteps=cfg.timesteps, callback=Curve())
+    wall = time.monotonic() - t_start
+    final_val = validate()
+    rows.append(
+        {
+            "timesteps": model.num_timesteps,
+            "wall_s": round(wall, 2),
+            "episodes": rows[-1]["episodes"] if rows else 0,
+            "train_qon": rows[-1]["train_qon"] if rows else math.nan,
+            "train_return": rows[-1]["train_return"] if rows else math.nan,
+            "val_qon": final_val,
+        }
+    )
+    with (out_dir / "curve.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    model.save(out_dir / "model.zip")
+    summary = dict(
+        meta_base,
+        timesteps=int(model.num_timesteps),
+        wall_s=round(wall, 1),
+        final_val_qon=final_val,
+        config=asdict(cfg),
+    )
+    pol = export_policy(model, cfg.variant, v.encoding, summary)
+    pol.save(out_dir / "policy.npz")
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    log.info(
+        "%s: %d steps in %.0f s, validation QoN %.3f",
+        cfg.variant,
+        model.num_timesteps,
+        wall,
+        final_val,
+    )
+    return summary

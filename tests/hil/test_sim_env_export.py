@@ -1,0 +1,76 @@
+"""The numpy policy runtime takes the same actions as the SB3 model it was exported from."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from a3d.scheduler.mlp import MLPPolicy
+from a3d.scheduler.observation import observation_bounds
+from hil.sim_env.env import SchedulerEnv
+from hil.sim_env.export import export_policy
+from hil.sim_env.synthetic_table import make_synthetic_table
+from hil.sim_env.table import PredictionTable
+from hil.sim_env.training import VARIANTS, TrainConfig, _make_model, train
+from hil.traces import training_traces
+
+
+@pytest.fixture(scope="module")
+def table() -> PredictionTable:
+    return make_synthetic_table(seed=2, flights=3, duration_s=130.0)
+
+
+def _states(env: SchedulerEnv, n: int) -> np.ndarray:
+    """Observations the env really produces, plus random ones across the whole box."""
+    obs, _ = env.reset(seed=0)
+    seen = [obs]
+    rng = np.random.default_rng(0)
+    while len(seen) < n:
+        obs, _, _, trunc, _ = env.step(int(rng.integers(12)))
+        seen.append(obs)
+        if trunc:
+            obs, _ = env.reset()
+    lo, hi = observation_bounds()
+    box = rng.uniform(lo, hi, size=(n, 4)).astype(np.float32)
+    return np.concatenate([np.stack(seen), box])
+
+
+@pytest.mark.parametrize("variant", ["a3d", "a3d-noeie", "dqn"])
+def test_numpy_policy_matches_sb3(table: PredictionTable, variant: str, tmp_path: Path) -> None:
+    v = VARIANTS[variant]
+    traces = training_traces(2)
+
+    def make() -> SchedulerEnv:
+        return SchedulerEnv(table, traces, encoding=v.encoding, reward=v.reward)
+
+    cfg = TrainConfig(variant, timesteps=600, n_envs=2, seed=3, dqn_learning_starts=100)
+    model = _make_model(cfg, DummyVecEnv([make, make]))
+    model.learn(600)
+    exported = export_policy(model, variant, v.encoding)
+    exported.save(tmp_path / "p.npz")
+    pol = MLPPolicy.load(tmp_path / "p.npz")
+    x = _states(SchedulerEnv(table, traces, encoding=v.encoding), 400)
+    sb3, _ = model.predict(x, deterministic=True)
+    assert np.array_equal(pol.act_batch(x), sb3)
+    for row, a in zip(x[:50], sb3[:50], strict=True):
+        assert pol.act_index(row) == a
+    # the weights came across intact
+    assert pol.activation == ("relu" if v.algo == "dqn" else "tanh")
+    widths = [w.shape[1] for w, _ in pol.layers]
+    assert widths == [128, 128, 12]
+
+
+def test_train_writes_curve_policy_and_summary(table: PredictionTable, tmp_path: Path) -> None:
+    cfg = TrainConfig("a3d", timesteps=400, n_envs=2, eval_every=200, seed=1)
+    summary = train(cfg, table, training_traces(2), tmp_path)
+    lines = (tmp_path / "curve.csv").read_text().splitlines()
+    assert lines[0] == "timesteps,wall_s,episodes,train_qon,train_return,val_qon"
+    assert len(lines) >= 3
+    pol = MLPPolicy.load(tmp_path / "policy.npz")
+    assert pol.meta["variant"] == "a3d" and pol.meta["timesteps"] == summary["timesteps"]
+    assert json.loads((tmp_path / "summary.json").read_text())["algorithm"] == "A2C"
+    assert (tmp_path / "model.zip").is_file()
