@@ -1,0 +1,181 @@
+"""PX4 parameter files in QGroundControl's ``.params`` format, and the shipped ones.
+
+A ``.params`` file is what QGroundControl saves and loads: one parameter a line,
+tab-separated ``vehicle-id component-id name value type``, ``#`` starts a comment::
+
+    # Vehicle-Id Component-Id Name Value Type
+    1	1	MPC_XY_VEL_MAX	5	9
+
+The type is a ``MAV_PARAM_TYPE``: 6 = INT32, 9 = REAL32 (PX4 uses only these two).
+Both the mock autopilot (``hil``) and the flight computer (``onboard``) read these files,
+so the format lives here, beside the files; it imports only the kernel's errors.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+from enum import IntEnum
+from importlib import resources
+from pathlib import Path
+
+from a3d.errors import ConfigError
+
+#: The A3D settings for a Holybro PX4 Vision kit (see the comment above each line).
+PX4_VISION_A3D = "px4_vision_a3d.params"
+
+_HEADER = "# Vehicle-Id Component-Id Name Value Type"
+_MAX_NAME_LEN = 16  # MAVLink param_id is char[16]
+
+
+class ParamType(IntEnum):
+    """The ``MAV_PARAM_TYPE`` values PX4 uses."""
+
+    INT32 = 6
+    REAL32 = 9
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter: its value is an ``int`` for INT32 and a ``float`` for REAL32."""
+
+    name: str
+    value: int | float
+    type: ParamType
+    vehicle_id: int = 1
+    component_id: int = 1
+    comment: str = ""  # the ``#`` lines just above it in the file, without the ``#``
+
+    def same_value(self, other: int | float) -> bool:
+        """Whether ``other`` is this parameter's value as the vehicle stores it.
+
+        REAL32 values compare after rounding both to float32, because that is all a
+        vehicle keeps: ``0.1`` written and read back is ``0.10000000149011612``.
+        """
+        if self.type is ParamType.INT32:
+            return isinstance(other, int) and int(self.value) == other
+        a, b = float32(float(self.value)), float32(float(other))
+        return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def float32(x: float) -> float:
+    """``x`` rounded to the nearest IEEE-754 single, as a Python float."""
+    return float(struct.unpack("<f", struct.pack("<f", x))[0])
+
+
+def validate_name(name: str, where: str = "") -> str:
+    at = f"{where}: " if where else ""
+    if not name or len(name) > _MAX_NAME_LEN:
+        raise ConfigError(f"{at}parameter name {name!r} must have 1 to 16 characters")
+    if not all(c.isalnum() or c == "_" for c in name):
+        raise ConfigError(f"{at}parameter name {name!r} may hold only A-Z, 0-9 and _")
+    return name
+
+
+def parse_value(text: str, ptype: ParamType, where: str = "") -> int | float:
+    """A value of type ``ptype`` from its text, with a clear error naming ``where``."""
+    at = f"{where}: " if where else ""
+    try:
+        if ptype is ParamType.INT32:
+            as_float = float(text)
+            if not as_float.is_integer():
+                raise ValueError
+            value = int(as_float)
+            if not -(2**31) <= value < 2**31:
+                raise ConfigError(f"{at}INT32 value {text!r} is out of range")
+            return value
+        return float(text)
+    except ValueError:
+        raise ConfigError(f"{at}{text!r} is not a valid {ptype.name} value") from None
+
+
+def parse_params(text: str, source: str = "<params>") -> list[Param]:
+    """Parse a ``.params`` file's text; errors name ``source`` and the line."""
+    params: list[Param] = []
+    seen: dict[str, int] = {}
+    comment: list[str] = []
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        where = f"{source}:{lineno}"
+        if not line:
+            comment = []
+            continue
+        if line.startswith("#"):
+            body = line[1:].strip()
+            # Section rulers (``# --- Battery ---``) and the header are not a reason.
+            if body and line != _HEADER and not body.startswith("---"):
+                comment.append(body)
+            continue
+        fields = line.split("\t") if "\t" in line else line.split()
+        if len(fields) != 5:
+            raise ConfigError(
+                f"{where}: expected 5 tab-separated fields "
+                f"(vehicle-id component-id name value type), got {len(fields)}: {raw!r}"
+            )
+        vid_s, cid_s, name, value_s, type_s = (f.strip() for f in fields)
+        try:
+            vid, cid, type_code = int(vid_s), int(cid_s), int(type_s)
+        except ValueError:
+            raise ConfigError(
+                f"{where}: vehicle id, component id and type must be integers: {raw!r}"
+            ) from None
+        try:
+            ptype = ParamType(type_code)
+        except ValueError:
+            raise ConfigError(
+                f"{where}: type {type_code} of {name} is not one PX4 uses (6 = INT32, 9 = REAL32)"
+            ) from None
+        validate_name(name, where)
+        if name in seen:
+            raise ConfigError(f"{where}: {name} is already set on line {seen[name]}")
+        seen[name] = lineno
+        value = parse_value(value_s, ptype, where)
+        params.append(Param(name, value, ptype, vid, cid, " ".join(comment)))
+        comment = []
+    return params
+
+
+def load_params(path: str | Path) -> list[Param]:
+    """Read a ``.params`` file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"parameter file {p} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read parameter file {p}: {exc}") from None
+    return parse_params(text, str(p))
+
+
+def format_value(value: int | float, ptype: ParamType) -> str:
+    if ptype is ParamType.INT32:
+        return str(int(value))
+    # The shortest text that reads back as the same float32, as QGroundControl writes it.
+    v = float32(float(value))
+    for digits in range(1, 18):
+        text = f"{v:.{digits}g}"
+        if float32(float(text)) == v:
+            return text
+    return repr(v)
+
+
+def format_params(params: list[Param], title: str = "") -> str:
+    """The text of a ``.params`` file holding ``params`` (with their comments)."""
+    lines = [f"# {title}" if title else "# Onboard parameters", "#", _HEADER]
+    for p in params:
+        if p.comment:
+            lines.append("")
+            lines.append(f"# {p.comment}")
+        value = format_value(p.value, p.type)
+        lines.append(f"{p.vehicle_id}\t{p.component_id}\t{p.name}\t{value}\t{int(p.type)}")
+    return "\n".join(lines) + "\n"
+
+
+def shipped_path(name: str = PX4_VISION_A3D) -> Path:
+    """The path of a parameter file shipped in this package."""
+    path = Path(str(resources.files(__name__).joinpath(name)))
+    if not path.is_file():
+        shipped = sorted(p.name for p in Path(str(resources.files(__name__))).glob("*.params"))
+        raise ConfigError(f"no shipped parameter file {name!r}; shipped: {', '.join(shipped)}")
+    return path

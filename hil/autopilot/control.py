@@ -1,0 +1,35 @@
+"""The client side of the mock's control socket: send one fault, get the reply."""
+
+from __future__ import annotations
+
+import time
+
+import zmq
+
+from a3d.errors import A3DError, InputError
+from a3d.msgs.vehicle_pb2 import AutopilotFault, AutopilotFaultReply
+
+
+def send_fault(
+    endpoint: str, fault: AutopilotFault, *, timeout_s: float = 3.0
+) -> AutopilotFaultReply:
+    """Inject ``fault`` into the mock listening at ``endpoint``; raises if it does not answer."""
+    ctx = zmq.Context()
+    sock = ctx.socket(zmq.REQ)
+    sock.setsockopt(zmq.LINGER, 0)
+    try:
+        sock.connect(endpoint)
+        fault.timestamp_ns = time.monotonic_ns()
+        sock.send(fault.SerializeToString())
+        if not sock.poll(round(timeout_s * 1000), zmq.POLLIN):
+            raise A3DError(f"no mock autopilot answered on {endpoint} within {timeout_s:g} s")
+        data = sock.recv()
+        try:
+            return AutopilotFaultReply.FromString(data)
+        except Exception:
+            raise InputError(
+                f"{endpoint} answered with something that is not an AutopilotFaultReply"
+            ) from None
+    finally:
+        sock.close(0)
+        ctx.term()

@@ -1,0 +1,534 @@
+"""MAVLink in, MAVLink out: commands, parameters, setpoints and streams of the mock.
+
+:class:`Protocol` answers each decoded message as PX4 would and produces the periodic
+streams; it knows nothing of sockets. Rules it keeps:
+
+* every COMMAND_LONG/COMMAND_INT addressed to us gets a COMMAND_ACK on the link it came
+  from; a command we do not know is UNSUPPORTED, one we know but cannot do now DENIED (or
+  TEMPORARILY_REJECTED);
+* a command repeated with bit-identical parameters within :data:`RETRY_WINDOW_S` is a
+  retry (MAVSDK resends after 0.5 s without an ACK): it gets the first answer again and is
+  not executed a second time;
+* parameters: list, read by name or index, set with a PARAM_VALUE echo on every link;
+  INT32 travels byte-wise in the float field, as PX4 does;
+* anything malformed, unknown or addressed to someone else is counted and dropped.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from a3d.msgs.vehicle_pb2 import AutopilotFault
+from firmware_params import ParamType
+from hil.autopilot.commander import FORCE_MAGIC, MavResult, Outcome
+from hil.autopilot.mavlink import MAVLinkMessage, mav
+from hil.autopilot.navigator import Sticks
+from hil.autopilot.params import decode_value, encode_value
+from hil.autopilot.setpoints import SetpointRejected, decode_local_ned
+from hil.autopilot.streams import StreamSchedule
+from hil.autopilot.telemetry import Telemetry
+from hil.autopilot.vehicle import MockPx4
+
+RETRY_WINDOW_S = 3.0
+MAV_TYPE_GCS = 6
+
+
+@dataclass
+class LinkStreams:
+    """One MAVLink link of the autopilot, with its own streams (PX4's MAV_x_MODE)."""
+
+    name: str
+    schedule: StreamSchedule
+
+
+@dataclass(frozen=True)
+class Reply:
+    link: str | None  # None: every link
+    msg: MAVLinkMessage
+
+
+@dataclass
+class Counters:
+    received: int = 0
+    bad_data: int = 0
+    not_for_us: int = 0
+    unhandled: int = 0
+    commands: int = 0
+    command_retries: int = 0
+    setpoints: int = 0
+    setpoints_rejected: int = 0
+    by_type: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass
+class _LastCommand:
+    key: bytes
+    t_s: float
+    ack: MAVLinkMessage
+
+
+def _name(raw: bytes | str) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return raw.split("\x00", 1)[0]
+
+
+class Protocol:
+    def __init__(
+        self,
+        px4: MockPx4,
+        telemetry: Telemetry,
+        links: dict[str, LinkStreams],
+        *,
+        sys_id: int,
+        comp_id: int = 1,
+    ) -> None:
+        self.px4 = px4
+        self.telemetry = telemetry
+        self.links = links
+        self.sys_id = sys_id
+        self.comp_id = comp_id
+        self.counters = Counters()
+        self._last_cmd: dict[tuple[int, int, int], _LastCommand] = {}
+        self._last_mode = (
+            None if px4.commander is None else (px4.commander.mode, px4.commander.armed)
+        )
+
+    # --- helpers ---------------------------------------------------------------------------
+
+    def _for_us(self, target_system: int, target_component: int | None) -> bool:
+        if target_system not in (0, self.sys_id):
+            return False
+        return target_component is None or target_component in (0, self.comp_id)
+
+    def _param_value(self, index: int) -> MAVLinkMessage | None:
+        p = self.px4.params.by_index(index)
+        if p is None:
+            return None
+        return mav.MAVLink_param_value_message(
+            param_id=p.name.encode(),
+            param_value=encode_value(p.value, p.type),
+            param_type=int(p.type),
+            param_count=len(self.px4.params),
+            param_index=index,
+        )
+
+    # --- input -----------------------------------------------------------------------------
+
+    def handle(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        """The replies to one received message (the simulation is stepped to ``t_s`` first)."""
+        c = self.counters
+        c.received += 1
+        mtype = msg.get_type()
+        c.by_type[mtype] = c.by_type.get(mtype, 0) + 1
+        if mtype == "BAD_DATA" or mtype.startswith("UNKNOWN"):
+            c.bad_data += 1
+            return []
+        self.px4.step(t_s)
+        if self.px4.commander is None:
+            return []  # rebooting: nobody listens
+        handler = _HANDLERS.get(mtype)
+        if handler is None:
+            c.unhandled += 1
+            return []
+        return handler(self, msg, link, t_s)
+
+    def _heartbeat(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        if msg.type == MAV_TYPE_GCS and self.px4.commander is not None:
+            self.px4.commander.gcs_heartbeat(t_s)
+        return []
+
+    def _setpoint_local(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        if not self._for_us(msg.target_system, msg.target_component):
+            self.counters.not_for_us += 1
+            return []
+        c = self.px4.commander
+        assert c is not None
+        s = c.state
+        try:
+            sp = decode_local_ned(
+                received_s=t_s,
+                frame=msg.coordinate_frame,
+                type_mask=msg.type_mask,
+                position=(msg.x, msg.y, msg.z),
+                velocity=(msg.vx, msg.vy, msg.vz),
+                yaw=msg.yaw,
+                yaw_rate=msg.yaw_rate,
+                vehicle_position_ned_m=s.position_ned_m,
+                vehicle_yaw_rad=s.yaw_rad,
+            )
+        except SetpointRejected as exc:
+            self.counters.setpoints_rejected += 1
+            c.reject_setpoint(str(exc), t_s)
+            return []
+        self.counters.setpoints += 1
+        c.offboard_setpoint(sp)
+        return []
+
+    def _setpoint_global(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        if not self._for_us(msg.target_system, msg.target_component):
+            self.counters.not_for_us += 1
+            return []
+        c = self.px4.commander
+        assert c is not None
+        frame = msg.coordinate_frame
+        if frame not in (mav.MAV_FRAME_GLOBAL_INT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            c.reject_setpoint(f"global frame {frame} is not supported", t_s)
+            self.counters.setpoints_rejected += 1
+            return []
+        alt = msg.alt
+        if frame == mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT:
+            alt += self.px4.origin.alt_m - c.home_ned_m[2]
+        n, e, d = self.px4.origin.to_local(msg.lat_int * 1e-7, msg.lon_int * 1e-7, alt)
+        try:
+            sp = decode_local_ned(
+                received_s=t_s,
+                frame=mav.MAV_FRAME_LOCAL_NED,
+                type_mask=msg.type_mask,
+                position=(n, e, d),
+                velocity=(msg.vx, msg.vy, msg.vz),
+                yaw=msg.yaw,
+                yaw_rate=msg.yaw_rate,
+                vehicle_position_ned_m=c.state.position_ned_m,
+                vehicle_yaw_rad=c.state.yaw_rad,
+            )
+        except SetpointRejected as exc:
+            self.counters.setpoints_rejected += 1
+            c.reject_setpoint(str(exc), t_s)
+            return []
+        self.counters.setpoints += 1
+        c.offboard_setpoint(sp)
+        return []
+
+    def _attitude_target(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        if self._for_us(msg.target_system, msg.target_component) and self.px4.commander:
+            self.counters.setpoints_rejected += 1
+            self.px4.commander.reject_setpoint(
+                "attitude setpoints are not supported by the mock", t_s
+            )
+        return []
+
+    def _manual_control(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        if msg.target not in (0, self.sys_id) or self.px4.commander is None:
+            return []
+        vals = [msg.x, msg.y, msg.z, msg.r]
+        if not all(math.isfinite(v) and -1000 <= v <= 1000 for v in vals):
+            return []
+        # MANUAL_CONTROL: x pitch (forward), y roll (right), z throttle 0..1000, r yaw.
+        sticks = Sticks(msg.x / 1000.0, msg.y / 1000.0, (msg.z - 500.0) / 500.0, msg.r / 1000.0)
+        self.px4.commander.manual_control(sticks, t_s)
+        return []
+
+    def _timesync(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        if msg.tc1 != 0:
+            return []
+        now_ns = round(self.px4.boot_time_s() * 1e9)
+        return [Reply(link, mav.MAVLink_timesync_message(tc1=now_ns, ts1=msg.ts1))]
+
+    # --- parameters ----------------------------------------------------------------------------
+
+    def _param_request_list(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        if not self._for_us(msg.target_system, msg.target_component):
+            return []
+        out = []
+        for i in range(len(self.px4.params)):
+            pv = self._param_value(i)
+            if pv is not None:
+                out.append(Reply(link, pv))
+        return out
+
+    def _param_request_read(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        if not self._for_us(msg.target_system, msg.target_component):
+            return []
+        params = self.px4.params
+        index = msg.param_index
+        if index < 0:
+            name = _name(msg.param_id)
+            if params.get(name) is None:
+                return self._say_unknown_param(name)
+            index = params.index_of(name)
+        pv = self._param_value(index)
+        return [Reply(link, pv)] if pv is not None else []
+
+    def _say_unknown_param(self, name: str) -> list[Reply]:
+        text = f"[pm] unknown param: {name}"[:50]
+        return [Reply(None, mav.MAVLink_statustext_message(severity=4, text=text.encode()))]
+
+    def _param_set(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        if not self._for_us(msg.target_system, msg.target_component):
+            return []
+        params = self.px4.params
+        name = _name(msg.param_id)
+        p = params.get(name)
+        if p is None:
+            return self._say_unknown_param(name)
+        try:
+            sent_type = ParamType(msg.param_type)
+        except ValueError:
+            sent_type = p.type
+        value = decode_value(msg.param_value, sent_type)
+        result = params.set(name, value)
+        if not result.ok:
+            text = f"[pm] {result.reason}"[:50]
+            out = [Reply(None, mav.MAVLink_statustext_message(severity=4, text=text.encode()))]
+        else:
+            out = []
+        # The echo (the stored value, whether or not it changed) goes out on every link.
+        pv = self._param_value(params.index_of(name))
+        assert pv is not None
+        return [*out, Reply(None, pv)]
+
+    # --- missions: none, but ground stations ask ----------------------------------------------
+
+    def _mission_request_list(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        if not self._for_us(msg.target_system, msg.target_component):
+            return []
+        m = mav.MAVLink_mission_count_message(
+            target_system=msg.get_srcSystem(),
+            target_component=msg.get_srcComponent(),
+            count=0,
+            mission_type=getattr(msg, "mission_type", 0),
+        )
+        return [Reply(link, m)]
+
+    def _mission_ack(self, msg: MAVLinkMessage, link: str, t_s: float, result: int) -> list[Reply]:
+        if not self._for_us(msg.target_system, msg.target_component):
+            return []
+        m = mav.MAVLink_mission_ack_message(
+            target_system=msg.get_srcSystem(),
+            target_component=msg.get_srcComponent(),
+            type=result,
+            mission_type=getattr(msg, "mission_type", 0),
+        )
+        return [Reply(link, m)]
+
+    def _mission_count(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        return self._mission_ack(msg, link, t_s, mav.MAV_MISSION_UNSUPPORTED)
+
+    def _mission_clear_all(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        return self._mission_ack(msg, link, t_s, mav.MAV_MISSION_ACCEPTED)
+
+    # --- commands ------------------------------------------------------------------------------
+
+    def _command(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        if not self._for_us(msg.target_system, msg.target_component):
+            self.counters.not_for_us += 1
+            return []
+        is_int = msg.get_type() == "COMMAND_INT"
+        params = [msg.param1, msg.param2, msg.param3, msg.param4]
+        if is_int:
+            extra = (msg.frame, msg.x, msg.y, msg.z)
+            key = struct.pack("<HB4fiif", msg.command, msg.frame, *params, msg.x, msg.y, msg.z)
+        else:
+            extra = (0, msg.param5, msg.param6, msg.param7)
+            key = struct.pack("<H7f", msg.command, *params, msg.param5, msg.param6, msg.param7)
+        src = (msg.get_srcSystem(), msg.get_srcComponent(), msg.command)
+        last = self._last_cmd.get(src)
+        if last is not None and last.key == key and t_s - last.t_s <= RETRY_WINDOW_S:
+            self.counters.command_retries += 1
+            last.t_s = t_s
+            return [Reply(link, last.ack)]
+        self.counters.commands += 1
+        extras: list[Reply] = []
+        outcome = self._execute(msg.command, params, extra, is_int, link, extras)
+        ack = mav.MAVLink_command_ack_message(
+            command=msg.command,
+            result=int(outcome.result),
+            progress=0,
+            result_param2=0,
+            target_system=msg.get_srcSystem(),
+            target_component=msg.get_srcComponent(),
+        )
+        self._last_cmd[src] = _LastCommand(key, t_s, ack)
+        return [Reply(link, ack), *extras]
+
+    def _execute(
+        self,
+        command: int,
+        p: list[float],
+        extra: tuple[int, float, float, float],
+        is_int: bool,
+        link: str,
+        extras: list[Reply],
+    ) -> Outcome:
+        c = self.px4.commander
+        assert c is not None
+        p7 = extra[3]
+        if command == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+            if not math.isfinite(p[0]) or p[0] not in (0.0, 1.0):
+                return Outcome(MavResult.DENIED, "param1 must be 0 or 1")
+            return c.arm_disarm(p[0] == 1.0, force=p[1] == FORCE_MAGIC)
+        if command == mav.MAV_CMD_DO_SET_MODE:
+            return c.set_mode(p[0], p[1], p[2])
+        if command == mav.MAV_CMD_NAV_TAKEOFF:
+            return c.takeoff(p7, self.px4.origin.alt_m)
+        if command == mav.MAV_CMD_NAV_LAND:
+            return c.land()
+        if command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return c.return_to_launch()
+        if command == mav.MAV_CMD_DO_CHANGE_SPEED:
+            return c.change_speed(p[1])
+        if command == mav.MAV_CMD_DO_REPOSITION:
+            return self._reposition(p, extra, is_int)
+        if command == mav.MAV_CMD_DO_FLIGHTTERMINATION:
+            if p[0] > 0.5:
+                return c.terminate()
+            return Outcome(MavResult.ACCEPTED)
+        if command == mav.MAV_CMD_DO_SET_HOME:
+            return self._set_home(p, extra, is_int)
+        if command == mav.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
+            if p[0] == 0.0:
+                return Outcome(MavResult.ACCEPTED)  # nothing asked of the autopilot
+            if p[0] != 1.0:
+                return Outcome(MavResult.DENIED, "only reboot (param1 = 1) is supported")
+            if c.armed:
+                return Outcome(MavResult.DENIED, "disarm before rebooting")
+            self.px4.reboot(self.px4.t_s, 3.0)
+            return Outcome(MavResult.ACCEPTED)
+        if command == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+            if not math.isfinite(p[0]):
+                return Outcome(MavResult.DENIED)
+            ok = self.links[link].schedule.set_interval_us(int(p[0]), p[1])
+            return Outcome(MavResult.ACCEPTED if ok else MavResult.DENIED)
+        if command == mav.MAV_CMD_GET_MESSAGE_INTERVAL:
+            if not math.isfinite(p[0]):
+                return Outcome(MavResult.DENIED)
+            sched = self.links[link].schedule
+            if not sched.supported(int(p[0])):
+                return Outcome(MavResult.DENIED)
+            m = mav.MAVLink_message_interval_message(int(p[0]), sched.interval_us(int(p[0])))
+            extras.append(Reply(link, m))
+            return Outcome(MavResult.ACCEPTED)
+        if command in (mav.MAV_CMD_REQUEST_MESSAGE, mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
+            msg_id = (
+                mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+                if command == mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+                else int(p[0])
+                if math.isfinite(p[0])
+                else -1
+            )
+            m = self.telemetry.build(msg_id, c, self.px4.boot_time_s())
+            if m is None:
+                return Outcome(MavResult.DENIED, f"message {msg_id} is not available")
+            extras.append(Reply(link, m))
+            return Outcome(MavResult.ACCEPTED)
+        if command == mav.MAV_CMD_INJECT_FAILURE:
+            return self._inject_failure(p)
+        return Outcome(MavResult.UNSUPPORTED, f"command {command}")
+
+    def _global_target(
+        self, p: list[float], extra: tuple[int, float, float, float], is_int: bool
+    ) -> tuple[float, float, float] | None:
+        _, x, y, z = extra
+        lat = x * 1e-7 if is_int else x
+        lon = y * 1e-7 if is_int else y
+        if not (math.isfinite(lat) and math.isfinite(lon)) or (is_int and x == 0 and y == 0):
+            return None
+        return lat, lon, z
+
+    def _reposition(
+        self, p: list[float], extra: tuple[int, float, float, float], is_int: bool
+    ) -> Outcome:
+        c = self.px4.commander
+        assert c is not None
+        target = self._global_target(p, extra, is_int)
+        s = c.state
+        if target is None:
+            n, e, d = s.position_ned_m
+        else:
+            lat, lon, alt = target
+            if not math.isfinite(alt):
+                alt = self.px4.origin.alt_m - s.position_ned_m[2]
+            n, e, d = self.px4.origin.to_local(lat, lon, alt)
+        return c.reposition(n, e, d, p[3])
+
+    def _set_home(
+        self, p: list[float], extra: tuple[int, float, float, float], is_int: bool
+    ) -> Outcome:
+        c = self.px4.commander
+        assert c is not None
+        if p[0] == 1.0:
+            c.home_ned_m = c.state.position_ned_m
+        else:
+            target = self._global_target(p, extra, is_int)
+            if target is None or not math.isfinite(target[2]):
+                return Outcome(MavResult.DENIED, "home needs latitude, longitude and altitude")
+            c.home_ned_m = self.px4.origin.to_local(*target)
+        c.nav.home_ned_m = c.home_ned_m
+        return Outcome(MavResult.ACCEPTED)
+
+    def _inject_failure(self, p: list[float]) -> Outcome:
+        """MAV_CMD_INJECT_FAILURE, as PX4's failure injection (needs SYS_FAILURE_EN = 1)."""
+        if self.px4.params.integer("SYS_FAILURE_EN") != 1:
+            return Outcome(MavResult.DENIED, "failure injection disabled (SYS_FAILURE_EN)")
+        if not all(math.isfinite(x) for x in p[:2]):
+            return Outcome(MavResult.DENIED, "unit and type must be numbers")
+        unit, ftype = int(p[0]), int(p[1])
+        ok, off = ftype == mav.FAILURE_TYPE_OK, ftype == mav.FAILURE_TYPE_OFF
+        if not (ok or off):
+            return Outcome(MavResult.UNSUPPORTED, f"failure type {ftype}")
+        f = AutopilotFault()
+        if unit == mav.FAILURE_UNIT_SENSOR_GPS:
+            f.kind = AutopilotFault.GPS_LOSS if off else AutopilotFault.CLEAR
+        elif unit == mav.FAILURE_UNIT_SYSTEM_RC_SIGNAL:
+            f.kind = AutopilotFault.RC_LOSS if off else AutopilotFault.CLEAR
+        elif unit == mav.FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL and off:
+            f.kind = AutopilotFault.LINK_LOSS  # for the default time: no OK could arrive
+        elif unit == mav.FAILURE_UNIT_SYSTEM_BATTERY and off:
+            f.kind, f.battery_remaining_frac = AutopilotFault.LOW_BATTERY, 0.0
+        else:
+            return Outcome(MavResult.UNSUPPORTED, f"failure unit {unit} type {ftype}")
+        return self.px4.inject(f, self.px4.t_s)
+
+    # --- output --------------------------------------------------------------------------------
+
+    def tick(self, t_s: float) -> list[Reply]:
+        """Due stream messages per link, status texts, and a HEARTBEAT at each mode change."""
+        self.px4.step(t_s)
+        c = self.px4.commander
+        if c is None:
+            return []
+        out: list[Reply] = []
+        for st in self.px4.drain_statustexts():
+            text = st.text.encode("ascii", errors="replace")[:50]
+            out.append(
+                Reply(None, mav.MAVLink_statustext_message(severity=int(st.severity), text=text))
+            )
+        now = (c.mode, c.armed)
+        changed = now != self._last_mode
+        self._last_mode = now
+        boot_s = self.px4.boot_time_s()
+        for name, link in self.links.items():
+            due = link.schedule.due(t_s)
+            if changed and mav.MAVLINK_MSG_ID_HEARTBEAT not in due:
+                # MAVSDK decides "still in offboard" from heartbeats: report a change at once.
+                due.append(mav.MAVLINK_MSG_ID_HEARTBEAT)
+            cache: dict[int, MAVLinkMessage | None] = {}
+            for msg_id in due:
+                if msg_id not in cache:
+                    cache[msg_id] = self.telemetry.build(msg_id, c, boot_s)
+                m = cache[msg_id]
+                if m is not None:
+                    out.append(Reply(name, m))
+        return out
+
+
+_HANDLERS: dict[str, Callable[[Protocol, MAVLinkMessage, str, float], list[Reply]]] = {
+    "HEARTBEAT": Protocol._heartbeat,
+    "SET_POSITION_TARGET_LOCAL_NED": Protocol._setpoint_local,
+    "SET_POSITION_TARGET_GLOBAL_INT": Protocol._setpoint_global,
+    "SET_ATTITUDE_TARGET": Protocol._attitude_target,
+    "MANUAL_CONTROL": Protocol._manual_control,
+    "TIMESYNC": Protocol._timesync,
+    "COMMAND_LONG": Protocol._command,
+    "COMMAND_INT": Protocol._command,
+    "PARAM_REQUEST_LIST": Protocol._param_request_list,
+    "PARAM_REQUEST_READ": Protocol._param_request_read,
+    "PARAM_SET": Protocol._param_set,
+    "MISSION_REQUEST_LIST": Protocol._mission_request_list,
+    "MISSION_COUNT": Protocol._mission_count,
+    "MISSION_CLEAR_ALL": Protocol._mission_clear_all,
+}
