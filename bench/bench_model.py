@@ -90,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     engines: list[tuple[str, int, Any]] = []
     for t in args.threads:
         engines.append(("onnx", t, OnnxEngine(weights, t)))
+        if t > 1:  # worker threads that spin between ops instead of sleeping
+            engines.append(("onnx+spin", t, OnnxEngine(weights, t, spinning=True)))
     for t in args.threads:
         torch.set_num_threads(t)
         engines.append(("torchscript", t, TorchScriptEngine(weights, t)))

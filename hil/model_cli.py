@@ -204,3 +204,10 @@ def _eval(ns: argparse.Namespace) -> int:
     print(f"{desc}\non {len(data)} frames from {source}, in {time.monotonic() - t0:.0f} s\n")
     print(format_table(rows))
     return 0
+
+
+def main_dataset(argv: list[str]) -> int:
+    """``a3d model dataset ARGV`` from Python (used by scripts/train_model.py)."""
+    from a3d.cli import main
+
+    return main(["model", "dataset", *argv])

@@ -1,0 +1,71 @@
+"""Reproduce the shipped navigation model: data -> training -> export -> install.
+
+    .venv/bin/python scripts/train_model.py [--data artifacts/nav_dataset]
+        [--out artifacts/nav_model] [--install] [--epochs N --steps-per-epoch N]
+
+1. Renders the dataset with ``a3d model dataset`` defaults if ``--data`` holds no shards.
+2. Trains with the default :class:`a3d.nav.training.TrainConfig` (seed 0, 2 threads),
+   at a lowered CPU priority, since the machine may be shared.
+3. Writes curves and the weight set to ``--out``.
+4. With ``--install``, copies the weight set into ``a3d/nav/weights/`` (what the package
+   ships) and the training curve to ``docs/model_training_curve.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from a3d.nav.artifacts import MANIFEST_NAME, load_weight_set
+from a3d.nav.curves import CURVE_PNG
+from a3d.nav.pipeline import train_and_export
+from a3d.nav.training import TrainConfig
+from hil.model_cli import DEFAULT_DATASET_DIR, DEFAULT_TRAIN_DIR
+from hil.model_cli import main_dataset as make_dataset
+
+REPO = Path(__file__).resolve().parent.parent
+PACKAGE_WEIGHTS = REPO / "a3d" / "nav" / "weights"
+DOCS_CURVE = REPO / "docs" / "model_training_curve.png"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--data", type=Path, default=DEFAULT_DATASET_DIR)
+    ap.add_argument("--out", type=Path, default=DEFAULT_TRAIN_DIR)
+    ap.add_argument("--install", action="store_true", help="copy into the package and docs")
+    ap.add_argument("--epochs", type=int)
+    ap.add_argument("--steps-per-epoch", type=int)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--nice", type=int, default=10, help="CPU niceness increment (default 10)")
+    args = ap.parse_args(argv)
+    if args.nice:
+        os.nice(args.nice)
+    if not sorted(args.data.glob("train_*.npz")):
+        make_dataset(["--out", str(args.data)])
+    cfg = TrainConfig(threads=args.threads)
+    if args.epochs:
+        cfg = replace(cfg, epochs=args.epochs)
+    if args.steps_per_epoch:
+        cfg = replace(cfg, steps_per_epoch=args.steps_per_epoch)
+    train_and_export(
+        cfg,
+        sorted(args.data.glob("train_*.npz")),
+        sorted(args.data.glob("val_*.npz")),
+        args.out,
+    )
+    if args.install:
+        ws = load_weight_set(args.out)
+        for name in [*ws.manifest["files"], MANIFEST_NAME]:
+            shutil.copyfile(args.out / name, PACKAGE_WEIGHTS / name)
+        shutil.copyfile(args.out / CURVE_PNG, DOCS_CURVE)
+        load_weight_set(PACKAGE_WEIGHTS)  # checksums of the installed copy
+        print(f"installed into {PACKAGE_WEIGHTS} and {DOCS_CURVE}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
