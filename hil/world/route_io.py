@@ -55,7 +55,7 @@ TEXTURE_DEFAULTS: dict[str, dict[str, float]] = {
         "joint_spacing_m": 2.0,
         "joint_darkness": 0.35,
     },
-    "grass": {"brightness": 0.42, "variation": 0.22, "grain_m": 0.08, "patch_m": 3.0},
+    "grass": {"brightness": 0.42, "variation": 0.16, "grain_m": 0.08, "patch_m": 3.0},
     "gravel": {"brightness": 0.52, "variation": 0.25, "grain_m": 0.06, "patch_m": 4.0},
     "sand": {"brightness": 0.72, "variation": 0.08, "grain_m": 0.1, "patch_m": 8.0},
     "soil": {"brightness": 0.38, "variation": 0.18, "grain_m": 0.12, "patch_m": 5.0},
