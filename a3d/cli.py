@@ -20,6 +20,7 @@ from a3d.errors import A3DError
 # Modules with a ``register(subparsers)`` function, in the order their commands are listed.
 COMMAND_MODULES: tuple[str, ...] = (
     "a3d.review",
+    "groundstation.cli",
     "hil.cli",
     "hil.model_cli",
     "hil.scheduler_cli",

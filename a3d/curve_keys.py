@@ -1,0 +1,103 @@
+"""CURVE key pairs for the drone-edge link, in ZeroMQ's certificate file format.
+
+``a3d keys gen NAME --dir DIR`` writes ``DIR/NAME.key`` (the public key: hand it to the
+other side) and ``DIR/NAME.key_secret`` (public + secret key, mode 0600: keep it on the
+machine it names). These are the files ``zmq.auth`` reads, so ZeroMQ's own tools work on
+them. The edge server's allowlist is a directory of drones' public ``.key`` files; a
+drone's id is the name its key is filed under.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from a3d.errors import ConfigError
+
+NAME_RE = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+
+
+@dataclass(frozen=True)
+class KeyPair:
+    public: bytes  # Z85, 40 bytes
+    secret: bytes  # Z85, 40 bytes
+
+
+@dataclass(frozen=True)
+class KeyFiles:
+    public: Path
+    secret: Path
+
+
+def _check_name(name: str) -> None:
+    if not NAME_RE.fullmatch(name):
+        raise ConfigError(f"key name {name!r} must be 1-64 of [A-Za-z0-9_.-] (it is the id)")
+
+
+def generate_keypair(directory: str | Path, name: str, *, overwrite: bool = False) -> KeyFiles:
+    """Make a new key pair ``directory/name.key`` + ``name.key_secret``."""
+    import zmq.auth
+
+    _check_name(name)
+    d = Path(directory)
+    files = KeyFiles(d / f"{name}.key", d / f"{name}.key_secret")
+    if not overwrite and (files.public.exists() or files.secret.exists()):
+        raise ConfigError(f"{files.public} or {files.secret} exists; pass --force to replace")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        old = os.umask(0o077)
+        try:
+            zmq.auth.create_certificates(str(d), name)
+        finally:
+            os.umask(old)
+        files.public.chmod(0o644)
+        files.secret.chmod(0o600)
+    except OSError as exc:
+        raise ConfigError(f"cannot write keys to {d}: {exc.strerror}") from None
+    return files
+
+
+def _load(path: Path) -> tuple[bytes, bytes | None]:
+    import zmq.auth
+
+    if not path.is_file():
+        raise ConfigError(f"no key file {path}")
+    try:
+        public, secret = zmq.auth.load_certificate(str(path))
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a ZeroMQ certificate file ({exc})") from None
+    if public is None or len(public) != 40:
+        raise ConfigError(f"{path}: has no valid public-key line")
+    return public, secret
+
+
+def load_public_key(path: str | Path) -> bytes:
+    return _load(Path(path))[0]
+
+
+def load_keypair(path: str | Path) -> KeyPair:
+    """A ``.key_secret`` file's public and secret key."""
+    public, secret = _load(Path(path))
+    if secret is None or len(secret) != 40:
+        raise ConfigError(f"{path}: has no secret key (use the .key_secret file)")
+    return KeyPair(public, secret)
+
+
+def load_allowlist(directory: str | Path) -> dict[bytes, str]:
+    """Public key (Z85) -> name, for every ``*.key`` file in ``directory``."""
+    d = Path(directory)
+    if not d.is_dir():
+        raise ConfigError(f"allowlist {d} is not a directory of public .key files")
+    keys: dict[bytes, str] = {}
+    for path in sorted(d.glob("*.key")):
+        name = path.stem
+        _check_name(name)
+        public = load_public_key(path)
+        if public in keys:
+            raise ConfigError(f"{path}: same public key as {keys[public]}.key")
+        keys[public] = name
+    if not keys:
+        raise ConfigError(f"allowlist {d} holds no public .key files")
+    return keys

@@ -1,0 +1,170 @@
+"""``a3d edge profile``: inference latency against allocated cores, as a device profile.
+
+The paper's Fig. 12 (left). Each point runs the real serving path: a worker process
+started by the container controller under a CPU quota of c cores, fed a back-to-back
+stream of JPEG frames over its IPC socket for a fixed time. The latency recorded is the
+*mean* inference time of that stream: under CFS bandwidth control a short inference that
+finds quota left runs at full speed and one that does not waits for the next period, so
+only the mean over many periods reflects the share (a lone frame on an idle container
+runs at full speed whatever its quota). Core counts run from ``cores_min`` to this
+machine's cores in ``step`` increments with cgroups; whole thread counts without.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import zmq.asyncio
+
+from a3d.device_profile import RESOLUTIONS_PX, EdgeProfile
+from a3d.errors import A3DError
+from a3d.msgs import OffloadRequest
+from groundstation.config import host_cores
+from groundstation.container import (
+    ServingContainer,
+    Share,
+    WorkerCrashed,
+    WorkerOptions,
+    WorkerUnavailable,
+    threads_for,
+)
+from groundstation.controller import make_controller
+from groundstation.protocol import PROTOCOL_VERSION
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ProfileSettings:
+    name: str = "this_edge"
+    engine: str = "fastest"
+    cores_min: float = 0.5
+    cores_max: float | None = None  # None: this machine's cores
+    step: float = 0.1
+    seconds_per_point: float = 1.0
+    min_runs: int = 10
+    jpeg_quality: int = 95
+    containers: str = "auto"
+
+
+def core_grid(cores_min: float, cores_max: float, step: float, fractional: bool) -> list[float]:
+    """``cores_min`` .. ``cores_max`` in ``step``s (whole cores only without cgroups)."""
+    if not fractional:
+        return [float(c) for c in range(1, math.floor(cores_max + 1e-9) + 1)]
+    n = math.floor((cores_max - cores_min) / step + 1e-9)
+    return [round(cores_min + i * step, 6) for i in range(n + 1)]
+
+
+def test_frame_jpeg(resolution_px: int, quality: int) -> bytes:
+    """A deterministic road-like gray frame (content does not change the model's cost)."""
+    rng = np.random.default_rng(resolution_px)
+    y, x = np.mgrid[0:resolution_px, 0:resolution_px] / resolution_px
+    img = 110 + 60 * np.sin(6 * x + 3 * y) + rng.normal(0, 12, (resolution_px, resolution_px))
+    ok, buf = cv2.imencode(
+        ".jpg", np.clip(img, 0, 255).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, quality]
+    )
+    if not ok:
+        raise A3DError("OpenCV could not encode the profiling frame")
+    return bytes(buf)
+
+
+async def _measure_point(
+    container: ServingContainer, jpegs: dict[int, bytes], settings: ProfileSettings
+) -> dict[int, float]:
+    out: dict[int, float] = {}
+    for r, jpeg in jpegs.items():
+        header = OffloadRequest(
+            protocol_version=PROTOCOL_VERSION,
+            drone_id="profile",
+            resolution_px=r,
+            jpeg_quality=settings.jpeg_quality,
+            deadline_after_ns=10**10,
+        )
+        # Warm-up, then a back-to-back stream over many CFS periods.
+        for _ in range(3):
+            await container.run(header, jpeg, 60.0, 60.0)
+        total_ns, runs = 0, 0
+        t_end = time.monotonic() + settings.seconds_per_point
+        while runs < settings.min_runs or time.monotonic() < t_end:
+            reply = await container.run(header, jpeg, 60.0, 60.0)
+            if reply.error:
+                raise A3DError(f"profiling run failed: {reply.error_detail}")
+            total_ns += reply.inference_time_ns
+            runs += 1
+        out[r] = total_ns / runs / 1e9
+    return out
+
+
+async def measure_profile(settings: ProfileSettings) -> EdgeProfile:
+    controller = make_controller(settings.containers)
+    machine = host_cores()
+    top = settings.cores_max if settings.cores_max is not None else machine
+    grid = core_grid(settings.cores_min, top, settings.step, controller.enforces_cpu)
+    jpegs = {r: test_frame_jpeg(r, settings.jpeg_quality) for r in RESOLUTIONS_PX}
+    ipc_dir = Path(tempfile.mkdtemp(prefix="a3d-edge-profile-"))
+    ctx = zmq.asyncio.Context()
+    table: dict[int, list[float]] = {r: [] for r in RESOLUTIONS_PX}
+    engine = settings.engine
+    try:
+        for cores in grid:
+            share = Share(cores, cores, threads_for(cores, max(1, int(machine))), math.nan)
+            container = ServingContainer(
+                "profile",
+                controller,
+                ctx,
+                ipc_dir,
+                WorkerOptions(engine=engine),
+                share,
+                os.getpid(),
+                time.monotonic_ns,
+            )
+            container.start()
+            try:
+                point = await _measure_point(container, jpegs, settings)
+            except (WorkerCrashed, WorkerUnavailable) as exc:
+                raise A3DError(f"profiling worker at {cores} cores failed: {exc}") from None
+            finally:
+                await container.stop()
+            engine = container.engine  # time the engines once, not at every point
+            for r in RESOLUTIONS_PX:
+                table[r].append(point[r])
+            log.info(
+                "%.1f cores: %s",
+                cores,
+                ", ".join(f"{r}px {point[r] * 1e3:.2f} ms" for r in RESOLUTIONS_PX),
+            )
+    finally:
+        controller.close()
+        ctx.term()
+        shutil.rmtree(ipc_dir, ignore_errors=True)
+    how = (
+        f"kernel CPU quotas ({controller.backend}), {settings.step:g}-core steps"
+        if controller.enforces_cpu
+        else "thread limits only (no writable cgroup cpu controller): whole cores"
+    )
+    source = (
+        f"Measured by `a3d edge profile` on {os.uname().nodename} ({machine:g} cores), "
+        f"{engine} engine: mean inference time of a back-to-back stream of JPEG-"
+        f"{settings.jpeg_quality} frames for {settings.seconds_per_point:g} s per point, "
+        f"through the edge worker under {how}."
+    )
+    return EdgeProfile(
+        settings.name,
+        tuple(grid),
+        {r: tuple(table[r]) for r in sorted(RESOLUTIONS_PX, reverse=True)},
+        source,
+    )
+
+
+def run_profile(settings: ProfileSettings) -> EdgeProfile:
+    return asyncio.run(measure_profile(settings))

@@ -1,0 +1,212 @@
+"""A drone's serving container: one process that decodes offloaded frames and runs the model.
+
+Started by the edge server (``python -m groundstation.worker``) inside the drone's cgroup;
+it talks to the front end over a private ZeroMQ PAIR socket (``ipc://``) with typed
+messages, one kind byte then protobuf frames:
+
+* front end -> worker: ``C`` + ``EdgeWorkerConfig`` (threads, enforced share, padding
+  cores), ``J`` + ``OffloadRequest`` + JPEG (a request already checked by the front end);
+* worker -> front end: ``S`` + ``EdgeWorkerStatus`` (ready after a config, or why it
+  cannot serve), ``R`` + ``OffloadReply`` (result or decode error, with its times).
+
+The engine's thread count follows the share (ceil); a change of thread count reloads the
+engine. With a device profile the inference is padded (by sleeping, which costs no CPU
+quota) up to the profile's latency at the container's share. The process dies with the
+server (``PR_SET_PDEATHSIG``) so no worker outlives a crashed front end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import logging
+import math
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+
+from a3d.device_profile import EdgeProfile, load_edge_profile
+from a3d.errors import A3DError
+from a3d.msgs import OffloadReply, OffloadRequest
+from a3d.msgs.edge_pb2 import EdgeWorkerConfig, EdgeWorkerStatus
+from a3d.nav.engines import FastestEngine, NavEngine, load_engine
+from groundstation.protocol import PROTOCOL_VERSION
+
+log = logging.getLogger("groundstation.worker")
+
+KIND_CONFIG = b"C"
+KIND_JOB = b"J"
+KIND_STATUS = b"S"
+KIND_RESULT = b"R"
+_PR_SET_PDEATHSIG = 1
+
+EngineLoader = Callable[[str, int], NavEngine]
+
+
+def resolved_kind(engine: NavEngine) -> str:
+    """The concrete engine kind, so a reload need not time both engines again."""
+    if isinstance(engine, FastestEngine):
+        kinds = {e.kind for e in engine.choice.values()}
+        return kinds.pop() if len(kinds) == 1 else "fastest"
+    return engine.kind
+
+
+class WorkerCore:
+    """Decode + infer + pad, for one drone; the socket loop lives in ``serve``."""
+
+    def __init__(
+        self, engine_kind: str, profile: EdgeProfile | None, loader: EngineLoader = load_engine
+    ) -> None:
+        self.engine_kind = engine_kind
+        self.profile = profile
+        self._loader = loader
+        self.engine: NavEngine | None = None
+        self.threads = 0
+        self.enforced_cores = math.nan
+        self.profile_cores = math.nan
+        cv2.setNumThreads(1)
+
+    def configure(self, cfg: EdgeWorkerConfig) -> EdgeWorkerStatus:
+        threads = max(1, int(cfg.threads))
+        if self.engine is None or threads != self.threads:
+            if self.engine is not None:
+                self.engine.close()
+            self.engine = self._loader(self.engine_kind, threads)
+            self.engine_kind = resolved_kind(self.engine)
+            self.threads = threads
+        self.enforced_cores = cfg.enforced_cores
+        self.profile_cores = cfg.profile_cores
+        return EdgeWorkerStatus(
+            timestamp_ns=time.monotonic_ns(),
+            pid=os.getpid(),
+            engine=self.engine_kind,
+            threads=self.threads,
+            enforced_cores=self.enforced_cores,
+        )
+
+    def serve(self, header: OffloadRequest, jpeg: bytes) -> OffloadReply:
+        reply = OffloadReply(
+            protocol_version=PROTOCOL_VERSION,
+            drone_id=header.drone_id,
+            sequence=header.sequence,
+            capture_time_ns=header.capture_time_ns,
+            steering_rad=math.nan,
+            collision_prob=math.nan,
+            worker_threads=self.threads,
+        )
+        if self.engine is None:
+            reply.error = OffloadReply.ERROR_INTERNAL
+            reply.error_detail = "worker has no engine (no configuration received)"
+            return reply
+        cpu0 = time.process_time_ns()
+        t0 = time.perf_counter_ns()
+        image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_GRAYSCALE)
+        t1 = time.perf_counter_ns()
+        reply.decode_time_ns = t1 - t0
+        r = header.resolution_px
+        if image is None or image.shape != (r, r):
+            reply.inference_cpu_time_ns = time.process_time_ns() - cpu0
+            reply.error = OffloadReply.ERROR_BAD_IMAGE
+            got = "nothing" if image is None else f"{image.shape[1]}x{image.shape[0]} px"
+            reply.error_detail = f"JPEG decoded to {got}, expected {r}x{r} px"
+            return reply
+        try:
+            out = self.engine.infer(image, r)
+        except A3DError as exc:
+            reply.inference_cpu_time_ns = time.process_time_ns() - cpu0
+            reply.error = OffloadReply.ERROR_BAD_IMAGE
+            reply.error_detail = str(exc)
+            return reply
+        t2 = time.perf_counter_ns()
+        reply.inference_cpu_time_ns = time.process_time_ns() - cpu0
+        pad_ns = self._padding_ns(r, t2 - t1)
+        if pad_ns > 0:
+            time.sleep(pad_ns / 1e9)
+        t3 = time.perf_counter_ns()
+        reply.padding_time_ns = t3 - t2
+        reply.inference_time_ns = t3 - t1
+        reply.steering_rad = out.steering_rad
+        reply.collision_prob = out.collision_prob
+        return reply
+
+    def _padding_ns(self, resolution_px: int, measured_ns: int) -> int:
+        if self.profile is None or not self.profile_cores > 0:
+            return 0
+        target_ns = round(self.profile.latency(resolution_px, self.profile_cores) * 1e9)
+        return max(0, target_ns - measured_ns)
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass  # not Linux: the parent-pid check in the loop still ends us
+    if os.getppid() != parent_pid:
+        sys.exit(0)
+
+
+def serve(endpoint: str, core: WorkerCore, parent_pid: int) -> int:
+    import zmq
+
+    ctx = zmq.Context()
+    sock = ctx.socket(zmq.PAIR)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.connect(endpoint)
+    try:
+        while True:
+            if not sock.poll(1000):
+                if os.getppid() != parent_pid:
+                    return 0
+                continue
+            frames = sock.recv_multipart()
+            kind = frames[0]
+            if kind == KIND_CONFIG and len(frames) == 2:
+                cfg = EdgeWorkerConfig()
+                cfg.ParseFromString(frames[1])
+                try:
+                    status = core.configure(cfg)
+                except A3DError as exc:
+                    status = EdgeWorkerStatus(pid=os.getpid(), error=str(exc))
+                    sock.send_multipart([KIND_STATUS, status.SerializeToString()])
+                    return 3
+                sock.send_multipart([KIND_STATUS, status.SerializeToString()])
+            elif kind == KIND_JOB and len(frames) == 3:
+                header = OffloadRequest()
+                header.ParseFromString(frames[1])
+                reply = core.serve(header, frames[2])
+                sock.send_multipart([KIND_RESULT, reply.SerializeToString()])
+            else:
+                log.error("unexpected message from the front end: kind %r", kind[:1])
+                return 4
+    finally:
+        sock.close(0)
+        ctx.term()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="A drone's serving container (internal).")
+    parser.add_argument("--endpoint", required=True, help="front end's ipc:// PAIR endpoint")
+    parser.add_argument("--drone-id", required=True)
+    parser.add_argument("--engine", default="fastest")
+    parser.add_argument("--device-profile", default=None)
+    parser.add_argument("--parent-pid", type=int, required=True)
+    ns = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format=f"worker[{ns.drone_id}] %(message)s")
+    _die_with_parent(ns.parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the front end decides when we stop
+    try:
+        profile = load_edge_profile(ns.device_profile) if ns.device_profile else None
+    except A3DError as exc:
+        log.error("%s", exc)
+        return 2
+    return serve(ns.endpoint, WorkerCore(ns.engine, profile), ns.parent_pid)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
