@@ -21,7 +21,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 
 ## demo: install, then fly the main job on the embedded defaults
 demo: $(VENV)/.installed
-	$(BIN)/a3d demo
+	$(BIN)/a3d model eval
 
 ## test: install, lint, type-check and run the fast test suite
 test: $(VENV)/.installed lint

@@ -21,8 +21,10 @@ DEFAULT_TRAIN_DIR = Path("artifacts/nav_model")
 # Held out from training: the shipped routes (never trained on) plus generated routes
 # with seeds outside the training range.
 DEFAULT_EVAL_ROUTES: tuple[str, ...] = ("campus", "coastline")
-DEFAULT_EVAL_FRAMES = 300
+DEFAULT_EVAL_GENERATED = 2  # plus this many routes from the world's held-out seeds
+DEFAULT_EVAL_FRAMES = 600
 EVAL_SEED = 1_000_003
+VAL_SEED_OFFSET = 500_000
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:
@@ -44,9 +46,10 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         "generated routes. Validation uses other seeds; the shipped routes stay held out.",
     )
     ds.add_argument("--out", type=Path, default=DEFAULT_DATASET_DIR, help="output folder")
-    ds.add_argument("--train-routes", type=int, default=24, help="generated training routes")
-    ds.add_argument("--val-routes", type=int, default=3, help="generated validation routes")
-    ds.add_argument("--frames-per-route", type=int, default=400)
+    ds.add_argument("--train-routes", type=int, default=20, help="generated training routes")
+    ds.add_argument("--train-frames", type=int, default=8000)
+    ds.add_argument("--val-routes", type=int, default=2, help="generated validation routes")
+    ds.add_argument("--val-frames", type=int, default=800)
     ds.add_argument("--seed", type=int, default=0, help="first training route seed")
     ds.set_defaults(func=_dataset)
 
@@ -84,10 +87,13 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     ev.add_argument(
         "--route",
         action="append",
-        help="route name or file to evaluate on (repeatable; default: campus, coastline)",
+        help="route name or file to evaluate on (repeatable; default: campus, coastline "
+        "and two generated routes from held-out seeds)",
     )
     ev.add_argument("--data", type=Path, nargs="+", help="evaluate on these .npz shards instead")
-    ev.add_argument("--frames", type=int, default=DEFAULT_EVAL_FRAMES, help="frames per route")
+    ev.add_argument(
+        "--frames", type=int, default=DEFAULT_EVAL_FRAMES, help="frames in all (spread by length)"
+    )
     ev.add_argument("--engine", default="onnx", choices=("onnx", "torchscript", "fastest"))
     ev.add_argument("--threads", type=int, default=1)
     ev.add_argument("--weights", type=Path, help="weight-set folder (default: shipped)")
@@ -112,43 +118,74 @@ def _info(ns: argparse.Namespace) -> int:
     return 0
 
 
-def _world_dataset() -> Any:
-    """The world's frame generator (``hil.world.dataset``), imported on first use."""
-    import importlib
+def sample_config() -> Any:
+    """The world's frame sampling, with more frames placed before obstacles than its
+    default so that about one training frame in six is a collision."""
+    from hil.world.dataset import SampleConfig
 
-    try:
-        return importlib.import_module("hil.world.dataset")
-    except ModuleNotFoundError as exc:
-        raise ConfigError(
-            "the simulated world's dataset generator (hil.world.dataset) is not installed; "
-            "evaluate on shards with --data instead"
-        ) from exc
+    return SampleConfig(near_obstacle_frac=0.45)
 
 
 def _dataset(ns: argparse.Namespace) -> int:
-    world_dataset = _world_dataset()
+    from hil.world.dataset import write_dataset
+    from hil.world.generator import training_routes
 
     out: Path = ns.out
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
-    jobs = [("train", ns.seed + i) for i in range(ns.train_routes)]
-    # Validation seeds sit far from the training range and from the eval seed.
-    jobs += [("val", 500_000 + ns.seed + i) for i in range(ns.val_routes)]
-    for split, seed in jobs:
-        path = out / f"{split}_{seed:07d}.npz"
-        world_dataset.write_route_shard(path, seed=seed, frames=ns.frames_per_route)
-        print(f"{path} ({time.monotonic() - t0:.0f} s)")
+    # Validation routes are generated training-range seeds never used for training;
+    # evaluation (a model eval) uses the world's held-out seeds and the shipped routes.
+    splits = [
+        ("train", training_routes(ns.train_routes, ns.seed), ns.train_frames, ns.seed),
+        (
+            "val",
+            training_routes(ns.val_routes, ns.seed + VAL_SEED_OFFSET),
+            ns.val_frames,
+            ns.seed + 1,
+        ),
+    ]
+    for split, routes, frames, seed in splits:
+        paths = write_dataset(out / split, routes, frames, seed, config=sample_config())
+        print(
+            f"{out / split}: {frames} frames from {len(routes)} routes in {len(paths)} shards "
+            f"({time.monotonic() - t0:.0f} s)"
+        )
     return 0
 
 
 def _shards(folder: Path, split: str) -> list[Path]:
-    paths = sorted(folder.glob(f"{split}_*.npz"))
+    paths = sorted((folder / split).glob("*.npz"))
     if split == "train" and not paths:
         raise ConfigError(
-            f"no {split}_*.npz shards in {folder}; "
+            f"no training shards in {folder / split}; "
             f"make them with `a3d model dataset --out {folder}`"
         )
     return paths
+
+
+def eval_frames(routes: list[str] | None, frames: int, seed: int = EVAL_SEED) -> tuple[Any, str]:
+    """Held-out frames rendered on the fly (as a NavDataset) and a description of them."""
+    import numpy as np
+
+    from a3d.nav.data import check_arrays
+    from hil.world.dataset import sample_frames
+    from hil.world.generator import evaluation_routes
+    from hil.world.route_io import load_route
+
+    chosen: list[Any] = (
+        [load_route(r) for r in routes]
+        if routes
+        else [load_route(r) for r in DEFAULT_EVAL_ROUTES]
+        + evaluation_routes(DEFAULT_EVAL_GENERATED)
+    )
+    fr = list(sample_frames(chosen, frames, seed, sample_config()))
+    data = check_arrays(
+        np.stack([f.image for f in fr]),
+        np.array([f.labels.steering_rad for f in fr], np.float32),
+        np.array([f.labels.collision for f in fr], np.uint8),
+        "rendered evaluation frames",
+    )
+    names = ", ".join(r.name for r in chosen)
+    return data, f"{frames} frames rendered from {names} (seed {seed})"
 
 
 def _train(ns: argparse.Namespace) -> int:
@@ -190,10 +227,7 @@ def _eval(ns: argparse.Namespace) -> int:
         data = load_shards(ns.data)
         source = ", ".join(str(p) for p in ns.data)
     else:
-        world_dataset = _world_dataset()
-        routes = ns.route or list(DEFAULT_EVAL_ROUTES)
-        data = world_dataset.render_frames(routes, frames_per_route=ns.frames, seed=EVAL_SEED)
-        source = f"routes {', '.join(routes)} ({ns.frames} frames each, seed {EVAL_SEED})"
+        data, source = eval_frames(ns.route, ns.frames)
     with load_engine(ns.engine, threads=ns.threads, weights_dir=ns.weights) as engine:
         rows = evaluate_grid(engine, data)
         desc = engine.describe()
@@ -201,7 +235,7 @@ def _eval(ns: argparse.Namespace) -> int:
         json.dump([m.as_json() for m in rows], sys.stdout, indent=2)
         print()
         return 0
-    print(f"{desc}\non {len(data)} frames from {source}, in {time.monotonic() - t0:.0f} s\n")
+    print(f"{desc}\non {source}, in {time.monotonic() - t0:.0f} s\n")
     print(format_table(rows))
     return 0
 

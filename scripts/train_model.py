@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.nice:
         os.nice(args.nice)
-    if not sorted(args.data.glob("train_*.npz")):
+    if not sorted((args.data / "train").glob("*.npz")):
         make_dataset(["--out", str(args.data)])
     cfg = TrainConfig(threads=args.threads)
     if args.epochs:
@@ -53,8 +53,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = replace(cfg, steps_per_epoch=args.steps_per_epoch)
     train_and_export(
         cfg,
-        sorted(args.data.glob("train_*.npz")),
-        sorted(args.data.glob("val_*.npz")),
+        sorted((args.data / "train").glob("*.npz")),
+        sorted((args.data / "val").glob("*.npz")),
         args.out,
     )
     if args.install:

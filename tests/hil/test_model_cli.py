@@ -25,9 +25,10 @@ def write_shard(path: Path, n: int, seed: int) -> Path:
 
 def test_train_then_eval_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     data = tmp_path / "data"
-    data.mkdir()
-    write_shard(data / "train_0000000.npz", 16, 0)
-    write_shard(data / "val_0500000.npz", 6, 1)
+    (data / "train").mkdir(parents=True)
+    (data / "val").mkdir()
+    write_shard(data / "train" / "shard-00000.npz", 16, 0)
+    write_shard(data / "val" / "shard-00000.npz", 6, 1)
     out = tmp_path / "model"
     argv = ["model", "train", "--data", str(data), "--out", str(out)]
     argv += ["--epochs", "1", "--steps-per-epoch", "2", "--batch-size", "8", "--threads", "1"]
@@ -56,6 +57,13 @@ def test_missing_shards_and_bad_weights_are_user_errors(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert main(["model", "train", "--data", str(tmp_path), "--out", str(tmp_path / "m")]) == 2
-    assert "no train_*.npz shards" in capsys.readouterr().err
+    assert "no training shards" in capsys.readouterr().err
     assert main(["model", "info", "--weights", str(tmp_path)]) == 2
     assert "manifest" in capsys.readouterr().err
+
+
+def test_eval_renders_held_out_frames_on_the_fly(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["model", "eval", "--route", "campus", "--frames", "6", "--json"]
+    assert main(argv) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 12 and all(r["samples"] == 6 for r in rows)
