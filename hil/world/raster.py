@@ -194,29 +194,41 @@ class RouteRaster:
         finite = lat < 0.5 * _FAR_M
         for side in (1, -1):
             ls = np.where(finite, side * lat, -_FAR_M).astype(np.float32)
-            on_side = (ls > -p).astype(np.float32)
+            on = ls > -p
+            if not on.any():
+                continue
+            lo, hi = float(ls[on].min()), float(ls[on].max())
             for layer in reversed(self.layers[side]):
-                a = edge_coverage(layer.outer_m - ls, p) * on_side
-                if a.any():
-                    tex = self._textured(layer.texture, level, r0, c0, north0, east0)
-                    out += a * (tex - out)
-        absl = np.abs(lat)
-        a = edge_coverage(hw - absl, p)
-        if not a.any():
+                # Skip a band that misses the tile or that inner bands cover entirely.
+                if lo > layer.outer_m + p or hi < layer.inner_m - p:
+                    continue
+                a = edge_coverage(layer.outer_m - ls, p) * on
+                tex = self._textured(layer.texture, level, r0, c0, north0, east0)
+                out += a * (tex - out)
+        flat_l = lat.ravel()
+        road = np.flatnonzero(np.abs(flat_l) < hw + p)
+        if road.size == 0:
             return
-        surface = self._textured(self.surface, level, r0, c0, north0, east0)
+        # Road surface, joints, tracks and markings only where the road is.
+        l_r = flat_l[road]
+        s_r = s.ravel()[road]
+        a = edge_coverage(hw - np.abs(l_r), p)
+        surface = self._textured(self.surface, level, r0, c0, north0, east0).ravel()[road]
         spec = route.surface
         if spec.joint_spacing_m > 0:
-            j = concrete_joints(s, lat + hw, spec.joint_spacing_m, p)
+            j = concrete_joints(s_r, l_r + hw, spec.joint_spacing_m, p)
             surface *= 1.0 - spec.joint_darkness * j
         if spec.kind == "asphalt":
             # Tyre tracks: slightly darker bands in each lane (polished, oil).
             lanes = [-hw / 2, hw / 2] if hw >= 2.5 else [0.0]
             for c in lanes:
                 for off in (-0.8, 0.8):
-                    surface *= 1.0 - 0.06 * line_coverage(np.abs(lat - c - off), 0.5, p)
-        out += a * (surface - out)
-        self._markings(out, s, lat, p)
+                    surface *= 1.0 - 0.06 * line_coverage(np.abs(l_r - c - off), 0.5, p)
+        flat = out.reshape(-1)
+        v = flat[road]
+        v += a * (surface - v)
+        self._markings(v, s_r, l_r, p)
+        flat[road] = v
         self._shadows(out, s, lat, p)
 
     def _markings(self, out: F32, s: F32, lat: F32, p: float) -> None:
@@ -229,22 +241,31 @@ class RouteRaster:
         if m.edges.style != "none":
             lines += [(m.edges, -(hw - m.edges.inset_m)), (m.edges, hw - m.edges.inset_m)]
         for mk, l0 in lines:
-            cov = line_coverage(np.abs(lat - l0), mk.width_m, p)
-            if not cov.any():
+            d = np.abs(lat - l0)
+            near = np.flatnonzero(d < mk.width_m / 2 + p)
+            if near.size == 0:
                 continue
+            cov = line_coverage(d[near], mk.width_m, p)
             if mk.style == "dashed":
-                cov *= _dash_coverage(s, mk.dash_m, mk.gap_m, p)
+                cov *= _dash_coverage(s[near], mk.dash_m, mk.gap_m, p)
             paint = 255.0 * mk.brightness
-            out += cov * (paint - out)
+            out[near] += cov * (paint - out[near])
 
     def _shadows(self, out: F32, s: F32, lat: F32, p: float) -> None:
         route = self.route
+        if not route.shadows and not route.tunnels:
+            return
+        s_lo, s_hi = float(s.min()), float(s.max())
         for sh in route.shadows:
+            if s_hi < sh.s_start_m - 2.0 or s_lo > sh.s_end_m + 2.0:
+                continue
             a = _soft_span(s, sh.s_start_m, sh.s_end_m, 2.0) * _soft_span(
                 lat, -sh.left_m, sh.right_m, 1.0
             )
             out *= 1.0 - sh.darkness * a
         for t in route.tunnels:
+            if s_hi < t.s_start_m or s_lo > t.s_end_m:
+                continue
             w = route.half_width_m + t.wall_offset_m
             inside = _soft_span(s, t.s_start_m, t.s_end_m, PORTAL_FADE_M, inward=True)
             a = inside * _soft_span(lat, -w, w, max(p, 0.05))

@@ -27,6 +27,7 @@ FloatArray = NDArray[np.floating[Any]]
 BASE_TEXEL_M = 0.04
 DETAIL_PX = 1024
 PATCH_PX = 64
+_PATCH_STRIDE = 4
 
 
 class _Spectrum:
@@ -117,9 +118,12 @@ class Texture:
         (row0, col0) in world texel coordinates (periodic)."""
         tex = self.pyramid[min(level, len(self.pyramid) - 1)]
         n = tex.shape[0]
-        r = (row0 + np.arange(rows)) % n
-        c = (col0 + np.arange(cols)) % n
-        return tex[np.ix_(r, c)]
+        r, c = row0 % n, col0 % n
+        if r + rows <= n and c + cols <= n:
+            return tex[r : r + rows, c : c + cols]
+        ri = (r + np.arange(rows)) % n
+        ci = (c + np.arange(cols)) % n
+        return np.take(np.take(tex, ri, axis=0), ci, axis=1)
 
     def patch_factor(
         self, north0_m: float, east0_m: float, texel_m: float, rows: int, cols: int
@@ -128,18 +132,22 @@ class Texture:
         texel centre; rows go south)."""
         cell = self.spec.patch_m / 2.0
         period = PATCH_PX * cell
-        # Reduce the offset modulo the period so OpenCV's fixed-point maths stays exact.
-        x0 = (east0_m % period) / cell
-        y0 = (-north0_m % period) / cell
-        k = texel_m / cell
+        # The field is smooth: sample it at every 4th texel (block centres) and let
+        # resize interpolate. Offsets are reduced modulo the period so OpenCV's
+        # fixed-point maths stays exact.
+        q = _PATCH_STRIDE
+        x0 = ((east0_m + (q - 1) / 2.0 * texel_m) % period) / cell
+        y0 = ((-north0_m + (q - 1) / 2.0 * texel_m) % period) / cell
+        k = q * texel_m / cell
         m = np.array([[k, 0.0, x0], [0.0, k, y0]], np.float64)
-        out = cv2.warpAffine(
+        coarse = cv2.warpAffine(
             self.patch,
             m,
-            (cols, rows),
+            (cols // q, rows // q),
             flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
             borderMode=cv2.BORDER_WRAP,
         )
+        out = cv2.resize(coarse, (cols, rows), interpolation=cv2.INTER_LINEAR)
         return np.asarray(out, np.float32)
 
 
