@@ -171,6 +171,9 @@ class ServingContainer:
         if self._options.device_profile:
             argv += ["--device-profile", self._options.device_profile]
         self._container = await self._controller.launch(self.name, argv, self.share.host_cores)
+        if self._container.cores != self.share.host_cores:
+            # The share changed while the process was being spawned.
+            self._controller.set_cpu(self._container, self.share.host_cores)
         self._exit = asyncio.ensure_future(self._container.process.wait())
         try:
             status = await self._configure(self._options.start_timeout_s)

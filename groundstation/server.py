@@ -27,7 +27,6 @@ from typing import Any
 
 import zmq
 import zmq.asyncio
-from google.protobuf.json_format import MessageToDict
 
 from a3d.clock import Clock, MonotonicClock
 from a3d.curve_keys import load_allowlist, load_keypair
@@ -49,7 +48,7 @@ from groundstation.state_sync import (
     plan_round,
     stats_frame,
 )
-from groundstation.stats import EdgeCounters, stats_line
+from groundstation.stats import EdgeCounters, stats_line, stats_to_dict
 
 log = logging.getLogger("groundstation.server")
 
@@ -455,9 +454,7 @@ class EdgeServer:
     def _write_stats_json(self, snap: EdgeStats) -> None:
         assert self.config.stats_json is not None
         try:
-            self._write_json(
-                self.config.stats_json, MessageToDict(snap, preserving_proto_field_name=True)
-            )
+            self._write_json(self.config.stats_json, stats_to_dict(snap))
         except OSError as exc:
             log.error("cannot write %s: %s", self.config.stats_json, exc.strerror)
 

@@ -11,6 +11,7 @@ import math
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 from a3d.msgs import EdgeAllocation
 from a3d.msgs.edge_pb2 import EdgeDroneStats, EdgeStats
@@ -74,6 +75,34 @@ class EdgeCounters:
                 d.errors[k] = v
             msg.drones.append(d)
         return msg
+
+
+def stats_to_dict(stats: EdgeStats) -> dict[str, Any]:
+    """Plain JSON types (protobuf's own JSON mapping writes 64-bit counters as strings)."""
+    return {
+        "timestamp_ns": stats.timestamp_ns,
+        "allocation_epoch": stats.allocation_epoch,
+        "controller": stats.controller,
+        "counters": dict(sorted(stats.counters.items())),
+        "drones": [
+            {
+                "drone_id": d.drone_id,
+                "requests": d.requests,
+                "served": d.served,
+                "errors": dict(sorted(d.errors.items())),
+                "worker_restarts": d.worker_restarts,
+                "allocated_cores": _json_float(d.allocated_cores),
+                "enforced_cores": _json_float(d.enforced_cores),
+                "bandwidth_mbit_s": _json_float(d.bandwidth_mbit_s),
+                "cpu_time_s": d.cpu_time_s,
+            }
+            for d in stats.drones
+        ],
+    }
+
+
+def _json_float(v: float) -> float | None:
+    return v if math.isfinite(v) else None
 
 
 def stats_line(stats: EdgeStats, active: Iterable[str]) -> str:

@@ -190,6 +190,7 @@ class OffloadClient:
         self.counters = ClientCounters()
         self.connected = False
         self.auth_error: str | None = None
+        self._connected = asyncio.Event()
 
     # ---- life cycle -------------------------------------------------------------------
 
@@ -312,24 +313,38 @@ class OffloadClient:
             event = parse_monitor_message(frames)
             ev = event["event"]
             if ev == zmq.EVENT_HANDSHAKE_SUCCEEDED:
-                self.connected = True
+                self._set_connected(True)
                 self.auth_error = None
-            elif ev == zmq.EVENT_CONNECTED and self.config.server_public_key is None:
-                self.connected = True
             elif ev == zmq.EVENT_DISCONNECTED:
-                self.connected = False
+                self._set_connected(False)
             elif ev in (
                 zmq.EVENT_HANDSHAKE_FAILED_AUTH,
                 zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL,
                 zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL,
             ):
-                self.connected = False
+                self._set_connected(False)
                 self.auth_error = (
                     f"edge {self.config.endpoint} refused the handshake "
                     f"({_EVENT_NAMES.get(ev, ev)}, code {event['value']}): is this drone's "
                     "public key on the edge's allowlist, and the edge's key right?"
                 )
                 log.warning("%s", self.auth_error)
+
+    def _set_connected(self, up: bool) -> None:
+        self.connected = up
+        if up:
+            self._connected.set()
+        else:
+            self._connected.clear()
+
+    async def wait_connected(self, timeout_s: float) -> bool:
+        """True once the link (and its CURVE handshake) is up, False after ``timeout_s``.
+        Sends before that fail fast as ``unreachable``."""
+        try:
+            await asyncio.wait_for(self._connected.wait(), timeout_s)
+        except TimeoutError:
+            return False
+        return True
 
     async def _receive_loop(self) -> None:
         assert self._dealer is not None
@@ -346,8 +361,11 @@ class OffloadClient:
                 continue
             if reply.HasField("allocation"):
                 self._note_allocation(reply.allocation)
+            if reply.drone_id not in ("", self.config.drone_id):
+                self.counters.bad_replies += 1  # not for us: never match it to a request
+                continue
             fut = self._pending.pop(reply.sequence, None)
-            if fut is None or fut.done() or reply.drone_id not in ("", self.config.drone_id):
+            if fut is None or fut.done():
                 self.counters.late_replies += 1
                 continue
             fut.set_result((reply, now))

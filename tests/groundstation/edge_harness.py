@@ -82,10 +82,12 @@ async def running_server(**overrides: Any) -> AsyncIterator[EdgeServer]:
 
 @contextlib.asynccontextmanager
 async def client(
-    server: EdgeServer, drone_id: str = "d1", **kw: Any
+    server: EdgeServer, drone_id: str = "d1", wait: bool = True, **kw: Any
 ) -> AsyncIterator[OffloadClient]:
     c = OffloadClient(OffloadClientConfig(server.endpoint, drone_id, server.pub_endpoint, **kw))
     await c.start()
+    if wait:
+        assert await c.wait_connected(10.0), c.auth_error or "no connection"
     try:
         yield c
     finally:

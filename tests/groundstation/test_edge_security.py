@@ -1,0 +1,101 @@
+"""CURVE: only drones whose public keys are on the allowlist are served."""
+
+from __future__ import annotations
+
+import asyncio
+import shutil
+from pathlib import Path
+
+import pytest
+
+from a3d.curve_keys import generate_keypair, load_allowlist, load_keypair, load_public_key
+from a3d.errors import ConfigError
+from a3d.msgs import OffloadReply
+from onboard.offload_client import OffloadClientConfig, OffloadStatus
+from tests.groundstation.edge_harness import client, jpeg, offload, running_server, wait_for
+
+pytestmark = pytest.mark.hil
+
+
+@pytest.fixture(scope="module")
+def keys(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("keys")
+    for name in ("edge", "d1", "d2", "stranger"):
+        generate_keypair(d, name)
+    allow = d / "allow"
+    allow.mkdir()
+    for name in ("d1", "d2"):
+        shutil.copy(d / f"{name}.key", allow / f"{name}.key")
+    return d
+
+
+def test_key_files(keys: Path, tmp_path: Path) -> None:
+    pair = load_keypair(keys / "d1.key_secret")
+    assert load_public_key(keys / "d1.key") == pair.public
+    assert (keys / "d1.key_secret").stat().st_mode & 0o077 == 0
+    assert set(load_allowlist(keys / "allow").values()) == {"d1", "d2"}
+    with pytest.raises(ConfigError, match="exists"):
+        generate_keypair(keys, "d1")
+    with pytest.raises(ConfigError, match="no secret key"):
+        load_keypair(keys / "d1.key")
+    with pytest.raises(ConfigError, match=r"holds no public \.key files"):
+        load_allowlist(tmp_path)
+    with pytest.raises(ConfigError, match="must be 1-64"):
+        generate_keypair(tmp_path, "../evil")
+
+
+def test_only_allowlisted_keys_are_served(keys: Path) -> None:
+    async def run() -> None:
+        async with running_server(
+            insecure=False, server_key=keys / "edge.key_secret", allow_keys=keys / "allow"
+        ) as server:
+            edge_pub = load_public_key(keys / "edge.key")
+
+            def curve(name: str) -> dict[str, object]:
+                return {
+                    "server_public_key": edge_pub,
+                    "client_keys": load_keypair(keys / f"{name}.key_secret"),
+                }
+
+            async with client(server, "d1", **curve("d1")) as good:
+                res = await offload(good, jpeg(), deadline_s=30)
+                assert res.ok, res.detail
+                # The allocation PUB is a CURVE server too.
+                await wait_for(lambda: good.counters.allocations >= 1, what="an allocation")
+
+                # An unlisted key: ZAP refuses the handshake; nothing reaches the server.
+                async with client(server, "stranger", wait=False, **curve("stranger")) as stranger:
+                    await wait_for(lambda: stranger.auth_error is not None, what="refusal")
+                    res = await offload(stranger, jpeg(), deadline_s=0.5)
+                    assert res.status is OffloadStatus.UNREACHABLE
+                    assert "allowlist" in res.detail
+                # Plain TCP to a CURVE server: no handshake either.
+                async with client(server, "d1", wait=False) as plain:
+                    res = await offload(plain, jpeg(), deadline_s=0.5)
+                    assert res.status in (OffloadStatus.UNREACHABLE, OffloadStatus.TIMEOUT)
+                # A listed key claiming another drone's id.
+                async with client(server, "d1", **curve("d2")) as liar:
+                    res = await offload(liar, jpeg(), deadline_s=5)
+                    assert res.status is OffloadStatus.EDGE_ERROR
+                    assert res.reply is not None
+                    assert res.reply.error == OffloadReply.ERROR_UNKNOWN_DRONE
+                    assert "belongs to 'd2'" in res.detail
+                res = await offload(good, jpeg(), deadline_s=30)
+                assert res.ok, res.detail
+            stats = server.stats().counters
+            assert stats["auth_denied"] >= 1
+            assert stats["error_unknown_drone"] == 1
+            assert "stranger" not in {d.drone_id for d in server.stats().drones}
+
+    asyncio.run(run())
+
+
+def test_curve_config_errors(keys: Path) -> None:
+    from groundstation.config import EdgeServerConfig
+
+    with pytest.raises(ConfigError, match="pass --insecure"):
+        EdgeServerConfig().validate()
+    with pytest.raises(ConfigError, match="--insecure takes no"):
+        EdgeServerConfig(insecure=True, server_key=keys / "edge.key_secret").validate()
+    with pytest.raises(ConfigError, match=r"both the edge's \.key"):
+        OffloadClientConfig.from_key_files("tcp://x:1", "d1", keys / "edge.key", None)
