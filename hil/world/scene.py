@@ -39,6 +39,7 @@ _WALL_ALBEDO = 0.5
 _CEILING_ALBEDO = 0.4
 _PORTAL_ALBEDO = 0.55
 _LAMP_LIGHT = 2.5
+_HAIRLINE_PX = 1.85  # what OpenCV's anti-aliased fill covers with a zero-width polygon
 
 
 def _quad(a: F64, b: F64, z0: float, z1: float) -> F64:
@@ -301,6 +302,7 @@ class SceneDrawer:
         quads: list[F64] = []  # [k, 4, 3] world
         greys: list[F64] = []
         dists: list[F64] = []
+        covers: list[F64] = []  # < 1: a sub-pixel sliver, drawn with this much contrast
 
         # Round obstacles: billboards facing the camera.
         if len(self._r_ne):
@@ -310,9 +312,18 @@ class SceneDrawer:
             idx = np.flatnonzero(keep)
             if idx.size:
                 u = v[idx] / np.maximum(d[idx], 1e-6)[:, None]
-                side = np.stack([-u[:, 1], u[:, 0]], axis=1) * self._r_radius[idx, None]
                 base = self._r_ne[idx]
                 top = self._r_top[idx]
+                # OpenCV's anti-aliased fill widens a polygon by ~1.4 px of soft edge (a
+                # zero-width one still covers ~1.85 px), which would double a thin pole's
+                # width: draw it 1.4 px narrower, and one thinner than a hairline as a
+                # hairline of proportionally reduced contrast (see ``covers``).
+                mid = np.column_stack([base, -top / 2.0])
+                depth = np.maximum((mid - cam) @ view.R_cw[2], view.config.near_m)
+                width_px = 2.0 * self._r_radius[idx] * f / depth
+                wide = width_px >= _HAIRLINE_PX
+                r_draw = np.where(wide, self._r_radius[idx] - 0.7 * depth / f, 0.0)
+                side = np.stack([-u[:, 1], u[:, 0]], axis=1) * r_draw[:, None]
                 cone = self._r_cone[idx]
                 q = np.zeros((idx.size, 4, 3))
                 q[:, 0, :2] = base - side
@@ -325,6 +336,7 @@ class SceneDrawer:
                 quads.append(q)
                 greys.append(255.0 * self._r_albedo[idx] * shade)
                 dists.append(d[idx] + 1e-3)  # a trunk is drawn before its own crown
+                covers.append(np.where(wide, 1.0, width_px / _HAIRLINE_PX))
         # Boxes: visible side faces and the top when above it.
         nb = len(self._boxes.albedo)
         if nb:
@@ -341,6 +353,7 @@ class SceneDrawer:
                 quads.append(bx.faces[idx[bi], fi])
                 greys.append(255.0 * alb * (amb + (1.0 - amb) * lam))
                 dists.append(d[idx[bi]] - 1e-3 * bx.order[idx[bi]])
+                covers.append(np.ones(len(bi)))
         # Tunnel pieces.
         st = self._tunnels
         if len(st.albedo):
@@ -359,6 +372,7 @@ class SceneDrawer:
                 quads.append(st.quads[idx])
                 greys.append(255.0 * st.albedo[idx] * (amb + (1.0 - amb) * lit) * light)
                 dists.append(d[idx] - st.bias_m[idx])
+                covers.append(np.ones(len(idx)))
 
         balls = self._crowns(view, f)
         if not quads and balls is None:
@@ -366,11 +380,12 @@ class SceneDrawer:
         q_all = np.concatenate(quads) if quads else np.zeros((0, 4, 3))
         g_all = np.concatenate(greys) if greys else np.zeros(0)
         d_all = np.concatenate(dists) if dists else np.zeros(0)
+        c_all = np.concatenate(covers) if covers else np.zeros(0)
         pc = (q_all - cam) @ view.R_cw.T  # [P, 4, 3] camera coordinates
         near = view.config.near_m
         z = pc[..., 2]
         front = np.any(z >= near, axis=1)
-        pc, g_all, d_all = pc[front], g_all[front], d_all[front]
+        pc, g_all, d_all, c_all = pc[front], g_all[front], d_all[front], c_all[front]
         z = pc[..., 2]
         # Haze by each face's distance.
         haze_grey = 255.0 * ap.sky_horizon
@@ -411,7 +426,14 @@ class SceneDrawer:
                 pts = np.round(
                     np.clip(view.project(clipped), -_CLAMP_PX, _CLAMP_PX) * _SCALE
                 ).astype(np.int32)
-            cv2.fillConvexPoly(img, pts, _grey(float(g_all[i])), cv2.LINE_AA, _SHIFT)
+            grey = float(g_all[i])
+            if c_all[i] < 1.0:
+                # A hairline: blend with what is behind its middle, by its true width.
+                cu, cv_ = (pts.mean(axis=0) / _SCALE).round().astype(int)
+                if 0 <= cv_ < h_img and 0 <= cu < w_img:
+                    behind = float(img[cv_, cu])
+                    grey = behind + float(c_all[i]) * (grey - behind)
+            cv2.fillConvexPoly(img, pts, _grey(grey), cv2.LINE_AA, _SHIFT)
 
     def _crowns(self, view: CameraView, f: float) -> _Balls | None:
         """(sort distance, u, v, radius_px, albedo, distance) of visible tree crowns."""

@@ -225,3 +225,43 @@ def test_smaller_resolutions_render() -> None:
         img = Renderer(load_route("campus"), cam).render(DronePose.level(10.0, 0.0, 0.0))
         assert img.shape == (px, px)
         assert 30 < img.mean() < 230
+
+
+def test_a_thin_pole_needs_448_px() -> None:
+    """A 12 cm pole 20 m ahead is ~1.3 px wide at 448 px and a fraction of a pixel at
+    112 px: the model's INTER_LINEAR resize leaves little of its contrast."""
+    pole = {
+        "kind": "pole",
+        "s_m": 70,
+        "offset_m": 0.0,
+        "radius_m": 0.06,
+        "height_m": 8.0,
+        "brightness": 0.0,
+    }
+    r = Renderer(straight_route([pole]), CAM)
+    look = Appearance(haze_m=math.inf, sky_horizon=0.9, sky_zenith=0.9, ambient=1.0)
+    img = r.render(DronePose.level(50.0, 0.0, 0.0, ALT), look)
+    small = cv2.resize(img, (112, 112), interpolation=cv2.INTER_LINEAR)
+    sky = 0.9 * 255
+    rows = range(124, 180)  # the pole against the sky: from its top (row 117) to the horizon
+    full = float(np.mean([sky - img[v, 215:233].min() for v in rows]))
+    reduced = float(np.mean([sky - small[v // 4, 53:59].min() for v in rows]))
+    assert full > 100, full
+    assert reduced < 0.5 * full, (full, reduced)
+
+
+def test_texture_variants_change_the_look_not_the_road() -> None:
+    from hil.world.appearance import vary_textures
+
+    base = load_route("campus")
+    v = vary_textures(base, np.random.default_rng(1))
+    assert v.surface != base.surface and v.background != base.background
+    assert v.centreline is base.centreline and v.obstacles == base.obstacles
+    assert v.road_width_m == base.road_width_m
+    pose = DronePose.level(20.0, 0.0, 0.0)
+    a = Renderer(base, SMALL_CAM).render(pose, Appearance.plain())
+    b = Renderer(v, SMALL_CAM).render(pose, Appearance.plain())
+    assert not np.array_equal(a, b)
+
+
+SMALL_CAM = CameraConfig(width_px=64, height_px=64)
