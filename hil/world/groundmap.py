@@ -159,6 +159,11 @@ class GroundMap:
                     if (a, b) in cache:
                         continue
                     cn, ce = -(a + 0.5) * size, (b + 0.5) * size
+                    behind = (cn - north_m) * math.cos(heading_rad) + (ce - east_m) * math.sin(
+                        heading_rad
+                    )
+                    if behind < -size:  # a forward camera will not look there soon
+                        continue
                     out.append((math.hypot(cn - an, ce - ae) / size, level, a, b))
         out.sort()
         return [(lv, a, b) for _, lv, a, b in out]

@@ -33,7 +33,7 @@ F64 = NDArray[np.float64]
 
 # Columns of the sky/haze weight grid (rows are exact): the weights are smooth along a
 # row, and a coarse grid keeps the per-frame cost low.
-_HAZE_COLS = 57
+_HAZE_COLS = 16
 # How much coarser the along-view footprint may be than the texel before a coarser
 # level is chosen (the ground is foreshortened; choosing by the larger footprint alone
 # would blur lane markings long before they are too thin to see).
@@ -65,10 +65,11 @@ class Renderer:
         self._noise = np.clip(rng.normal(128.0, _NOISE_SIGMA, (2 * h, 2 * w)), 0, 255).astype(
             np.uint8
         )
-        rows = np.arange(h, dtype=np.float64)
-        self._rows = rows
-        cols = np.linspace(0.0, w - 1.0, _HAZE_COLS)
-        self._grid_u, self._grid_v = np.meshgrid(cols, rows)
+        self._rows = np.arange(h, dtype=np.float64)
+        self._rows32 = self._rows.astype(np.float32)
+        # Sample columns at the centres cv2.resize maps them to, so the edges are exact.
+        step = w / _HAZE_COLS
+        self._haze_u = ((np.arange(_HAZE_COLS) + 0.5) * step - 0.5).astype(np.float32)
         self._max_range_m = 0.9 * (2 * 256 * level_texel_m(LEVELS - 1))
 
     # -- public ------------------------------------------------------------------------
@@ -204,27 +205,37 @@ class Renderer:
 
     # -- sky, haze -----------------------------------------------------------------------
     def _sky_and_haze(self, out: U8, view: CameraView, ap: Appearance) -> None:
-        d = view.rays(self._grid_u, self._grid_v)
-        norm = np.linalg.norm(d, axis=-1)
-        down = d[..., 2] / norm  # sine of the angle below the horizon
-        hgt = view.height_above_ground_m
+        # Ray directions are linear in (u, v): d = a u + b v + c, so the grid is a sum of
+        # a row term and a column term (float32, no matrix product per point).
+        f, cx, cy = view.K[0, 0], view.K[0, 2], view.K[1, 2]
+        rt = view.R_cw  # d_world = R_cw^T d_cam: rows of R_cw are camera axes in NED
+        a, b = rt[0] / f, rt[1] / f
+        c = rt[2] - cx * a - cy * b
+        u = self._haze_u
+        v = self._rows32
+        d = [
+            (np.float32(a[k]) * u)[None, :] + (np.float32(b[k]) * v + np.float32(c[k]))[:, None]
+            for k in range(3)
+        ]
+        norm = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        down = d[2] / norm  # sine of the angle below the horizon
+        hgt = np.float32(view.height_above_ground_m)
         ground = down > 1e-6
-        dist = np.where(ground, hgt / np.maximum(down, 1e-6), np.inf)
-        haze = math.isfinite(ap.haze_m)
-        w = 1.0 - np.exp(-dist / ap.haze_m) if haze else np.zeros_like(dist)
+        dist = hgt / np.maximum(down, np.float32(1e-6))
+        if math.isfinite(ap.haze_m):
+            w = 1.0 - np.exp(dist * np.float32(-1.0 / ap.haze_m))
+        else:
+            w = np.zeros_like(dist)
         # Fade the ground out before the coarsest map window ends.
-        fade = np.clip((dist - 0.8 * self._max_range_m) / (0.2 * self._max_range_m), 0.0, 1.0)
-        w = np.where(ground, np.maximum(w, fade), 1.0).astype(np.float32)
-        elev = np.clip(-down, 0.0, 1.0)
-        sky = ap.sky_horizon + (ap.sky_zenith - ap.sky_horizon) * np.sqrt(elev)
-        colour = np.where(ground, ap.sky_horizon, sky)
+        r0 = np.float32(0.8 * self._max_range_m)
+        fade = np.clip((dist - r0) * np.float32(1.0 / (0.2 * self._max_range_m)), 0.0, 1.0)
+        w = np.where(ground, np.maximum(w, fade), np.float32(1.0))
+        elev = np.sqrt(np.clip(-down, 0.0, 1.0))
+        sky = np.float32(ap.sky_horizon) + np.float32(ap.sky_zenith - ap.sky_horizon) * elev
+        colour = np.clip(np.float32(255.0) * sky, 0, 255).astype(np.uint8)
         hh, ww = out.shape
         w_full = cv2.resize(w, (ww, hh), interpolation=cv2.INTER_LINEAR)
-        c_full = cv2.resize(
-            np.clip(255.0 * colour, 0, 255).astype(np.uint8),
-            (ww, hh),
-            interpolation=cv2.INTER_LINEAR,
-        )
+        c_full = cv2.resize(colour, (ww, hh), interpolation=cv2.INTER_LINEAR)
         cv2.blendLinear(out, c_full, 1.0 - w_full, w_full, dst=out)
 
     # -- camera --------------------------------------------------------------------------

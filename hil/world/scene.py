@@ -405,19 +405,28 @@ class SceneDrawer:
             )
             | ~whole
         )
-        items: list[tuple[float, int, int]] = [
-            (float(d_all[i]), 0, int(i)) for i in np.flatnonzero(on_image)
-        ]
+        shown = np.flatnonzero(on_image)
+        # Plain Python values for the per-polygon loop (numpy scalars are slow there).
+        items: list[tuple[float, int, int]] = list(
+            zip((-d_all[shown]).tolist(), [0] * len(shown), shown.tolist(), strict=True)
+        )
         if balls is not None:
-            items += [(float(bd), 1, j) for j, bd in enumerate(balls[0])]
-        items.sort(key=lambda it: -it[0])
+            items += [(-bd, 1, j) for j, bd in enumerate(balls[0].tolist())]
+        items.sort()
         fixed = np.round(np.clip(uv, -_CLAMP_PX, _CLAMP_PX) * _SCALE).astype(np.int32)
+        whole_l = whole.tolist()
+        grey_l = np.clip(g_all, 0.0, 255.0).tolist()
+        cover_l = c_all.tolist()
+        ball_l = [] if balls is None else self._ball_params(balls, ap, amb, sun, haze_grey)
+        centroid = np.round(uv.mean(axis=1)).astype(int).tolist()
         for _, kind, i in items:
             if kind == 1:
-                assert balls is not None
-                self._draw_ball(img, balls, i, ap, amb, sun, haze_grey)
+                c0, r0, g0, c1, r1, g1 = ball_l[i]
+                cv2.circle(img, c0, r0, (g0, g0, g0, 0.0), -1, cv2.LINE_AA, _SHIFT)
+                # The sunlit upper part of the crown: a smaller, brighter disc shifted up.
+                cv2.circle(img, c1, r1, (g1, g1, g1, 0.0), -1, cv2.LINE_AA, _SHIFT)
                 continue
-            if whole[i]:
+            if whole_l[i]:
                 pts = fixed[i]
             else:
                 clipped = _clip_near(pc[i], near)
@@ -426,14 +435,14 @@ class SceneDrawer:
                 pts = np.round(
                     np.clip(view.project(clipped), -_CLAMP_PX, _CLAMP_PX) * _SCALE
                 ).astype(np.int32)
-            grey = float(g_all[i])
-            if c_all[i] < 1.0:
+            grey = grey_l[i]
+            if cover_l[i] < 1.0:
                 # A hairline: blend with what is behind its middle, by its true width.
-                cu, cv_ = (pts.mean(axis=0) / _SCALE).round().astype(int)
+                cu, cv_ = centroid[i]
                 if 0 <= cv_ < h_img and 0 <= cu < w_img:
                     behind = float(img[cv_, cu])
-                    grey = behind + float(c_all[i]) * (grey - behind)
-            cv2.fillConvexPoly(img, pts, _grey(grey), cv2.LINE_AA, _SHIFT)
+                    grey = behind + cover_l[i] * (grey - behind)
+            cv2.fillConvexPoly(img, pts, (grey, grey, grey, 0.0), cv2.LINE_AA, _SHIFT)
 
     def _crowns(self, view: CameraView, f: float) -> _Balls | None:
         """(sort distance, u, v, radius_px, albedo, distance) of visible tree crowns."""
@@ -459,26 +468,27 @@ class SceneDrawer:
         return d[ok2], u[ok2], v[ok2], r_px[ok2], self._r_crown_albedo[has][ok][ok2], dist3[ok2]
 
     @staticmethod
-    def _draw_ball(
-        img: NDArray[np.uint8],
-        balls: _Balls,
-        i: int,
-        ap: Appearance,
-        amb: float,
-        sun: F64,
-        haze_grey: float,
-    ) -> None:
-        _, u, v, r_px, alb, d = (float(a[i]) for a in balls)
+    def _ball_params(
+        balls: _Balls, ap: Appearance, amb: float, sun: F64, haze_grey: float
+    ) -> list[tuple[tuple[int, int], int, float, tuple[int, int], int, float]]:
+        """Per crown: (centre, radius, grey) of the crown disc and of its sunlit top, in
+        OpenCV's fixed-point units."""
+        _, u, v, r_px, alb, d = balls
         lit = amb + (1.0 - amb) * max(0.0, -float(sun[2]))
-        base = _hazed(
-            np.array(255.0 * alb * (amb + (1.0 - amb) * 0.35)), np.array(d), ap.haze_m, haze_grey
-        )
-        top = _hazed(np.array(255.0 * alb * lit), np.array(d), ap.haze_m, haze_grey)
-        centre = (round(u * _SCALE), round(v * _SCALE))
-        cv2.circle(img, centre, round(r_px * _SCALE), _grey(float(base)), -1, cv2.LINE_AA, _SHIFT)
-        # The sunlit upper part of the crown: a smaller, brighter disc shifted up.
-        up = (centre[0], round((v - 0.3 * r_px) * _SCALE))
-        cv2.circle(img, up, round(0.65 * r_px * _SCALE), _grey(float(top)), -1, cv2.LINE_AA, _SHIFT)
+        base = _hazed(255.0 * alb * (amb + (1.0 - amb) * 0.35), d, ap.haze_m, haze_grey)
+        top = _hazed(255.0 * alb * lit, d, ap.haze_m, haze_grey)
+        # OpenCV's anti-aliasing grows a disc by ~0.7 px; take it off the radius.
+        r_draw = np.maximum(r_px - 0.7, 0.0)
+        cu = np.round(u * _SCALE).astype(int).tolist()
+        cv_ = np.round(v * _SCALE).astype(int).tolist()
+        up = np.round((v - 0.3 * r_px) * _SCALE).astype(int).tolist()
+        rr = np.round(r_draw * _SCALE).astype(int).tolist()
+        rt = np.round(0.65 * r_draw * _SCALE).astype(int).tolist()
+        b_l = np.clip(base, 0, 255).tolist()
+        t_l = np.clip(top, 0, 255).tolist()
+        return [
+            ((cu[i], cv_[i]), rr[i], b_l[i], (cu[i], up[i]), rt[i], t_l[i]) for i in range(len(cu))
+        ]
 
 
 def _hazed(grey: F64, dist: F64, haze_m: float, haze_grey: float) -> F64:
@@ -486,8 +496,3 @@ def _hazed(grey: F64, dist: F64, haze_m: float, haze_grey: float) -> F64:
         return grey
     w = 1.0 - np.exp(-dist / haze_m)
     return grey + w * (haze_grey - grey)
-
-
-def _grey(g: float) -> tuple[float, float, float, float]:
-    v = float(min(max(g, 0.0), 255.0))
-    return (v, v, v, 0.0)
