@@ -44,8 +44,9 @@ def _sim_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--deadline-s",
         type=float,
-        default=1.0,
-        help="an offload later than this falls back to onboard (default: %(default)s s)",
+        default=None,
+        help="an offload later than this falls back to onboard (default: the onboard "
+        "latency at the action's resolution, as the onboard executor)",
     )
 
 

@@ -351,8 +351,8 @@ def main() -> int:
             "scaled to each mean bandwidth; the table's eval flights; consecutive 100 s "
             "episodes; ratio = windows run on the edge / windows",
             f"onboard profile {sim.latency.onboard.name}, edge profile "
-            f"{sim.latency.edge.name}, RTT {sim.latency.rtt_s} s, offload deadline "
-            f"{sim.offload_deadline_s} s",
+            f"{sim.latency.edge.name}, RTT {sim.latency.rtt_s} s, offload deadline = "
+            "onboard latency at the resolution, edge back-off 2 s after 2 timeouts",
         ],
     )
     offload_figure(orows, out / "offload_ratio.png")

@@ -13,7 +13,7 @@ from a3d.scheduler.latency import (
     DEFAULT_RTT_S,
     LatencyModel,
 )
-from hil.sim_env.sim import DEFAULT_OFFLOAD_DEADLINE_S, SimConfig
+from hil.sim_env.sim import SimConfig
 from hil.sim_env.table import PredictionTable
 
 TABLE_NAME = "prediction_table.npz"
@@ -38,7 +38,7 @@ def sim_config(
     onboard_profile: str = DEFAULT_ONBOARD_PROFILE,
     edge_profile: str = DEFAULT_EDGE_PROFILE,
     rtt_s: float = DEFAULT_RTT_S,
-    offload_deadline_s: float = DEFAULT_OFFLOAD_DEADLINE_S,
+    offload_deadline_s: float | None = None,
 ) -> SimConfig:
     latency = LatencyModel(
         load_onboard_profile(onboard_profile), load_edge_profile(edge_profile), rtt_s

@@ -8,18 +8,22 @@ back, as on board:
 * onboard: the decision is ready after the onboard profile's latency at the resolution;
   offload: the JPEG is sent at t and has arrived when the trace has delivered its bytes
   (the bandwidth may change during the transfer), then the round trip and the edge
-  inference at the allocated cores follow. An offload not back within the deadline falls
-  back to onboard inference of the same frame at the same resolution (the onboard
-  executor does the same), so it costs deadline + onboard latency;
+  inference at the allocated cores follow;
+* as the onboard executor (``onboard/executor.py``) does: an offload not back within its
+  deadline (default: the onboard latency at the resolution) runs the same frame on board,
+  costing deadline + onboard latency; an edge that gives this drone no cores answers
+  with an error once the JPEG is in, and the frame runs on board at once; after two
+  timeouts in a row the edge is skipped (frames run on board) for a back-off of 2 s;
 * the decision is applied when it is ready; its error is its steering minus the ground
   truth (448 px / JPEG 95, zero latency) at the frame nearest to the apply time, and the
   next decision starts then.
 
 The step's reward is the QoN (Eq. 2) of the decisions applied inside the window. A step
-is self-contained: its action takes effect at the window's start with a fresh decision,
-and a decision still in flight when the window ends is dropped. So a step's outcome
-depends on its own action and the world only, and the best action per step in
-hindsight (the oracle) is the exact optimum of an episode.
+is self-contained: its action takes effect at the window's start with a fresh decision
+(and a fresh edge attempt: the back-off does not carry over), and a decision still in
+flight when the window ends is dropped. So a step's outcome depends on its own action
+and the world only, and the best action per step in hindsight (the oracle) is the exact
+optimum of an episode.
 """
 
 from __future__ import annotations
@@ -38,8 +42,9 @@ from a3d.scheduler.observation import SchedulerObservation
 from hil.sim_env.table import TRUTH_ACTION, PredictionTable
 from hil.traces.trace import BandwidthTrace
 
-# Issue 5's executor falls back to local when the edge is late; this is its deadline.
-DEFAULT_OFFLOAD_DEADLINE_S = 1.0
+# The onboard executor's defaults (onboard/executor.py, ExecutorConfig).
+EDGE_BACKOFF_S = 2.0
+FAILURES_BEFORE_BACKOFF = 2
 
 
 @dataclass(frozen=True)
@@ -47,13 +52,21 @@ class SimConfig:
     latency: LatencyModel
     window_s: float = WINDOW_S
     epsilon_rad: float = EPSILON_RAD
-    offload_deadline_s: float = DEFAULT_OFFLOAD_DEADLINE_S
+    # None: the onboard latency at the action's resolution, as the onboard executor
+    offload_deadline_s: float | None = None
+    edge_backoff_s: float = EDGE_BACKOFF_S
+    failures_before_backoff: int = FAILURES_BEFORE_BACKOFF
 
     def __post_init__(self) -> None:
         if not self.window_s > 0:
             raise ConfigError(f"window must be > 0 s, got {self.window_s}")
-        if not self.offload_deadline_s > 0:
+        if self.offload_deadline_s is not None and not self.offload_deadline_s > 0:
             raise ConfigError(f"offload deadline must be > 0 s, got {self.offload_deadline_s}")
+        if self.edge_backoff_s < 0 or self.failures_before_backoff < 1:
+            raise ConfigError("edge back-off must be >= 0 s after >= 1 failures")
+
+    def deadline_s(self, local_s: float) -> float:
+        return local_s if self.offload_deadline_s is None else self.offload_deadline_s
 
     @classmethod
     def default(cls) -> SimConfig:
@@ -71,7 +84,7 @@ class WindowResult:
     errors_rad: list[float] = field(default_factory=list)  # |applied - truth at apply time|
     steering_rad: list[float] = field(default_factory=list)  # the applied decisions
     collision_prob: list[float] = field(default_factory=list)
-    fallbacks: int = 0  # offloads that missed the deadline and ran onboard
+    fallbacks: int = 0  # offload decisions that ran on board (late, refused, backed off)
 
     @property
     def n_decisions(self) -> int:
@@ -194,10 +207,14 @@ class DroneSim:
             pred_fb = self.table.steering_rad[a0:a1, lc].tolist()
             coll_fb = self.table.collision_prob[a0:a1, lc].tolist()
             mbit = (self.table.jpeg_bytes[a0:a1, action] * 8e-6).tolist()
-            edge = cfg.latency.edge_compute_s(act.resolution_px, edge_cores) + cfg.latency.rtt_s
-            deadline = cfg.offload_deadline_s
+            rtt = cfg.latency.rtt_s
+            served = edge_cores > 0
+            edge = cfg.latency.edge_compute_s(act.resolution_px, edge_cores) if served else 0.0
+            deadline = cfg.deadline_s(local)
             off = self._trace_offset_s
             transfer_end = trace.transfer_end
+            failures = 0
+            skip_until = -math.inf
         res = WindowResult(action, edge_cores, 0.0)
         lat, err, st, cp = res.latencies_s, res.errors_rad, res.steering_rad, res.collision_prob
         applied: list[float] = []
@@ -213,12 +230,29 @@ class DroneSim:
                 t = max(t, k * inv)
             i = k - k0
             if act.offload:
-                back = transfer_end(off + t, mbit[i]) - off - t + edge
-                fell_back = back > deadline
-                if fell_back:
-                    done, s, p = t + deadline + local, pred_fb[i], coll_fb[i]
+                if t < skip_until:  # backing off: on board at once
+                    fell_back = True
+                    done = t + local
                 else:
-                    done, s, p = t + back, pred[i], coll[i]
+                    back = transfer_end(off + t, mbit[i]) - off - t + rtt + edge
+                    if back > deadline:  # timeout: on board after the deadline
+                        fell_back = True
+                        done = t + deadline + local
+                        failures += 1
+                        if failures >= cfg.failures_before_backoff:
+                            skip_until = t + deadline + cfg.edge_backoff_s
+                            failures = 0
+                    elif not served:  # the edge's error reply, then on board
+                        fell_back = True
+                        done = t + back + local
+                    else:
+                        fell_back = False
+                        done = t + back
+                        failures = 0
+                if fell_back:
+                    s, p = pred_fb[i], coll_fb[i]
+                else:
+                    s, p = pred[i], coll[i]
             else:
                 fell_back = False
                 done, s, p = t + local, pred[i], coll[i]

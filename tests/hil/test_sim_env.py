@@ -142,10 +142,30 @@ def test_qon_reward_on_a_hand_built_step() -> None:
     assert r.n_decisions == 24  # captures 0, 0.2, ..., 4.6 s
     assert r.latencies_s == pytest.approx([0.2] * 24)
     assert r.qon == 1.0 and r.fallbacks == 0
-    # no edge cores: every offload misses its 1 s deadline and runs onboard: 1.5 s each
+    # no edge cores: the edge answers an error once the JPEG is in (0.1 s + 0.05 s round
+    # trip), then the same frame runs on board (0.5 s); the next decision takes the newest
+    # frame, up to one frame (0.1 s) old
     r = sim.simulate(0.0, edge, 0.0)
-    assert r.fallbacks == r.n_decisions == 3
-    assert r.latencies_s == pytest.approx([1.5] * 3)
+    assert r.fallbacks == r.n_decisions == 7
+    assert r.latencies_s[0] == pytest.approx(0.65)
+    assert all(0.65 - 1e-9 <= x <= 0.75 + 1e-9 for x in r.latencies_s)
+
+
+def test_dead_link_times_out_then_backs_off() -> None:
+    table = _ramp_table()
+    sim = DroneSim(table, SimConfig(_round_latencies(), offload_deadline_s=1.0))
+    sim.reset(100, BandwidthTrace("dead", [0.0], [0.0]), 0.0, warmup=False)
+    r = sim.simulate(0.0, Action(448, True, 95).index, 4.0)
+    # two timeouts (1 s deadline + 0.5 s on board each), then the edge is skipped for 2 s
+    # from the second timeout (at 2.5 s): three decisions on board at once; the attempt at
+    # 4.5 s would land after the window
+    assert r.latencies_s == pytest.approx([1.5, 1.5, 0.5, 0.5, 0.5])
+    assert r.fallbacks == 5
+    # the deadline defaults to the onboard latency at the resolution (onboard/executor.py)
+    sim = DroneSim(table, SimConfig(_round_latencies()))
+    sim.reset(100, BandwidthTrace("dead", [0.0], [0.0]), 0.0, warmup=False)
+    r = sim.simulate(0.0, Action(224, True, 60).index, 4.0)
+    assert r.latencies_s[:2] == pytest.approx([0.5, 0.5])  # 0.25 s deadline + 0.25 s
 
 
 def test_transfer_follows_the_trace_during_a_step() -> None:
