@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "hil.cli",
     "hil.model_cli",
     "hil.scheduler_cli",
+    "onboard.cli",
 )
 
 Handler = Callable[[argparse.Namespace], int]

@@ -6,9 +6,11 @@ streams; it knows nothing of sockets. Rules it keeps:
 * every COMMAND_LONG/COMMAND_INT addressed to us gets a COMMAND_ACK on the link it came
   from; a command we do not know is UNSUPPORTED, one we know but cannot do now DENIED (or
   TEMPORARILY_REJECTED);
-* a command repeated with bit-identical parameters within :data:`RETRY_WINDOW_S` is a
-  retry (MAVSDK resends after 0.5 s without an ACK): it gets the first answer again and is
-  not executed a second time;
+* a command repeated with bit-identical parameters within :data:`RETRY_WINDOW_S` of an
+  ACCEPTED one is a retry (MAVSDK resends every 0.5 s, three times, while it has no ACK:
+  the ACK may be what got lost): it gets the same answer and is not executed again. A
+  refused command is evaluated afresh: nothing happened, so nothing can happen twice, and
+  a client that has fixed the cause deserves a new answer;
 * parameters: list, read by name or index, set with a PARAM_VALUE echo on every link;
   INT32 travels byte-wise in the float field, as PX4 does;
 * anything malformed, unknown or addressed to someone else is counted and dropped.
@@ -32,7 +34,7 @@ from hil.autopilot.streams import StreamSchedule
 from hil.autopilot.telemetry import Telemetry
 from hil.autopilot.vehicle import MockPx4
 
-RETRY_WINDOW_S = 3.0
+RETRY_WINDOW_S = 1.6  # MAVSDK: 3 retries at 0.5 s
 MAV_TYPE_GCS = 6
 
 
@@ -327,7 +329,12 @@ class Protocol:
             key = struct.pack("<H7f", msg.command, *params, msg.param5, msg.param6, msg.param7)
         src = (msg.get_srcSystem(), msg.get_srcComponent(), msg.command)
         last = self._last_cmd.get(src)
-        if last is not None and last.key == key and t_s - last.t_s <= RETRY_WINDOW_S:
+        if (
+            last is not None
+            and last.key == key
+            and last.ack.result == MavResult.ACCEPTED
+            and t_s - last.t_s <= RETRY_WINDOW_S
+        ):
             self.counters.command_retries += 1
             last.t_s = t_s
             return [Reply(link, last.ack)]

@@ -68,7 +68,7 @@ class Mode(Enum):
     @property
     def needs_position(self) -> bool:
         """Modes PX4 cannot run without a position estimate."""
-        return self in (Mode.POSCTL, Mode.OFFBOARD, Mode.HOLD, Mode.MISSION, Mode.RTL)
+        return self in (Mode.POSCTL, Mode.OFFBOARD, Mode.HOLD, Mode.MISSION, Mode.RTL, Mode.TAKEOFF)
 
 
 def encode_custom_mode(main: int, sub: int = 0) -> int:

@@ -225,6 +225,8 @@ class AutopilotServer:
             self._log_events()
             if self.ticks % pose_every == 0:
                 self._publish_pose(t)
+            if self._trace is not None:
+                self._trace.flush()  # readable while the mock runs, a tick behind at most
             self.ticks += 1
             # Absolute deadlines: a late tick shortens the next wait instead of drifting.
             next_t += period

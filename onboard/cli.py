@@ -1,0 +1,87 @@
+"""The drone's commands: ``a3d params check|apply`` (the autopilot's firmware parameters).
+
+Heavy imports (MAVSDK) happen inside the handlers, so ``a3d --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+DEFAULT_CONNECT = "udpin://0.0.0.0:14540"
+
+
+def register(sub: argparse._SubParsersAction[Any]) -> None:
+    p = sub.add_parser(
+        "params",
+        help="check or write the autopilot's PX4 parameters against a .params file",
+        description=(
+            "Compare the autopilot's parameters with a QGroundControl .params file "
+            "(default: the shipped firmware_params/px4_vision_a3d.params), or write them. "
+            "Works through MAVSDK against the mock and a real Pixhawk alike."
+        ),
+    )
+    psub = p.add_subparsers(dest="params_command", metavar="PARAMS_COMMAND", required=True)
+    for name, help_text in (
+        ("check", "list every parameter that differs from the file; exit 1 if any does"),
+        ("apply", "write the parameters that differ, then check again"),
+    ):
+        c = psub.add_parser(
+            name,
+            help=help_text,
+            description=help_text[0].upper() + help_text[1:] + ".",
+            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        )
+        c.add_argument(
+            "--connect",
+            default=DEFAULT_CONNECT,
+            help="MAVSDK connection URL, e.g. serial:///dev/ttyACM0:921600 for a Pixhawk on USB",
+        )
+        c.add_argument("--file", type=Path, help="the .params file (default: the shipped one)")
+        c.add_argument(
+            "--timeout-s", type=float, default=60.0, help="connection and download timeout"
+        )
+        c.set_defaults(func=_run, params_action=name)
+
+
+def _run(ns: argparse.Namespace) -> int:
+    import asyncio
+
+    return asyncio.run(_params(ns))
+
+
+async def _params(ns: argparse.Namespace) -> int:
+    from firmware_params import load_params, shipped_path
+    from onboard.flight import params
+    from onboard.flight.mavsdk_vehicle import MavsdkVehicle
+
+    path = ns.file or shipped_path()
+    expected = load_params(path)  # a broken file is named before any connection is tried
+    vehicle = MavsdkVehicle()
+    try:
+        await vehicle.connect(ns.connect, ns.timeout_s)
+        if ns.params_action == "check":
+            mismatches = await params.check(vehicle, expected, ns.timeout_s)
+            for m in mismatches:
+                print(m.describe())
+            if mismatches:
+                print(f"{len(mismatches)} parameter(s) differ from {path}")
+                return 1
+            print(f"all parameters match {path}")
+            return 0
+        written, left = await params.apply(vehicle, expected, ns.timeout_s)
+        left_names = {m.param.name for m in left}
+        for m in written:
+            if m.param.name not in left_names:
+                print(f"wrote {m.param.name} (was: {m.describe()})")
+        for m in left:
+            print(f"still differs: {m.describe()}")
+        print(f"{len(written) - len(left)} written, {len(left)} still differ from {path}")
+        return 1 if left else 0
+    except TimeoutError as exc:
+        from a3d.errors import A3DError
+
+        raise A3DError(f"reading parameters over {ns.connect}: {exc or 'timed out'}") from None
+    finally:
+        vehicle.close()

@@ -1,0 +1,170 @@
+"""From a navigation decision to a body-velocity setpoint: DroNet's control law, pure.
+
+A decision carries a steering angle ``theta`` (rad, right positive) and a collision
+probability ``p``. As DroNet does, the forward speed is ``v = v_max (1 - p)`` and both
+outputs are low-pass filtered per decision::
+
+    v_k     = (1 - alpha) v_{k-1}     + alpha v_max (1 - p_k)        alpha = 0.3
+    theta_k = (1 - beta)  theta_{k-1} + beta  theta_k(measured)      beta  = 0.5
+
+and the yaw rate is ``gain * theta_k``, clipped to ``yaw_rate_max``. A small altitude hold
+(``down = k (altitude - target)``, clipped) keeps the flight level, since a zero vertical
+velocity setpoint lets the altitude drift.
+
+Everything here takes time as an argument. :meth:`CommandLaw.setpoint` is what the
+setpoint keeper sends at ``now_ns``; when the newest decision is older than
+``decision_timeout_s`` it is a hover (all zero, ``hover`` set) and the filters restart from
+rest, so a drone that hovered accelerates smoothly again. Rad/s throughout: degrees only
+appear at the MAVSDK boundary.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from a3d.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class CommandLawConfig:
+    v_max_m_s: float = 3.0  # the paper's prototype speed; <= MPC_XY_VEL_MAX
+    alpha_velocity: float = 0.3  # DroNet's low-pass on the forward speed
+    beta_yaw: float = 0.5  # DroNet's low-pass on the steering angle
+    yaw_gain_per_s: float = 1.0  # yaw rate per radian of steering
+    yaw_rate_max_rad_s: float = math.radians(60.0)  # <= MC_YAWRATE_MAX
+    # Newest decision older (since it was ready) than this: hover. The slowest onboard
+    # pipeline of the paper (448 px on a Jetson Nano) takes ~0.7 s a decision.
+    decision_timeout_s: float = 1.5
+    max_capture_age_s: float = 2.0  # a decision about an older frame is never applied
+    altitude_gain_per_s: float = 0.8
+    vertical_speed_max_m_s: float = 1.0  # <= MPC_Z_VEL_MAX_DN
+
+    def __post_init__(self) -> None:
+        checks = {
+            "v_max_m_s": 0.0 <= self.v_max_m_s <= 20.0,
+            "alpha_velocity": 0.0 < self.alpha_velocity <= 1.0,
+            "beta_yaw": 0.0 < self.beta_yaw <= 1.0,
+            "yaw_gain_per_s": 0.0 <= self.yaw_gain_per_s <= 20.0,
+            "yaw_rate_max_rad_s": 0.0 <= self.yaw_rate_max_rad_s <= math.radians(360.0),
+            "decision_timeout_s": 0.0 < self.decision_timeout_s <= 60.0,
+            "max_capture_age_s": 0.0 < self.max_capture_age_s <= 60.0,
+            "altitude_gain_per_s": 0.0 <= self.altitude_gain_per_s <= 10.0,
+            "vertical_speed_max_m_s": 0.0 <= self.vertical_speed_max_m_s <= 5.0,
+        }
+        for name, ok in checks.items():
+            value = getattr(self, name)
+            if not (ok and math.isfinite(value)):
+                raise ConfigError(f"command law: {name} = {value} is out of range")
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the law needs of a NavDecision (see :func:`from_nav_decision`)."""
+
+    steering_rad: float
+    collision_prob: float
+    capture_time_ns: int
+    ready_time_ns: int
+
+
+@dataclass(frozen=True)
+class BodySetpoint:
+    forward_m_s: float
+    right_m_s: float
+    down_m_s: float
+    yaw_rate_rad_s: float
+    hover: bool
+    decision_capture_time_ns: int  # 0 before the first decision and while hovering
+
+
+HOVER = BodySetpoint(0.0, 0.0, 0.0, 0.0, True, 0)
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+class CommandLaw:
+    def __init__(self, cfg: CommandLawConfig | None = None) -> None:
+        self.cfg = cfg or CommandLawConfig()
+        self._v = 0.0
+        self._theta = 0.0
+        self._newest: Decision | None = None
+        self.rejected = 0
+
+    @property
+    def newest(self) -> Decision | None:
+        return self._newest
+
+    def reset(self) -> None:
+        """Back to rest: the next decision starts the filters from zero."""
+        self._v = 0.0
+        self._theta = 0.0
+
+    def update(self, d: Decision, now_ns: int) -> str:
+        """Filter a new decision in; returns "" or why it was refused (nothing changes then).
+
+        A decision with NaN outputs, about a frame older than the newest one already applied
+        (a late offload reply overtaken by a local result), or about a frame older than
+        ``max_capture_age_s``, must not steer the drone.
+        """
+        why = ""
+        if not (math.isfinite(d.steering_rad) and math.isfinite(d.collision_prob)):
+            why = f"not finite: steering {d.steering_rad}, collision {d.collision_prob}"
+        elif self._newest is not None and d.capture_time_ns <= self._newest.capture_time_ns:
+            why = "about a frame older than the newest decision"
+        elif now_ns - d.capture_time_ns > self.cfg.max_capture_age_s * 1e9:
+            why = f"its frame is {(now_ns - d.capture_time_ns) / 1e9:.2f} s old"
+        if why:
+            self.rejected += 1
+            return why
+        theta = _clip(d.steering_rad, -math.pi, math.pi)
+        p = _clip(d.collision_prob, 0.0, 1.0)
+        c = self.cfg
+        self._v = (1.0 - c.alpha_velocity) * self._v + c.alpha_velocity * c.v_max_m_s * (1.0 - p)
+        self._theta = (1.0 - c.beta_yaw) * self._theta + c.beta_yaw * theta
+        self._newest = d
+        return ""
+
+    def stale(self, now_ns: int) -> bool:
+        """Whether the newest decision is too old to fly on (or there is none yet)."""
+        if self._newest is None:
+            return True
+        return now_ns - self._newest.ready_time_ns > self.cfg.decision_timeout_s * 1e9
+
+    def setpoint(
+        self, now_ns: int, altitude_m: float | None = None, target_altitude_m: float | None = None
+    ) -> BodySetpoint:
+        """The setpoint to send at ``now_ns`` (a hover when the decisions have gone stale)."""
+        c = self.cfg
+        down = 0.0
+        if (
+            altitude_m is not None
+            and target_altitude_m is not None
+            and math.isfinite(altitude_m)
+            and math.isfinite(target_altitude_m)
+        ):
+            vmax = c.vertical_speed_max_m_s
+            down = _clip(c.altitude_gain_per_s * (altitude_m - target_altitude_m), -vmax, vmax)
+        if self.stale(now_ns):
+            self.reset()
+            return BodySetpoint(0.0, 0.0, down, 0.0, True, 0)
+        assert self._newest is not None
+        yaw_rate = _clip(
+            c.yaw_gain_per_s * self._theta, -c.yaw_rate_max_rad_s, c.yaw_rate_max_rad_s
+        )
+        forward = _clip(self._v, 0.0, c.v_max_m_s)
+        return BodySetpoint(forward, 0.0, down, yaw_rate, False, self._newest.capture_time_ns)
+
+
+def from_nav_decision(msg: object) -> Decision:
+    """A :class:`Decision` from an ``a3d.msgs.NavDecision`` (duck-typed: any object with
+    ``steering_rad``, ``collision_prob``, ``capture_time_ns`` and ``ready_time_ns``)."""
+    ready = int(getattr(msg, "ready_time_ns", 0)) or int(getattr(msg, "timestamp_ns", 0))
+    return Decision(
+        steering_rad=float(getattr(msg, "steering_rad", math.nan)),
+        collision_prob=float(getattr(msg, "collision_prob", math.nan)),
+        capture_time_ns=int(getattr(msg, "capture_time_ns", 0)),
+        ready_time_ns=ready,
+    )

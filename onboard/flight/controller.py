@@ -1,0 +1,493 @@
+"""The flight controller the onboard app drives: bring-up, offboard, the setpoint keeper,
+the watchdogs, pilot takeover, landing.
+
+Life cycle::
+
+    fc = FlightController(FlightConfig(...))
+    fc.on_setpoint.append(log_setpoint)        # every VelocitySetpoint sent
+    fc.on_mode_change.append(log_mode)         # every FlightModeChange
+    await fc.connect("udpin://0.0.0.0:14540")
+    await fc.bring_up(altitude_m=5.0)          # health, arm, take off, climb
+    await fc.start_offboard()                  # prime, OFFBOARD, keeper + guards running
+    fc.submit(nav_decision)                    # as often as decisions come; never blocks
+    ...
+    await fc.land()
+    await fc.shutdown()
+
+Safety rules it keeps (ARCHITECTURE.md, "Safety rules on board"):
+
+* the keeper sends at ``setpoint_rate_hz`` (>= 20 Hz) on absolute deadlines whatever the
+  app does, and at once when a decision arrives;
+* the newest decision older than ``decision_timeout_s``: zero velocity (hover); stale for
+  ``stall_action_after_s``: Hold or Land (``stall_action``); the event loop itself
+  blocked: the :class:`LoopStallGuard` thread hovers, then holds or lands;
+* the flight mode leaves OFFBOARD (pilot, failsafe, ground station): commanding stops at
+  once (checked on MAVSDK's thread, before the loop wakes), and the controller never
+  switches back by itself.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import enum
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal
+
+from a3d import msgs
+from a3d.clock import Clock, MonotonicClock
+from a3d.errors import A3DError, ConfigError
+from onboard.flight.command_law import (
+    BodySetpoint,
+    CommandLaw,
+    CommandLawConfig,
+    Decision,
+    from_nav_decision,
+)
+from onboard.flight.mavsdk_vehicle import MavsdkVehicle, VehicleError
+from onboard.flight.stall_guard import LoopStallGuard
+
+log = logging.getLogger(__name__)
+
+OFFBOARD = msgs.FlightMode.FLIGHT_MODE_OFFBOARD
+_PILOT_MODES = (
+    msgs.FlightMode.FLIGHT_MODE_POSCTL,
+    msgs.FlightMode.FLIGHT_MODE_ALTCTL,
+    msgs.FlightMode.FLIGHT_MODE_MANUAL,
+)
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    law: CommandLawConfig = field(default_factory=CommandLawConfig)
+    setpoint_rate_hz: float = 30.0
+    stall_action: Literal["hold", "land"] = "hold"
+    stall_action_after_s: float = 5.0  # no fresh decision this long: hold/land
+    loop_stall_hover_s: float = 0.3  # event loop blocked this long: the guard hovers
+    loop_stall_action_s: float = 2.0  # blocked this long: the guard holds/lands
+    hold_altitude: bool = True
+    connect_timeout_s: float = 30.0
+    health_timeout_s: float = 60.0
+    command_timeout_s: float = 10.0
+    takeoff_timeout_s: float = 60.0
+    land_timeout_s: float = 120.0
+    altitude_tolerance_m: float = 0.3
+
+    def __post_init__(self) -> None:
+        if not 20.0 <= self.setpoint_rate_hz <= 200.0:
+            raise ConfigError(
+                f"setpoint_rate_hz {self.setpoint_rate_hz} must be within 20..200: "
+                "PX4 needs > 2 Hz, the stack promises >= 20 Hz"
+            )
+        if self.stall_action not in ("hold", "land"):
+            raise ConfigError(f"stall_action {self.stall_action!r} must be 'hold' or 'land'")
+        if not 0 < self.loop_stall_hover_s < self.loop_stall_action_s:
+            raise ConfigError("need 0 < loop_stall_hover_s < loop_stall_action_s")
+        if not self.stall_action_after_s > self.law.decision_timeout_s:
+            raise ConfigError("stall_action_after_s must exceed the law's decision_timeout_s")
+
+
+class State(enum.Enum):
+    IDLE = "idle"
+    CONNECTED = "connected"
+    AIRBORNE = "airborne"  # taken off, not commanding
+    OFFBOARD = "offboard"  # the keeper is commanding
+    RELEASED = "released"  # left OFFBOARD (pilot, failsafe, stall action): not commanding
+    LANDED = "landed"
+    CLOSED = "closed"
+
+
+class FlightControllerError(A3DError):
+    pass
+
+
+class FlightController:
+    def __init__(
+        self,
+        config: FlightConfig | None = None,
+        *,
+        clock: Clock | None = None,
+        vehicle: MavsdkVehicle | None = None,
+    ) -> None:
+        self.cfg = config or FlightConfig()
+        self.clock = clock or MonotonicClock()
+        self.vehicle = vehicle or MavsdkVehicle()
+        self.law = CommandLaw(self.cfg.law)
+        self.on_setpoint: list[Callable[[msgs.VelocitySetpoint], None]] = []
+        self.on_mode_change: list[Callable[[msgs.FlightModeChange], None]] = []
+        self.state = State.IDLE
+        self.release_reason = ""
+        self.target_altitude_m: float | None = None
+        # Read and written from MAVSDK's thread and the guard thread: plain attributes
+        # whose single assignments are atomic under the GIL.
+        self._commanding = False
+        self._offboard_confirmed = False
+        self._last_tick_ns = 0
+        self._mode = msgs.FlightMode.FLIGHT_MODE_UNKNOWN
+        self._expected_modes: set[msgs.FlightMode] = set()
+        self._wake = asyncio.Event()
+        self._keeper: asyncio.Task[None] | None = None
+        self._stall_task: asyncio.Task[None] | None = None
+        self._guard: LoopStallGuard | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._offboard_started_ns = 0
+        self._guard_reason = ""
+        self._scripted: BodySetpoint | None = None
+        self._scripted_ns = 0
+        self.setpoints_sent = 0
+        self.decisions_rejected = 0
+
+    # --- queries ----------------------------------------------------------------------------
+
+    @property
+    def commanding(self) -> bool:
+        return self._commanding
+
+    @property
+    def flight_mode(self) -> msgs.FlightMode:
+        return self._mode
+
+    # --- connection -------------------------------------------------------------------------
+
+    async def connect(self, url: str) -> None:
+        self._loop = asyncio.get_running_loop()
+        self.vehicle.on_flight_mode = self._on_flight_mode_thread
+        await self.vehicle.connect(url, self.cfg.connect_timeout_s)
+        self.state = State.CONNECTED
+
+    def _on_flight_mode_thread(self, fm: msgs.FlightMode) -> None:
+        """On MAVSDK's thread, at every heartbeat: stop commanding the moment OFFBOARD ends."""
+        if fm == self._mode:
+            return
+        if fm == OFFBOARD and self._commanding:
+            self._offboard_confirmed = True
+        elif self._commanding and self._offboard_confirmed and fm != OFFBOARD:
+            self._commanding = False
+        t_ns = self.clock.now_ns()
+        previous, self._mode = self._mode, fm
+        if self._loop is not None:
+            self._loop.call_soon_threadsafe(self._mode_changed, previous, fm, t_ns)
+
+    def _mode_changed(self, previous: msgs.FlightMode, current: msgs.FlightMode, t_ns: int) -> None:
+        if self._guard_reason and previous == OFFBOARD:
+            reason = self._guard_reason
+        elif current in self._expected_modes:
+            reason = "commanded by the flight controller"
+        elif previous == OFFBOARD and current in _PILOT_MODES:
+            reason = "pilot takeover"
+        elif previous == OFFBOARD:
+            reason = "left offboard: autopilot failsafe or ground station"
+        else:
+            reason = ""
+        if previous == OFFBOARD and self.state is State.OFFBOARD and not self._commanding:
+            self._release(reason or "left offboard")
+        change = msgs.FlightModeChange(
+            timestamp_ns=t_ns, previous=previous, current=current, reason=reason
+        )
+        log.info(
+            "flight mode %s -> %s %s",
+            msgs.FlightMode.Name(previous),
+            msgs.FlightMode.Name(current),
+            reason,
+        )
+        for cb in self.on_mode_change:
+            cb(change)
+
+    def _release(self, reason: str) -> None:
+        """Commanding is over for this flight; the pilot or the autopilot has the drone."""
+        self._commanding = False
+        if self.state is State.OFFBOARD:
+            self.state = State.RELEASED
+            self.release_reason = reason
+            log.warning("flight controller released the drone: %s", reason)
+        self._wake.set()
+
+    # --- bring-up ---------------------------------------------------------------------------
+
+    async def bring_up(self, altitude_m: float) -> None:
+        """Wait for health, arm, take off and climb to ``altitude_m`` above home."""
+        if self.state is not State.CONNECTED:
+            raise FlightControllerError(
+                f"bring_up needs a connected vehicle, not {self.state.value}"
+            )
+        if not (math.isfinite(altitude_m) and 1.0 <= altitude_m <= 120.0):
+            raise ConfigError(f"flight altitude {altitude_m} m must be within 1..120 m")
+        v, cfg = self.vehicle, self.cfg
+        await v.health.wait_for(
+            lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable,
+            cfg.health_timeout_s,
+            "health: global position, home position and armable",
+        )
+        await v.set_takeoff_altitude(altitude_m, cfg.command_timeout_s)
+        await v.action("arm", cfg.command_timeout_s)
+        try:
+            self._expected_modes = {
+                msgs.FlightMode.FLIGHT_MODE_TAKEOFF,
+                msgs.FlightMode.FLIGHT_MODE_HOLD,
+            }
+            await v.action("takeoff", cfg.command_timeout_s)
+            await v.in_air.wait_for(bool, cfg.takeoff_timeout_s, "in air after take-off")
+            await v.position.wait_for(
+                lambda p: p.relative_altitude_m >= altitude_m - cfg.altitude_tolerance_m,
+                cfg.takeoff_timeout_s,
+                f"altitude {altitude_m:g} m",
+            )
+        except BaseException:
+            await self._abort_bring_up()
+            raise
+        self.target_altitude_m = altitude_m
+        self.state = State.AIRBORNE
+
+    async def _abort_bring_up(self) -> None:
+        with contextlib.suppress(A3DError, asyncio.TimeoutError):
+            if self.vehicle.in_air.value:
+                await self.vehicle.action("land", self.cfg.command_timeout_s)
+            else:
+                await self.vehicle.action("disarm", self.cfg.command_timeout_s)
+
+    # --- offboard ---------------------------------------------------------------------------
+
+    async def start_offboard(self) -> None:
+        """Prime a zero setpoint, switch to OFFBOARD, run the keeper and the guards."""
+        if self.state is not State.AIRBORNE:
+            raise FlightControllerError(
+                f"start_offboard needs an airborne vehicle, not {self.state.value}"
+            )
+        v = self.vehicle
+        self.law.reset()
+        self._offboard_confirmed = False
+        self._commanding = True
+        self._offboard_started_ns = self.clock.now_ns()
+        self._last_tick_ns = time.monotonic_ns()
+        # The keeper streams (a hover: no decision yet) before and while the switch happens.
+        self._keeper = asyncio.create_task(self._keep(), name="setpoint-keeper")
+        try:
+            await asyncio.sleep(0)  # let the keeper send its first setpoint: the prime
+            self._expected_modes = {OFFBOARD}
+            try:
+                await v.start_offboard(self.cfg.command_timeout_s)
+            except VehicleError as exc:
+                if "NO_SETPOINT_SET" not in str(exc):
+                    raise
+                # A heartbeat between prime and start made MAVSDK drop the prime: again.
+                v.send_velocity_body(0.0, 0.0, 0.0, 0.0)
+                await v.start_offboard(self.cfg.command_timeout_s)
+            await v.flight_mode.wait_for(
+                lambda m: m == OFFBOARD, 3.0, "heartbeat reporting OFFBOARD"
+            )
+            self._offboard_confirmed = True
+        except BaseException as exc:
+            self._commanding = False
+            await self._stop_keeper()
+            log.error("offboard start failed (%s): landing", exc)
+            with contextlib.suppress(A3DError):
+                await self.vehicle.action("land", self.cfg.command_timeout_s)
+            self.state = State.AIRBORNE
+            if isinstance(exc, VehicleError):
+                raise FlightControllerError(
+                    f"offboard refused: {exc}; the drone is landing"
+                ) from None
+            raise
+        self.state = State.OFFBOARD
+        self._guard = LoopStallGuard(
+            last_tick_ns=lambda: self._last_tick_ns,
+            commanding=lambda: self._commanding,
+            hover=self._guard_hover,
+            action=self._guard_action,
+            hover_after_s=self.cfg.loop_stall_hover_s,
+            action_after_s=self.cfg.loop_stall_action_s,
+        )
+        self._guard.start()
+
+    def _guard_hover(self) -> None:
+        self.vehicle.send_velocity_body(0.0, 0.0, 0.0, 0.0)
+
+    def _guard_action(self) -> None:
+        """On the guard's thread: the event loop is blocked, so hold/land from here."""
+        self._guard_reason = f"event loop stalled: {self.cfg.stall_action}"
+        self.vehicle.action_blocking(self.cfg.stall_action)
+
+    def submit_velocity(
+        self, forward_m_s: float, right_m_s: float, down_m_s: float, yaw_rate_rad_s: float
+    ) -> bool:
+        """A scripted body velocity instead of the law's output (tests, calibration flights).
+
+        It is held like a decision: applied at once, hover once older than the law's
+        ``decision_timeout_s``, the stall action after ``stall_action_after_s``. Values
+        are clipped to the law's limits; a NaN is refused.
+        """
+        vals = (forward_m_s, right_m_s, down_m_s, yaw_rate_rad_s)
+        if not all(math.isfinite(x) for x in vals):
+            self.decisions_rejected += 1
+            log.warning("scripted velocity refused: not finite: %s", vals)
+            return False
+        c = self.cfg.law
+        vmax, zmax, rmax = c.v_max_m_s, c.vertical_speed_max_m_s, c.yaw_rate_max_rad_s
+        n = math.hypot(forward_m_s, right_m_s)
+        k = vmax / n if n > vmax else 1.0
+        self._scripted = BodySetpoint(
+            forward_m_s * k,
+            right_m_s * k,
+            max(-zmax, min(zmax, down_m_s)),
+            max(-rmax, min(rmax, yaw_rate_rad_s)),
+            False,
+            0,
+        )
+        self._scripted_ns = self.clock.now_ns()
+        self._wake.set()
+        return True
+
+    def _setpoint(self, now_ns: int, altitude_m: float | None) -> BodySetpoint:
+        law_sp = self.law.setpoint(now_ns, altitude_m, self.target_altitude_m)
+        sc = self._scripted
+        newest = self.law.newest
+        if sc is None or (newest is not None and newest.ready_time_ns > self._scripted_ns):
+            return law_sp
+        if now_ns - self._scripted_ns > self.cfg.law.decision_timeout_s * 1e9:
+            return law_sp  # stale: the law's hover (with its altitude hold)
+        return sc
+
+    def submit(self, decision: msgs.NavDecision | Decision) -> bool:
+        """Give the newest decision to the keeper; it is applied at once. Never blocks."""
+        d = decision if isinstance(decision, Decision) else from_nav_decision(decision)
+        why = self.law.update(d, self.clock.now_ns())
+        if why:
+            self.decisions_rejected += 1
+            log.warning("decision refused: %s", why)
+            return False
+        self._wake.set()
+        return True
+
+    async def _keep(self) -> None:
+        loop = asyncio.get_running_loop()
+        period = 1.0 / self.cfg.setpoint_rate_hz
+        deadline = loop.time()
+        while self._commanding:
+            self._wake.clear()
+            now_ns = self.clock.now_ns()
+            alt = None
+            pos = self.vehicle.position
+            if (
+                self.cfg.hold_altitude
+                and pos.value is not None
+                and time.monotonic_ns() - pos.received_ns < 1e9
+            ):
+                alt = pos.value.relative_altitude_m
+            sp = self._setpoint(now_ns, alt)
+            if not self._still_commanding():
+                break  # the mode changed while we computed: not one more setpoint
+            self.vehicle.send_velocity_body(
+                sp.forward_m_s, sp.right_m_s, sp.down_m_s, sp.yaw_rate_rad_s
+            )
+            self._last_tick_ns = time.monotonic_ns()
+            self.setpoints_sent += 1
+            msg = msgs.VelocitySetpoint(
+                timestamp_ns=now_ns,
+                forward_m_s=sp.forward_m_s,
+                right_m_s=sp.right_m_s,
+                down_m_s=sp.down_m_s,
+                yaw_rate_rad_s=sp.yaw_rate_rad_s,
+                decision_capture_time_ns=sp.decision_capture_time_ns,
+                hover=sp.hover,
+            )
+            for cb in self.on_setpoint:
+                cb(msg)
+            self._check_decision_stall(now_ns)
+            # Absolute deadlines; a decision arriving early re-phases the stream from now.
+            deadline += period
+            now = loop.time()
+            if deadline < now:
+                deadline = now + period if now - deadline > period else deadline + period
+            # Wake exactly when the output would change by itself (a decision goes stale),
+            # so the hover goes out at the limit, not up to a period after it.
+            change_s = self._next_change_ns(now_ns)
+            wake_at = deadline
+            if change_s is not None:
+                wake_at = min(deadline, loop.time() + (change_s - self.clock.now_ns()) / 1e9 + 1e-4)
+            try:
+                await asyncio.wait_for(self._wake.wait(), max(0.0, wake_at - loop.time()))
+                deadline = loop.time()  # woken by a decision: send it now
+            except TimeoutError:
+                if wake_at < deadline:
+                    deadline = loop.time()  # gone stale: send the hover now, re-phase
+
+    def _next_change_ns(self, now_ns: int) -> int | None:
+        """When the setpoint would change without new input (a decision timing out)."""
+        timeout_ns = round(self.cfg.law.decision_timeout_s * 1e9)
+        times = []
+        newest = self.law.newest
+        if newest is not None:
+            times.append(newest.ready_time_ns + timeout_ns)
+        if self._scripted is not None:
+            times.append(self._scripted_ns + timeout_ns)
+        future = [t for t in times if t >= now_ns]
+        return min(future) if future else None
+
+    def _check_decision_stall(self, now_ns: int) -> None:
+        newest = self.law.newest
+        since_ns = max(
+            newest.ready_time_ns if newest else 0, self._scripted_ns, self._offboard_started_ns
+        )
+        if self._stall_task is None and now_ns - since_ns > self.cfg.stall_action_after_s * 1e9:
+            self._commanding = False
+            why = f"no fresh decision for {self.cfg.stall_action_after_s:g} s"
+            why += f": {self.cfg.stall_action}"
+            log.error("app stalled: %s", why)
+            self._expected_modes = {
+                msgs.FlightMode.FLIGHT_MODE_HOLD
+                if self.cfg.stall_action == "hold"
+                else msgs.FlightMode.FLIGHT_MODE_LAND
+            }
+            self._release(why)
+            self._stall_task = asyncio.create_task(
+                self.vehicle.action(self.cfg.stall_action, self.cfg.command_timeout_s)
+            )
+
+    def _still_commanding(self) -> bool:
+        """Re-read the flag another thread may have cleared since the loop last looked."""
+        return self._commanding
+
+    async def _stop_keeper(self) -> None:
+        self._commanding = False
+        self._wake.set()
+        if self._keeper is not None:
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._keeper
+            self._keeper = None
+
+    # --- the end ----------------------------------------------------------------------------
+
+    async def land(self) -> None:
+        """Stop commanding, land, wait until on the ground and disarmed."""
+        if self.state is State.OFFBOARD:
+            self.state = State.AIRBORNE  # we let go ourselves: not a release
+        await self._stop_keeper()
+        if self._guard is not None:
+            self._guard.stop()
+            self._guard = None
+        v = self.vehicle
+        if self.state in (State.OFFBOARD, State.RELEASED, State.AIRBORNE) or v.in_air.value:
+            self._expected_modes = {msgs.FlightMode.FLIGHT_MODE_LAND}
+            await v.action("land", self.cfg.command_timeout_s)
+            await v.in_air.wait_for(lambda x: not x, self.cfg.land_timeout_s, "landed")
+            await v.armed.wait_for(
+                lambda x: not x, self.cfg.land_timeout_s, "disarmed after landing"
+            )
+        self.state = State.LANDED
+
+    async def shutdown(self) -> None:
+        """Release everything (does not land: call ``land()`` first in flight)."""
+        await self._stop_keeper()
+        if self._guard is not None:
+            self._guard.stop()
+            self._guard = None
+        if self._stall_task is not None:
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(self._stall_task, self.cfg.command_timeout_s)
+        self.vehicle.on_flight_mode = None
+        self.vehicle.close()
+        self.state = State.CLOSED
