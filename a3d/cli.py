@@ -20,6 +20,7 @@ from a3d.errors import A3DError
 # Modules with a ``register(subparsers)`` function, in the order their commands are listed.
 COMMAND_MODULES: tuple[str, ...] = (
     "a3d.review",
+    "onboard.app_cli",
     "groundstation.cli",
     "hil.cli",
     "hil.model_cli",

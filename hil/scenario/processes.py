@@ -118,14 +118,31 @@ class ProcessGroup:
 
     def check(self) -> None:
         """Raise :class:`ProcessFailed` if a critical child has exited."""
+        self.check_except(set())
+
+    def check_except(self, names: set[str]) -> None:
+        """As :meth:`check`, but the children in ``names`` may exit (they end by design)."""
         for c in self.children:
             rc = c.returncode
-            if rc is not None and c.critical:
+            if rc is not None and c.critical and c.name not in names:
                 tail = c.tail()
                 raise ProcessFailed(
                     f"{c.name} exited with code {rc}"
                     + (f"; its last output ({c.log_path}):\n{tail}" if tail else "")
                 )
+
+    def signal(self, child: Child, sig: int = signal.SIGTERM) -> None:
+        """Ask ``child`` to stop (SIGTERM by default) without waiting for it."""
+        if child.returncode is None:
+            with contextlib.suppress(ProcessLookupError):
+                child.proc.send_signal(sig)
+
+    def kill(self, child: Child) -> None:
+        """SIGKILL ``child`` and its process group at once (fault injection)."""
+        if child.returncode is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(child.proc.pid, signal.SIGKILL)
+            child.proc.wait(10.0)
 
     def wait_for(self, child: Child, timeout_s: float) -> int | None:
         """Wait for ``child`` to exit by itself; None if it is still running."""

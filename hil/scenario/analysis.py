@@ -1,0 +1,215 @@
+"""After a HIL flight: the ground truth of every decision, QoN, latency, the final log.
+
+The ground truth of a decision is the model's 448 px, JPEG-95 prediction on the frame
+rendered at the pose where the decision was *applied* (paper Sec. III-A): the drone's
+true pose at ``applied_time_ns``, interpolated between the simulator's logged poses, seen
+through the same camera and appearance as in flight. QoN (Eq. 2) is computed per window
+of tau seconds; the flight's QoN is the mean over its windows, as the scheduler's reward.
+
+The final log is the flight's raw log with ``/analysis/truth`` and ``/analysis/qon`` added
+(and the summary in its metadata), so one file holds the flight and its verdict.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from google.protobuf.message import Message
+
+from a3d import msgs
+from a3d.flight_log import FlightLogReader, FlightLogWriter
+from a3d.nav.engines import NavEngine
+from a3d.qon import EPSILON_RAD, WINDOW_S, windowed_qon
+from hil.world.appearance import Appearance
+from hil.world.camera import DronePose
+from hil.world.renderer import Renderer
+
+NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class FlightAnalysis:
+    decisions: int  # applied decisions
+    qon: float  # mean of the window QoNs
+    qon_windows: list[float]
+    latency_ms_p50: float
+    latency_ms_p95: float
+    offload_ratio: float
+    fallbacks: int
+    mean_abs_error_rad: float
+
+
+def _interp_pose(times: list[int], states: list[msgs.VehicleState], t: int) -> DronePose | None:
+    if not times:
+        return None
+    i = bisect.bisect_left(times, t)
+    if i == 0 or i == len(times):
+        s = states[min(i, len(times) - 1)]
+        p = s.position_ned_m
+        return DronePose(p.x, p.y, p.z, s.yaw_rad, s.pitch_rad, s.roll_rad)
+    t0, t1 = times[i - 1], times[i]
+    a, b = states[i - 1], states[i]
+    w = (t - t0) / (t1 - t0) if t1 > t0 else 0.0
+
+    def lerp(x: float, y: float) -> float:
+        return x + w * (y - x)
+
+    def lerp_angle(x: float, y: float) -> float:
+        d = math.atan2(math.sin(y - x), math.cos(y - x))
+        return x + w * d
+
+    pa, pb = a.position_ned_m, b.position_ned_m
+    return DronePose(
+        lerp(pa.x, pb.x),
+        lerp(pa.y, pb.y),
+        lerp(pa.z, pb.z),
+        lerp_angle(a.yaw_rad, b.yaw_rad),
+        lerp(a.pitch_rad, b.pitch_rad),
+        lerp(a.roll_rad, b.roll_rad),
+    )
+
+
+def truth_at(
+    renderer: Renderer, appearance: Appearance, engine: NavEngine, pose: DronePose, seed: int
+) -> float:
+    """The ideal decision for the scene at ``pose``: 448 px, JPEG 95, no latency."""
+    img = renderer.render(pose, appearance, frame_seed=seed)
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 95])
+    assert ok
+    decoded = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+    assert decoded is not None
+    return engine.infer(np.asarray(decoded, np.uint8), 448).steering_rad
+
+
+def analyse_flight(
+    raw_log: Path,
+    final_log: Path,
+    renderer: Renderer,
+    appearance: Appearance,
+    engine: NavEngine,
+    *,
+    epsilon_rad: float = EPSILON_RAD,
+    window_s: float = WINDOW_S,
+    end_ns: int | None = None,
+    summary: dict[str, str] | None = None,
+) -> FlightAnalysis:
+    reader = FlightLogReader(raw_log)
+    records = list(reader.messages())
+    poses = [(r.time_ns, r.msg) for r in records if r.topic == "/sim/vehicle_pose"]
+    times = [t for t, _ in poses]
+    states: list[Any] = [s for _, s in poses]
+    decisions = [r.msg for r in records if r.topic == "/nav/decision"]
+    applied = [
+        d
+        for d in decisions
+        if isinstance(d, msgs.NavDecision) and d.applied_time_ns and math.isfinite(d.steering_rad)
+    ]
+    truths: list[msgs.DecisionTruth] = []
+    for i, d in enumerate(applied):
+        pose = _interp_pose(times, states, d.applied_time_ns)
+        if pose is None or pose.altitude_m < 0.2:
+            continue
+        truth = truth_at(renderer, appearance, engine, pose, i)
+        err = abs(d.steering_rad - truth)
+        truths.append(
+            msgs.DecisionTruth(
+                timestamp_ns=d.applied_time_ns,
+                capture_time_ns=d.capture_time_ns,
+                steering_rad=d.steering_rad,
+                truth_steering_rad=truth,
+                error_rad=err,
+                success=err <= epsilon_rad + 1e-12,
+            )
+        )
+    windows: list[msgs.QonWindow] = []
+    qons: list[float] = []
+    if truths:
+        start = min(t.timestamp_ns for t in truths)
+        stop = max(end_ns or 0, max(t.timestamp_ns for t in truths) + 1)
+        qons = list(
+            windowed_qon(
+                [(t.timestamp_ns - start) / NS for t in truths],
+                [t.steering_rad for t in truths],
+                [t.truth_steering_rad for t in truths],
+                0.0,
+                (stop - start) / NS,
+                window_s,
+                epsilon_rad,
+            )
+        )
+        for k, q in enumerate(qons):
+            w0 = start + round(k * window_s * NS)
+            w1 = start + round((k + 1) * window_s * NS)
+            inside = [t for t in truths if w0 <= t.timestamp_ns < w1]
+            windows.append(
+                msgs.QonWindow(
+                    timestamp_ns=w1,
+                    window_start_ns=w0,
+                    qon=q,
+                    decisions=len(inside),
+                    successes=sum(t.success for t in inside),
+                    epsilon_rad=epsilon_rad,
+                )
+            )
+    lat = np.array([(d.applied_time_ns - d.capture_time_ns) / 1e6 for d in applied])
+    n = len(applied)
+    result = FlightAnalysis(
+        decisions=n,
+        qon=float(np.mean(qons)) if qons else 0.0,
+        qon_windows=qons,
+        latency_ms_p50=float(np.percentile(lat, 50)) if n else math.nan,
+        latency_ms_p95=float(np.percentile(lat, 95)) if n else math.nan,
+        offload_ratio=(
+            sum(d.location == msgs.Location.LOCATION_EDGE for d in applied) / n if n else 0.0
+        ),
+        fallbacks=sum(d.fallback != msgs.NavDecision.Fallback.FALLBACK_NONE for d in applied),
+        mean_abs_error_rad=float(np.mean([t.error_rad for t in truths])) if truths else math.nan,
+    )
+    _write_final(reader, records, truths, windows, final_log, result, summary or {})
+    return result
+
+
+def _write_final(
+    reader: FlightLogReader,
+    records: list[Any],
+    truths: list[msgs.DecisionTruth],
+    windows: list[msgs.QonWindow],
+    path: Path,
+    result: FlightAnalysis,
+    summary: dict[str, str],
+) -> None:
+    meta = dict(reader.flight_metadata())
+    meta.update(summary)
+    meta.update(
+        {
+            "qon": f"{result.qon:.4f}",
+            "decisions": str(result.decisions),
+            "offload_ratio": f"{result.offload_ratio:.4f}",
+            "latency_ms_p50": f"{result.latency_ms_p50:.1f}",
+            "latency_ms_p95": f"{result.latency_ms_p95:.1f}",
+            "analysed_from": str(reader.path),
+        }
+    )
+    offset = reader.offset_ns
+    # Same clock offset as the raw log, so every time stays exactly what it was.
+    w = FlightLogWriter(path, metadata=meta, monotonic_ns=0, unix_ns=offset)
+    try:
+        for name, data in reader.attachments.items():
+            media = "application/json" if name.endswith(".json") else "application/octet-stream"
+            w.attach(name, media, data)
+        extra: list[tuple[str, int, Message]] = [
+            ("/analysis/truth", t.timestamp_ns, t) for t in truths
+        ]
+        extra += [("/analysis/qon", q.timestamp_ns, q) for q in windows]
+        merged = [(r.topic, r.time_ns, r.msg) for r in records] + extra
+        merged.sort(key=lambda x: x[1])
+        for topic_name, t, m in merged:
+            w.write(topic_name, m, t)
+    finally:
+        w.close()

@@ -1,0 +1,123 @@
+"""``a3d hil run``: fly a route on a desk; ``a3d hil replay``: re-run a flight's decisions."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
+    from a3d.scheduler.policies import POLICY_NAMES
+    from hil.link.trace_spec import DEFAULT_TRACE
+
+    p = sub.add_parser(
+        "run",
+        help="fly a whole route on a desk: edge, link, autopilot, camera, onboard app",
+        description="Fly a route with every real part in its own process: the edge server "
+        "(CURVE, cgroup containers, allocator), a trace-shaped link, the mock PX4, the "
+        "simulated camera and the onboard app flying through MAVSDK. Ends at the route's "
+        "end, on a deviation or on the time limit; prints the summary; writes one MCAP log "
+        "per drone with the post-flight ground truth and QoN in it.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--route", default="campus", help="shipped route name or route file")
+    p.add_argument("--policy", choices=POLICY_NAMES, default="dynamic")
+    p.add_argument("--action", default=None, help="the action of --policy fixed")
+    p.add_argument(
+        "--trace",
+        action="append",
+        default=None,
+        help=f"bandwidth trace (file, synthetic:NAME|SEED[xSCALE], const:MBIT); "
+        f"repeat for several drones (default {DEFAULT_TRACE}; more drones get "
+        "the held-out levels B1..B4)",
+    )
+    p.add_argument("--v-max", type=float, default=3.0, help="v_max [m/s]")
+    p.add_argument("--altitude", type=float, default=2.5, help="flight altitude [m]")
+    p.add_argument(
+        "--device-profile",
+        default="up_core",
+        help="onboard device profile the drone's computer is padded to",
+    )
+    p.add_argument(
+        "--edge-profile",
+        default="paper_workstation",
+        help="edge device profile the edge's inference is padded to",
+    )
+    p.add_argument(
+        "--edge-cores",
+        type=float,
+        default=4.0,
+        help="lambda: the cores the edge's allocator divides among the drones",
+    )
+    p.add_argument("--allocator", choices=("a3d", "even", "agnostic", "nobounds"), default="a3d")
+    p.add_argument("--drones", type=int, default=1, help="drones flying at once (1-15)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--appearance", choices=("default", "plain", "random"), default="default")
+    p.add_argument("--delay-ms", type=float, default=10.0, help="one-way link delay")
+    p.add_argument(
+        "--clock",
+        choices=("real", "virtual"),
+        default="real",
+        help="virtual: one process, latencies from the profiles and the trace, "
+        "far faster than real time",
+    )
+    p.add_argument(
+        "--netem",
+        action="store_true",
+        help="shape the link in the kernel (network namespaces + tc; root only)",
+    )
+    p.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        help="seconds after take-off (default: 3x the route at v_max + 60)",
+    )
+    p.add_argument(
+        "--kill-edge-after",
+        type=float,
+        default=None,
+        metavar="S",
+        help="fault injection: SIGKILL the edge server S seconds into the flight",
+    )
+    p.add_argument("--insecure", action="store_true", help="plain TCP to the edge (no CURVE)")
+    p.add_argument(
+        "--log",
+        type=Path,
+        default=None,
+        help="flight log (default: logs/<date>-<time>-<route>-<policy>.mcap)",
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=_cmd_run)
+
+
+def _cmd_run(ns: argparse.Namespace) -> int:
+    from hil.link.trace_spec import DEFAULT_TRACE
+    from hil.scenario.runner import run_flight
+    from hil.scenario.spec import FlightSpec
+
+    spec = FlightSpec(
+        route=ns.route,
+        policy=ns.policy,
+        action=ns.action,
+        traces=tuple(ns.trace or [DEFAULT_TRACE]),
+        v_max_m_s=ns.v_max,
+        altitude_m=ns.altitude,
+        device_profile=ns.device_profile,
+        edge_profile=ns.edge_profile,
+        edge_cores=ns.edge_cores,
+        allocator=ns.allocator,
+        seed=ns.seed,
+        log=ns.log,
+        drones=ns.drones,
+        clock=ns.clock,
+        netem=ns.netem,
+        time_limit_s=ns.time_limit,
+        delay_ms=ns.delay_ms,
+        appearance=ns.appearance,
+        edge_kill_after_s=ns.kill_edge_after,
+        insecure=ns.insecure,
+    )
+    summary = run_flight(spec)
+    print(summary.to_json() if ns.json else summary.text(), flush=True)
+    return 0

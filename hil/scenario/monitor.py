@@ -1,0 +1,96 @@
+"""When a HIL flight ends, and how far it got. Pure: poses and times in, a verdict out.
+
+A flight ends at the route's end, on a deviation (lateral offset beyond half the road
+width, or a collision with an obstacle) or on a time limit. Its distance is the progress
+along the route from where the drone started to where it ended (the paper's flight
+distance); checks begin once the drone is airborne, so take-off on the start line never
+counts as a deviation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from a3d import msgs
+from hil.world.route import FlightEnd, Route
+
+NS = 1_000_000_000
+AIRBORNE_ALTITUDE_M = 1.0
+
+
+@dataclass
+class FlightMonitor:
+    route: Route
+    start_s_m: float = 0.0
+    time_limit_s: float = math.inf
+    airborne: bool = False
+    s_m: float = 0.0
+    lateral_m: float = 0.0
+    end: FlightEnd = FlightEnd.NONE
+    reason: str = ""
+    end_ns: int = 0
+    first_ns: int = 0
+    airborne_ns: int = 0
+    poses: int = 0
+    path_m: float = 0.0
+    _last_ne: tuple[float, float] | None = field(default=None, repr=False)
+
+    @property
+    def ended(self) -> bool:
+        return self.end is not FlightEnd.NONE or bool(self.reason)
+
+    @property
+    def distance_m(self) -> float:
+        return max(0.0, self.s_m - self.start_s_m)
+
+    @property
+    def completed(self) -> bool:
+        return self.end is FlightEnd.FINISHED
+
+    def on_pose(self, state: msgs.VehicleState, t_ns: int) -> bool:
+        """Take one ``/sim/vehicle_pose``; True when the flight has just ended."""
+        if self.ended:
+            return False
+        p = state.position_ned_m
+        if not all(math.isfinite(v) for v in (p.x, p.y, p.z)):
+            return False
+        self.poses += 1
+        if self.first_ns == 0:
+            self.first_ns = t_ns
+        altitude = -p.z
+        if self._last_ne is not None and self.airborne:
+            self.path_m += math.hypot(p.x - self._last_ne[0], p.y - self._last_ne[1])
+        self._last_ne = (p.x, p.y)
+        if not self.airborne and altitude >= AIRBORNE_ALTITUDE_M:
+            self.airborne = True
+            self.airborne_ns = t_ns
+        check = self.route.check(p.x, p.y, altitude, s_hint_m=self.s_m or self.start_s_m)
+        self.s_m, self.lateral_m = check.projection.s_m, check.projection.lateral_m
+        if self.airborne and check.end is not FlightEnd.NONE:
+            self.end, self.end_ns = check.end, t_ns
+            what = {
+                FlightEnd.FINISHED: "reached the end of the route",
+                FlightEnd.OFF_ROAD: f"left the road ({self.lateral_m:+.1f} m off the centre "
+                f"line, half width {self.route.half_width_m:g} m)",
+                FlightEnd.COLLISION: f"hit {check.obstacle.kind if check.obstacle else 'an'}"
+                " obstacle",
+            }
+            self.reason = f"{what[check.end]} at s = {self.s_m:.1f} m"
+            return True
+        if self.airborne and (t_ns - self.airborne_ns) / NS > self.time_limit_s:
+            self.reason = f"time limit of {self.time_limit_s:g} s after take-off"
+            self.end_ns = t_ns
+            return True
+        return False
+
+    def stop(self, reason: str, t_ns: int) -> None:
+        """End the flight for a reason from outside (a crash, Ctrl-C, a pilot takeover)."""
+        if not self.ended:
+            self.reason, self.end_ns = reason, t_ns
+
+    @property
+    def outcome(self) -> str:
+        if self.end is not FlightEnd.NONE:
+            return self.end.value
+        return "time_limit" if self.reason.startswith("time limit") else "stopped"

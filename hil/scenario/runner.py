@@ -1,0 +1,427 @@
+"""``a3d hil run``: a whole flight on a desk, every real part in its own process.
+
+One edge server; per drone a shaped link, a mock autopilot at the drone's start on the
+route, a simulated camera, and the onboard app (which flies through MAVSDK, offloads over
+the link and writes the flight log). The runner watches each drone's true pose and ends
+its flight at the route's end, on a deviation, or on the time limit: it sends the onboard
+app SIGTERM, which lands the drone and closes its log. Then it stops everything (also
+after Ctrl-C or any part crashing), computes the ground truth and QoN, writes the final
+logs and returns the summary.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import zmq
+
+from a3d import msgs
+from a3d.bus import Subscriber
+from a3d.curve_keys import generate_keypair
+from a3d.errors import A3DError, ConfigError
+from a3d.topics import topic
+from hil.scenario.monitor import FlightMonitor
+from hil.scenario.processes import Child, ProcessGroup, a3d_command, free_port, wait_until
+from hil.scenario.spec import START_SPACING_M, DroneSummary, FlightSpec, FlightSummary
+from hil.world.route import Route
+from hil.world.route_io import load_route
+
+log = logging.getLogger(__name__)
+NS = 1_000_000_000
+READY_TIMEOUT_S = 90.0
+
+
+@dataclass
+class DroneRun:
+    index: int
+    drone_id: str
+    start_s_m: float
+    trace: str
+    trace_offset_s: float
+    mavlink_port: int
+    pose_endpoint: str
+    frame_endpoint: str
+    link_port: int
+    raw_log: Path
+    final_log: Path
+    monitor: FlightMonitor
+    onboard: Child | None = None
+    subscriber: Subscriber[msgs.VehicleState] | None = None
+    stop_sent_ns: int = 0
+
+
+def route_map_json(route: Route) -> dict[str, object]:
+    """The route drawn top-down for ``a3d review`` (the log's ``map.json``)."""
+    import numpy as np
+
+    cl = route.centreline
+    s = np.linspace(0.0, route.length_m, max(2, int(route.length_m / 1.0)))
+    poses = [cl.pose_at(float(x)) for x in s]
+    hw = route.half_width_m
+    centre = [[p.north_m, p.east_m] for p in poses]
+
+    def edge(side: float) -> list[list[float]]:
+        return [
+            [
+                p.north_m - side * hw * math.sin(p.heading_rad),
+                p.east_m + side * hw * math.cos(p.heading_rad),
+            ]
+            for p in poses
+        ]
+
+    polys = []
+    for i, o in enumerate(route.obstacles):
+        r = max(o.radius_m, o.width_m / 2, o.length_m / 2, 0.2)
+        ang = np.linspace(0, 2 * math.pi, 12, endpoint=False)
+        polys.append(
+            {
+                "name": f"{o.kind}-{i}",
+                "color": [220, 80, 60],
+                "points_ne_m": [
+                    [o.north_m + r * math.cos(a), o.east_m + r * math.sin(a)] for a in ang
+                ],
+            }
+        )
+    return {
+        "frame": "local_ned",
+        "route": route.name,
+        "lines": [
+            {"name": "centreline", "points_ne_m": centre, "color": [200, 200, 80]},
+            {"name": "left_edge", "points_ne_m": edge(-1), "color": [150, 150, 150]},
+            {"name": "right_edge", "points_ne_m": edge(1), "color": [150, 150, 150]},
+        ],
+        "polygons": polys,
+    }
+
+
+class HilFlight:
+    def __init__(self, spec: FlightSpec) -> None:
+        self.spec = spec
+        self.route = load_route(spec.route)
+        self.work = Path(tempfile.mkdtemp(prefix="a3d-hil-"))
+        final = spec.log_path()
+        self.proc_dir = final.with_suffix("").with_name(final.stem + ".processes")
+        self.group = ProcessGroup(self.proc_dir)
+        self.final_log = final
+        self.drones: list[DroneRun] = []
+        self.edge: Child | None = None
+        self._zctx = zmq.Context()
+
+    # -- set-up ------------------------------------------------------------------------
+    def _keys(self) -> tuple[Path, Path]:
+        keys = self.work / "keys"
+        allow = self.work / "allow"
+        allow.mkdir(parents=True)
+        generate_keypair(keys, "edge")
+        for i in range(self.spec.drones):
+            files = generate_keypair(keys, f"d{i}")
+            shutil.copy(files.public, allow / files.public.name)
+        return keys, allow
+
+    def _start_edge(self, keys: Path, allow: Path) -> tuple[str, str]:
+        s = self.spec
+        ready = self.work / "edge-ready.json"
+        args = [
+            "edge",
+            "serve",
+            "--bind",
+            "tcp://127.0.0.1:*",
+            "--pub-bind",
+            "tcp://127.0.0.1:*",
+            "--allocator",
+            s.allocator,
+            "--cores",
+            str(s.edge_cores),
+            "--device-profile",
+            s.edge_profile,
+            "--ready-file",
+            str(ready),
+            "--stats-interval",
+            "30",
+        ]
+        if s.insecure:
+            args.append("--insecure")
+        else:
+            args += ["--server-key", str(keys / "edge.key_secret"), "--allow-keys", str(allow)]
+        # An edge killed on purpose (fault injection) must not fail the flight.
+        self.edge = self.group.start(
+            "edge", a3d_command(*args), critical=s.edge_kill_after_s is None
+        )
+        wait_until(ready.exists, READY_TIMEOUT_S, "the edge server to be ready", self.group)
+        info = json.loads(ready.read_text())
+        return info["offload"], info["pub"]
+
+    def _plan_drones(self) -> None:
+        s = self.spec
+        stem = self.final_log.stem
+        for i in range(s.drones):
+            start = min(i * START_SPACING_M, max(0.0, self.route.length_m - 50.0))
+            trace, offset = s.trace_for(i)
+            name = f"d{i}"
+            final = (
+                self.final_log if s.drones == 1 else self.final_log.with_name(f"{stem}-{name}.mcap")
+            )
+            self.drones.append(
+                DroneRun(
+                    index=i,
+                    drone_id=name,
+                    start_s_m=start,
+                    trace=trace,
+                    trace_offset_s=offset,
+                    mavlink_port=free_port(),
+                    pose_endpoint=f"tcp://127.0.0.1:{free_port()}",
+                    frame_endpoint=f"tcp://127.0.0.1:{free_port()}",
+                    link_port=free_port(),
+                    raw_log=self.work / f"{name}.raw.mcap",
+                    final_log=final,
+                    monitor=FlightMonitor(self.route, start, s.time_limit(self.route.length_m)),
+                )
+            )
+
+    def _start_drone(
+        self, d: DroneRun, edge_ep: str, edge_pub: str, keys: Path, t0_ns: int, map_path: Path
+    ) -> None:
+        s, g = self.spec, self.group
+        edge_host, edge_port = edge_ep.removeprefix("tcp://").rsplit(":", 1)
+        g.start(
+            f"{d.drone_id}-link",
+            a3d_command(
+                "hil",
+                "link",
+                "--listen",
+                f"127.0.0.1:{d.link_port}",
+                "--upstream",
+                f"{edge_host}:{edge_port}",
+                "--trace",
+                d.trace,
+                "--trace-offset-s",
+                str(d.trace_offset_s),
+                "--t0-ns",
+                str(t0_ns),
+                "--delay-ms",
+                str(s.delay_ms),
+                "--seed",
+                str(s.seed + d.index),
+            ),
+        )
+        start = self.route.pose_at(d.start_s_m)
+        g.start(
+            f"{d.drone_id}-autopilot",
+            a3d_command(
+                "hil",
+                "autopilot",
+                "--instance",
+                str(d.index),
+                "--offboard-port",
+                str(d.mavlink_port),
+                "--gcs-port",
+                "0",
+                "--control-endpoint",
+                "",
+                "--pose-endpoint",
+                d.pose_endpoint,
+                "--start-north-m",
+                f"{start.north_m:.3f}",
+                "--start-east-m",
+                f"{start.east_m:.3f}",
+                "--start-yaw-deg",
+                f"{math.degrees(start.heading_rad):.3f}",
+                "--seed",
+                str(s.seed + d.index),
+            ),
+        )
+        g.start(
+            f"{d.drone_id}-camera",
+            a3d_command(
+                "hil",
+                "camera",
+                "--route",
+                s.route,
+                "--pose-endpoint",
+                d.pose_endpoint,
+                "--frame-endpoint",
+                d.frame_endpoint,
+                "--seed",
+                str(s.seed),
+                "--appearance",
+                s.appearance,
+                "--camera-id",
+                f"{d.drone_id}-cam",
+            ),
+        )
+        d.subscriber = Subscriber(self._zctx, d.pose_endpoint, topic("/sim/vehicle_pose"))
+        args = [
+            "onboard",
+            "fly",
+            "--connect",
+            f"udpin://0.0.0.0:{d.mavlink_port}",
+            "--camera",
+            f"topic:{d.frame_endpoint}",
+            "--edge",
+            f"tcp://127.0.0.1:{d.link_port}",
+            "--edge-pub",
+            edge_pub,
+            "--drone-id",
+            d.drone_id,
+            "--policy",
+            s.policy,
+            "--v-max",
+            str(s.v_max_m_s),
+            "--altitude",
+            str(s.altitude_m),
+            "--device-profile",
+            s.device_profile,
+            "--log",
+            str(d.raw_log),
+            "--record",
+            f"/sim/vehicle_pose@{d.pose_endpoint}",
+            "--attach",
+            str(map_path),
+            "--meta",
+            f"route={s.route}",
+            "--meta",
+            f"trace={d.trace}",
+            "--meta",
+            f"seed={s.seed}",
+            "--max-flight-s",
+            str(d.monitor.time_limit_s + 120.0),
+            *s.extra_onboard_args,
+        ]
+        if s.action:
+            args += ["--action", s.action]
+        if not s.insecure:
+            args += [
+                "--edge-key",
+                str(keys / "edge.key"),
+                "--drone-secret",
+                str(keys / f"{d.drone_id}.key_secret"),
+            ]
+        d.onboard = g.start(f"{d.drone_id}-onboard", a3d_command(*args))
+
+    # -- the flight --------------------------------------------------------------------
+    def _watch(self) -> None:
+        """Follow every drone's true pose until all flights have ended."""
+        t_edge_kill = None
+        if self.spec.edge_kill_after_s is not None:
+            t_edge_kill = time.monotonic() + self.spec.edge_kill_after_s
+        while True:
+            self.group.check_except({d.onboard.name for d in self.drones if d.onboard})
+            now = time.monotonic_ns()
+            for d in self.drones:
+                assert d.subscriber is not None and d.onboard is not None
+                while (state := d.subscriber.recv(timeout_s=0)) is not None:
+                    if d.monitor.on_pose(state, now):
+                        log.warning("%s: %s", d.drone_id, d.monitor.reason)
+                if d.onboard.returncode is not None and not d.monitor.ended:
+                    d.monitor.stop(f"the onboard app exited (code {d.onboard.returncode})", now)
+                if d.monitor.ended and not d.stop_sent_ns:
+                    d.stop_sent_ns = now
+                    self.group.signal(d.onboard)  # SIGTERM: it lands and closes its log
+            if t_edge_kill is not None and time.monotonic() >= t_edge_kill and self.edge:
+                log.warning("fault injection: killing the edge server")
+                self.group.kill(self.edge)
+                t_edge_kill = None
+            if all(d.onboard is not None and d.onboard.returncode is not None for d in self.drones):
+                return
+            time.sleep(0.02)
+
+    def run(self) -> FlightSummary:
+        s = self.spec
+        t_start = time.monotonic()
+        try:
+            keys, allow = self._keys()
+            edge_ep, edge_pub = self._start_edge(keys, allow)
+            self._plan_drones()
+            map_path = self.work / "map.json"
+            map_path.write_text(json.dumps(route_map_json(self.route)))
+            t0 = time.monotonic_ns()
+            for d in self.drones:
+                self._start_drone(d, edge_ep, edge_pub, keys, t0, map_path)
+            self._watch()
+        except KeyboardInterrupt:
+            for d in self.drones:
+                d.monitor.stop("interrupted (Ctrl-C)", time.monotonic_ns())
+            for d in self.drones:
+                if d.onboard is not None:
+                    self.group.stop(d.onboard, grace_s=60.0)  # let it land
+        finally:
+            codes = self.group.stop_all(grace_s=15.0)
+            for d in self.drones:
+                if d.subscriber is not None:
+                    d.subscriber.close()
+            self._zctx.term()
+        log.info("processes ended: %s", codes)
+        summaries = [self._analyse(d) for d in self.drones]
+        shutil.rmtree(self.work, ignore_errors=True)
+        summary = FlightSummary.of(s, summaries)
+        summary.duration_s = (
+            summary.duration_s if math.isfinite(summary.duration_s) else time.monotonic() - t_start
+        )
+        return summary
+
+    def _analyse(self, d: DroneRun) -> DroneSummary:
+        from hil.scenario.analysis import analyse_flight
+        from hil.scenario.world_view import ground_truth_world
+
+        m = d.monitor
+        duration = (m.end_ns - m.airborne_ns) / NS if m.end_ns and m.airborne_ns else 0.0
+        end_reason = m.reason
+        if not d.raw_log.exists():
+            raise A3DError(
+                f"{d.drone_id}: the onboard app wrote no flight log; see "
+                f"{self.proc_dir / (d.drone_id + '-onboard.log')}"
+            )
+        d.final_log.parent.mkdir(parents=True, exist_ok=True)
+        renderer, appearance, engine = ground_truth_world(self.route, self.spec)
+        res = analyse_flight(
+            d.raw_log,
+            d.final_log,
+            renderer,
+            appearance,
+            engine,
+            end_ns=m.end_ns or None,
+            summary={
+                "drone_id": d.drone_id,
+                "outcome": m.outcome,
+                "end_reason": end_reason,
+                "distance_m": f"{m.distance_m:.2f}",
+                "duration_s": f"{duration:.2f}",
+                "completed": str(m.completed),
+            },
+        )
+        engine.close()
+        return DroneSummary(
+            drone_id=d.drone_id,
+            route=self.spec.route,
+            policy=self.spec.policy,
+            trace=d.trace,
+            completed=m.completed,
+            outcome=m.outcome,
+            end_reason=end_reason,
+            distance_m=m.distance_m,
+            duration_s=duration,
+            decisions=res.decisions,
+            qon=res.qon,
+            latency_ms_p50=res.latency_ms_p50,
+            latency_ms_p95=res.latency_ms_p95,
+            offload_ratio=res.offload_ratio,
+            fallbacks=res.fallbacks,
+            log_path=str(d.final_log),
+        )
+
+
+def run_flight(spec: FlightSpec) -> FlightSummary:
+    if spec.clock == "virtual":
+        from hil.scenario.virtual_flight import run_virtual_flight
+
+        return run_virtual_flight(spec)
+    if spec.netem:
+        raise ConfigError("--netem: see hil/link/netns_link.py (not wired to the runner yet)")
+    return HilFlight(spec).run()

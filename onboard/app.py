@@ -1,0 +1,464 @@
+"""The onboard app: camera -> scheduler -> executor -> flight controller, logged.
+
+Life cycle (as uvicorn's server): start-up (log, camera, model, edge link, autopilot
+bring-up, offboard), the main loop, and a graceful shutdown on SIGINT/SIGTERM, on the end
+of the flight or on a fault, which lands (or holds) the vehicle first and always closes
+the log so it can be reviewed.
+
+Decisions are made back to back, as the paper's control loop: the next frame is taken
+when the last decision is out, while the flight controller's setpoint keeper streams on
+its own. Every tau the scheduler picks the next window's action. A decision is logged
+once its first setpoint has gone out, with ``applied_time_ns`` set, so the log holds each
+decision's whole timing trail (end-to-end latency = applied - capture).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import psutil
+import zmq.asyncio
+
+from a3d import msgs
+from a3d.bus import AsyncSubscriber
+from a3d.clock import MonotonicClock
+from a3d.device_profile import load_onboard_profile
+from a3d.errors import A3DError, ConfigError
+from a3d.flight_log import BackgroundFlightLog, FlightLogWriter
+from a3d.nav.engines import load_engine
+from a3d.scheduler.actions import Action
+from a3d.scheduler.policies import make_policy
+from a3d.topics import topic
+from onboard.camera import CameraError, CameraFrame, open_camera
+from onboard.executor import Executor, ExecutorConfig, TransferSample
+from onboard.flight import CommandLawConfig, FlightConfig, FlightController
+from onboard.flight.controller import State
+from onboard.local_inference import LocalInference
+from onboard.offload_client import OffloadClient, OffloadClientConfig
+from onboard.scheduler_runtime import SchedulerRuntime
+
+log = logging.getLogger(__name__)
+NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class OnboardConfig:
+    drone_id: str = "drone1"
+    connect_url: str = "udpin://0.0.0.0:14540"
+    camera: str = "opencv:0"
+    edge_endpoint: str | None = None  # None: no edge, everything runs on board
+    edge_pub_endpoint: str | None = None
+    edge_server_key: Path | None = None
+    client_secret: Path | None = None
+    policy: str = "dynamic"
+    fixed_action: Action | None = None
+    tau_s: float = 5.0
+    v_max_m_s: float = 3.0
+    altitude_m: float = 2.5
+    yaw_gain_per_s: float = 1.0
+    device_profile: str | None = None  # onboard profile to pad local inference to
+    engine: str = "fastest"
+    threads: int = 1
+    offload_deadline_s: float | None = None
+    log_path: Path = Path("logs/flight.mcap")
+    log_frames: str = "png"  # png (lossless: exact replay), jpeg, none
+    record: tuple[tuple[str, str], ...] = ()  # (topic, endpoint): more topics for the log
+    attachments: tuple[Path, ...] = ()
+    metadata: tuple[tuple[str, str], ...] = ()
+    max_flight_s: float | None = None
+    camera_timeout_s: float = 2.0
+    on_exit: str = "land"  # land | hold
+    interface: str | None = None  # network interface whose counters to log
+    bring_up: bool = True  # False: the vehicle is already flying in offboard (tests)
+
+
+@dataclass
+class FlightStats:
+    decisions: int = 0
+    offloaded: int = 0
+    fallbacks: int = 0
+    setpoints: int = 0
+    camera_faults: int = 0
+    exit_reason: str = ""
+    pending: dict[int, msgs.NavDecision] = field(default_factory=dict)
+
+
+class OnboardApp:
+    def __init__(self, cfg: OnboardConfig) -> None:
+        if cfg.log_frames not in ("png", "jpeg", "none"):
+            raise ConfigError(f"--log-frames must be png, jpeg or none, not {cfg.log_frames!r}")
+        if cfg.on_exit not in ("land", "hold"):
+            raise ConfigError(f"--on-exit must be land or hold, not {cfg.on_exit!r}")
+        self.cfg = cfg
+        self.clock = MonotonicClock()
+        self.stats = FlightStats()
+        self._stop = asyncio.Event()
+        self._tasks: list[asyncio.Task[None]] = []
+        self._zctx = zmq.asyncio.Context()
+        self.log: BackgroundFlightLog | None = None
+        self.fc: FlightController | None = None
+        self.client: OffloadClient | None = None
+        self.local: LocalInference | None = None
+        self.scheduler: SchedulerRuntime | None = None
+        self.executor: Executor | None = None
+
+    # -- life cycle --------------------------------------------------------------------
+    def stop(self, reason: str) -> None:
+        if not self._stop.is_set():
+            self.stats.exit_reason = reason
+            log.warning("stopping: %s", reason)
+            self._stop.set()
+
+    async def run(self) -> int:
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, self.stop, f"signal {signal.Signals(sig).name}")
+        code = 0
+        try:
+            await self._start()
+            await self._main()
+        except A3DError as exc:
+            log.error("%s", exc)
+            self.stats.exit_reason = self.stats.exit_reason or str(exc)
+            code = 2
+        finally:
+            await self._shutdown()
+        return code
+
+    async def _start(self) -> None:
+        cfg = self.cfg
+        meta = {
+            "drone_id": cfg.drone_id,
+            "policy": cfg.policy,
+            "camera": cfg.camera,
+            "v_max_m_s": str(cfg.v_max_m_s),
+            "device_profile": cfg.device_profile or "",
+            **dict(cfg.metadata),
+        }
+        self.log = BackgroundFlightLog(FlightLogWriter(cfg.log_path, metadata=meta))
+        for path in cfg.attachments:
+            try:
+                data = path.read_bytes()
+            except OSError as exc:
+                raise ConfigError(f"cannot attach {path} to the log: {exc.strerror}") from None
+            media = "application/json" if path.suffix == ".json" else "application/octet-stream"
+            self.log.attach(path.name, media, data, self.clock.now_ns())
+        profile = load_onboard_profile(cfg.device_profile) if cfg.device_profile else None
+        self.local = LocalInference(load_engine(cfg.engine, cfg.threads), profile)
+        policy = make_policy(cfg.policy, action=cfg.fixed_action)
+        self.scheduler = SchedulerRuntime(policy, cfg.tau_s)
+        if cfg.edge_endpoint:
+            client_cfg = OffloadClientConfig.from_key_files(
+                cfg.edge_endpoint,
+                cfg.drone_id,
+                cfg.edge_server_key,
+                cfg.client_secret,
+                cfg.edge_pub_endpoint,
+            )
+            self.client = OffloadClient(client_cfg, self._zctx)
+            self.client.on_allocation(self._on_allocation)
+            await self.client.start()
+        self.executor = Executor(
+            self.local,
+            self.client,
+            self.clock,
+            ExecutorConfig(offload_deadline_s=cfg.offload_deadline_s),
+            on_transfer=self._on_transfer,
+            bandwidth_mbit_s=self._bandwidth_now,
+        )
+        for topic_name, endpoint in cfg.record:
+            self._spawn(self._record(topic_name, endpoint), f"record {topic_name}")
+        self.camera = open_camera(cfg.camera)
+        await self.camera.start()
+        law = CommandLawConfig(v_max_m_s=cfg.v_max_m_s, yaw_gain_per_s=cfg.yaw_gain_per_s)
+        self.fc = FlightController(FlightConfig(law=law, stall_action=cfg.on_exit))  # type: ignore[arg-type]
+        self.fc.on_setpoint.append(self._on_setpoint)
+        self.fc.on_mode_change.append(self._on_mode_change)
+        await self.fc.connect(cfg.connect_url)
+        self._spawn(self._log_vehicle_state(), "vehicle state")
+        if cfg.interface:
+            self._spawn(self._log_interface(cfg.interface), "interface counters")
+        # The first frame before take-off: a camera that does not work keeps us on the ground.
+        await self.camera.next_frame(timeout_s=max(10.0, cfg.camera_timeout_s))
+        if cfg.bring_up:
+            await self.fc.bring_up(cfg.altitude_m)
+        await self.fc.start_offboard()
+
+    async def _main(self) -> None:
+        decide = self._spawn(self._decision_loop(), "decision loop")
+        limit = self.cfg.max_flight_s
+        waiters = [asyncio.ensure_future(self._stop.wait()), decide]
+        done, _ = await asyncio.wait(waiters, timeout=limit, return_when=asyncio.FIRST_COMPLETED)
+        if not done:
+            self.stop(f"flight time limit {limit:g} s")
+        if decide.done() and not decide.cancelled() and decide.exception() is not None:
+            raise decide.exception()  # type: ignore[misc]
+
+    async def _shutdown(self) -> None:
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await t
+        fc = self.fc
+        if fc is not None:
+            try:
+                if fc.state is State.OFFBOARD or (
+                    fc.state is State.AIRBORNE and self.cfg.on_exit == "land"
+                ):
+                    if self.cfg.on_exit == "land":
+                        log.info("landing before exit")
+                        await fc.land()
+                    else:
+                        await fc.vehicle.action("hold")
+            except A3DError as exc:
+                log.error("could not %s on exit: %s", self.cfg.on_exit, exc)
+            finally:
+                await fc.shutdown()
+        with contextlib.suppress(Exception):
+            await self.camera.close()
+        if self.client is not None:
+            await self.client.close()
+        if self.local is not None:
+            self.local.close()
+        if self.log is not None:
+            for d in self.stats.pending.values():  # ready but never applied
+                self.log.write("/nav/decision", d)
+            self.log.close()
+            log.info("flight log: %s", self.log.path)
+        self._zctx.term()
+
+    def _spawn(self, coro: object, name: str) -> asyncio.Task[None]:
+        async def guarded() -> None:
+            try:
+                await coro  # type: ignore[misc]
+            except asyncio.CancelledError:
+                raise
+            except CameraError as exc:
+                self.stop(f"camera: {exc}")
+            except Exception as exc:
+                log.exception("%s failed", name)
+                self.stop(f"{name} failed: {exc}")
+
+        task = asyncio.create_task(guarded(), name=name)
+        self._tasks.append(task)
+        return task
+
+    # -- the decision loop -------------------------------------------------------------
+    async def _decision_loop(self) -> None:
+        assert self.scheduler and self.executor and self.fc and self.log
+        sched, ex, fc = self.scheduler, self.executor, self.fc
+        seq = -1
+        probed_step = -1
+        faults = 0
+        while not self._stop.is_set():
+            if not fc.commanding:
+                self.stop(f"released: {fc.release_reason or 'flight mode left OFFBOARD'}")
+                return
+            now = self.clock.now_ns()
+            if sched.due(now):
+                step = sched.step(now)
+                self.log.write("/scheduler/state", step.state)
+                self.log.write("/scheduler/action", step.action_msg)
+            try:
+                frame = await self.camera.next_frame(seq, self.cfg.camera_timeout_s)
+            except CameraError as exc:
+                # No frame: no decision; the controller's watchdog hovers the drone, and a
+                # camera that stays dead ends the flight (landing) instead of hovering on.
+                faults += 1
+                self.stats.camera_faults += 1
+                log.warning("%s", exc)
+                if faults >= 3:
+                    raise
+                continue
+            faults = 0
+            seq = frame.sequence
+            assert sched.current is not None
+            action = sched.current.action
+            if sched.current.state.timestamp_ns != probed_step:  # once a window
+                probed_step = sched.current.state.timestamp_ns
+                await self._idle_probes(frame, action)
+            self._log_frame(frame)
+            d = await ex.decide(frame, action, sched.policy.name)
+            self.stats.decisions += 1
+            self.stats.offloaded += d.location == msgs.Location.LOCATION_EDGE
+            self.stats.fallbacks += d.fallback != msgs.NavDecision.Fallback.FALLBACK_NONE
+            sched.on_decision(d.steering_rad, d.collision_prob)
+            self.stats.pending[d.capture_time_ns] = d
+            if not fc.submit(d):
+                self.log.write("/nav/decision", self.stats.pending.pop(d.capture_time_ns))
+
+    async def _idle_probes(self, frame: CameraFrame, action: Action) -> None:
+        """Once a window: complexity (448 vs 112 px on this frame) and, while computing
+        on board, a background offload that keeps the bandwidth estimate alive."""
+        assert self.local and self.scheduler and self.executor
+        if action.offload:
+            # The onboard computer idles while the edge works: probe alongside.
+            self._spawn(self._complexity(frame), "complexity probe")
+        else:
+            await self._complexity(frame)
+            ex = self.executor
+            if (
+                self.client is not None
+                and self.clock.now_ns() - ex.last_offload_ns > self.scheduler.tau_ns
+            ):
+                self._spawn(self._bandwidth_probe(frame), "bandwidth probe")
+
+    async def _complexity(self, frame: CameraFrame) -> None:
+        assert self.local and self.scheduler
+        from onboard.profiler import complexity_from_probe
+
+        high, low = await self.local.probe(frame.image)
+        self.scheduler.on_complexity(
+            complexity_from_probe(
+                (high.steering_rad, high.collision_prob), (low.steering_rad, low.collision_prob)
+            )
+        )
+
+    async def _bandwidth_probe(self, frame: CameraFrame) -> None:
+        assert self.executor
+        await self.executor.probe(frame.image, frame.capture_time_ns)
+
+    def _log_frame(self, frame: CameraFrame) -> None:
+        assert self.log
+        if self.cfg.log_frames == "none":
+            return
+        ext = ".png" if self.cfg.log_frames == "png" else ".jpg"
+        params = (
+            [cv2.IMWRITE_PNG_COMPRESSION, 1] if ext == ".png" else [cv2.IMWRITE_JPEG_QUALITY, 90]
+        )
+        ok, buf = cv2.imencode(ext, frame.image, params)
+        if ok:
+            self.log.write_image(
+                frame.capture_time_ns, buf.tobytes(), ext[1:].replace("jpg", "jpeg")
+            )
+
+    # -- callbacks ---------------------------------------------------------------------
+    def _on_setpoint(self, sp: msgs.VelocitySetpoint) -> None:
+        assert self.log
+        self.stats.setpoints += 1
+        self.log.write("/control/setpoint", sp)
+        d = self.stats.pending.pop(sp.decision_capture_time_ns, None)
+        if d is not None:
+            d.applied_time_ns = sp.timestamp_ns
+            self.log.write("/nav/decision", d)
+            # Older decisions still pending were superseded before their first setpoint.
+            for k in [k for k in self.stats.pending if k < sp.decision_capture_time_ns]:
+                self.log.write("/nav/decision", self.stats.pending.pop(k))
+
+    def _on_mode_change(self, change: msgs.FlightModeChange) -> None:
+        if self.log is not None:
+            self.log.write("/vehicle/mode", change)
+
+    def _on_allocation(self, alloc: msgs.EdgeAllocation) -> None:
+        if self.scheduler is not None:
+            self.scheduler.on_allocation(alloc.allocated_cores)
+        if self.log is not None:
+            stamped = msgs.EdgeAllocation()
+            stamped.CopyFrom(alloc)
+            stamped.timestamp_ns = self.clock.now_ns()  # the edge's clock is not ours
+            self.log.write("/edge/allocation", stamped)
+
+    def _on_transfer(self, t: TransferSample) -> None:
+        assert self.scheduler and self.log
+        bw = self.scheduler.bandwidth
+        if t.ok and math.isfinite(t.edge_time_s):
+            sample = bw.on_transfer(t.request_bytes, t.rtt_s, t.edge_time_s, t.t_ns)
+        else:
+            bw.on_failure(t.request_bytes, t.rtt_s, t.t_ns)
+            sample = math.nan
+        self.log.write(
+            "/link/sample",
+            msgs.LinkSample(
+                timestamp_ns=t.t_ns,
+                bandwidth_mbit_s=sample,
+                rtt_s=t.rtt_s,
+                loss_frac=math.nan,
+                source="transfer",
+                bytes=t.request_bytes,
+            ),
+        )
+
+    def _bandwidth_now(self) -> float:
+        assert self.scheduler
+        return self.scheduler.bandwidth.value(self.clock.now_ns())
+
+    # -- periodic loggers --------------------------------------------------------------
+    async def _periodic(self, period_s: float, fn: Callable[[int], None]) -> None:
+        loop = asyncio.get_running_loop()
+        deadline = loop.time()
+        while True:
+            fn(self.clock.now_ns())
+            deadline += period_s
+            await asyncio.sleep(max(0.0, deadline - loop.time()))
+
+    async def _log_vehicle_state(self) -> None:
+        assert self.fc and self.log
+        v, lg = self.fc.vehicle, self.log
+
+        def sample(now: int) -> None:
+            st = v.state_message(now)
+            if st is not None:
+                lg.write("/vehicle/state", st)
+
+        await self._periodic(0.1, sample)
+
+    async def _log_interface(self, iface: str) -> None:
+        assert self.log
+        from onboard.profiler import InterfaceThroughput
+
+        counters = psutil.net_io_counters(pernic=True)
+        if iface not in counters:
+            raise ConfigError(f"no network interface {iface!r}; there are {sorted(counters)}")
+        it, lg = InterfaceThroughput(), self.log
+
+        def sample(now: int) -> None:
+            c = psutil.net_io_counters(pernic=True)[iface]
+            tx, _rx = it.update(c.bytes_sent, c.bytes_recv, now)
+            if math.isfinite(tx):
+                lg.write(
+                    "/link/sample",
+                    msgs.LinkSample(
+                        timestamp_ns=now,
+                        bandwidth_mbit_s=tx,
+                        rtt_s=math.nan,
+                        loss_frac=math.nan,
+                        source="interface",
+                    ),
+                )
+
+        await self._periodic(1.0, sample)
+
+    async def _record(self, topic_name: str, endpoint: str) -> None:
+        """Log everything another process publishes on ``topic_name`` at ``endpoint``."""
+        assert self.log
+        t = topic(topic_name)
+        sub: AsyncSubscriber[msgs.VehicleState] = AsyncSubscriber(self._zctx, endpoint, t)
+        try:
+            while True:
+                self.log.write(topic_name, await sub.recv())
+        finally:
+            sub.close()
+
+
+def run_app(cfg: OnboardConfig) -> int:
+    t = time.monotonic()
+    app = OnboardApp(cfg)
+    code = asyncio.run(app.run())
+    s = app.stats
+    print(
+        f"onboard: {s.decisions} decisions ({s.offloaded} on the edge, {s.fallbacks} fell "
+        f"back), {s.setpoints} setpoints in {time.monotonic() - t:.1f} s; "
+        f"ended: {s.exit_reason or 'done'}; log {cfg.log_path}",
+        flush=True,
+    )
+    return code
