@@ -19,6 +19,7 @@ import numpy as np
 
 from a3d.errors import ConfigError
 from hil.world.geometry import Centreline, Pose2D
+from hil.world.json_fields import Fields
 from hil.world.route import (
     OBSTACLE_KINDS,
     TEXTURE_KINDS,
@@ -63,79 +64,9 @@ TEXTURE_DEFAULTS: dict[str, dict[str, float]] = {
 }
 
 
-class _Fields:
-    """Reads one JSON object, naming ``origin: path.key`` in every error."""
-
-    def __init__(self, origin: str, path: str, obj: Any, known: set[str]) -> None:
-        self.origin, self.path = origin, path
-        if not isinstance(obj, dict):
-            raise self.error(f"expected a JSON object, got {type(obj).__name__}", key=None)
-        unknown = sorted(set(obj) - known)
-        if unknown:
-            raise self.error(
-                f"unknown field {unknown[0]!r} (known: {', '.join(sorted(known))})", key=None
-            )
-        self.obj: dict[str, Any] = obj
-
-    def where(self, key: str | None) -> str:
-        if key is None:
-            return self.path or "<top level>"
-        return f"{self.path}.{key}" if self.path else key
-
-    def error(self, msg: str, key: str | None) -> ConfigError:
-        return ConfigError(f"{self.origin}: {self.where(key)}: {msg}")
-
-    def has(self, key: str) -> bool:
-        return key in self.obj
-
-    def num(
-        self,
-        key: str,
-        default: float | None = None,
-        *,
-        lo: float | None = None,
-        hi: float | None = None,
-        lo_open: bool = False,
-    ) -> float:
-        if key not in self.obj:
-            if default is None:
-                raise self.error("missing (a number is required)", key)
-            return default
-        v = self.obj[key]
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise self.error(f"expected a number, got {v!r}", key)
-        if lo is not None and (v <= lo if lo_open else v < lo):
-            raise self.error(f"expected a number {'>' if lo_open else '>='} {lo:g}, got {v!r}", key)
-        if hi is not None and v > hi:
-            raise self.error(f"expected a number <= {hi:g}, got {v!r}", key)
-        return float(v)
-
-    def text(self, key: str, default: str | None = None, choices: tuple[str, ...] = ()) -> str:
-        if key not in self.obj:
-            if default is None:
-                raise self.error("missing (a string is required)", key)
-            return default
-        v = self.obj[key]
-        if not isinstance(v, str):
-            raise self.error(f"expected a string, got {v!r}", key)
-        if choices and v not in choices:
-            raise self.error(f"expected one of {', '.join(choices)}; got {v!r}", key)
-        return v
-
-    def items(self, key: str, required: bool = False) -> list[Any]:
-        if key not in self.obj:
-            if required:
-                raise self.error("missing (a list is required)", key)
-            return []
-        v = self.obj[key]
-        if not isinstance(v, list):
-            raise self.error(f"expected a list, got {type(v).__name__}", key)
-        return v
-
-
 def _texture(origin: str, path: str, obj: Any) -> TextureSpec:
     known = {f.name for f in fields(TextureSpec)}
-    f = _Fields(origin, path, obj, known)
+    f = Fields(origin, path, obj, known)
     kind = f.text("kind", choices=TEXTURE_KINDS)
     d = TEXTURE_DEFAULTS[kind]
     return TextureSpec(
@@ -151,7 +82,7 @@ def _texture(origin: str, path: str, obj: Any) -> TextureSpec:
 
 def _line(origin: str, path: str, obj: Any, default_style: str) -> LineMarking:
     known = {fl.name for fl in fields(LineMarking)}
-    f = _Fields(origin, path, obj, known)
+    f = Fields(origin, path, obj, known)
     d = LineMarking()
     return LineMarking(
         style=f.text("style", default_style, choices=("none", "solid", "dashed")),
@@ -173,10 +104,10 @@ def _segments(origin: str, raw: list[Any]) -> list[tuple[float, float]]:
             raise ConfigError(f"{origin}: {path}: expected a JSON object")
         kind = seg.get("type")
         if kind == "straight":
-            f = _Fields(origin, path, seg, {"type", "length_m"})
+            f = Fields(origin, path, seg, {"type", "length_m"})
             out.append((f.num("length_m", lo=0.0, lo_open=True), 0.0))
         elif kind == "arc":
-            f = _Fields(origin, path, seg, {"type", "radius_m", "angle_deg"})
+            f = Fields(origin, path, seg, {"type", "radius_m", "angle_deg"})
             radius = f.num("radius_m", lo=0.0, lo_open=True)
             angle = f.num("angle_deg", lo=-359.0, hi=359.0)
             if angle == 0.0:
@@ -202,7 +133,7 @@ def _obstacle(origin: str, path: str, obj: Any, cl: Centreline) -> Obstacle:
         "crown_radius_m",
         "brightness",
     }
-    f = _Fields(origin, path, obj, known)
+    f = Fields(origin, path, obj, known)
     kind = f.text("kind", choices=OBSTACLE_KINDS)
     d = OBSTACLE_DEFAULTS[kind]
     along = f.has("s_m") or f.has("offset_m")
@@ -249,7 +180,7 @@ def _obstacle(origin: str, path: str, obj: Any, cl: Centreline) -> Obstacle:
     return obstacle
 
 
-def _span(f: _Fields, length: float) -> tuple[float, float]:
+def _span(f: Fields, length: float) -> tuple[float, float]:
     s0 = f.num("s_start_m", lo=0.0, hi=length)
     s1 = f.num("s_end_m", lo=0.0, hi=length)
     if s1 <= s0:
@@ -282,7 +213,7 @@ def _check_self_clearance(origin: str, cl: Centreline, clearance_m: float) -> No
 
 def parse_route(data: Any, origin: str = "<route>") -> Route:
     """Validate a route's JSON object and build the :class:`Route`."""
-    top = _Fields(
+    top = Fields(
         origin,
         "",
         data,
@@ -307,7 +238,7 @@ def parse_route(data: Any, origin: str = "<route>") -> Route:
     if not name:
         raise top.error("must not be empty", "name")
 
-    start_f = _Fields(
+    start_f = Fields(
         origin, "start", top.obj.get("start", {}), {"north_m", "east_m", "heading_deg"}
     )
     start = Pose2D(
@@ -319,7 +250,7 @@ def parse_route(data: Any, origin: str = "<route>") -> Route:
 
     if not top.has("road"):
         raise top.error("missing (an object with width_m and surface)", "road")
-    road = _Fields(origin, "road", top.obj["road"], {"width_m", "surface"})
+    road = Fields(origin, "road", top.obj["road"], {"width_m", "surface"})
     width = road.num("width_m", lo=1.0, hi=30.0)
     if not road.has("surface"):
         raise road.error("missing (a texture object)", "surface")
@@ -331,7 +262,7 @@ def parse_route(data: Any, origin: str = "<route>") -> Route:
             f"road {width:g} m wide (radius must exceed half the width plus 0.5 m)"
         )
 
-    mk = _Fields(origin, "markings", top.obj.get("markings", {}), {"centre", "edges"})
+    mk = Fields(origin, "markings", top.obj.get("markings", {}), {"centre", "edges"})
     markings = Markings(
         centre=_line(origin, "markings.centre", mk.obj.get("centre", {}), "none"),
         edges=_line(origin, "markings.edges", mk.obj.get("edges", {}), "none"),
@@ -339,12 +270,12 @@ def parse_route(data: Any, origin: str = "<route>") -> Route:
     if markings.edges.style != "none" and markings.edges.inset_m >= width / 2.0:
         raise ConfigError(f"{origin}: markings.edges.inset_m: must be below half the road width")
 
-    side = _Fields(origin, "roadside", top.obj.get("roadside", {}), {"left", "right", "background"})
+    side = Fields(origin, "roadside", top.obj.get("roadside", {}), {"left", "right", "background"})
     bands: dict[str, tuple[Band, ...]] = {}
     for key in ("left", "right"):
         out = []
         for i, b in enumerate(side.items(key)):
-            bf = _Fields(origin, f"roadside.{key}[{i}]", b, {"width_m", "texture"})
+            bf = Fields(origin, f"roadside.{key}[{i}]", b, {"width_m", "texture"})
             if not bf.has("texture"):
                 raise bf.error("missing (a texture object)", "texture")
             out.append(
@@ -363,7 +294,7 @@ def parse_route(data: Any, origin: str = "<route>") -> Route:
     )
     tunnels = []
     for i, t in enumerate(top.items("tunnels")):
-        tf = _Fields(
+        tf = Fields(
             origin,
             f"tunnels[{i}]",
             t,
@@ -381,7 +312,7 @@ def parse_route(data: Any, origin: str = "<route>") -> Route:
         )
     shadows = []
     for i, sh in enumerate(top.items("shadows")):
-        sf = _Fields(
+        sf = Fields(
             origin, f"shadows[{i}]", sh, {"s_start_m", "s_end_m", "darkness", "left_m", "right_m"}
         )
         s0, s1 = _span(sf, cl.length_m)
