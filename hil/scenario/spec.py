@@ -115,6 +115,7 @@ class FlightSummary:
     latency_ms_p95: float
     offload_ratio: float
     log_path: str
+    end_reason: str = ""
     drones: list[DroneSummary] = field(default_factory=list)
     spec: dict[str, Any] = field(default_factory=dict)
 
@@ -139,6 +140,9 @@ class FlightSummary:
             log_path=drones[0].log_path
             if len(drones) == 1
             else str(Path(drones[0].log_path).parent),
+            end_reason="; ".join(
+                (f"{d.drone_id}: " if len(drones) > 1 else "") + d.end_reason for d in drones
+            ),
             drones=drones if len(drones) > 1 else [],
             spec={k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(spec).items()},
         )
@@ -171,5 +175,6 @@ class FlightSummary:
                 f" trace {d.trace}"
             )
         if not self.drones:
+            lines.append(f"  ended: {self.end_reason}")
             lines.append(f"  log: {self.log_path}")
         return "\n".join(lines)
