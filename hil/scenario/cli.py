@@ -90,6 +90,32 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=_cmd_run)
 
+    r = sub.add_parser(
+        "replay",
+        help="re-run a flight's decisions on its recorded frames and compare (regression)",
+        description="Open-loop replay: every decision of a logged flight is made again on its "
+        "recorded frame with the action and location that produced it, and every scheduler "
+        "window is decided again from its recorded state. Exits 1 when anything differs "
+        "beyond the tolerance.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    r.add_argument("log", type=Path, help="a flight log (.mcap) with recorded frames")
+    r.add_argument(
+        "--steering-tol",
+        type=float,
+        default=None,
+        help="rad (default 1e-4 with PNG frames, 0.05 with JPEG frames)",
+    )
+    r.add_argument(
+        "--collision-tol",
+        type=float,
+        default=None,
+        help="(default 1e-4 with PNG frames, 0.05 with JPEG frames)",
+    )
+    r.add_argument("--engine", choices=("fastest", "onnx", "torchscript"), default="fastest")
+    r.add_argument("--json", action="store_true", help="print the report as JSON")
+    r.set_defaults(func=_cmd_replay)
+
 
 def _cmd_run(ns: argparse.Namespace) -> int:
     from hil.link.trace_spec import DEFAULT_TRACE
@@ -121,3 +147,19 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     summary = run_flight(spec)
     print(summary.to_json() if ns.json else summary.text(), flush=True)
     return 0
+
+
+def _cmd_replay(ns: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
+    from a3d.nav.engines import load_engine
+    from hil.scenario.replay import replay
+
+    with load_engine(ns.engine, threads=1) as engine:
+        report = replay(ns.log, engine, ns.steering_tol, ns.collision_tol)
+    if ns.json:
+        print(json.dumps({**dataclasses.asdict(report), "ok": report.ok}, indent=2))
+    else:
+        print(report.text())
+    return 0 if report.ok else 1
