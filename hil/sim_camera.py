@@ -223,8 +223,9 @@ async def run_camera(core: SimCamera, opts: CameraOptions, stop: asyncio.Event) 
             sub.close()
             pub.close()
     finally:
-        actx.term()
-        ctx.term()
+        # destroy, not term: a socket whose bind failed is still open and term would wait.
+        actx.destroy(linger=0)
+        ctx.destroy(linger=0)
     return stats
 
 

@@ -160,3 +160,15 @@ def test_camera_process_publishes_frames_from_poses() -> None:
         ctx.term()
     assert rc == 0, "".join(lines)
     assert any("a3d hil camera stopped:" in x for x in lines), "".join(lines)
+
+
+@pytest.mark.hil
+def test_camera_process_names_a_bad_endpoint_and_exits() -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "a3d.cli", "hil", "camera", "--frame-endpoint", "bogus://x"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    assert "--frame-endpoint bogus://x" in done.stderr and "Traceback" not in done.stderr
