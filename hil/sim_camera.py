@@ -279,9 +279,7 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
 def _run(ns: argparse.Namespace) -> int:
     import dataclasses
 
-    import numpy as np
-
-    from hil.world.appearance import Appearance
+    from hil.world.appearance import named_appearance
     from hil.world.camera import CameraConfig
     from hil.world.renderer import Renderer
     from hil.world.route_io import load_route
@@ -295,12 +293,7 @@ def _run(ns: argparse.Namespace) -> int:
         hfov_deg=ns.fov_deg,
         tilt_down_deg=ns.tilt_deg,
     )
-    if ns.appearance == "plain":
-        look = Appearance.plain()
-    elif ns.appearance == "random":
-        look = Appearance.sample(np.random.default_rng([ns.seed, 8]))
-    else:
-        look = Appearance()
+    look = named_appearance(ns.appearance, ns.seed)
     overrides = {
         k: getattr(ns, a)
         for k, a in (

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from a3d.errors import ConfigError
 from hil.world.route import Route, TextureSpec
 
 
@@ -90,6 +91,22 @@ class Appearance:
                 -math.sin(self.sun_elevation_rad),
             ]
         )
+
+
+APPEARANCE_NAMES: tuple[str, ...] = ("default", "plain", "random")
+
+
+def named_appearance(name: str, seed: int = 0) -> Appearance:
+    """The look called ``name`` (``a3d hil camera --appearance NAME --seed SEED``):
+    ``default`` (a clear day), ``plain`` (no haze, blur or noise) or ``random`` (drawn
+    from ``seed``). Post-flight ground truth rebuilds the camera's frames with this."""
+    if name == "plain":
+        return Appearance.plain()
+    if name == "random":
+        return Appearance.sample(np.random.default_rng([seed, 8]))
+    if name == "default":
+        return Appearance()
+    raise ConfigError(f"unknown appearance {name!r}; known: {', '.join(APPEARANCE_NAMES)}")
 
 
 def _vary(spec: TextureSpec, rng: np.random.Generator, k: float) -> TextureSpec:

@@ -265,3 +265,14 @@ def test_texture_variants_change_the_look_not_the_road() -> None:
 
 
 SMALL_CAM = CameraConfig(width_px=64, height_px=64)
+
+
+def test_named_appearances() -> None:
+    from hil.world.appearance import named_appearance
+
+    assert named_appearance("plain") == Appearance.plain()
+    assert named_appearance("default") == Appearance()
+    assert named_appearance("random", 3) == named_appearance("random", 3)
+    assert named_appearance("random", 3) != named_appearance("random", 4)
+    with pytest.raises(ConfigError, match="unknown appearance 'foggy'"):
+        named_appearance("foggy")
