@@ -10,8 +10,12 @@ import argparse
 import importlib
 from typing import Any
 
-HIL_COMMAND_MODULES: tuple[str, ...] = ("hil.link.cli",
-    "hil.scenario.cli", "hil.autopilot.cli", "hil.sim_camera")
+HIL_COMMAND_MODULES: tuple[str, ...] = (
+    "hil.link.cli",
+    "hil.scenario.cli",
+    "hil.autopilot.cli",
+    "hil.sim_camera",
+)
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:

@@ -7,25 +7,14 @@ would have delivered there.
 
 from __future__ import annotations
 
-import numpy as np
-
 from a3d.nav.engines import NavEngine, load_engine
 from hil.scenario.spec import FlightSpec
-from hil.world.appearance import Appearance
+from hil.world.appearance import Appearance, named_appearance
 from hil.world.camera import CameraConfig
 from hil.world.renderer import Renderer
 from hil.world.route import Route
 
 
-def camera_appearance(kind: str, seed: int) -> Appearance:
-    """The look ``a3d hil camera --appearance KIND --seed SEED`` renders with."""
-    if kind == "plain":
-        return Appearance.plain()
-    if kind == "random":
-        return Appearance.sample(np.random.default_rng([seed, 8]))
-    return Appearance()
-
-
 def ground_truth_world(route: Route, spec: FlightSpec) -> tuple[Renderer, Appearance, NavEngine]:
     renderer = Renderer(route, CameraConfig(), texture_seed=spec.seed, noise_seed=spec.seed)
-    return renderer, camera_appearance(spec.appearance, spec.seed), load_engine("fastest", 1)
+    return renderer, named_appearance(spec.appearance, spec.seed), load_engine("fastest", 1)
