@@ -201,6 +201,8 @@ class BackgroundFlightLog:
                     self.writer.write(*args)
                 elif kind == "img":
                     self.writer.write_image(*args)
+                elif kind == "raw":
+                    self.writer.write_image(*_encode(*args))
                 elif kind == "att":
                     self.writer.attach(*args)
             except BaseException as exc:  # surfaced to the caller on the next call
@@ -220,6 +222,13 @@ class BackgroundFlightLog:
     ) -> None:
         self._put(("img", (capture_time_ns, data, fmt, frame_id)))
 
+    def write_frame(self, capture_time_ns: int, image: Any, fmt: str = "png") -> None:
+        """Log a raw grayscale/BGR frame; encoding (png or jpeg) happens on the log's
+        thread, off the caller's loop. The caller must not modify ``image`` afterwards."""
+        if fmt not in ("png", "jpeg"):
+            raise ValueError(f"frame format must be png or jpeg, not {fmt!r}")
+        self._put(("raw", (capture_time_ns, image, fmt)))
+
     def attach(self, name: str, media_type: str, data: bytes, time_ns: int = 0) -> None:
         self._put(("att", (name, media_type, data, time_ns)))
 
@@ -229,6 +238,18 @@ class BackgroundFlightLog:
         self.writer.close()
         if self._error is not None:
             raise RuntimeError(f"flight log {self.path} failed: {self._error}") from self._error
+
+
+def _encode(capture_time_ns: int, image: Any, fmt: str) -> tuple[int, bytes, str]:
+    import cv2
+
+    if fmt == "png":  # fastest zlib level: a frame in ~2 ms, losslessly
+        ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    else:
+        ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 90])
+    if not ok:
+        raise ValueError(f"cannot encode a frame of shape {getattr(image, 'shape', '?')}")
+    return capture_time_ns, buf.tobytes(), fmt
 
 
 @dataclass(frozen=True)

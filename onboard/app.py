@@ -24,7 +24,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
 import psutil
 import zmq.asyncio
 
@@ -330,17 +329,8 @@ class OnboardApp:
 
     def _log_frame(self, frame: CameraFrame) -> None:
         assert self.log
-        if self.cfg.log_frames == "none":
-            return
-        ext = ".png" if self.cfg.log_frames == "png" else ".jpg"
-        params = (
-            [cv2.IMWRITE_PNG_COMPRESSION, 1] if ext == ".png" else [cv2.IMWRITE_JPEG_QUALITY, 90]
-        )
-        ok, buf = cv2.imencode(ext, frame.image, params)
-        if ok:
-            self.log.write_image(
-                frame.capture_time_ns, buf.tobytes(), ext[1:].replace("jpg", "jpeg")
-            )
+        if self.cfg.log_frames != "none":
+            self.log.write_frame(frame.capture_time_ns, frame.image, self.cfg.log_frames)
 
     # -- callbacks ---------------------------------------------------------------------
     def _on_setpoint(self, sp: msgs.VelocitySetpoint) -> None:

@@ -108,3 +108,19 @@ def test_bad_files_name_the_problem(tmp_path: Path) -> None:
     junk.write_bytes(b"not an mcap at all")
     with pytest.raises(ConfigError, match="not an MCAP file"):
         FlightLogReader(junk)
+
+
+def test_background_frames_are_encoded_off_the_caller(tmp_path: Path) -> None:
+    import cv2
+    import numpy as np
+
+    path = tmp_path / "frames.mcap"
+    bg = BackgroundFlightLog(FlightLogWriter(path))
+    img = (np.arange(64 * 48) % 251).astype(np.uint8).reshape(48, 64)
+    bg.write_frame(T0, img, "png")
+    bg.write_frame(T0 + 1, img, "jpeg")
+    bg.close()
+    recs = list(FlightLogReader(path).messages("/camera/image"))
+    assert [r.msg.format for r in recs] == ["png", "jpeg"]  # type: ignore[attr-defined]
+    back = cv2.imdecode(np.frombuffer(recs[0].msg.data, np.uint8), cv2.IMREAD_GRAYSCALE)  # type: ignore[attr-defined]
+    assert np.array_equal(back, img)  # PNG: lossless
