@@ -141,6 +141,10 @@ class FlightLogWriter:
         img.timestamp.seconds, img.timestamp.nanos = divmod(max(0, unix), 1_000_000_000)
         self.write("/camera/image", img, capture_time_ns)
 
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """A metadata record (e.g. statistics known only at the end of the flight)."""
+        self._writer.add_metadata(name, dict(data))
+
     def attach(self, name: str, media_type: str, data: bytes, time_ns: int = 0) -> None:
         """Attach a file (e.g. the route flown) to the log."""
         t = max(0, time_ns + self.offset_ns)
@@ -205,6 +209,8 @@ class BackgroundFlightLog:
                     self.writer.write_image(*_encode(*args))
                 elif kind == "att":
                     self.writer.attach(*args)
+                elif kind == "meta":
+                    self.writer.add_metadata(*args)
             except BaseException as exc:  # surfaced to the caller on the next call
                 self._error = exc
                 log.error("flight log %s: writing failed: %s", self.path, exc)
@@ -221,6 +227,9 @@ class BackgroundFlightLog:
         self, capture_time_ns: int, data: bytes, fmt: str = "jpeg", frame_id: str = "camera"
     ) -> None:
         self._put(("img", (capture_time_ns, data, fmt, frame_id)))
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        self._put(("meta", (name, dict(data))))
 
     def write_frame(self, capture_time_ns: int, image: Any, fmt: str = "png") -> None:
         """Log a raw grayscale/BGR frame; encoding (png or jpeg) happens on the log's

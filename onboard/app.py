@@ -24,6 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import psutil
 import zmq.asyncio
 
@@ -89,6 +90,20 @@ class FlightStats:
     camera_faults: int = 0
     exit_reason: str = ""
     pending: dict[int, msgs.NavDecision] = field(default_factory=dict)
+    # Per decision: loop time minus camera wait, model and link time (the framework's own).
+    overhead_s: list[float] = field(default_factory=list)
+
+    def overhead_ms(self) -> dict[str, str]:
+        if not self.overhead_s:
+            return {}
+        a = np.asarray(self.overhead_s) * 1e3
+        return {
+            "framework_overhead_ms_p50": f"{np.percentile(a, 50):.3f}",
+            "framework_overhead_ms_p95": f"{np.percentile(a, 95):.3f}",
+            "framework_overhead_ms_max": f"{a.max():.3f}",
+            "decisions": str(self.decisions),
+            "exit_reason": self.exit_reason,
+        }
 
 
 class OnboardApp:
@@ -187,10 +202,30 @@ class OnboardApp:
         if cfg.interface:
             self._spawn(self._log_interface(cfg.interface), "interface counters")
         # The first frame before take-off: a camera that does not work keeps us on the ground.
-        await self.camera.next_frame(timeout_s=max(10.0, cfg.camera_timeout_s))
+        first = await self.camera.next_frame(timeout_s=max(10.0, cfg.camera_timeout_s))
+        await self._warm_up_edge(first)
         if cfg.bring_up:
             await self.fc.bring_up(cfg.altitude_m)
         await self.fc.start_offboard()
+
+    async def _warm_up_edge(self, frame: CameraFrame) -> None:
+        """Before take-off, one offload with a generous deadline: the edge starts this
+        drone's container and loads the model now rather than on the first decisions,
+        and the bandwidth estimate starts from a real transfer."""
+        if self.client is None or self.executor is None:
+            return
+        if not await self.client.wait_connected(15.0):
+            log.warning(
+                "edge %s not reachable before take-off (%s): starting on board",
+                self.cfg.edge_endpoint,
+                self.client.auth_error or "no connection",
+            )
+            return
+        res = await self.executor.probe(frame.image, frame.capture_time_ns, deadline_s=60.0)
+        if res is None or not res.ok:
+            log.warning("edge warm-up failed: %s", res.detail if res else "not connected")
+        else:
+            log.info("edge warm: %.0f ms round trip", res.round_trip_ns / 1e6)
 
     async def _main(self) -> None:
         decide = self._spawn(self._decision_loop(), "decision loop")
@@ -232,6 +267,7 @@ class OnboardApp:
         if self.log is not None:
             for d in self.stats.pending.values():  # ready but never applied
                 self.log.write("/nav/decision", d)
+            self.log.add_metadata("a3d.onboard", self.stats.overhead_ms())
             self.log.close()
             log.info("flight log: %s", self.log.path)
         self._zctx.term()
@@ -263,11 +299,13 @@ class OnboardApp:
             if not fc.commanding:
                 self.stop(f"released: {fc.release_reason or 'flight mode left OFFBOARD'}")
                 return
+            t_iter = time.perf_counter()
             now = self.clock.now_ns()
             if sched.due(now):
                 step = sched.step(now)
                 self.log.write("/scheduler/state", step.state)
                 self.log.write("/scheduler/action", step.action_msg)
+            t_wait = time.perf_counter()
             try:
                 frame = await self.camera.next_frame(seq, self.cfg.camera_timeout_s)
             except CameraError as exc:
@@ -280,12 +318,15 @@ class OnboardApp:
                     raise
                 continue
             faults = 0
+            waited = time.perf_counter() - t_wait
             seq = frame.sequence
             assert sched.current is not None
             action = sched.current.action
             if sched.current.state.timestamp_ns != probed_step:  # once a window
                 probed_step = sched.current.state.timestamp_ns
+                t_probe = time.perf_counter()
                 await self._idle_probes(frame, action)
+                waited += time.perf_counter() - t_probe  # model work, not framework
             self._log_frame(frame)
             d = await ex.decide(frame, action, sched.policy.name)
             self.stats.decisions += 1
@@ -295,6 +336,7 @@ class OnboardApp:
             self.stats.pending[d.capture_time_ns] = d
             if not fc.submit(d):
                 self.log.write("/nav/decision", self.stats.pending.pop(d.capture_time_ns))
+            self.stats.overhead_s.append(time.perf_counter() - t_iter - waited - ex.last_work_s)
 
     async def _idle_probes(self, frame: CameraFrame, action: Action) -> None:
         """Once a window: complexity (448 vs 112 px on this frame) and, while computing

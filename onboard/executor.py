@@ -13,6 +13,7 @@ background probe per window keeps the bandwidth estimate alive while computing l
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -69,6 +70,9 @@ class Executor:
         self._failures = 0
         self._skip_until_ns = 0
         self.last_offload_ns = 0
+        # Seconds the last decide() spent in the model and on the link (JPEG encoding
+        # included): what the framework's own overhead is measured without.
+        self.last_work_s = 0.0
 
     def deadline_s(self, resolution_px: int) -> float:
         if self.config.offload_deadline_s is not None:
@@ -92,9 +96,12 @@ class Executor:
             collision_prob=math.nan,
         )
         fallback = _FB.FALLBACK_NONE
+        self.last_work_s = 0.0
         if action.offload:
             if self.edge_usable(now):
+                t = time.perf_counter()
                 result = await self._offload(frame.image, frame.capture_time_ns, action)
+                self.last_work_s += time.perf_counter() - t
                 d.sent_time_ns = result.sent_ns
                 d.received_time_ns = result.received_ns
                 d.request_bytes = result.request_bytes
@@ -112,7 +119,9 @@ class Executor:
                 )
             else:
                 fallback = _FB.FALLBACK_EDGE_ABSENT
+        t = time.perf_counter()
         res = await self.local.infer(frame.image, action.resolution_px)
+        self.last_work_s += time.perf_counter() - t
         d.steering_rad = res.output.steering_rad
         d.collision_prob = res.output.collision_prob
         d.location = msgs.Location.LOCATION_ONBOARD
@@ -173,10 +182,12 @@ class Executor:
             )
 
     async def probe(
-        self, image: npt.NDArray[np.uint8], capture_time_ns: int
+        self, image: npt.NDArray[np.uint8], capture_time_ns: int, deadline_s: float = 5.0
     ) -> OffloadResult | None:
         """A background offload of a frame at 448 px / JPEG 95, only to measure the link
         (and refresh the allocation) while decisions run on board."""
         if self.client is None or not self.client.connected:
             return None
-        return await self._offload(image, capture_time_ns, Action(448, True, 95), deadline_s=5.0)
+        return await self._offload(
+            image, capture_time_ns, Action(448, True, 95), deadline_s=deadline_s
+        )

@@ -23,7 +23,7 @@ import numpy as np
 from google.protobuf.message import Message
 
 from a3d import msgs
-from a3d.flight_log import FlightLogReader, FlightLogWriter
+from a3d.flight_log import FLIGHT_METADATA, FlightLogReader, FlightLogWriter
 from a3d.nav.engines import NavEngine
 from a3d.qon import EPSILON_RAD, WINDOW_S, windowed_qon
 from hil.world.appearance import Appearance
@@ -200,6 +200,9 @@ def _write_final(
     # Same clock offset as the raw log, so every time stays exactly what it was.
     w = FlightLogWriter(path, metadata=meta, monotonic_ns=0, unix_ns=offset)
     try:
+        for name, record in reader.metadata.items():
+            if name != FLIGHT_METADATA:  # e.g. the onboard app's statistics
+                w.add_metadata(name, record)
         for name, data in reader.attachments.items():
             media = "application/json" if name.endswith(".json") else "application/octet-stream"
             w.attach(name, media, data)
