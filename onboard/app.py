@@ -79,6 +79,7 @@ class OnboardConfig:
     on_exit: str = "land"  # land | hold
     interface: str | None = None  # network interface whose counters to log
     bring_up: bool = True  # False: the vehicle is already flying in offboard (tests)
+    edge_warmup_s: float = 20.0  # before take-off: how long the first offload may take
 
 
 @dataclass
@@ -212,7 +213,7 @@ class OnboardApp:
         """Before take-off, one offload with a generous deadline: the edge starts this
         drone's container and loads the model now rather than on the first decisions,
         and the bandwidth estimate starts from a real transfer."""
-        if self.client is None or self.executor is None:
+        if self.client is None or self.executor is None or self.cfg.edge_warmup_s <= 0:
             return
         if not await self.client.wait_connected(15.0):
             log.warning(
@@ -221,7 +222,9 @@ class OnboardApp:
                 self.client.auth_error or "no connection",
             )
             return
-        res = await self.executor.probe(frame.image, frame.capture_time_ns, deadline_s=60.0)
+        res = await self.executor.probe(
+            frame.image, frame.capture_time_ns, deadline_s=self.cfg.edge_warmup_s
+        )
         if res is None or not res.ok:
             log.warning("edge warm-up failed: %s", res.detail if res else "not connected")
         else:

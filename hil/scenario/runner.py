@@ -112,6 +112,7 @@ class HilFlight:
         self.final_log = final
         self.drones: list[DroneRun] = []
         self.edge: Child | None = None
+        self.edge_killed_ns = 0
         self._zctx = zmq.Context()
 
     # -- set-up ------------------------------------------------------------------------
@@ -308,9 +309,7 @@ class HilFlight:
     # -- the flight --------------------------------------------------------------------
     def _watch(self) -> None:
         """Follow every drone's true pose until all flights have ended."""
-        t_edge_kill = None
-        if self.spec.edge_kill_after_s is not None:
-            t_edge_kill = time.monotonic() + self.spec.edge_kill_after_s
+        kill_after = self.spec.edge_kill_after_s
         while True:
             self.group.check_except({d.onboard.name for d in self.drones if d.onboard})
             now = time.monotonic_ns()
@@ -324,10 +323,19 @@ class HilFlight:
                 if d.monitor.ended and not d.stop_sent_ns:
                     d.stop_sent_ns = now
                     self.group.signal(d.onboard)  # SIGTERM: it lands and closes its log
-            if t_edge_kill is not None and time.monotonic() >= t_edge_kill and self.edge:
-                log.warning("fault injection: killing the edge server")
+            airborne = self.drones[0].monitor.airborne_ns
+            if (
+                kill_after is not None
+                and airborne
+                and self.edge is not None
+                and now - airborne >= kill_after * NS
+            ):
+                log.warning(
+                    "fault injection: killing the edge server %.0f s after take-off", kill_after
+                )
                 self.group.kill(self.edge)
-                t_edge_kill = None
+                self.edge_killed_ns = time.monotonic_ns()
+                kill_after = None
             if all(d.onboard is not None and d.onboard.returncode is not None for d in self.drones):
                 return
             time.sleep(0.02)
@@ -394,6 +402,7 @@ class HilFlight:
                 "distance_m": f"{m.distance_m:.2f}",
                 "duration_s": f"{duration:.2f}",
                 "completed": str(m.completed),
+                "edge_killed_ns": str(self.edge_killed_ns),
             },
         )
         engine.close()

@@ -1,0 +1,166 @@
+"""Whole HIL flights on a short route: every part a real process over real sockets.
+
+Each flight starts the edge server (CURVE), a shaped link, the mock PX4, the simulated
+camera and the onboard app, flies a 40 m road to its end and is analysed (ground truth,
+QoN) into one log. Then the log is checked: decisions, locations, fallbacks, and that the
+setpoint stream never paused.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from a3d import msgs
+from a3d.flight_log import FlightLogReader
+from hil.scenario.runner import run_flight
+from hil.scenario.spec import FlightSpec, FlightSummary
+
+pytestmark = pytest.mark.hil
+
+# The keeper streams at 30 Hz; a gap above this means the stream paused. Generous, as
+# the two CI cores also run the edge, the autopilot, the camera and the renderer.
+MAX_SETPOINT_GAP_S = 0.25
+
+ROUTE = {
+    "schema": "a3d.route/1",
+    "name": "test_straight",
+    "description": "A 40 m straight pavement for whole-flight tests.",
+    "start": {"north_m": 0, "east_m": 0, "heading_deg": 0},
+    "road": {
+        "width_m": 6.0,
+        "surface": {"kind": "concrete", "brightness": 0.6, "joint_spacing_m": 2.5},
+    },
+    "centreline": [{"type": "straight", "length_m": 40}],
+    "markings": {
+        "centre": {
+            "style": "dashed",
+            "width_m": 0.1,
+            "dash_m": 1.5,
+            "gap_m": 3.0,
+            "brightness": 0.9,
+        },
+        "edges": {"style": "solid", "width_m": 0.15, "inset_m": 0.075, "brightness": 0.85},
+    },
+    "roadside": {
+        "left": [{"width_m": 4.0, "texture": {"kind": "grass"}}],
+        "right": [{"width_m": 4.0, "texture": {"kind": "grass"}}],
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def route_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("route") / "test_straight.json"
+    path.write_text(json.dumps(ROUTE))
+    return path
+
+
+def _fly(route_file: Path, tmp: Path, name: str, **kw: object) -> FlightSummary:
+    spec = FlightSpec(
+        route=str(route_file),
+        log=tmp / f"{name}.mcap",
+        time_limit_s=60.0,
+        extra_onboard_args=("--edge-warmup-s", "8"),
+        **kw,
+    )  # type: ignore[arg-type]
+    return run_flight(spec)
+
+
+def _setpoint_gaps_s(log: FlightLogReader) -> np.ndarray:
+    t = np.array([r.time_ns for r in log.messages("/control/setpoint")], dtype=np.int64)
+    assert t.size > 30, "hardly any setpoints were sent"
+    return np.diff(t) / 1e9
+
+
+def _decisions(log: FlightLogReader) -> list[msgs.NavDecision]:
+    return [
+        r.msg
+        for r in log.messages("/nav/decision")
+        if isinstance(r.msg, msgs.NavDecision) and r.msg.applied_time_ns
+    ]
+
+
+def test_local_flight(route_file: Path, tmp_path: Path) -> None:
+    s = _fly(route_file, tmp_path, "local", policy="local")
+    assert s.completed, s.text()
+    assert s.distance_m > 35 and s.decisions > 10 and s.offload_ratio == 0.0
+    log = FlightLogReader(s.log_path)
+    ds = _decisions(log)
+    assert all(d.location == msgs.Location.LOCATION_ONBOARD for d in ds)
+    # padded to the UP Core's 0.59 s at 448 px, as the device profile says
+    lat = [(d.applied_time_ns - d.capture_time_ns) / 1e9 for d in ds]
+    assert 0.55 < float(np.median(lat)) < 1.0
+    assert _setpoint_gaps_s(log).max() < MAX_SETPOINT_GAP_S
+    assert log.count("/analysis/truth") == len(ds) and log.count("/analysis/qon") >= 1
+    assert log.flight_metadata()["outcome"] == "finished"
+    assert float(log.metadata["a3d.onboard"]["framework_overhead_ms_p95"]) < 50
+
+    # the regression test of the decision logic: replay reproduces every decision
+    res = subprocess.run(
+        [sys.executable, "-m", "a3d.cli", "hil", "replay", s.log_path],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "reproduced" in res.stdout
+
+    # and the review recording is one Rerun accepts
+    rrd = tmp_path / "local.rrd"
+    res = subprocess.run(
+        [sys.executable, "-m", "a3d.cli", "review", s.log_path, "--save", str(rrd)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr
+    rerun = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+    res = subprocess.run(
+        [rerun, "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=300
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_offload_flight(route_file: Path, tmp_path: Path) -> None:
+    s = _fly(route_file, tmp_path, "offload", policy="offload")
+    assert s.completed, s.text()
+    assert s.offload_ratio > 0.8, s.text()
+    log = FlightLogReader(s.log_path)
+    ds = _decisions(log)
+    edge = [d for d in ds if d.location == msgs.Location.LOCATION_EDGE]
+    assert edge and all(0 < d.sent_time_ns < d.received_time_ns <= d.ready_time_ns for d in edge)
+    assert log.count("/edge/allocation") > 0 and log.count("/link/sample") > 0
+    assert _setpoint_gaps_s(log).max() < MAX_SETPOINT_GAP_S
+
+
+def test_edge_dies_mid_flight_and_the_drone_falls_back(route_file: Path, tmp_path: Path) -> None:
+    s = _fly(route_file, tmp_path, "edge_dies", policy="offload", edge_kill_after_s=6.0)
+    assert s.completed, s.text()
+    log = FlightLogReader(s.log_path)
+    killed = int(log.flight_metadata()["edge_killed_ns"])
+    assert killed > 0, "the edge was never killed"
+    ds = _decisions(log)
+    before = [d for d in ds if d.ready_time_ns < killed]
+    after = [d for d in ds if d.capture_time_ns > killed + 1_000_000_000]
+    assert any(d.location == msgs.Location.LOCATION_EDGE for d in before)
+    assert after and all(d.location == msgs.Location.LOCATION_ONBOARD for d in after)
+    assert all(d.fallback != msgs.NavDecision.Fallback.FALLBACK_NONE for d in after)
+    # the keeper never paused, edge or no edge
+    assert _setpoint_gaps_s(log).max() < MAX_SETPOINT_GAP_S
+
+
+def test_zero_bandwidth_flight_computes_on_board(route_file: Path, tmp_path: Path) -> None:
+    s = _fly(route_file, tmp_path, "zero_bw", policy="offload", traces=("const:0",))
+    assert s.completed, s.text()
+    assert s.offload_ratio == 0.0
+    log = FlightLogReader(s.log_path)
+    ds = _decisions(log)
+    assert ds and all(d.location == msgs.Location.LOCATION_ONBOARD for d in ds)
+    assert _setpoint_gaps_s(log).max() < MAX_SETPOINT_GAP_S
