@@ -19,9 +19,9 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $@
 
-## demo: install, then fly the main job on the embedded defaults
+## demo: install, then fly the main job on the embedded defaults: a HIL flight of campus
 demo: $(VENV)/.installed
-	$(BIN)/a3d model eval
+	$(BIN)/a3d hil run
 
 ## test: install, lint, type-check and run the fast test suite
 test: $(VENV)/.installed lint
