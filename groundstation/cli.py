@@ -183,7 +183,8 @@ def _register_serve(esub: Any) -> None:
         "--max-rate",
         type=float,
         default=100.0,
-        help="requests/s per drone; more are dropped, counted (%(default)s)",
+        help="requests/s per drone: beyond it ERROR_OVERLOADED, beyond twice it dropped "
+        "without reply; counted (%(default)s)",
     )
     rb.add_argument("--burst", type=int, default=20, help="rate-limit burst (%(default)s)")
     lc = p.add_argument_group("life cycle and observability")

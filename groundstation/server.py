@@ -55,8 +55,6 @@ log = logging.getLogger("groundstation.server")
 Error = OffloadReply.Error
 # A minimal kernel quota for a container whose share is 0 (it is sent no work).
 _IDLE_HOST_CORES = 0.01
-# Between error replies to a drone that exceeds its rate (the rest are dropped).
-_OVERLOAD_REPLY_INTERVAL_NS = 100_000_000
 
 
 class EdgeServer:
@@ -287,16 +285,19 @@ class EdgeServer:
         if math.isfinite(header.bandwidth_mbit_s) and header.bandwidth_mbit_s >= 0:
             session.bandwidth_mbit_s = header.bandwidth_mbit_s
         if not session.bucket.take(now):
-            self.counters.count("flood_dropped")
-            if now - session.last_overload_reply_ns >= _OVERLOAD_REPLY_INTERVAL_NS:
-                session.last_overload_reply_ns = now
+            # Over its rate: answered OVERLOADED (so the drone falls back at once) while
+            # the refusals themselves stay within the rate; beyond that - a flood - the
+            # requests are dropped without a reply, and counted.
+            if session.refusal_bucket.take(now):
                 detail = (
-                    f"over {self.config.max_rate_hz:g} requests/s; further requests are "
-                    "dropped without reply until the rate falls"
+                    f"over {self.config.max_rate_hz:g} requests/s; beyond twice that, "
+                    "requests are dropped without reply"
                 )
                 reply = error_reply(Error.ERROR_OVERLOADED, detail, header, now, session.allocation)
                 self.counters.count_error(Error.ERROR_OVERLOADED, drone_id)
                 self._send(routing_id, reply)
+            else:
+                self.counters.count("flood_dropped")
             return
         session.offer(Job(parsed, routing_id, now))
 
@@ -327,6 +328,7 @@ class EdgeServer:
         session = DroneSession(
             drone_id,
             container,
+            TokenBucket(cfg.max_rate_hz, cfg.burst),
             TokenBucket(cfg.max_rate_hz, cfg.burst),
             self.counters,
             self._send,

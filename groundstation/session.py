@@ -47,6 +47,7 @@ class DroneSession:
         drone_id: str,
         container: ServingContainer,
         bucket: TokenBucket,
+        refusal_bucket: TokenBucket,
         counters: EdgeCounters,
         send: SendReply,
         clock_ns: Callable[[], int],
@@ -55,6 +56,7 @@ class DroneSession:
         self.drone_id = drone_id
         self.container = container
         self.bucket = bucket
+        self.refusal_bucket = refusal_bucket  # OVERLOADED replies, same rate
         self.counters = counters
         self._send = send
         self._clock_ns = clock_ns
@@ -62,7 +64,6 @@ class DroneSession:
         self.allocation = EdgeAllocation(drone_id=drone_id, allocated_cores=math.nan)
         self.bandwidth_mbit_s = math.nan
         self.last_seen_ns = clock_ns()
-        self.last_overload_reply_ns = -(10**18)
         self._pending: Job | None = None
         self._running: Job | None = None
         self._wake = asyncio.Event()
