@@ -30,6 +30,7 @@ log = logging.getLogger(__name__)
 
 MIN_RATE_MBIT_S = 0.008
 _SUBNET = "10.203"
+_MGMT_SUBNET = "10.204"
 
 
 class LinkUnavailable(A3DError):
@@ -101,12 +102,18 @@ def _probe_qdisc(namespace: str, *qdisc: str) -> bool:
 
 @dataclass
 class NetnsLink:
-    """One drone's namespace and veth pair. ``index`` (0-250) picks the subnet."""
+    """One drone's namespace and veth pair. ``index`` (0-250) picks the subnet.
+
+    With ``management``, a second, unshaped veth pair joins the namespace to the host
+    too: for what is not the drone-edge radio link (a HIL runner watching the simulator's
+    pose), so that it neither takes the link's bandwidth nor is slowed by it.
+    """
 
     index: int
     delay_s: float = 0.010
     loss_frac: float = 0.0
     tag: str = field(default_factory=lambda: str(os.getpid()))
+    management: bool = False
     _up: bool = False
 
     @property
@@ -129,6 +136,11 @@ class NetnsLink:
     @property
     def drone_ip(self) -> str:
         return f"{_SUBNET}.{self.index}.2"
+
+    @property
+    def management_ip(self) -> str:
+        """The drone's address on the unshaped management pair (``management=True``)."""
+        return f"{_MGMT_SUBNET}.{self.index}.2"
 
     def exec_prefix(self) -> list[str]:
         """Prefix a command with this to run it inside the drone's namespace."""
@@ -185,6 +197,16 @@ class NetnsLink:
             )
             # Downlink: delay and loss only (replies are a few hundred bytes).
             _run("tc", "qdisc", "replace", "dev", h, "root", *self._qdisc_args(None))
+            if self.management:
+                mh, md = f"{h}m"[:15], f"{d}m"[:15]
+                _run("ip", "link", "add", mh, "type", "veth", "peer", "name", md)
+                _run("ip", "link", "set", md, "netns", ns)
+                _run("ip", "addr", "add", f"{_MGMT_SUBNET}.{self.index}.1/30", "dev", mh)
+                _run("ip", "link", "set", mh, "up")
+                _run(
+                    *self.exec_prefix(), "ip", "addr", "add", f"{self.management_ip}/30", "dev", md
+                )
+                _run(*self.exec_prefix(), "ip", "link", "set", md, "up")
         except BaseException:
             self.destroy()
             raise
@@ -207,7 +229,8 @@ class NetnsLink:
             return
         self._up = False
         _run("ip", "netns", "del", self.namespace, check=False)
-        _run("ip", "link", "del", self.host_if, check=False)
+        for ifname in (self.host_if, f"{self.host_if}m"[:15]):
+            _run("ip", "link", "del", ifname, check=False)
 
     def __enter__(self) -> NetnsLink:
         self.create()

@@ -1,0 +1,1 @@
+"""The scenario runner: a whole HIL flight, its processes, its analysis and summary."""

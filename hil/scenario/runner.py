@@ -11,12 +11,16 @@ logs and returns the summary.
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import json
 import logging
 import math
 import shutil
 import tempfile
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,9 +31,12 @@ from a3d.bus import Subscriber
 from a3d.curve_keys import generate_keypair
 from a3d.errors import A3DError, ConfigError
 from a3d.topics import topic
+from hil.link.netns_link import NetnsLink
+from hil.link.trace_spec import resolve_trace
 from hil.scenario.monitor import FlightMonitor
 from hil.scenario.processes import Child, ProcessGroup, a3d_command, free_port, wait_until
 from hil.scenario.spec import START_SPACING_M, DroneSummary, FlightSpec, FlightSummary
+from hil.traces.trace import BandwidthTrace
 from hil.world.route import Route
 from hil.world.route_io import load_route
 
@@ -101,6 +108,24 @@ def route_map_json(route: Route) -> dict[str, object]:
     }
 
 
+@dataclass(frozen=True)
+class _DroneNet:
+    prefix: list[str]  # command prefix: run inside the drone's namespace, or nothing
+    edge: str  # the edge as the drone dials it
+    edge_pub: str
+    pose_bind: str  # where the autopilot binds /sim/vehicle_pose
+    pose_local: str  # where the drone's own processes read it
+    pose_runner: str  # where the runner reads it
+
+
+def _opts(**kw: object) -> list[str]:
+    """``--key value`` arguments (underscores become dashes)."""
+    out: list[str] = []
+    for k, v in kw.items():
+        out += [f"--{k.replace('_', '-')}", str(v)]
+    return out
+
+
 class HilFlight:
     def __init__(self, spec: FlightSpec) -> None:
         self.spec = spec
@@ -113,6 +138,9 @@ class HilFlight:
         self.drones: list[DroneRun] = []
         self.edge: Child | None = None
         self.edge_killed_ns = 0
+        self.netns: list[NetnsLink] = []
+        self._replay_stops: list[Callable[[], None]] = []
+        self._replay_threads: list[threading.Thread] = []
         self._zctx = zmq.Context()
 
     # -- set-up ------------------------------------------------------------------------
@@ -129,28 +157,25 @@ class HilFlight:
     def _start_edge(self, keys: Path, allow: Path) -> tuple[str, str]:
         s = self.spec
         ready = self.work / "edge-ready.json"
+        # In namespaces the drones reach the edge over their veth pairs: listen on all.
+        host = "0.0.0.0" if s.netem else "127.0.0.1"
         args = [
             "edge",
             "serve",
-            "--bind",
-            "tcp://127.0.0.1:*",
-            "--pub-bind",
-            "tcp://127.0.0.1:*",
-            "--allocator",
-            s.allocator,
-            "--cores",
-            str(s.edge_cores),
-            "--device-profile",
-            s.edge_profile,
-            "--ready-file",
-            str(ready),
-            "--stats-interval",
-            "30",
+            *_opts(
+                bind=f"tcp://{host}:*",
+                pub_bind=f"tcp://{host}:*",
+                allocator=s.allocator,
+                cores=s.edge_cores,
+                device_profile=s.edge_profile,
+                ready_file=ready,
+                stats_interval=30,
+            ),
         ]
         if s.insecure:
             args.append("--insecure")
         else:
-            args += ["--server-key", str(keys / "edge.key_secret"), "--allow-keys", str(allow)]
+            args += _opts(server_key=keys / "edge.key_secret", allow_keys=allow)
         # An edge killed on purpose (fault injection) must not fail the flight.
         self.edge = self.group.start(
             "edge", a3d_command(*args), critical=s.edge_kill_after_s is None
@@ -186,125 +211,150 @@ class HilFlight:
                 )
             )
 
+    def _drone_network(self, d: DroneRun, edge_ep: str, edge_pub: str, t0_ns: int) -> _DroneNet:
+        """How this drone reaches the edge: a shaping proxy on loopback, or (``--netem``)
+        its own network namespace, its uplink shaped by tc, the trace replayed onto it."""
+        s = self.spec
+        port = edge_ep.rsplit(":", 1)[1]
+        pub_port = edge_pub.rsplit(":", 1)[1]
+        if not s.netem:
+            self.group.start(
+                f"{d.drone_id}-link",
+                a3d_command(
+                    "hil",
+                    "link",
+                    *_opts(
+                        listen=f"127.0.0.1:{d.link_port}",
+                        upstream=f"127.0.0.1:{port}",
+                        trace=d.trace,
+                        trace_offset_s=d.trace_offset_s,
+                        t0_ns=t0_ns,
+                        delay_ms=s.delay_ms,
+                        seed=s.seed + d.index,
+                    ),
+                ),
+            )
+            return _DroneNet(
+                [],
+                f"tcp://127.0.0.1:{d.link_port}",
+                f"tcp://127.0.0.1:{pub_port}",
+                d.pose_endpoint,
+                d.pose_endpoint,
+                d.pose_endpoint,
+            )
+        from hil.link.netns_link import NetnsLink
+
+        trace = resolve_trace(d.trace).shifted(d.trace_offset_s)
+        link = NetnsLink(index=d.index, delay_s=s.delay_ms / 1000, management=True)
+        link.create(initial_rate_mbit_s=trace.rate_at(0.0))
+        self.netns.append(link)
+        self._replay_trace(link, trace, t0_ns)
+        pose_port = d.pose_endpoint.rsplit(":", 1)[1]
+        return _DroneNet(
+            link.exec_prefix(),
+            f"tcp://{link.host_ip}:{port}",
+            f"tcp://{link.host_ip}:{pub_port}",
+            f"tcp://0.0.0.0:{pose_port}",
+            f"tcp://127.0.0.1:{pose_port}",
+            f"tcp://{link.management_ip}:{pose_port}",
+        )
+
+    def _replay_trace(self, link: NetnsLink, trace: BandwidthTrace, t0_ns: int) -> None:
+        from hil.link.netns_link import replay_trace
+
+        def run() -> None:
+            loop = asyncio.new_event_loop()
+            task = loop.create_task(replay_trace(link, trace, t0_ns))
+
+            def stop() -> None:
+                loop.call_soon_threadsafe(task.cancel)
+
+            self._replay_stops.append(stop)
+            with contextlib.suppress(asyncio.CancelledError, A3DError):
+                loop.run_until_complete(task)
+            loop.close()
+
+        t = threading.Thread(target=run, name=f"trace-{link.namespace}", daemon=True)
+        t.start()
+        self._replay_threads.append(t)
+
     def _start_drone(
         self, d: DroneRun, edge_ep: str, edge_pub: str, keys: Path, t0_ns: int, map_path: Path
     ) -> None:
         s, g = self.spec, self.group
-        edge_host, edge_port = edge_ep.removeprefix("tcp://").rsplit(":", 1)
-        g.start(
-            f"{d.drone_id}-link",
-            a3d_command(
-                "hil",
-                "link",
-                "--listen",
-                f"127.0.0.1:{d.link_port}",
-                "--upstream",
-                f"{edge_host}:{edge_port}",
-                "--trace",
-                d.trace,
-                "--trace-offset-s",
-                str(d.trace_offset_s),
-                "--t0-ns",
-                str(t0_ns),
-                "--delay-ms",
-                str(s.delay_ms),
-                "--seed",
-                str(s.seed + d.index),
-            ),
-        )
+        net = self._drone_network(d, edge_ep, edge_pub, t0_ns)
         start = self.route.pose_at(d.start_s_m)
         g.start(
             f"{d.drone_id}-autopilot",
-            a3d_command(
+            net.prefix
+            + a3d_command(
                 "hil",
                 "autopilot",
-                "--instance",
-                str(d.index),
-                "--offboard-port",
-                str(d.mavlink_port),
-                "--gcs-port",
-                "0",
-                "--control-endpoint",
-                "",
-                "--pose-endpoint",
-                d.pose_endpoint,
-                "--start-north-m",
-                f"{start.north_m:.3f}",
-                "--start-east-m",
-                f"{start.east_m:.3f}",
-                "--start-yaw-deg",
-                f"{math.degrees(start.heading_rad):.3f}",
-                "--seed",
-                str(s.seed + d.index),
+                *_opts(
+                    instance=d.index,
+                    offboard_port=d.mavlink_port,
+                    gcs_port=0,
+                    control_endpoint="",
+                    pose_endpoint=net.pose_bind,
+                    start_north_m=f"{start.north_m:.3f}",
+                    start_east_m=f"{start.east_m:.3f}",
+                    start_yaw_deg=f"{math.degrees(start.heading_rad):.3f}",
+                    seed=s.seed + d.index,
+                ),
             ),
         )
         g.start(
             f"{d.drone_id}-camera",
-            a3d_command(
+            net.prefix
+            + a3d_command(
                 "hil",
                 "camera",
-                "--route",
-                s.route,
-                "--pose-endpoint",
-                d.pose_endpoint,
-                "--frame-endpoint",
-                d.frame_endpoint,
-                "--seed",
-                str(s.seed),
-                "--appearance",
-                s.appearance,
-                "--camera-id",
-                f"{d.drone_id}-cam",
+                *_opts(
+                    route=s.route,
+                    pose_endpoint=net.pose_local,
+                    frame_endpoint=d.frame_endpoint,
+                    seed=s.seed,
+                    appearance=s.appearance,
+                    camera_id=f"{d.drone_id}-cam",
+                ),
             ),
         )
-        d.subscriber = Subscriber(self._zctx, d.pose_endpoint, topic("/sim/vehicle_pose"))
+        d.subscriber = Subscriber(self._zctx, net.pose_runner, topic("/sim/vehicle_pose"))
         args = [
             "onboard",
             "fly",
-            "--connect",
-            f"udpin://0.0.0.0:{d.mavlink_port}",
-            "--camera",
-            f"topic:{d.frame_endpoint}",
-            "--edge",
-            f"tcp://127.0.0.1:{d.link_port}",
-            "--edge-pub",
-            edge_pub,
-            "--drone-id",
-            d.drone_id,
-            "--policy",
-            s.policy,
-            "--v-max",
-            str(s.v_max_m_s),
-            "--altitude",
-            str(s.altitude_m),
-            "--device-profile",
-            s.device_profile,
-            "--log",
-            str(d.raw_log),
-            "--record",
-            f"/sim/vehicle_pose@{d.pose_endpoint}",
-            "--attach",
-            str(map_path),
+            *_opts(
+                connect=f"udpin://0.0.0.0:{d.mavlink_port}",
+                camera=f"topic:{d.frame_endpoint}",
+                edge=net.edge,
+                edge_pub=net.edge_pub,
+                drone_id=d.drone_id,
+                policy=s.policy,
+                v_max=s.v_max_m_s,
+                altitude=s.altitude_m,
+                device_profile=s.device_profile,
+                log=d.raw_log,
+                record=f"/sim/vehicle_pose@{net.pose_local}",
+                attach=map_path,
+                max_flight_s=d.monitor.time_limit_s + 120.0,
+            ),
             "--meta",
             f"route={s.route}",
             "--meta",
             f"trace={d.trace}",
             "--meta",
             f"seed={s.seed}",
-            "--max-flight-s",
-            str(d.monitor.time_limit_s + 120.0),
+            "--meta",
+            f"link={'netns' if s.netem else 'proxy'}",
             *s.extra_onboard_args,
         ]
         if s.action:
-            args += ["--action", s.action]
+            args += _opts(action=s.action)
         if not s.insecure:
-            args += [
-                "--edge-key",
-                str(keys / "edge.key"),
-                "--drone-secret",
-                str(keys / f"{d.drone_id}.key_secret"),
-            ]
-        d.onboard = g.start(f"{d.drone_id}-onboard", a3d_command(*args))
+            args += _opts(
+                edge_key=keys / "edge.key", drone_secret=keys / f"{d.drone_id}.key_secret"
+            )
+        d.onboard = g.start(f"{d.drone_id}-onboard", net.prefix + a3d_command(*args))
 
     # -- the flight --------------------------------------------------------------------
     def _watch(self) -> None:
@@ -361,6 +411,12 @@ class HilFlight:
                     self.group.stop(d.onboard, grace_s=60.0)  # let it land
         finally:
             codes = self.group.stop_all(grace_s=15.0)
+            for stop in self._replay_stops:
+                stop()
+            for t in self._replay_threads:
+                t.join(5.0)
+            for link in self.netns:
+                link.destroy()
             for d in self.drones:
                 if d.subscriber is not None:
                     d.subscriber.close()
@@ -432,5 +488,9 @@ def run_flight(spec: FlightSpec) -> FlightSummary:
 
         return run_virtual_flight(spec)
     if spec.netem:
-        raise ConfigError("--netem: see hil/link/netns_link.py (not wired to the runner yet)")
+        from hil.link.netns_link import kernel_link_features
+
+        why = kernel_link_features().unavailable
+        if why is not None:
+            raise ConfigError(f"--netem needs network namespaces and tc: {why}")
     return HilFlight(spec).run()

@@ -164,3 +164,19 @@ def test_zero_bandwidth_flight_computes_on_board(route_file: Path, tmp_path: Pat
     ds = _decisions(log)
     assert ds and all(d.location == msgs.Location.LOCATION_ONBOARD for d in ds)
     assert _setpoint_gaps_s(log).max() < MAX_SETPOINT_GAP_S
+
+
+def test_offload_flight_over_the_namespace_link(route_file: Path, tmp_path: Path) -> None:
+    from hil.link.netns_link import kernel_link_features
+
+    why = kernel_link_features().unavailable
+    if why is not None:
+        pytest.skip(f"namespace link unavailable: {why}")
+    s = _fly(route_file, tmp_path, "netns", policy="offload", netem=True)
+    assert s.completed, s.text()
+    assert s.offload_ratio > 0.5, s.text()
+    log = FlightLogReader(s.log_path)
+    assert log.flight_metadata()["link"] == "netns"
+    assert _setpoint_gaps_s(log).max() < MAX_SETPOINT_GAP_S
+    out = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+    assert "a3d-" not in out, "a namespace was left behind"
