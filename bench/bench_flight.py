@@ -30,11 +30,9 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from a3d.flight_log import FlightLogReader  # noqa: E402
-from hil.scenario.runner import run_flight  # noqa: E402
-from hil.scenario.spec import FlightSpec  # noqa: E402
+from a3d.flight_log import FlightLogReader
+from hil.scenario.runner import run_flight
+from hil.scenario.spec import FlightSpec
 
 
 def setpoint_stats(log: FlightLogReader) -> dict[str, float]:
