@@ -264,29 +264,80 @@ def offload_figure(rows: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
-def flight_distance_figure(flights_json: Path, path: Path) -> None:
-    """Flight distance against v_max per policy, from the virtual-time flight mode.
+V_MAX_M_S = (1.5, 3.0, 4.5, 6.0)
+FLIGHT_POLICIES = ("a3d", "a3d-noeie", "a3d-lat", "dqn", "local", "offload", "dynamic")
 
-    Expects a JSON list of ``a3d hil run --json`` summaries (keys ``policy``, ``v_max``
-    or ``v_max_m_s``, ``distance_m``), e.g. from flying each policy at 1.5, 3, 4.5 and 6
-    m/s with ``--clock virtual``. Not drawn until such flights exist.
+
+def fly_vmax(
+    route: str, traces: Sequence[str], out_json: Path, log_dir: Path
+) -> list[dict[str, Any]]:
+    """Closed-loop flights in the HIL virtual-time mode: every policy at every v_max.
+
+    Runs ``a3d hil run --clock virtual --json`` (the HIL issue's flight, with the
+    Jetson Nano profile the policies were trained with) and keeps its summaries.
+    """
+    import subprocess
+
+    runs: list[dict[str, Any]] = []
+    log_dir.mkdir(parents=True, exist_ok=True)
+    for trace in traces:
+        for p in FLIGHT_POLICIES:
+            for v in V_MAX_M_S:
+                log = log_dir / f"{route}_{p}_{v:g}_{trace.replace(':', '_')}.mcap"
+                cmd = [
+                    str(ROOT / ".venv" / "bin" / "a3d"), "hil", "run", "--clock", "virtual",
+                    "--json", "--route", route, "--policy", p, "--v-max", f"{v:g}",
+                    "--device-profile", "jetson_nano", "--trace", trace, "--log", str(log),
+                ]  # fmt: skip
+                done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+                if done.returncode != 0:
+                    raise RuntimeError(f"{' '.join(cmd)} failed: {done.stderr[-2000:]}")
+                summary = json.loads(done.stdout)
+                summary.pop("drones", None)
+                runs.append(summary)
+                print(
+                    f"  {route} {trace} {p} {v:g} m/s: {summary['distance_m']:.0f} m, "
+                    f"QoN {summary['qon']:.3f} ({summary['end_reason']})",
+                    flush=True,
+                )
+                log.unlink(missing_ok=True)
+    out_json.write_text(json.dumps(runs, indent=1) + "\n")
+    return runs
+
+
+def flight_distance_figure(flights_json: Path, path: Path) -> dict[str, dict[str, float]]:
+    """Flight distance and QoN against v_max per policy, from virtual-time flights.
+
+    Reads a JSON list of ``a3d hil run --json`` summaries (``policy``, ``distance_m``,
+    ``qon``, ``spec.v_max_m_s``), as :func:`fly_vmax` writes; several traces are averaged.
     """
     runs = json.loads(flights_json.read_text())
-    fig, ax = plt.subplots(figsize=(4.6, 3.2))
-    for p in POLICIES:
-        sel = sorted(
-            (float(r.get("v_max_m_s", r.get("v_max"))), float(r["distance_m"]))
-            for r in runs
-            if r["policy"] == p
-        )
-        if sel:
-            ax.plot([v for v, _ in sel], [d for _, d in sel], "o-", label=p, color=COLORS[p])
-    ax.set_xlabel("v_max (m/s)")
-    ax.set_ylabel("flight distance (m)")
-    ax.legend(fontsize=7)
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    out: dict[str, dict[str, float]] = {}
+    for p in FLIGHT_POLICIES:
+        sel = [r for r in runs if r["policy"] == p]
+        if not sel:
+            continue
+        vs = sorted({float(r["spec"]["v_max_m_s"]) for r in sel})
+        dist = [
+            np.mean([r["distance_m"] for r in sel if float(r["spec"]["v_max_m_s"]) == v])
+            for v in vs
+        ]
+        qon = [
+            np.nanmean([r["qon"] for r in sel if float(r["spec"]["v_max_m_s"]) == v]) for v in vs
+        ]
+        axes[0].plot(vs, dist, "o-", label=p, color=COLORS[p])
+        axes[1].plot(vs, qon, "o-", label=p, color=COLORS[p])
+        out[p] = {f"{v:g}": float(d) for v, d in zip(vs, dist, strict=True)}
+    axes[0].set_ylabel("flight distance (m)")
+    axes[1].set_ylabel("QoN")
+    for ax in axes:
+        ax.set_xlabel("v_max (m/s)")
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return out
 
 
 def main() -> int:
@@ -298,7 +349,10 @@ def main() -> int:
     ap.add_argument("--policy-dir", type=Path)
     ap.add_argument("--skip-multi", action="store_true")
     ap.add_argument("--episodes", type=int, default=3, help="multi-drone episodes per point")
-    ap.add_argument("--flights-json", type=Path, help="virtual-time flight summaries (v_max study)")
+    ap.add_argument("--fly-vmax", metavar="ROUTE", help="fly the v_max study on ROUTE (slow)")
+    ap.add_argument(
+        "--fly-traces", default="synthetic:synth_b2_0", help="comma-separated --trace specs"
+    )
     ns = ap.parse_args()
     out: Path = ns.out
     data = out / "data"
@@ -359,8 +413,12 @@ def main() -> int:
     if not ns.skip_multi:
         print("multi-drone study", flush=True)
         results["multi_drone"] = multi_drone(table, sim, a3d, synth, ns.episodes, out)
-    if ns.flights_json is not None:
-        flight_distance_figure(ns.flights_json, out / "flight_distance.png")
+    flights = data / "flights_vmax.json"
+    if ns.fly_vmax:
+        print("closed-loop flights against v_max (virtual time)", flush=True)
+        fly_vmax(ns.fly_vmax, ns.fly_traces.split(","), flights, ROOT / "artifacts" / "vmax_logs")
+    if flights.is_file():
+        results["flight_distance"] = flight_distance_figure(flights, out / "flight_distance.png")
     (data / "results.json").write_text(json.dumps(results, indent=1) + "\n")
     print(f"wrote figures and data into {out}")
     return 0
