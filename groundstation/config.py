@@ -19,6 +19,8 @@ from groundstation.defaults import (
 )
 from groundstation.protocol import DRONE_ID_RE, Limits
 
+ENGINE_NAMES: tuple[str, ...] = ("fastest", "onnx", "torchscript")  # a3d.nav.engines
+
 
 def host_cores() -> float:
     """The CPUs this process may run on (its affinity mask, as a container would see)."""
@@ -92,6 +94,10 @@ class EdgeServerConfig:
             raise ConfigError(
                 f"--lower-bound {self.lower_bound} > --upper-bound {self.upper_bound}"
             )
+        if self.engine not in ENGINE_NAMES:
+            raise ConfigError(f"--engine {self.engine!r}: use one of {', '.join(ENGINE_NAMES)}")
+        if self.containers not in ("auto", "cgroup", "threads"):
+            raise ConfigError(f"--containers {self.containers!r}: use auto, cgroup or threads")
         if self.burst < 1 or self.max_drones < 1:
             raise ConfigError("--burst and --max-drones must be at least 1")
         if self.limits.max_jpeg_bytes < 1024:

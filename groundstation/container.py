@@ -209,7 +209,9 @@ class ServingContainer:
         if recv in done:
             # The socket was closed under us (the worker is being replaced).
             raise WorkerCrashed(f"worker connection lost ({recv.exception() or 'closed'})")
-        # Hung (or starved far beyond its deadline): kill it, the supervisor restarts it.
+        # Hung (or starved far beyond its deadline): kill it, the supervisor restarts it;
+        # until then nothing more is sent to it.
+        self._ready.clear()
         if self._container is not None:
             with contextlib.suppress(ProcessLookupError):
                 self._container.process.kill()

@@ -359,6 +359,10 @@ class EdgeServer:
             task = asyncio.create_task(session.stop(0.0))
             self._leaving.add(task)
             task.add_done_callback(self._leaving.discard)
+        if gone:
+            # Keep the counters of drones that left for the stats, within a bound (ids
+            # that come and go must not grow the table without end).
+            self.counters.forget(set(self.sessions), keep=4 * self.config.max_drones)
         return bool(gone)
 
     # ---- allocation (state sync) ------------------------------------------------------

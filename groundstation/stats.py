@@ -37,6 +37,12 @@ class EdgeCounters:
             c = self.drones[drone_id] = DroneCounters()
         return c
 
+    def forget(self, active: set[str], keep: int) -> None:
+        """Drop the oldest departed drones' counters beyond ``keep`` entries."""
+        departed = [d for d in self.drones if d not in active]
+        for d in departed[: max(0, len(self.drones) - keep)]:
+            del self.drones[d]
+
     def count(self, name: str, n: int = 1) -> None:
         self.server[name] += n
 

@@ -276,3 +276,70 @@ def test_unreachable_edge_fails_fast() -> None:
             await c.close()
 
     asyncio.run(run())
+
+
+def test_a_hung_worker_is_killed_and_replaced() -> None:
+    async def run() -> None:
+        async with running_server(job_timeout_s=0.3) as server:
+            drone = RawDrone(zmq.asyncio.Context.instance(), server.endpoint)
+            try:
+                assert (await drone.ask([request_header(seq=1), jpeg()])).error == E.ERROR_NONE
+                pid = server.sessions["d1"].container.pid
+                assert pid is not None
+                os.kill(pid, signal.SIGSTOP)  # alive but silent: a hang
+                reply = await drone.ask(
+                    [request_header(seq=2, deadline_after_ns=500_000_000), jpeg()]
+                )
+                assert reply.error == E.ERROR_WORKER_RESTARTED
+                assert "no answer within 0.5 s" in reply.error_detail
+                reply = await drone.ask([request_header(seq=3), jpeg()])
+                assert reply.error == E.ERROR_NONE and reply.worker_restarts == 1
+            finally:
+                drone.close()
+
+    asyncio.run(run())
+
+
+def test_a_worker_that_cannot_start_is_reported() -> None:
+    async def run() -> None:
+        async with running_server(start_timeout_s=0.001) as server:
+            drone = RawDrone(zmq.asyncio.Context.instance(), server.endpoint)
+            try:
+                await drone.send([request_header(seq=1, deadline_after_ns=10**9), jpeg()])
+                reply = await drone.recv()
+                assert reply.error in (E.ERROR_INTERNAL, E.ERROR_DEADLINE)
+                await wait_for(lambda: server.sessions["d1"].container.failure is not None)
+                reply = await drone.ask([request_header(seq=2, deadline_after_ns=10**8), jpeg()])
+                assert reply.error == E.ERROR_INTERNAL
+                assert "failed to start" in reply.error_detail
+            finally:
+                drone.close()
+
+    asyncio.run(run())
+
+
+def test_stats_and_allocations_are_published() -> None:
+    from a3d.msgs.edge_pb2 import EdgeStats
+    from groundstation.state_sync import STATS_TOPIC
+
+    async def run() -> None:
+        async with running_server(stats_interval_s=0.1, tau_s=0.1) as server, client(server) as c:
+            sub = zmq.asyncio.Context.instance().socket(zmq.SUB)
+            sub.setsockopt(zmq.LINGER, 0)
+            sub.setsockopt(zmq.SUBSCRIBE, STATS_TOPIC + b"\x00")
+            sub.connect(server.pub_endpoint)
+            try:
+                assert (await offload(c, jpeg(), deadline_s=30)).ok
+                stats = EdgeStats()
+                # The first frames may predate the request: read until one counts it.
+                while stats.counters["received"] < 1:
+                    frame = await asyncio.wait_for(sub.recv(), 10)
+                    stats.ParseFromString(frame[len(STATS_TOPIC) + 1 :])
+                assert stats.controller in ("cgroup-v1", "cgroup-v2", "threads")
+                # Rounds every tau: the epoch keeps growing and reaches the drone.
+                first = c.allocation.epoch if c.allocation else 0
+                await wait_for(lambda: c.allocation is not None and c.allocation.epoch > first + 2)
+            finally:
+                sub.close(0)
+
+    asyncio.run(run())

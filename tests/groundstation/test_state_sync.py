@@ -53,3 +53,13 @@ def test_client_and_server_agree_on_the_pub_frame() -> None:
     got = EdgeAllocation()
     got.ParseFromString(frame[len(prefix) :])
     assert got == alloc
+
+
+def test_counters_of_departed_drones_are_bounded() -> None:
+    from groundstation.stats import EdgeCounters
+
+    c = EdgeCounters()
+    for i in range(10):
+        c.drone(f"d{i}").served = i
+    c.forget({"d0", "d9"}, keep=4)
+    assert set(c.drones) == {"d0", "d7", "d8", "d9"}  # the active ones and the newest gone
