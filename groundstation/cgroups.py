@@ -225,7 +225,7 @@ def _subdirs(path: Path) -> list[Path]:
         return []
 
 
-def _is_live_server(pid: int) -> bool:
+def is_live_server(pid: int) -> bool:
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -242,7 +242,7 @@ def sweep_stale(mount: CpuCgroupMount) -> list[Path]:
     removed = []
     for parent in _subdirs(mount.base):
         m = _PARENT_RE.fullmatch(parent.name)
-        if m is None or int(m.group(1)) == os.getpid() or _is_live_server(int(m.group(1))):
+        if m is None or int(m.group(1)) == os.getpid() or is_live_server(int(m.group(1))):
             continue
         try:
             for child in _subdirs(parent):

@@ -19,6 +19,7 @@ import json
 import logging
 import math
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Awaitable
@@ -36,6 +37,7 @@ from a3d.msgs import EdgeAllocation, OffloadReply
 from a3d.msgs.edge_pb2 import EdgeStats
 from groundstation.admission import DroneAllowlist, TokenBucket
 from groundstation.auth import DroneAuthenticator, make_curve_server
+from groundstation.cgroups import is_live_server
 from groundstation.config import EdgeServerConfig, host_cores
 from groundstation.container import ServingContainer, Share, WorkerOptions, threads_for
 from groundstation.controller import ContainerController, make_controller
@@ -51,6 +53,9 @@ from groundstation.state_sync import (
 from groundstation.stats import EdgeCounters, stats_line, stats_to_dict
 
 log = logging.getLogger("groundstation.server")
+
+IPC_PREFIX = "a3d-edge-"
+_IPC_RE = re.compile(rf"{IPC_PREFIX}(\d+)-\w+")
 
 Error = OffloadReply.Error
 # A minimal kernel quota for a container whose share is 0 (it is sent no work).
@@ -107,7 +112,9 @@ class EdgeServer:
         cfg = self.config
         try:
             self.controller = make_controller(cfg.containers)
-            self._ipc_dir = Path(tempfile.mkdtemp(prefix=f"a3d-edge-{os.getpid()}-"))
+            for stale in sweep_stale_ipc_dirs(Path(tempfile.gettempdir())):
+                log.info("removed the IPC directory %s of an edge server that is gone", stale)
+            self._ipc_dir = Path(tempfile.mkdtemp(prefix=f"{IPC_PREFIX}{os.getpid()}-"))
             self._ctx = zmq.asyncio.Context()
             if not cfg.insecure:
                 self._auth = DroneAuthenticator(
@@ -463,6 +470,18 @@ class EdgeServer:
             self._write_json(self.config.stats_json, stats_to_dict(snap))
         except OSError as exc:
             log.error("cannot write %s: %s", self.config.stats_json, exc.strerror)
+
+
+def sweep_stale_ipc_dirs(tmp: Path) -> list[Path]:
+    """Remove the IPC directories of edge servers that died without cleaning up."""
+    removed = []
+    for d in tmp.glob(f"{IPC_PREFIX}*"):
+        m = _IPC_RE.fullmatch(d.name)
+        if m is None or not d.is_dir() or is_live_server(int(m.group(1))):
+            continue
+        shutil.rmtree(d, ignore_errors=True)
+        removed.append(d)
+    return removed
 
 
 def _fire(send: Awaitable[Any]) -> None:

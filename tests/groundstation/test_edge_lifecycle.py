@@ -8,6 +8,7 @@ import json
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -170,6 +171,7 @@ def test_sigkill_leaves_no_worker_and_the_next_server_sweeps(
     second, _ = start_server(tmp_path)
     procs.append(second)
     assert not stale.exists()  # ... until the next server started
+    assert not list(Path(tempfile.gettempdir()).glob(f"a3d-edge-{proc.pid}-*"))  # IPC dir too
     second.send_signal(signal.SIGINT)
     assert second.wait(timeout=15) == 0
     assert "removed stale cgroup" in second.communicate()[1].decode()
