@@ -6,16 +6,36 @@ files beside them; edit the ``.proto`` and regenerate, never the generated code.
 
 from a3d.msgs.analysis_pb2 import DecisionTruth, QonWindow
 from a3d.msgs.common_pb2 import Location, Vector3
-from a3d.msgs.edge_pb2 import EdgeAllocation, LinkSample
+from a3d.msgs.edge_pb2 import (
+    EdgeAllocation,
+    EdgeDroneStats,
+    EdgeStats,
+    EdgeWorkerConfig,
+    EdgeWorkerStatus,
+    LinkSample,
+)
 from a3d.msgs.frame_pb2 import Frame
 from a3d.msgs.nav_decision_pb2 import NavDecision
 from a3d.msgs.offload_pb2 import OffloadReply, OffloadRequest
 from a3d.msgs.scheduler_pb2 import SchedulerAction, SchedulerState
-from a3d.msgs.vehicle_pb2 import FlightMode, FlightModeChange, VehicleState, VelocitySetpoint
+from a3d.msgs.vehicle_pb2 import (
+    AutopilotFault,
+    AutopilotFaultReply,
+    FlightMode,
+    FlightModeChange,
+    VehicleState,
+    VelocitySetpoint,
+)
 
 __all__ = [
+    "AutopilotFault",
+    "AutopilotFaultReply",
     "DecisionTruth",
     "EdgeAllocation",
+    "EdgeDroneStats",
+    "EdgeStats",
+    "EdgeWorkerConfig",
+    "EdgeWorkerStatus",
     "FlightMode",
     "FlightModeChange",
     "Frame",

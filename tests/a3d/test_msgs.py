@@ -15,20 +15,19 @@ from a3d.topics import TOPICS, logged_topics, topic
 
 REPO = Path(__file__).resolve().parents[2]
 
+_EXPORTED = [getattr(msgs, n) for n in msgs.__all__ if hasattr(getattr(msgs, n), "FromString")]
+# Message types that only ever appear inside another message (Vector3, per-drone rows of
+# a stats message) are values, not messages of their own: they carry no timestamp.
+_PARTS = {
+    f.message_type.full_name
+    for cls in _EXPORTED
+    for f in cls.DESCRIPTOR.fields
+    if f.message_type is not None
+}
 ALL_MESSAGES = [
-    msgs.DecisionTruth,
-    msgs.QonWindow,
-    msgs.Frame,
-    msgs.NavDecision,
-    msgs.SchedulerAction,
-    msgs.SchedulerState,
-    msgs.VehicleState,
-    msgs.VelocitySetpoint,
-    msgs.FlightModeChange,
-    msgs.OffloadRequest,
-    msgs.OffloadReply,
-    msgs.EdgeAllocation,
-    msgs.LinkSample,
+    cls
+    for cls in _EXPORTED
+    if cls.DESCRIPTOR.full_name not in _PARTS or "timestamp_ns" in cls.DESCRIPTOR.fields_by_name
 ]
 
 # A float field's name ends in a unit, or names a dimensionless quantity.
@@ -38,6 +37,7 @@ _DIMENSIONLESS = {
     "y",
     "z",
     "qon",
+    "profile_cores",
     "complexity",
     "dynamics",
     "edge_cores",
