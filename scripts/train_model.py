@@ -40,10 +40,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--epochs", type=int)
     ap.add_argument("--steps-per-epoch", type=int)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument(
+        "--resolution-weights",
+        type=float,
+        nargs=3,
+        metavar=("W112", "W224", "W448"),
+        help="share of batches drawn at 112/224/448 px",
+    )
+    ap.add_argument(
+        "--install-only", action="store_true", help="install the weight set in --out as it is"
+    )
     ap.add_argument("--nice", type=int, default=10, help="CPU niceness increment (default 10)")
     args = ap.parse_args(argv)
     if args.nice:
         os.nice(args.nice)
+    if args.install_only:
+        install(args.out)
+        return 0
     if not sorted((args.data / "train").glob("*.npz")):
         make_dataset(["--out", str(args.data)])
     cfg = TrainConfig(threads=args.threads)
@@ -51,6 +64,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = replace(cfg, epochs=args.epochs)
     if args.steps_per_epoch:
         cfg = replace(cfg, steps_per_epoch=args.steps_per_epoch)
+    if args.resolution_weights:
+        cfg = replace(cfg, resolution_weights=tuple(args.resolution_weights))
     train_and_export(
         cfg,
         sorted((args.data / "train").glob("*.npz")),
@@ -58,13 +73,17 @@ def main(argv: list[str] | None = None) -> int:
         args.out,
     )
     if args.install:
-        ws = load_weight_set(args.out)
-        for name in [*ws.manifest["files"], MANIFEST_NAME]:
-            shutil.copyfile(args.out / name, PACKAGE_WEIGHTS / name)
-        shutil.copyfile(args.out / CURVE_PNG, DOCS_CURVE)
-        load_weight_set(PACKAGE_WEIGHTS)  # checksums of the installed copy
-        print(f"installed into {PACKAGE_WEIGHTS} and {DOCS_CURVE}")
+        install(args.out)
     return 0
+
+
+def install(out: Path) -> None:
+    ws = load_weight_set(out)
+    for name in [*ws.manifest["files"], MANIFEST_NAME]:
+        shutil.copyfile(out / name, PACKAGE_WEIGHTS / name)
+    shutil.copyfile(out / CURVE_PNG, DOCS_CURVE)
+    load_weight_set(PACKAGE_WEIGHTS).state_dict_bytes()  # checksum of the installed copy
+    print(f"installed {ws.describe()} into {PACKAGE_WEIGHTS}, curve into {DOCS_CURVE}")
 
 
 if __name__ == "__main__":

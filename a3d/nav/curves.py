@@ -7,7 +7,8 @@ import math
 from dataclasses import asdict
 from pathlib import Path
 
-from a3d.nav.training import TrainHistory
+from a3d.nav.metrics import NavMetrics
+from a3d.nav.training import EpochRecord, StepRecord, TrainHistory
 
 STEPS_CSV = "train_steps.csv"
 EPOCHS_CSV = "train_epochs.csv"
@@ -83,7 +84,7 @@ def plot(history: TrainHistory, path: Path, title: str = "DroNet-SPP training") 
             )
         ax3.set_ylabel("collision F1")
         ax3.set_ylim(0, 1)
-        ax3.legend(fontsize=7, loc="upper center")
+        ax3.legend(fontsize=7, loc="lower left")
         ax2.set_ylabel("RMSE (rad)")
         ax2.set_xlabel("epoch")
         ax2.legend(fontsize=7, loc="upper right")
@@ -104,3 +105,38 @@ def _smooth(ys: list[float], window: int) -> list[float]:
             acc -= ys[i - window]
         out.append(acc / min(i + 1, window))
     return out
+
+
+def read_csv(out_dir: Path) -> TrainHistory:
+    """A run's history back from its CSV files (to re-plot it)."""
+    history = TrainHistory()
+    with (out_dir / STEPS_CSV).open(encoding="utf-8") as f:
+        for row in csv.DictReader(f):
+            history.steps.append(
+                StepRecord(
+                    int(row["step"]),
+                    int(row["epoch"]),
+                    int(row["resolution_px"]),
+                    float(row["loss"]),
+                    float(row["mse"]),
+                    float(row["bce"]),
+                    float(row["beta"]),
+                    int(row["k_mse"]),
+                    int(row["k_bce"]),
+                    float(row["lr"]),
+                )
+            )
+    with (out_dir / EPOCHS_CSV).open(encoding="utf-8") as f:
+        reader = csv.reader(f)
+        header = next(reader)
+        res = [int(h.rsplit("_", 1)[1]) for h in header[3::4]]
+        for cells in reader:
+            v = [float(x) for x in cells[3:]]
+            metrics = tuple(
+                NavMetrics(r, 0, v[4 * i], v[4 * i + 1], v[4 * i + 2], v[4 * i + 3], 0)
+                for i, r in enumerate(res)
+            )
+            history.epochs.append(
+                EpochRecord(int(cells[0]), float(cells[1]), float(cells[2]), metrics)
+            )
+    return history
