@@ -13,14 +13,13 @@ What follows PX4 and what is simplified is listed in ``docs/autopilot.md``.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from enum import IntEnum
 
 from hil.autopilot.battery import Battery, BatteryWarning
 from hil.autopilot.navigator import CENTERED, Limits, Navigator, RtlPhase, Sticks
 from hil.autopilot.params import ParamTable
-from hil.autopilot.px4_modes import MainMode, Mode, mode_from_main_sub
+from hil.autopilot.px4_modes import Mode, mode_from_main_sub
 from hil.autopilot.setpoints import OffboardSetpoint
 from hil.dynamics import Command, Multirotor, State
 
@@ -386,7 +385,10 @@ class Commander:
             home_amsl = origin_alt_m - self.home_ned_m[2]
             rel = altitude_amsl_m - home_amsl
             if not 0.5 <= rel <= 1000.0:
-                return Outcome(MavResult.DENIED, f"take-off altitude {rel:.1f} m above home")
+                # param7 is AMSL in PX4 (ArduPilot-minded tools send a relative one).
+                why = f"take-off altitude {altitude_amsl_m:g} m AMSL is {rel:.1f} m above home"
+                self._say(Severity.CRITICAL, f"Takeoff denied: {why}")
+                return Outcome(MavResult.DENIED, why)
         else:
             rel = self.params.real("MIS_TAKEOFF_ALT")
         self.pending = None
@@ -627,19 +629,3 @@ class Commander:
             mode = Mode.LAND
         self._set_mode(mode, why)
         self._say(Severity.CRITICAL, f"{why}: {mode.name}")
-
-
-CommanderFactory = Callable[[float], Commander]
-
-__all__ = [
-    "MAV_MODE_FLAG_CUSTOM_MODE_ENABLED",
-    "Action",
-    "Commander",
-    "LandedState",
-    "MainMode",
-    "MavResult",
-    "ModeChange",
-    "Outcome",
-    "Severity",
-    "StatusText",
-]

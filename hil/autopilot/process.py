@@ -92,6 +92,7 @@ class MockAutopilotProcess:
             stderr=subprocess.STDOUT,
             text=True,
             env=self._env,
+            preexec_fn=_die_with_parent if sys.platform == "linux" else None,
         )
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -141,6 +142,15 @@ class MockAutopilotProcess:
         self, t: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None
     ) -> None:
         self.stop()
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: SIGTERM when the parent dies (a crashed test or runner
+    must not leave a mock autopilot behind)."""
+    import ctypes
+
+    pr_set_pdeathsig = 1
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
 
 
 def wait_until(pred: object, timeout_s: float, what: str, poll_s: float = 0.02) -> None:

@@ -224,6 +224,20 @@ class Protocol:
         self.px4.commander.manual_control(sticks, t_s)
         return []
 
+    def _set_mode_msg(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
+        """SET_MODE (deprecated, still sent by some ground stations): as DO_SET_MODE."""
+        if msg.target_system != self.sys_id or self.px4.commander is None:
+            return []
+        main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
+        out = self.px4.commander.set_mode(float(msg.base_mode), float(main), float(sub))
+        ack = mav.MAVLink_command_ack_message(
+            command=mav.MAV_CMD_DO_SET_MODE,
+            result=int(out.result),
+            target_system=msg.get_srcSystem(),
+            target_component=msg.get_srcComponent(),
+        )
+        return [Reply(link, ack)]
+
     def _timesync(self, msg: MAVLinkMessage, link: str, t_s: float) -> list[Reply]:
         if msg.tc1 != 0:
             return []
@@ -530,6 +544,7 @@ _HANDLERS: dict[str, Callable[[Protocol, MAVLinkMessage, str, float], list[Reply
     "SET_ATTITUDE_TARGET": Protocol._attitude_target,
     "MANUAL_CONTROL": Protocol._manual_control,
     "TIMESYNC": Protocol._timesync,
+    "SET_MODE": Protocol._set_mode_msg,
     "COMMAND_LONG": Protocol._command,
     "COMMAND_INT": Protocol._command,
     "PARAM_REQUEST_LIST": Protocol._param_request_list,

@@ -262,13 +262,15 @@ class AutopilotServer:
         write_delimited(self._trace, sp)
 
     def _log_events(self) -> None:
+        # On stdout, one line each: what a desk user watches the mock for.
         for ch in self.px4.drain_mode_changes():
-            log.info(
-                "mode %s -> %s (%s) at %.2f s", ch.previous.name, ch.current.name, ch.reason, ch.t_s
+            print(
+                f"{ch.t_s:8.2f} s  mode {ch.previous.name} -> {ch.current.name} ({ch.reason})",
+                flush=True,
             )
         while self.px4.fault_log:
             t, text = self.px4.fault_log.pop(0)
-            log.warning("fault at %.2f s: %s", t, text)
+            print(f"{t:8.2f} s  fault {text}", flush=True)
 
     def _publish_pose(self, t: float) -> None:
         assert self._pose_pub is not None

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hil.autopilot.commander import Commander, LandedState
+from hil.autopilot.commander import Commander
 from hil.autopilot.geo import GeoOrigin
 from hil.autopilot.mavlink import MAVLinkMessage, mav
 from hil.autopilot.px4_modes import Mode
@@ -221,7 +221,12 @@ class Telemetry:
         return c.battery.remaining_frac > p.real("BAT_CRIT_THR")
 
     def sys_status(self, c: Commander, boot_s: float) -> MAVLinkMessage:
-        health = SENSORS
+        present = SENSORS
+        if c.params.integer("GF_ACTION") != 0:
+            present |= mav.MAV_SYS_STATUS_GEOFENCE  # ground stations report fence state
+        health = present
+        if c.geofence_breached:
+            health &= ~mav.MAV_SYS_STATUS_GEOFENCE
         if not c.gps_ok:
             health &= ~mav.MAV_SYS_STATUS_SENSOR_GPS
         if not c.rc_ok:
@@ -230,8 +235,8 @@ class Telemetry:
             health &= ~mav.MAV_SYS_STATUS_PREARM_CHECK
         b = c.battery
         return mav.MAVLink_sys_status_message(
-            onboard_control_sensors_present=SENSORS,
-            onboard_control_sensors_enabled=SENSORS,
+            onboard_control_sensors_present=present,
+            onboard_control_sensors_enabled=present,
             onboard_control_sensors_health=health,
             load=150,
             voltage_battery=round(b.voltage_v() * 1000),
@@ -453,7 +458,3 @@ class Telemetry:
             product_id=0,
             uid=0xA3D0000000000001,
         )
-
-
-def landed_text(state: LandedState) -> str:
-    return state.name.lower().replace("_", " ")

@@ -252,12 +252,20 @@ class FlightController:
     # --- offboard ---------------------------------------------------------------------------
 
     async def start_offboard(self) -> None:
-        """Prime a zero setpoint, switch to OFFBOARD, run the keeper and the guards."""
+        """Prime a zero setpoint, switch to OFFBOARD, run the keeper and the guards.
+
+        After :meth:`bring_up`, or on a drone a pilot has flown up by hand (armed and in
+        the air): then the current altitude becomes the one held.
+        """
+        v = self.vehicle
+        if self.state is State.CONNECTED and v.armed.value and v.in_air.value:
+            pos = v.position.value
+            self.target_altitude_m = pos.relative_altitude_m if pos is not None else None
+            self.state = State.AIRBORNE
         if self.state is not State.AIRBORNE:
             raise FlightControllerError(
                 f"start_offboard needs an airborne vehicle, not {self.state.value}"
             )
-        v = self.vehicle
         self.law.reset()
         self._offboard_confirmed = False
         self._commanding = True

@@ -126,11 +126,10 @@ def test_stall_guard_hovers_then_acts_when_the_ticks_stop() -> None:
     )
     guard.start()
     try:
-        t0 = time.monotonic()
         assert hovered.wait(2.0)
-        t_hover = time.monotonic() - t0
+        t_hover = (time.monotonic_ns() - tick[0]) / 1e9  # since the last tick
         assert acted.wait(2.0)
-        t_act = time.monotonic() - t0
+        t_act = (time.monotonic_ns() - tick[0]) / 1e9
         assert 0.1 <= t_hover < t_act and t_act >= 0.3
         assert guard.hovers == 1 and guard.actions == 1  # once each per stall
     finally:
