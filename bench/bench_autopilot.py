@@ -88,6 +88,7 @@ def main() -> int:
     res: dict[str, Any] = {"load_avg": os.getloadavg()}
     with MockAutopilotProcess(*FAST) as mock:
         assert mock.proc is not None
+        time.sleep(2.0)  # past the start-up (imports, first streams)
         res["idle_cpu_percent"] = cpu_percent(psutil.Process(mock.proc.pid), ns.seconds)
         res["offboard_cpu_percent"] = asyncio.run(fly_and_measure(mock, ns.seconds, False))
     with MockAutopilotProcess(*FAST, gcs=True) as mock:

@@ -95,7 +95,8 @@ async def executor_stall(mock: MockAutopilotProcess) -> dict[str, Any]:
             assert reply.accepted
             blockers = [asyncio.create_task(pending(c)) for c in commands]
         await asyncio.sleep(0.05)
-        calls, sends = [], []
+        calls: list[float] = []
+        sends = [time.perf_counter()]  # from the phase start: a stall there counts too
         t, end = loop.time(), loop.time() + 3.0
         while t < end:
             t0 = time.perf_counter()
@@ -112,7 +113,7 @@ async def executor_stall(mock: MockAutopilotProcess) -> dict[str, Any]:
         out[name] = {
             "call_ms": stats(calls),
             "gap_ms": stats(gaps),
-            "sent in 3 s": len(sends),
+            "sent in 3 s": len(calls),
             "load_avg_1min": os.getloadavg()[0],
         }
     out["default executor workers (min(32, cores + 4))"] = min(32, (os.cpu_count() or 1) + 4)

@@ -13,10 +13,10 @@ What follows PX4 and what is simplified is listed in ``docs/autopilot.md``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from enum import IntEnum
 
 from hil.autopilot.battery import Battery, BatteryWarning
+from hil.autopilot.events import LandedState, MavResult, ModeChange, Outcome, Severity, StatusText
+from hil.autopilot.failsafe import Action, FailsafeMonitor
 from hil.autopilot.navigator import CENTERED, Limits, Navigator, RtlPhase, Sticks
 from hil.autopilot.params import ParamTable
 from hil.autopilot.px4_modes import Mode, mode_from_main_sub
@@ -29,100 +29,6 @@ FORCE_MAGIC = 21196.0  # COMPONENT_ARM_DISARM param2: arm without checks / disar
 # this fresh, so one setpoint in the last 0.5 s (and within COM_OF_LOSS_T) counts.
 OFFBOARD_ENTRY_MAX_AGE_S = 0.5
 CRASH_SPEED_M_S = 2.5
-
-
-class MavResult(IntEnum):
-    ACCEPTED = 0
-    TEMPORARILY_REJECTED = 1
-    DENIED = 2
-    UNSUPPORTED = 3
-    FAILED = 4
-    IN_PROGRESS = 5
-
-
-class LandedState(IntEnum):
-    UNDEFINED = 0
-    ON_GROUND = 1
-    IN_AIR = 2
-    TAKEOFF = 3
-    LANDING = 4
-
-
-class Severity(IntEnum):
-    EMERGENCY = 0
-    ALERT = 1
-    CRITICAL = 2
-    ERROR = 3
-    WARNING = 4
-    NOTICE = 5
-    INFO = 6
-
-
-class Action(IntEnum):
-    """Failsafe reactions (PX4's Failsafe::Action, the ones a multirotor uses)."""
-
-    WARN = 0
-    POSCTL = 1
-    ALTCTL = 2
-    STABILIZED = 3
-    HOLD = 4
-    RTL = 5
-    LAND = 6
-    TERMINATE = 7
-    DISARM = 8
-
-
-_ACTION_MODE = {
-    Action.POSCTL: Mode.POSCTL,
-    Action.ALTCTL: Mode.ALTCTL,
-    Action.STABILIZED: Mode.STABILIZED,
-    Action.HOLD: Mode.HOLD,
-    Action.RTL: Mode.RTL,
-    Action.LAND: Mode.LAND,
-}
-# COM_OBL_RC_ACT: 0 Position, 1 Altitude, 2 Stabilized, 3 Return, 4 Land, 5 Hold, 6 Term, 7 Disarm
-_OBL_ACTIONS = (
-    Action.POSCTL,
-    Action.ALTCTL,
-    Action.STABILIZED,
-    Action.RTL,
-    Action.LAND,
-    Action.HOLD,
-    Action.TERMINATE,
-    Action.DISARM,
-)
-# NAV_RCL_ACT / NAV_DLL_ACT: 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm
-_LINK_LOSS_ACTIONS = {
-    1: Action.HOLD,
-    2: Action.RTL,
-    3: Action.LAND,
-    5: Action.TERMINATE,
-    6: Action.DISARM,
-}
-# GF_ACTION: 1 Warning, 2 Hold, 3 Return, 4 Terminate, 5 Land
-_GF_ACTIONS = {1: Action.WARN, 2: Action.HOLD, 3: Action.RTL, 4: Action.TERMINATE, 5: Action.LAND}
-# COM_RCL_EXCEPT / COM_DLL_EXCEPT bits: 0 Mission, 1 Auto modes, 2 Offboard
-_AUTO_EXCEPT_MODES = (Mode.HOLD, Mode.TAKEOFF, Mode.LAND, Mode.RTL)
-
-
-@dataclass(frozen=True)
-class StatusText:
-    severity: Severity
-    text: str
-
-
-@dataclass(frozen=True)
-class ModeChange:
-    t_s: float
-    previous: Mode
-    current: Mode
-    reason: str
-
-
-@dataclass(frozen=True)
-class Outcome:
-    result: MavResult
-    text: str = ""
 
 
 class Commander:
@@ -166,6 +72,7 @@ class Commander:
         self.battery_warning = BatteryWarning.OK
         self.geofence_breached = False
         self._last_command = Command(motors_on=False)
+        self.failsafes = FailsafeMonitor(self)
 
     # --- queries ----------------------------------------------------------------------------
 
@@ -208,10 +115,10 @@ class Commander:
 
     # --- outputs ----------------------------------------------------------------------------
 
-    def _say(self, severity: Severity, text: str) -> None:
+    def say(self, severity: Severity, text: str) -> None:
         self.statustexts.append(StatusText(severity, text))
 
-    def _set_mode(self, mode: Mode, reason: str) -> None:
+    def switch_mode(self, mode: Mode, reason: str) -> None:
         if mode is self.mode:
             return
         previous = self.mode
@@ -234,7 +141,7 @@ class Commander:
         self.rejected_setpoints += 1
         if t_s - self._last_reject_text_s >= 1.0:  # rate-limited, as PX4's mavlink_log
             self._last_reject_text_s = t_s
-            self._say(Severity.WARNING, f"Offboard setpoint ignored: {why}")
+            self.say(Severity.WARNING, f"Offboard setpoint ignored: {why}")
 
     def gcs_heartbeat(self, t_s: float) -> None:
         self.last_gcs_heartbeat_s = t_s
@@ -253,15 +160,15 @@ class Commander:
         if ok:
             self.rc_lost_since_s = math.inf
             if self.rc_failsafe:
-                self._say(Severity.INFO, "Manual control regained")
+                self.say(Severity.INFO, "Manual control regained")
             self.rc_failsafe = False
         self.rc_ok = ok
 
     def set_gps(self, ok: bool) -> None:
         if self.gps_ok and not ok:
-            self._say(Severity.CRITICAL, "GNSS lost: no global position")
+            self.say(Severity.CRITICAL, "GNSS lost: no global position")
         elif ok and not self.gps_ok:
-            self._say(Severity.INFO, "GNSS regained")
+            self.say(Severity.INFO, "GNSS regained")
         self.gps_ok = ok
 
     def pilot_takeover(self) -> Outcome:
@@ -270,8 +177,8 @@ class Commander:
             return Outcome(MavResult.DENIED, "no RC: the pilot cannot switch modes")
         target = Mode.POSCTL if self.position_valid else Mode.ALTCTL
         self.pending = None
-        self._set_mode(target, "RC: pilot switched to " + target.name)
-        self._say(Severity.INFO, f"Pilot took over: {target.name}")
+        self.switch_mode(target, "RC: pilot switched to " + target.name)
+        self.say(Severity.INFO, f"Pilot took over: {target.name}")
         return Outcome(MavResult.ACCEPTED)
 
     def _stick_override(self, sticks: Sticks, source: str) -> None:
@@ -280,8 +187,8 @@ class Commander:
         threshold = self.params.real("COM_RC_STICK_OV") / 100.0
         if overridable and sticks.deflection() > threshold and self.pending is None:
             target = Mode.POSCTL if self.position_valid else Mode.ALTCTL
-            self._set_mode(target, f"stick override ({source})")
-            self._say(Severity.INFO, "Pilot took over using sticks")
+            self.switch_mode(target, f"stick override ({source})")
+            self.say(Severity.INFO, "Pilot took over using sticks")
 
     # --- commands -----------------------------------------------------------------------------
 
@@ -292,7 +199,7 @@ class Commander:
             if not force:
                 why = self._arming_denied_reason()
                 if why:
-                    self._say(Severity.CRITICAL, f"Arming denied: {why}")
+                    self.say(Severity.CRITICAL, f"Arming denied: {why}")
                     return Outcome(MavResult.DENIED, why)
             self.armed = True
             self.armed_at_s = self.t_s
@@ -302,12 +209,12 @@ class Commander:
             self.nav.home_ned_m = self.home_ned_m
             self.battery_warning = BatteryWarning.OK
             self.geofence_breached = False
-            self._say(Severity.INFO, "Armed by external command")
+            self.say(Severity.INFO, "Armed by external command")
             return Outcome(MavResult.ACCEPTED)
         if not self.armed:
             return Outcome(MavResult.ACCEPTED)
         if self.in_air and not force:
-            self._say(Severity.CRITICAL, "Disarming denied: not landed")
+            self.say(Severity.CRITICAL, "Disarming denied: not landed")
             return Outcome(MavResult.DENIED, "not landed")
         self._disarm("Disarmed by external command" if not force else "Kill: motors stopped")
         return Outcome(MavResult.ACCEPTED)
@@ -334,7 +241,7 @@ class Commander:
     def _disarm(self, text: str) -> None:
         self.armed = False
         self.pending = None
-        self._say(Severity.INFO, text)
+        self.say(Severity.INFO, text)
 
     def set_mode(self, base_mode: float, main: float, sub: float) -> Outcome:
         if not int(base_mode) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -352,12 +259,12 @@ class Commander:
             return Outcome(MavResult.ACCEPTED)
         why = self._mode_denied_reason(mode)
         if why:
-            self._say(
+            self.say(
                 Severity.CRITICAL, f"Switching to {mode.name} is currently not available: {why}"
             )
             return Outcome(MavResult.DENIED, why)
         self.pending = None  # a user's mode switch ends a pending failsafe action
-        self._set_mode(mode, reason)
+        self.switch_mode(mode, reason)
         return Outcome(MavResult.ACCEPTED)
 
     def _mode_denied_reason(self, mode: Mode) -> str:
@@ -387,19 +294,19 @@ class Commander:
             if not 0.5 <= rel <= 1000.0:
                 # param7 is AMSL in PX4 (ArduPilot-minded tools send a relative one).
                 why = f"take-off altitude {altitude_amsl_m:g} m AMSL is {rel:.1f} m above home"
-                self._say(Severity.CRITICAL, f"Takeoff denied: {why}")
+                self.say(Severity.CRITICAL, f"Takeoff denied: {why}")
                 return Outcome(MavResult.DENIED, why)
         else:
             rel = self.params.real("MIS_TAKEOFF_ALT")
         self.pending = None
-        self._set_mode(Mode.TAKEOFF, "takeoff command")
+        self.switch_mode(Mode.TAKEOFF, "takeoff command")
         self.nav.takeoff_alt_m = max(rel, -self.state.position_ned_m[2] + self.home_ned_m[2])
-        self._say(Severity.INFO, f"Takeoff to {self.nav.takeoff_alt_m:.1f} m above home")
+        self.say(Severity.INFO, f"Takeoff to {self.nav.takeoff_alt_m:.1f} m above home")
         return Outcome(MavResult.ACCEPTED)
 
     def land(self) -> Outcome:
         self.pending = None
-        self._set_mode(Mode.LAND, "land command")
+        self.switch_mode(Mode.LAND, "land command")
         return Outcome(MavResult.ACCEPTED)
 
     def return_to_launch(self) -> Outcome:
@@ -428,7 +335,7 @@ class Commander:
         self.terminated = True
         self.armed = False
         self.pending = None
-        self._say(Severity.EMERGENCY, "Flight termination: motors stopped")
+        self.say(Severity.EMERGENCY, "Flight termination: motors stopped")
         return Outcome(MavResult.ACCEPTED)
 
     # --- the clock ----------------------------------------------------------------------------
@@ -439,7 +346,7 @@ class Commander:
             return
         dt = t_s - self.t_s
         self.t_s = t_s
-        self._check_failsafes(t_s)
+        self.failsafes.check(t_s)
         s = self.state
         if self.armed:
             sticks = self.rc_sticks
@@ -466,17 +373,17 @@ class Commander:
     def _land_detector(self, was_on_ground: bool, s: State, t_s: float) -> None:
         if was_on_ground and not s.on_ground:
             self.took_off = True
-            self._say(Severity.INFO, "Takeoff detected")
+            self.say(Severity.INFO, "Takeoff detected")
         if not was_on_ground and s.on_ground:
             self.on_ground_since_s = t_s
             if s.touchdown_speed_m_s > CRASH_SPEED_M_S:
-                self._say(
+                self.say(
                     Severity.EMERGENCY, f"Crash: hit the ground at {s.touchdown_speed_m_s:.1f} m/s"
                 )
             else:
-                self._say(Severity.INFO, "Landing detected")
+                self.say(Severity.INFO, "Landing detected")
         if self.mode is Mode.TAKEOFF and self.nav.takeoff_done(s):
-            self._set_mode(Mode.HOLD, "takeoff complete")
+            self.switch_mode(Mode.HOLD, "takeoff complete")
         if not self.armed:
             return
         if s.on_ground:
@@ -490,142 +397,3 @@ class Commander:
                 and t_s - max(self.armed_at_s, self.on_ground_since_s) >= disarm_prflt
             ):
                 self._disarm("Disarmed: no takeoff after arming")
-
-    # --- failsafes ----------------------------------------------------------------------------
-
-    def _check_failsafes(self, t_s: float) -> None:
-        if self.pending is not None and t_s >= self.pending[1]:
-            action, _, why = self.pending
-            self.pending = None
-            self._execute(action, why, delay=False)
-        self._check_position()
-        self._check_offboard(t_s)
-        self._check_rc(t_s)
-        self._check_datalink(t_s)
-        if self.armed and self.in_air:
-            self._check_battery()
-            self._check_geofence()
-
-    def _check_position(self) -> None:
-        if self.position_valid or not self.mode.needs_position:
-            return
-        # COM_POSCTL_NAVL = 0: Position -> Altitude mode; others descend ("Descend" = LAND).
-        target = Mode.ALTCTL if self.mode is Mode.POSCTL else Mode.LAND
-        self.pending = None
-        self._set_mode(target, "failsafe: position estimate lost")
-        self._say(Severity.CRITICAL, f"Failsafe: no position estimate, {target.name}")
-
-    def _check_offboard(self, t_s: float) -> None:
-        if self.mode is not Mode.OFFBOARD or self.offboard_signal_ok(t_s):
-            return
-        if self.rc_ok:
-            code = self.params.integer("COM_OBL_RC_ACT")
-            action = _OBL_ACTIONS[code] if 0 <= code < len(_OBL_ACTIONS) else Action.POSCTL
-        else:
-            action = _LINK_LOSS_ACTIONS.get(self.params.integer("NAV_RCL_ACT"), Action.RTL)
-        self._execute(action, "failsafe: offboard signal lost", delay=True)
-
-    def _excepted(self, param: str) -> bool:
-        bits = self.params.integer(param)
-        return bool(
-            (bits & 1 and self.mode is Mode.MISSION)
-            or (bits & 2 and self.mode in _AUTO_EXCEPT_MODES)
-            or (bits & 4 and self.mode is Mode.OFFBOARD)
-        )
-
-    def _check_rc(self, t_s: float) -> None:
-        if self.rc_ok or self.rc_failsafe or not self.armed:
-            return
-        if self.params.integer("COM_RC_IN_MODE") in (1, 4):
-            return  # RC is not a manual control source: losing it changes nothing
-        if t_s - self.rc_lost_since_s < self.params.real("COM_RC_LOSS_T"):
-            return
-        self.rc_failsafe = True
-        self._say(Severity.CRITICAL, "Manual control lost")
-        if self._excepted("COM_RCL_EXCEPT"):
-            return
-        action = _LINK_LOSS_ACTIONS.get(self.params.integer("NAV_RCL_ACT"), Action.RTL)
-        self._execute(action, "failsafe: manual control lost", delay=True)
-
-    def _check_datalink(self, t_s: float) -> None:
-        act = self.params.integer("NAV_DLL_ACT")
-        if act == 0 or not self.armed or self.last_gcs_heartbeat_s == -math.inf:
-            self.dll_failsafe = False
-            return
-        lost = t_s - self.last_gcs_heartbeat_s > self.params.integer("COM_DL_LOSS_T")
-        if not lost:
-            self.dll_failsafe = False
-            return
-        if self.dll_failsafe:
-            return
-        self.dll_failsafe = True
-        self._say(Severity.CRITICAL, "Connection to ground station lost")
-        if not self._excepted("COM_DLL_EXCEPT"):
-            action = _LINK_LOSS_ACTIONS.get(act, Action.RTL)
-            self._execute(action, "failsafe: ground station link lost", delay=True)
-
-    def _check_battery(self) -> None:
-        p = self.params
-        level = self.battery.warning(
-            p.real("BAT_LOW_THR"), p.real("BAT_CRIT_THR"), p.real("BAT_EMERGEN_THR")
-        )
-        if level <= self.battery_warning:
-            return
-        self.battery_warning = level
-        pct = round(self.battery.remaining_frac * 100)
-        act = p.integer("COM_LOW_BAT_ACT")
-        if level is BatteryWarning.LOW:
-            self._say(Severity.WARNING, f"Low battery level: {pct}% remaining")
-        elif level is BatteryWarning.CRITICAL:
-            self._say(Severity.CRITICAL, f"Critical battery level: {pct}% remaining")
-            if act in (2, 3):
-                action = Action.LAND if act == 2 else Action.RTL
-                self._execute(action, "failsafe: battery critical", delay=True)
-        else:
-            self._say(Severity.EMERGENCY, f"Emergency battery level: {pct}% remaining")
-            if act in (2, 3):
-                self._execute(Action.LAND, "failsafe: battery emergency", delay=False)
-
-    def _check_geofence(self) -> None:
-        p = self.params
-        action = _GF_ACTIONS.get(p.integer("GF_ACTION"))
-        if action is None:
-            return
-        px, py, pz = self.state.position_ned_m
-        hx, hy, hz = self.home_ned_m
-        hor, ver = p.real("GF_MAX_HOR_DIST"), p.real("GF_MAX_VER_DIST")
-        outside = (hor > 0 and math.hypot(px - hx, py - hy) > hor) or (ver > 0 and hz - pz > ver)
-        if not outside:
-            self.geofence_breached = False
-            return
-        if self.geofence_breached:
-            return
-        self.geofence_breached = True
-        self._say(Severity.CRITICAL, "Geofence breached")
-        if action is not Action.WARN and self.mode is not Mode.RTL:
-            self._execute(action, "failsafe: geofence breached", delay=True)
-
-    def _execute(self, action: Action, why: str, *, delay: bool) -> None:
-        if action is Action.WARN:
-            return
-        if action is Action.TERMINATE:
-            self.terminate()
-            return
-        if action is Action.DISARM:
-            self.armed = False
-            self._say(Severity.CRITICAL, f"{why}: disarming")
-            return
-        mode = _ACTION_MODE[action]
-        if mode is self.mode or (self.pending is not None and self.pending[0] is action):
-            return
-        fail_delay = self.params.real("COM_FAIL_ACT_T")
-        if delay and action in (Action.RTL, Action.LAND) and fail_delay > 0 and self.in_air:
-            # PX4 holds for COM_FAIL_ACT_T first, so the pilot can react before RTL/Land.
-            self._set_mode(Mode.HOLD, why)
-            self.pending = (action, self.t_s + fail_delay, why)
-            self._say(Severity.CRITICAL, f"{why}: {mode.name} in {fail_delay:g} s")
-            return
-        if mode.needs_position and not self.position_valid:
-            mode = Mode.LAND
-        self._set_mode(mode, why)
-        self._say(Severity.CRITICAL, f"{why}: {mode.name}")

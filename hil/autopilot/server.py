@@ -31,16 +31,16 @@ from a3d.errors import ConfigError
 from a3d.msgs.vehicle_pb2 import AutopilotFault, AutopilotFaultReply
 from a3d.topics import topic
 from hil.autopilot.battery import BatteryConfig
-from hil.autopilot.commander import MavResult
+from hil.autopilot.events import MavResult
 from hil.autopilot.faults import FaultSchedule, ScheduledFault
 from hil.autopilot.geo import GeoOrigin
 from hil.autopilot.links import Link, LinkSpec, make_link
 from hil.autopilot.mavlink import MAVLinkMessage, mav
 from hil.autopilot.params import ParamTable
-from hil.autopilot.protocol import LinkStreams, Protocol, Reply
+from hil.autopilot.protocol import Protocol
 from hil.autopilot.px4_modes import to_flight_mode
 from hil.autopilot.setpoints import MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED
-from hil.autopilot.streams import StreamSchedule
+from hil.autopilot.streams import LinkStreams, Reply, StreamSchedule
 from hil.autopilot.telemetry import NORMAL_RATES_HZ, ONBOARD_RATES_HZ, SensorNoise, Telemetry
 from hil.autopilot.vehicle import MockPx4, StartPose
 from hil.dynamics import Multirotor, MultirotorConfig, WindConfig

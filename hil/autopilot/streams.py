@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from dataclasses import dataclass
+
+from hil.autopilot.mavlink import MAVLinkMessage
 
 
 class StreamSchedule:
@@ -56,3 +59,17 @@ class StreamSchedule:
                 self._next_s[msg_id] = nxt + (missed + 1) * interval
                 out.append(msg_id)
         return out
+
+
+@dataclass
+class LinkStreams:
+    """One MAVLink link of the autopilot, with its own streams (PX4's MAV_x_MODE)."""
+
+    name: str
+    schedule: StreamSchedule
+
+
+@dataclass(frozen=True)
+class Reply:
+    link: str | None  # None: every link
+    msg: MAVLinkMessage

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 from a3d.msgs.vehicle_pb2 import AutopilotFault
 from hil.autopilot.battery import Battery, BatteryConfig
-from hil.autopilot.commander import Commander, MavResult, ModeChange, Outcome, Severity, StatusText
+from hil.autopilot.commander import Commander
+from hil.autopilot.events import MavResult, ModeChange, Outcome, Severity, StatusText
 from hil.autopilot.faults import (
     DEFAULT_LINK_LOSS_S,
     DEFAULT_REBOOT_S,

@@ -13,15 +13,16 @@ from hypothesis import strategies as st
 from a3d.errors import ConfigError
 from a3d.msgs.vehicle_pb2 import AutopilotFault
 from firmware_params import ParamType, shipped_path
-from hil.autopilot.commander import Commander, LandedState, MavResult
+from hil.autopilot.commander import Commander
+from hil.autopilot.events import LandedState, MavResult
 from hil.autopilot.faults import FaultSchedule, parse_fault_spec
 from hil.autopilot.geo import GeoOrigin
 from hil.autopilot.mavlink import MAVLink, mav
 from hil.autopilot.params import ParamTable, decode_value, encode_value
-from hil.autopilot.protocol import LinkStreams, Protocol
+from hil.autopilot.protocol import Protocol
 from hil.autopilot.px4_modes import Mode, decode_custom_mode, encode_custom_mode, mode_from_main_sub
 from hil.autopilot.setpoints import SetpointRejected, decode_local_ned
-from hil.autopilot.streams import StreamSchedule
+from hil.autopilot.streams import LinkStreams, StreamSchedule
 from hil.autopilot.telemetry import ONBOARD_RATES_HZ, Telemetry
 from hil.autopilot.vehicle import MockPx4
 from hil.dynamics import Multirotor

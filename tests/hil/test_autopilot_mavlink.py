@@ -21,8 +21,8 @@ from a3d.bus import Subscriber
 from a3d.msgs.vehicle_pb2 import AutopilotFault
 from a3d.topics import topic
 from firmware_params import ParamType, load_params, shipped_path
-from hil.autopilot.commander import MavResult
 from hil.autopilot.control import send_fault
+from hil.autopilot.events import MavResult
 from hil.autopilot.gcs import PymavlinkGcs, mode_of
 from hil.autopilot.mavlink import mav
 from hil.autopilot.params import FACTORY_TABLE
