@@ -2,13 +2,14 @@
 
     .venv/bin/python bench/bench_model.py [--rounds 60] [--burst 10] [--json out.json]
 
-For 112/224/448 px on 1 and 2 threads it times ONNX Runtime, TorchScript and eager
-PyTorch (reference) side by side: every round runs a short burst of each
-configuration in turn, so machine noise hits them alike; medians over all calls are
-reported. The floor is the model's multiply-adds divided by the best fp32 matmul rate
-measured in the same run (large sgemm through torch/MKL and numpy, at that thread
-count); the ratio is latency / floor. The load average before and after is printed:
-on a shared machine the numbers are only as quiet as the machine.
+For 112/224/448 px on 1 and 2 threads it times ONNX Runtime (as shipped: worker
+threads sleep between operators; plus ``onnx+spin`` at 2 threads, workers spinning),
+TorchScript and eager PyTorch (reference, default NCHW layout) side by side: every
+round runs a short burst of each configuration in turn, so machine noise hits them
+alike; medians over all calls are reported. The floor is the model's multiply-adds
+divided by the best fp32 matmul rate measured in the same run (large sgemm through
+torch/MKL at that thread count); the ratio is latency / floor. The load average before
+and after is printed: on a shared machine the numbers are only as quiet as the machine.
 """
 
 from __future__ import annotations
@@ -110,7 +111,11 @@ def main(argv: list[str] | None = None) -> int:
         for r in RESOLUTIONS_PX:
             for _ in range(5):
                 e.infer_resized(frames[r])
-    for _ in range(args.rounds):
+    for i in range(args.rounds):
+        if i % 10 == 9:
+            # The best rate seen during the run: a busy neighbour can only lower it.
+            for t in args.threads:
+                rates[t] = max(rates[t], sgemm_gmac_s(t, sizes=(2048,), reps=2))
         for kind, t, e in engines:
             torch.set_num_threads(t)  # TorchScript's threads are process-wide
             eng: NavEngine = e
@@ -138,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus")
     print(f"load average before {load_before[0]:.2f}, after {load_after[0]:.2f} (1 min)")
+    if max(load_before[0], load_after[0]) > 1.5:
+        print("WARNING: the machine was busy; 2-thread numbers and ratios are not reliable")
     for t, rate in rates.items():
         print(f"best fp32 matmul rate, {t} thread(s): {rate:.1f} GMAC/s")
     print()
