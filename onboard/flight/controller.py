@@ -123,7 +123,8 @@ class FlightController:
         t_ns = self.clock.now_ns()
         previous, self._mode = self._mode, fm
         if self._loop is not None:
-            self._loop.call_soon_threadsafe(self._mode_changed, previous, fm, t_ns)
+            with contextlib.suppress(RuntimeError):  # the loop has ended: nobody to tell
+                self._loop.call_soon_threadsafe(self._mode_changed, previous, fm, t_ns)
 
     def _mode_changed(self, previous: msgs.FlightMode, current: msgs.FlightMode, t_ns: int) -> None:
         if self._guard_reason and previous == OFFBOARD:

@@ -77,7 +77,9 @@ class Latest(Generic[T]):
 
     def put(self, value: T) -> None:
         """Called on a MAVSDK thread."""
-        self._loop.call_soon_threadsafe(self._set, value, time.monotonic_ns())
+        # A callback racing the loop's end (close() not yet called) has nowhere to go.
+        with contextlib.suppress(RuntimeError):
+            self._loop.call_soon_threadsafe(self._set, value, time.monotonic_ns())
 
     def _set(self, value: T, t_ns: int) -> None:
         self.value = value
