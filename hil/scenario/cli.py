@@ -33,6 +33,9 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
         "the held-out levels B1..B4)",
     )
     p.add_argument("--v-max", type=float, default=3.0, help="v_max [m/s]")
+    p.add_argument(
+        "--yaw-gain", type=float, default=1.0, help="yaw rate per radian of steering [1/s]"
+    )
     p.add_argument("--altitude", type=float, default=2.5, help="flight altitude [m]")
     p.add_argument(
         "--device-profile",
@@ -128,6 +131,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         action=ns.action,
         traces=tuple(ns.trace or [DEFAULT_TRACE]),
         v_max_m_s=ns.v_max,
+        yaw_gain_per_s=ns.yaw_gain,
         altitude_m=ns.altitude,
         device_profile=ns.device_profile,
         edge_profile=ns.edge_profile,

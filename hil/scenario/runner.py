@@ -331,6 +331,7 @@ class HilFlight:
                 drone_id=d.drone_id,
                 policy=s.policy,
                 v_max=s.v_max_m_s,
+                yaw_gain=s.yaw_gain_per_s,
                 altitude=s.altitude_m,
                 device_profile=s.device_profile,
                 log=d.raw_log,

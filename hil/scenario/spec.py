@@ -30,6 +30,7 @@ class FlightSpec:
     action: str | None = None  # for policy "fixed"
     traces: tuple[str, ...] = (DEFAULT_TRACE,)
     v_max_m_s: float = 3.0
+    yaw_gain_per_s: float = 1.0
     altitude_m: float = 2.5
     device_profile: str = "up_core"
     edge_profile: str = "paper_workstation"

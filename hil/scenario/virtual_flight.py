@@ -396,7 +396,9 @@ def run_virtual_flight(spec: FlightSpec) -> FlightSummary:
         )
         log.attach("map.json", "application/json", json.dumps(route_map_json(route)).encode())
         action = Action.parse(spec.action) if spec.action else None
-        law = CommandLaw(CommandLawConfig(v_max_m_s=spec.v_max_m_s))
+        law = CommandLaw(
+            CommandLawConfig(v_max_m_s=spec.v_max_m_s, yaw_gain_per_s=spec.yaw_gain_per_s)
+        )
         drones.append(
             VirtualDrone(
                 name,
