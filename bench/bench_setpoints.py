@@ -121,8 +121,6 @@ async def run_phase(
 ) -> dict[str, Any]:
     loop = asyncio.get_running_loop()
     submits: list[tuple[int, int]] = []  # (submit ns, capture ns)
-    start_ns = time.monotonic_ns()
-    n_before = len(fc_setpoints(fc))
     inference = InferenceThread() if loaded else None
     zctx = zmq.asyncio.Context()
     req = zctx.socket(zmq.REQ)
@@ -131,6 +129,9 @@ async def run_phase(
     frame = rng.integers(0, 255, (448, 448, 3), dtype=np.uint8)
     if inference:
         inference.start()
+    await asyncio.sleep(0.5)  # the set-up above is not part of what is measured
+    start_ns = time.monotonic_ns()
+    n_before = len(fc_setpoints(fc))
     t, end, k = loop.time(), loop.time() + seconds, 0
     try:
         while t < end:
