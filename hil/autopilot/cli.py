@@ -142,11 +142,11 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
     )
     faults.add_argument(
         "--control-endpoint",
-        help="ZeroMQ endpoint for run-time faults (default tcp://127.0.0.1:5671+2N; '' = none)",
+        help="ZeroMQ endpoint for run-time faults (default tcp://127.0.0.1:5671+20N; '' = none)",
     )
     faults.add_argument(
         "--pose-endpoint",
-        help="where /sim/vehicle_pose is published (default tcp://127.0.0.1:5670+2N)",
+        help="where /sim/vehicle_pose is published (default tcp://127.0.0.1:5670+20N)",
     )
     faults.add_argument(
         "--pose-rate-hz", type=float, default=50.0, help="rate of /sim/vehicle_pose [Hz]"

@@ -111,11 +111,11 @@ def config_from_args(ns: argparse.Namespace) -> AutopilotConfig:
         cells=max(1, params.integer("BAT1_N_CELLS")),
         hover_endurance_s=_finite("--battery-endurance-s", ns.battery_endurance_s, 10, 1e6),
     )
-    pose = ns.pose_endpoint if ns.pose_endpoint is not None else f"tcp://127.0.0.1:{5670 + 2 * n}"
+    pose = ns.pose_endpoint if ns.pose_endpoint is not None else f"tcp://127.0.0.1:{5670 + 20 * n}"
     control = (
         ns.control_endpoint
         if ns.control_endpoint is not None
-        else f"tcp://127.0.0.1:{5671 + 2 * n}"
+        else f"tcp://127.0.0.1:{5671 + 20 * n}"
     )
     tick_hz = _finite("--tick-hz", ns.tick_hz, 10, 1000)
     pose_rate = _finite("--pose-rate-hz", ns.pose_rate_hz, 1, tick_hz)
