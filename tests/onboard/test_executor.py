@@ -37,7 +37,9 @@ def test_offload_then_local_when_asked(local: LocalInference) -> None:
 
     async def run() -> None:
         async with running_server() as server, client(server) as c:
-            ex = Executor(local, c, MonotonicClock(), on_transfer=samples.append)
+            # A deadline no loaded CI machine misses: this test is about the happy path.
+            cfg = ExecutorConfig(offload_deadline_s=10.0)
+            ex = Executor(local, c, MonotonicClock(), cfg, on_transfer=samples.append)
             f = _frame()
             d = await ex.decide(f, EDGE, "fixed")
             assert d.location == msgs.Location.LOCATION_EDGE and d.fallback == FB.FALLBACK_NONE
