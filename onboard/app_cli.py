@@ -105,6 +105,12 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     g.add_argument("--drone-id", default="drone1")
     g.add_argument(
+        "--edge-warmup-s",
+        type=float,
+        default=20.0,
+        help="before take-off, wait this long for a first offload (0: skip the warm-up)",
+    )
+    g.add_argument(
         "--offload-deadline-s",
         type=float,
         default=None,
@@ -187,5 +193,6 @@ def _cmd_fly(ns: argparse.Namespace) -> int:
         on_exit=ns.on_exit,
         interface=ns.interface,
         bring_up=not ns.no_bring_up,
+        edge_warmup_s=ns.edge_warmup_s,
     )
     return run_app(cfg)
