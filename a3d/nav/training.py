@@ -72,7 +72,7 @@ def hard_mined_bce(logit: Tensor, label: Tensor, k: int, mask: Tensor | None = N
 
 @dataclass(frozen=True)
 class TrainConfig:
-    epochs: int = 12
+    epochs: int = 16
     steps_per_epoch: int = 150
     batch_size: int = 32
     lr: float = 1e-3
