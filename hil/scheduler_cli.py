@@ -120,6 +120,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         help="take trained policies from DIR/NAME/policy.npz (a train --out) instead of "
         "the shipped ones",
     )
+    ev.add_argument("--action", help="the action of the 'fixed' policy, e.g. 448/edge-q60 or 0..11")
     ev.add_argument("--edge-cores", type=float, default=4.0, help="default: %(default)s")
     ev.add_argument("--episode-s", type=float, default=100.0, help="default: %(default)s")
     ev.add_argument("--json", action="store_true", help="print a JSON list of result rows")
@@ -228,18 +229,20 @@ def _train(ns: argparse.Namespace) -> int:
 def _load_policies(
     names: list[str], ns: argparse.Namespace, table: Any, sim: Any
 ) -> dict[str, Any]:
+    from a3d.scheduler.actions import Action
     from a3d.scheduler.mlp import SHIPPED_POLICIES, MLPPolicy
     from a3d.scheduler.policies import make_policy
 
     out: dict[str, Any] = {}
     sizes = table.median_jpeg_bytes()
+    action = Action.parse(ns.action) if ns.action else None
     for n in names:
         if n == "oracle":
             out[n] = None
         elif n in SHIPPED_POLICIES and ns.policy_dir is not None:
             out[n] = MLPPolicy.load(ns.policy_dir / n / "policy.npz", n)
         else:
-            out[n] = make_policy(n, latency=sim.latency, jpeg_sizes=sizes)
+            out[n] = make_policy(n, latency=sim.latency, jpeg_sizes=sizes, action=action)
     return out
 
 

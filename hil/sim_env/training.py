@@ -73,6 +73,8 @@ class TrainConfig:
     eval_every: int = 10_000
     a2c_n_steps: int = 5
     a2c_ent_coef: float = 0.01
+    a2c_normalize_advantage: bool = False
+    a2c_gae_lambda: float = 1.0
     dqn_learning_rate: float = 5e-4
     dqn_buffer_size: int = 100_000
     dqn_learning_starts: int = 2_000
@@ -125,6 +127,8 @@ def _make_model(cfg: TrainConfig, vec_env: Any) -> Any:
             gamma=0.99,
             n_steps=cfg.a2c_n_steps,
             ent_coef=cfg.a2c_ent_coef,
+            normalize_advantage=cfg.a2c_normalize_advantage,
+            gae_lambda=cfg.a2c_gae_lambda,
             use_rms_prop=True,  # RMSprop, as the paper
             policy_kwargs={"net_arch": {"pi": [128, 128], "vf": [64, 64]}},
             seed=cfg.seed,
