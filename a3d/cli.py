@@ -58,6 +58,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("a3d: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader went away (``a3d ... | head``): not an error of ours.
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":
