@@ -108,6 +108,8 @@ class FlightStats:
 
 
 class OnboardApp:
+    _LOGGER_TASKS = frozenset({"vehicle state", "interface counters"})
+
     def __init__(self, cfg: OnboardConfig) -> None:
         if cfg.log_frames not in ("png", "jpeg", "none"):
             raise ConfigError(f"--log-frames must be png, jpeg or none, not {cfg.log_frames!r}")
@@ -240,12 +242,22 @@ class OnboardApp:
         if decide.done() and not decide.cancelled() and decide.exception() is not None:
             raise decide.exception()  # type: ignore[misc]
 
-    async def _shutdown(self) -> None:
-        for t in self._tasks:
+    async def _cancel(self, tasks: list[asyncio.Task[None]]) -> None:
+        for t in tasks:
             t.cancel()
-        for t in self._tasks:
+        for t in tasks:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await t
+
+    async def _shutdown(self) -> None:
+        # Decisions stop first; the telemetry loggers keep running through the landing,
+        # so the log shows the vehicle down and disarmed.
+        loggers = [
+            t
+            for t in self._tasks
+            if t.get_name() in self._LOGGER_TASKS or t.get_name().startswith("record ")
+        ]
+        await self._cancel([t for t in self._tasks if t not in loggers])
         fc = self.fc
         if fc is not None:
             try:
@@ -257,10 +269,23 @@ class OnboardApp:
                         await fc.land()
                     else:
                         await fc.vehicle.action("hold")
+                elif (
+                    fc.state is State.RELEASED
+                    and fc.vehicle.in_air.value
+                    and (fc.flight_mode == msgs.FlightMode.FLIGHT_MODE_LAND)
+                ):
+                    # Landing by itself (our stall action or a failsafe): command nothing,
+                    # but keep logging until it is down, so the log shows the touchdown.
+                    log.info("the vehicle is landing by itself: logging until it is down")
+                    await fc.vehicle.in_air.wait_for(
+                        lambda x: not x, fc.cfg.land_timeout_s, "landed"
+                    )
             except A3DError as exc:
                 log.error("could not %s on exit: %s", self.cfg.on_exit, exc)
             finally:
+                await self._cancel(loggers)
                 await fc.shutdown()
+        await self._cancel(loggers)
         with contextlib.suppress(Exception):
             await self.camera.close()
         if self.client is not None:

@@ -7,6 +7,16 @@ from pathlib import Path
 from typing import Any
 
 
+def _kill(text: str) -> tuple[str, float]:
+    part, sep, after = text.partition("@")
+    try:
+        if not (sep and part):
+            raise ValueError
+        return part, float(after)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected PART@SECONDS, got {text!r}") from None
+
+
 def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
     from a3d.scheduler.policies import POLICY_NAMES
     from hil.link.trace_spec import DEFAULT_TRACE
@@ -77,11 +87,13 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
         help="seconds after take-off (default: 3x the route at v_max + 60)",
     )
     p.add_argument(
-        "--kill-edge-after",
-        type=float,
-        default=None,
-        metavar="S",
-        help="fault injection: SIGKILL the edge server S seconds into the flight",
+        "--kill",
+        action="append",
+        type=_kill,
+        default=[],
+        metavar="PART@S",
+        help="fault injection: SIGKILL a part S seconds after take-off: edge, camera, "
+        "link, autopilot (the first drone's) or dN-camera ...; repeatable",
     )
     p.add_argument("--insecure", action="store_true", help="plain TCP to the edge (no CURVE)")
     p.add_argument(
@@ -145,7 +157,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         time_limit_s=ns.time_limit,
         delay_ms=ns.delay_ms,
         appearance=ns.appearance,
-        edge_kill_after_s=ns.kill_edge_after,
+        kills=tuple(ns.kill),
         insecure=ns.insecure,
     )
     summary = run_flight(spec)

@@ -137,7 +137,7 @@ class HilFlight:
         self.final_log = final
         self.drones: list[DroneRun] = []
         self.edge: Child | None = None
-        self.edge_killed_ns = 0
+        self.killed: dict[str, int] = {}  # parts killed on purpose (fault injection) -> when
         self.netns: list[NetnsLink] = []
         self._replay_stops: list[Callable[[], None]] = []
         self._replay_threads: list[threading.Thread] = []
@@ -176,10 +176,7 @@ class HilFlight:
             args.append("--insecure")
         else:
             args += _opts(server_key=keys / "edge.key_secret", allow_keys=allow)
-        # An edge killed on purpose (fault injection) must not fail the flight.
-        self.edge = self.group.start(
-            "edge", a3d_command(*args), critical=s.edge_kill_after_s is None
-        )
+        self.edge = self.group.start("edge", a3d_command(*args))
         wait_until(ready.exists, READY_TIMEOUT_S, "the edge server to be ready", self.group)
         info = json.loads(ready.read_text())
         return info["offload"], info["pub"]
@@ -360,9 +357,12 @@ class HilFlight:
     # -- the flight --------------------------------------------------------------------
     def _watch(self) -> None:
         """Follow every drone's true pose until all flights have ended."""
-        kill_after = self.spec.edge_kill_after_s
+        kills = sorted(self.spec.kills, key=lambda k: k[1])
+        by_name = {c.name: c for c in self.group.children}
         while True:
-            self.group.check_except({d.onboard.name for d in self.drones if d.onboard})
+            self.group.check_except(
+                {d.onboard.name for d in self.drones if d.onboard} | set(self.killed)
+            )
             now = time.monotonic_ns()
             for d in self.drones:
                 assert d.subscriber is not None and d.onboard is not None
@@ -375,18 +375,15 @@ class HilFlight:
                     d.stop_sent_ns = now
                     self.group.signal(d.onboard)  # SIGTERM: it lands and closes its log
             airborne = self.drones[0].monitor.airborne_ns
-            if (
-                kill_after is not None
-                and airborne
-                and self.edge is not None
-                and now - airborne >= kill_after * NS
-            ):
-                log.warning(
-                    "fault injection: killing the edge server %.0f s after take-off", kill_after
-                )
-                self.group.kill(self.edge)
-                self.edge_killed_ns = time.monotonic_ns()
-                kill_after = None
+            while kills and airborne and now - airborne >= kills[0][1] * NS:
+                part, after = kills.pop(0)
+                name = part if "-" in part or part == "edge" else f"d0-{part}"
+                child = by_name.get(name)
+                if child is None:
+                    raise ConfigError(f"--kill {part}: no such part (have {sorted(by_name)})")
+                log.warning("fault injection: killing %s %.0f s after take-off", name, after)
+                self.killed[name] = time.monotonic_ns()
+                self.group.kill(child)
             if all(d.onboard is not None and d.onboard.returncode is not None for d in self.drones):
                 return
             time.sleep(0.02)
@@ -459,7 +456,7 @@ class HilFlight:
                 "distance_m": f"{m.distance_m:.2f}",
                 "duration_s": f"{duration:.2f}",
                 "completed": str(m.completed),
-                "edge_killed_ns": str(self.edge_killed_ns),
+                **{f"killed_{name}_ns": str(t) for name, t in self.killed.items()},
             },
         )
         engine.close()

@@ -44,7 +44,9 @@ class FlightSpec:
     time_limit_s: float | None = None  # default: from the route length and v_max
     delay_ms: float = 10.0
     appearance: str = "default"
-    edge_kill_after_s: float | None = None  # fault injection: kill the edge mid-flight
+    # Fault injection: (part, seconds after take-off) to SIGKILL, e.g. ("edge", 6.0),
+    # ("camera", 6.0) for the first drone's camera, ("d1-link", 8.0).
+    kills: tuple[tuple[str, float], ...] = ()
     insecure: bool = False
     extra_onboard_args: tuple[str, ...] = ()
 

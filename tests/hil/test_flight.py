@@ -141,10 +141,10 @@ def test_offload_flight(route_file: Path, tmp_path: Path) -> None:
 
 
 def test_edge_dies_mid_flight_and_the_drone_falls_back(route_file: Path, tmp_path: Path) -> None:
-    s = _fly(route_file, tmp_path, "edge_dies", policy="offload", edge_kill_after_s=6.0)
+    s = _fly(route_file, tmp_path, "edge_dies", policy="offload", kills=(("edge", 6.0),))
     assert s.completed, s.text()
     log = FlightLogReader(s.log_path)
-    killed = int(log.flight_metadata()["edge_killed_ns"])
+    killed = int(log.flight_metadata()["killed_edge_ns"])
     assert killed > 0, "the edge was never killed"
     ds = _decisions(log)
     before = [d for d in ds if d.ready_time_ns < killed]
@@ -180,3 +180,22 @@ def test_offload_flight_over_the_namespace_link(route_file: Path, tmp_path: Path
     assert _setpoint_gaps_s(log).max() < MAX_SETPOINT_GAP_S
     out = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
     assert "a3d-" not in out, "a namespace was left behind"
+
+
+def test_a_dead_camera_ends_the_flight_with_a_landing(route_file: Path, tmp_path: Path) -> None:
+    s = _fly(route_file, tmp_path, "camera_dies", policy="local", kills=(("camera", 4.0),))
+    assert not s.completed
+    log = FlightLogReader(s.log_path)
+    killed = int(log.flight_metadata()["killed_d0-camera_ns"])
+    assert "camera" in log.metadata["a3d.onboard"]["exit_reason"]
+    # no decision after the frames stopped...
+    ds = _decisions(log)
+    assert ds and all(d.capture_time_ns < killed for d in ds)
+    # ...so the watchdog hovered the drone once the newest went stale (1.5 s), within a
+    # setpoint period or two
+    stale_from = ds[-1].ready_time_ns + 1.5e9 + 0.1e9
+    late = [r.msg for r in log.messages("/control/setpoint") if r.time_ns > stale_from]
+    assert late and all(sp.hover for sp in late)  # type: ignore[attr-defined]
+    # ...then the app landed it before exiting, and the log says so
+    states = [r.msg for r in log.messages("/sim/vehicle_pose")]
+    assert states and -states[-1].position_ned_m.z < 0.5  # type: ignore[attr-defined]
