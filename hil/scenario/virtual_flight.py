@@ -88,6 +88,7 @@ class VirtualDrone:
     altitude_m: float
     monitor: FlightMonitor
     log: FlightLogWriter
+    seed: int = 0
     scheduler: SchedulerRuntime = field(init=False)
     body: Multirotor = field(init=False)
     edge_cores: float = 0.0  # what the container gets
@@ -107,7 +108,7 @@ class VirtualDrone:
         p = self.route.pose_at(self.start_s_m)
         # Virtual flights start at flight altitude: take-off is the autopilot's business.
         self.body = Multirotor(
-            seed=hash(self.name) & 0xFFFF,
+            seed=self.seed,
             state=State(
                 position_ned_m=(p.north_m, p.east_m, -self.altitude_m),
                 yaw_rad=p.heading_rad,
@@ -415,6 +416,7 @@ def run_virtual_flight(spec: FlightSpec) -> FlightSummary:
                 spec.altitude_m,
                 FlightMonitor(route, start, limit),
                 log,
+                seed=spec.seed * 100 + i,  # the autopilot's --seed of drone i
             )
         )
     try:

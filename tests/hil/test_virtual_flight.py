@@ -1,0 +1,76 @@
+"""The virtual-time flight: same cores, no processes, deterministic, far faster than real time."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from a3d import msgs
+from a3d.flight_log import FlightLogReader
+from hil.scenario.runner import run_flight
+from hil.scenario.spec import FlightSpec
+from tests.hil.test_flight import ROUTE
+
+SUMMARY_KEYS = {
+    "route",
+    "policy",
+    "completed",
+    "distance_m",
+    "duration_s",
+    "decisions",
+    "qon",
+    "latency_ms_p50",
+    "latency_ms_p95",
+    "offload_ratio",
+    "log_path",
+}
+
+
+@pytest.fixture(scope="module")
+def route_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("route") / "test_straight.json"
+    path.write_text(json.dumps(ROUTE))
+    return path
+
+
+def _fly(route: Path, tmp: Path, name: str, **kw: object) -> dict[str, object]:
+    spec = FlightSpec(route=str(route), clock="virtual", log=tmp / f"{name}.mcap", **kw)  # type: ignore[arg-type]
+    return json.loads(run_flight(spec).to_json())  # type: ignore[no-any-return]
+
+
+def test_virtual_offload_flight(route_file: Path, tmp_path: Path) -> None:
+    s = _fly(route_file, tmp_path, "v", policy="offload")
+    assert s.keys() >= SUMMARY_KEYS
+    assert s["completed"] is True and s["offload_ratio"] > 0.8
+    assert 100 < s["latency_ms_p50"] < 600  # offloaded: faster than the UP Core's 0.6 s
+    spec = s["spec"]
+    assert isinstance(spec, dict) and spec["speed_up"] > 1.0  # faster than real time
+    log = FlightLogReader(str(s["log_path"]))
+    assert log.count("/analysis/truth") == s["decisions"] and log.count("/sim/vehicle_pose") > 0
+    d = next(r.msg for r in log.messages("/nav/decision"))
+    assert isinstance(d, msgs.NavDecision) and d.applied_time_ns >= d.ready_time_ns > 0
+
+
+def test_virtual_flights_repeat_exactly(route_file: Path, tmp_path: Path) -> None:
+    a = _fly(route_file, tmp_path, "a", policy="dynamic", seed=3)
+    b = _fly(route_file, tmp_path, "b", policy="dynamic", seed=3)
+    for k in ("distance_m", "decisions", "qon", "latency_ms_p50", "offload_ratio"):
+        assert a[k] == b[k], k
+
+
+def test_virtual_local_is_slower_than_offload(route_file: Path, tmp_path: Path) -> None:
+    local = _fly(route_file, tmp_path, "l", policy="local")
+    assert local["offload_ratio"] == 0.0
+    assert local["latency_ms_p50"] == pytest.approx(600, abs=40)  # UP Core 0.588 s + a tick
+
+
+def test_virtual_drones_share_the_edge(route_file: Path, tmp_path: Path) -> None:
+    s = _fly(route_file, tmp_path, "fleet", policy="offload", drones=2, edge_cores=4.0)
+    drones = s["drones"]
+    assert isinstance(drones, list) and len(drones) == 2
+    logs = [FlightLogReader(str(d["log_path"])) for d in drones]
+    cores = [next(r.msg for r in lg.messages("/edge/allocation")) for lg in logs]
+    total = sum(c.enforced_cores for c in cores)  # type: ignore[attr-defined]
+    assert 0 < total <= 4.0 + 1e-9
