@@ -19,7 +19,6 @@ Profiles are JSON files (schema below); the shipped ones live in ``a3d/profiles/
 from __future__ import annotations
 
 import itertools
-import json
 import math
 from dataclasses import dataclass, field
 from importlib import resources
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from a3d.errors import ConfigError
+from a3d.json_files import read_json_file, read_shipped_json
 
 RESOLUTIONS_PX: tuple[int, ...] = (448, 224, 112)
 
@@ -152,22 +152,10 @@ def load_profile(name_or_path: str | Path) -> Profile:
     """A shipped profile by name (``jetson_nano``) or a profile file by path."""
     path = Path(name_or_path)
     if path.suffix == ".json" or path.exists():
-        origin = str(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ConfigError(f"cannot read device profile {path}: {exc.strerror}") from None
+        data, origin = read_json_file(path, "device profile")
     else:
-        res = resources.files("a3d") / "profiles" / f"{name_or_path}.json"
-        if not res.is_file():
-            raise ConfigError(
-                f"no device profile {name_or_path!r}; shipped: {', '.join(shipped_profiles())}"
-            )
-        origin, text = f"a3d/profiles/{name_or_path}.json", res.read_text()
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{origin}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+        missing = f"no device profile {name_or_path!r}; shipped: {', '.join(shipped_profiles())}"
+        data, origin = read_shipped_json("a3d", f"profiles/{name_or_path}.json", missing)
     return parse_profile(data, origin)
 
 

@@ -13,11 +13,9 @@ The coefficients are fitted by ``scripts/fit_offload_regression.py`` from a CSV 
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from a3d.errors import ConfigError
+from a3d.json_files import load_json
 
 DEFAULT_REGRESSION_NAME = "offload_regression.json"
 FloatArray = npt.NDArray[np.float64]
@@ -117,17 +116,7 @@ def parse_regression(data: Any, origin: str) -> OffloadRegression:
 
 def load_regression(path: str | Path | None = None) -> OffloadRegression:
     """The shipped regression (``path=None``) or one from a JSON file."""
-    if path is None:
-        res = resources.files("groundstation") / "data" / DEFAULT_REGRESSION_NAME
-        origin, text = f"groundstation/data/{DEFAULT_REGRESSION_NAME}", res.read_text()
-    else:
-        origin = str(path)
-        try:
-            text = Path(path).read_text()
-        except OSError as exc:
-            raise ConfigError(f"cannot read regression file {path}: {exc.strerror}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{origin}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    data, origin = load_json(
+        path, "groundstation", f"data/{DEFAULT_REGRESSION_NAME}", "regression file"
+    )
     return parse_regression(data, origin)
