@@ -39,6 +39,7 @@ import numpy as np
 
 from a3d.scheduler.mlp import MLPPolicy
 from a3d.scheduler.policies import Policy, make_policy
+from groundstation.regression import OffloadRegression, fit_log_regression, load_regression
 from hil.sim_env.defaults import load_table, sim_config
 from hil.sim_env.evaluate import EpisodeRecord, evaluate
 from hil.sim_env.offload_ratio import offload_ratio_rows, write_offload_csv
@@ -200,11 +201,10 @@ def multi_drone(
     traces: list[BandwidthTrace],
     episodes: int,
     out: Path,
+    reg: OffloadRegression,
 ) -> dict[str, Any]:
-    from groundstation.regression import load_regression
     from hil.sim_env.multi_drone import ALLOCATORS, fleet_study
 
-    reg = load_regression()
     by_level = {_level(t.name): t for t in traces if t.name.endswith("_0")}
     four = [by_level[lv] for lv in LEVELS]  # B1..B4, as the paper's four drones
     res: dict[str, Any] = {"regression": reg.to_json(), "lambda": {}, "drones": {}}
@@ -348,6 +348,13 @@ def main() -> int:
     ap.add_argument("--table", type=Path)
     ap.add_argument("--policy-dir", type=Path)
     ap.add_argument("--skip-multi", action="store_true")
+    ap.add_argument(
+        "--regression",
+        choices=("policy", "shipped"),
+        default="policy",
+        help="the allocator's R(b): fitted on the a3d policy's offloading ratio (default) "
+        "or groundstation's shipped one",
+    )
     ap.add_argument("--episodes", type=int, default=3, help="multi-drone episodes per point")
     ap.add_argument("--fly-vmax", metavar="ROUTE", help="fly the v_max study on ROUTE (slow)")
     ap.add_argument(
@@ -412,7 +419,21 @@ def main() -> int:
     offload_figure(orows, out / "offload_ratio.png")
     if not ns.skip_multi:
         print("multi-drone study", flush=True)
-        results["multi_drone"] = multi_drone(table, sim, a3d, synth, ns.episodes, out)
+        # R(b) of the policy that flies, as the paper fits it (Sec. VI-A), and the
+        # allocator's shipped one; the figure shows the one --regression names
+        fitted = fit_log_regression(
+            [float(str(r["mean_bandwidth_mbit_s"])) for r in orows],
+            [float(str(r["offload_ratio"])) for r in orows],
+            source="least squares on docs/figures/data/offload_ratio_a3d.csv",
+        )
+        regs = {"policy": fitted, "shipped": load_regression()}
+        other = "shipped" if ns.regression == "policy" else "policy"
+        results[f"multi_drone_{other}_regression"] = multi_drone(
+            table, sim, a3d, synth, ns.episodes, out, regs[other]
+        )
+        results["multi_drone"] = multi_drone(
+            table, sim, a3d, synth, ns.episodes, out, regs[ns.regression]
+        )
     flights = data / "flights_vmax.json"
     if ns.fly_vmax:
         print("closed-loop flights against v_max (virtual time)", flush=True)

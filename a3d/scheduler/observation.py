@@ -27,7 +27,7 @@ Encoding = Literal["eie", "raw"]
 ENCODINGS: tuple[Encoding, ...] = ("eie", "raw")
 OBS_DIM = 4
 # Bump when the scaling below changes: shipped policies record the version they expect.
-ENCODER_VERSION = 1
+ENCODER_VERSION = 2
 
 COMPLEXITY_SCALE = 0.2  # rad: c of a frame where 112 px is far off 448 px
 DYNAMICS_SCALE = 0.2  # rad
@@ -35,7 +35,8 @@ STEERING_SCALE = 0.5  # rad
 BANDWIDTH_REF_MBIT_S = 1.0
 BANDWIDTH_LOG_SCALE = 2.0  # ln units: 1 unit is a factor e^2 ~ 7.4 in bandwidth
 BANDWIDTH_FLOOR_MBIT_S = 0.01
-CORES_SCALE = 8.0
+# ln(1 + s) / ln(1 + 8): resolution where it matters, between no edge and a few cores
+CORES_REF = 8.0
 CLIP = 5.0
 
 
@@ -87,7 +88,7 @@ def bandwidth_feature(bandwidth_mbit_s: float) -> float:
 
 
 def cores_feature(edge_cores: float) -> float:
-    return _clip(max(_or(edge_cores, 0.0), 0.0) / CORES_SCALE)
+    return _clip(math.log1p(max(_or(edge_cores, 0.0), 0.0)) / math.log1p(CORES_REF))
 
 
 def encode(obs: SchedulerObservation, encoding: Encoding) -> npt.NDArray[np.float32]:

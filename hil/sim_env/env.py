@@ -37,7 +37,7 @@ Reward = Literal["qon", "latency"]
 class EpisodeConfig:
     episode_s: float = 100.0
     split: str = "train"  # which flights of the table
-    zero_cores_prob: float = 0.1  # an episode whose edge gives this drone nothing
+    zero_cores_prob: float = 0.2  # an allocation that gives this drone nothing
     cores_min: float = 0.5
     cores_max: float = 12.0
     cores_change_prob: float = 0.1  # per step: the allocation is drawn anew

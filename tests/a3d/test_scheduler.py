@@ -70,7 +70,7 @@ def test_encodings() -> None:
     assert eie[:2].tolist() == pytest.approx([0.5, 0.25])
     assert raw[:2].tolist() == pytest.approx([-0.5, 0.3])
     assert eie[2] == raw[2] == pytest.approx(math.log(2.0) / 2.0)
-    assert eie[3] == pytest.approx(0.5)
+    assert eie[3] == pytest.approx(math.log(5.0) / math.log(9.0))  # 4 cores
     lo, hi = observation_bounds()
     # unknown values: safe defaults, inside the bounds
     fresh = encode(SchedulerObservation(), "eie")
