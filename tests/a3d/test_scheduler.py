@@ -181,3 +181,17 @@ def test_mlp_policy_rejects_bad_files(tmp_path: Path) -> None:
     np.savez(tmp_path / "old.npz", **arrays)
     with pytest.raises(ConfigError, match="retrain it"):
         MLPPolicy.load(tmp_path / "old.npz")
+
+
+def test_shipped_policies_load_and_act() -> None:
+    from a3d.scheduler.mlp import SHIPPED_POLICIES, load_shipped_policy
+
+    obs = SchedulerObservation(0.08, 0.03, 1.2, 4.0, 0.05, 0.1)
+    for name in SHIPPED_POLICIES:
+        pol = load_shipped_policy(name)
+        assert pol.meta["variant"] == name and pol.meta["timesteps"] > 0
+        assert pol.act(obs) in ACTIONS
+        assert make_policy(name).name == name
+    # the dynamic baseline's expected JPEG size comes from the shipped measurements
+    dyn = make_policy("dynamic")
+    assert isinstance(dyn, DynamicPolicy) and 10_000 < dyn.jpeg_bytes < 200_000

@@ -275,3 +275,15 @@ def test_sim_rejects_windows_past_the_flight(table: PredictionTable) -> None:
     with pytest.raises(InputError, match="runs past the recorded flight"):
         sim.step(0, 1.0)
     assert math.isfinite(sim.frames_left_s())
+
+
+def test_shipped_table_serves_training_and_evaluation() -> None:
+    from hil.sim_env.defaults import load_table
+    from hil.sim_env.env import valid_starts
+
+    t = load_table()
+    assert t.meta.get("weights_trained") is True
+    for split in ("train", "eval"):
+        assert valid_starts(t, t.flights(split), 100.0, 5.0), split
+    assert {"campus", "coastline"} <= {t.flight_route[f] for f in t.flights("eval")}
+    assert not {t.flight_route[f] for f in t.flights("train")} & {"campus", "coastline"}
