@@ -9,7 +9,7 @@ BIN := $(VENV)/bin
 TORCH_SPEC ?= torch==2.13.0
 PYTEST_ARGS ?=
 
-.PHONY: demo test lint check bench clean
+.PHONY: demo test lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -34,9 +34,11 @@ lint: $(VENV)/.installed
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
-## bench: the benchmarks whose numbers the docs quote
+## bench: the benchmarks whose numbers the docs quote (minutes; best on a quiet machine)
+BENCHES := bench_model bench_renderer bench_env bench_policy bench_allocator bench_edge \
+	bench_setpoints bench_autopilot bench_flight
 bench: $(VENV)/.installed
-	$(BIN)/a3d bench all
+	@for b in $(BENCHES); do echo "== bench/$$b.py"; $(BIN)/python bench/$$b.py || exit 1; done
 
 clean:
 	rm -rf $(VENV) build *.egg-info
