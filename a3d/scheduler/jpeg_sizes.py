@@ -8,14 +8,13 @@ with the renders it measured named in ``source``).
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from a3d.errors import ConfigError
+from a3d.json_files import load_json
 from a3d.scheduler.actions import JPEG_QUALITIES, RESOLUTIONS_PX
 
 SHIPPED = "jpeg_sizes.json"
@@ -42,24 +41,14 @@ def parse_jpeg_sizes(data: Any, origin: str) -> dict[tuple[int, int], float]:
 
 def load_jpeg_sizes(path: str | Path | None = None) -> dict[tuple[int, int], float]:
     """The shipped measurements (default) or a file in the same format."""
-    if path is None:
-        res = resources.files("a3d.scheduler") / "data" / SHIPPED
-        if not res.is_file():
-            raise ConfigError(
-                "no shipped JPEG size table (a3d/scheduler/data/jpeg_sizes.json): run "
-                "scripts/make_prediction_table.py, or pass the sizes explicitly"
-            )
-        origin, text = f"a3d/scheduler/data/{SHIPPED}", res.read_text()
-    else:
-        origin = str(path)
-        try:
-            text = Path(path).read_text()
-        except OSError as exc:
-            raise ConfigError(f"cannot read JPEG size table {path}: {exc.strerror}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{origin}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    data, origin = load_json(
+        path,
+        "a3d.scheduler",
+        f"data/{SHIPPED}",
+        "JPEG size table",
+        missing="no shipped JPEG size table (a3d/scheduler/data/jpeg_sizes.json): run "
+        "scripts/make_prediction_table.py, or pass the sizes explicitly",
+    )
     return parse_jpeg_sizes(data, origin)
 
 

@@ -22,7 +22,6 @@ import json
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from a3d.errors import ConfigError, InputError
+from a3d.json_files import load_json
 from hil.traces.trace import BandwidthTrace
 
 SHIPPED_FIT = "hsdpa_fit.json"
@@ -176,19 +176,7 @@ def fit_markov_model(
 
 def load_model(path: str | Path | None = None) -> MarkovTraceModel:
     """The shipped fit (default) or a model file written by :func:`save_model`."""
-    if path is None:
-        res = resources.files("hil.traces") / SHIPPED_FIT
-        origin, text = f"hil/traces/{SHIPPED_FIT}", res.read_text()
-    else:
-        origin = str(path)
-        try:
-            text = Path(path).read_text()
-        except OSError as exc:
-            raise ConfigError(f"cannot read trace model {path}: {exc.strerror}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{origin}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    data, origin = load_json(path, "hil.traces", SHIPPED_FIT, "trace model")
     return MarkovTraceModel.from_json(data, origin)
 
 
