@@ -22,9 +22,12 @@ from hil.traces import (
     save_trace,
     training_traces,
 )
+from tests.shared_data import hsdpa_dir
 
-HSDPA = Path(__file__).resolve().parents[3] / "shared" / "data" / "hsdpa"
-needs_hsdpa = pytest.mark.skipif(not HSDPA.is_dir(), reason=f"{HSDPA} not present")
+HSDPA = hsdpa_dir() or Path("../shared/data/hsdpa")
+needs_hsdpa = pytest.mark.skipif(
+    hsdpa_dir() is None, reason="the shared HSDPA traces are not here (set A3D_SHARED_DIR)"
+)
 
 
 def _write(tmp_path: Path, name: str, text: str) -> Path:
