@@ -34,9 +34,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from a3d.errors import ConfigError, InputError
+from hil.dynamics import GRAVITY_M_S2, MultirotorConfig
 from hil.world.appearance import Appearance, vary_textures
 from hil.world.camera import DEFAULT_ALTITUDE_M, CameraConfig, DronePose
-from hil.world.labels import LabelConfig, Labels, labels_for
+from hil.world.geometry import wrap_angle
+from hil.world.labels import LabelConfig, Labels, labels_for, steering_label
 from hil.world.renderer import Renderer
 from hil.world.route import Route
 from hil.world.route_io import load_route
@@ -44,11 +46,19 @@ from hil.world.route_io import load_route
 DATASET_FORMAT = "a3d.world-dataset/1"
 # How many routes are rendered at once (each holds its own map cache, ~40 MB).
 _ACTIVE_ROUTES = 4
+# The air drag of the simulated airframe: what the velocity loop tilts the nose down for.
+_DRAG_PER_S = MultirotorConfig().drag_per_s
 
 
 @dataclass(frozen=True)
 class SampleConfig:
-    """How frames are placed along routes and how they look."""
+    """How frames are placed along routes and how they look.
+
+    Each frame is placed one of four ways: before an obstacle (``near_obstacle_frac``),
+    on a simulated lagging flight (``flown_frac``, see :func:`lagging_flight`), in or
+    just before a bend (``bend_frac``), or anywhere along the route (the rest); the last
+    two get the lateral and heading perturbations below.
+    """
 
     lateral_sigma_frac: float = 0.35  # normal lateral offsets, sigma as a fraction of half width
     uniform_frac: float = 0.35  # share of frames with offsets uniform over the whole road
@@ -58,10 +68,23 @@ class SampleConfig:
     altitude_m: float = DEFAULT_ALTITUDE_M
     altitude_jitter_m: float = 0.4
     attitude_sigma_rad: float = 0.04  # pitch and roll
-    near_obstacle_frac: float = 0.3  # frames placed 1-10 m before an obstacle in reach
+    # The nose-down trim of a drone cruising at a speed uniform in [0, this] (the velocity
+    # loop tilts against the air drag: 0.11 rad at 3 m/s), added to the pitch.
+    cruise_speed_max_m_s: float = 4.5
+    near_obstacle_frac: float = 0.35  # frames placed 1-10 m before an obstacle in reach
+    flown_frac: float = 0.25  # frames on simulated lagging flights
+    bend_frac: float = 0.2  # frames on an arc or up to the far look-ahead before it
     appearance_strength: float = 1.0  # 0: the default look for every frame
     texture_variants: int = 2  # looks of the ground per route (each re-rasterises the map)
     texture_strength: float = 1.0
+
+    def __post_init__(self) -> None:
+        shares = (self.near_obstacle_frac, self.flown_frac, self.bend_frac)
+        if min(shares) < 0.0 or sum(shares) > 1.0 + 1e-9:
+            raise ConfigError(
+                "dataset: near_obstacle_frac, flown_frac and bend_frac must be >= 0 and sum "
+                f"to at most 1, got {shares}"
+            )
 
 
 @dataclass(frozen=True)
@@ -124,23 +147,156 @@ def _reachable_obstacles(route: Route, altitude_m: float, max_lateral_m: float) 
     return out
 
 
-def _plan(job: _Job, cfg: SampleConfig) -> list[tuple[DronePose, int]]:
+@dataclass(frozen=True)
+class LagConfig:
+    """The drones of :func:`lagging_flight`: DroNet's command law on a late, weak model.
+
+    Each flight draws a speed, a decision latency (decisions back to back, applied one
+    latency after their frame), a gain of the "model" on the true label (below 1: the
+    under-steering of a model that has not learnt its bends), a slowly drifting bias and
+    a yaw gain. The law filters each decision (theta = (1 - b) theta + b theta_k, b = 0.5)
+    and yaws at ``yaw_gain * theta``, clipped, as ``onboard.flight.command_law`` does.
+    """
+
+    speed_m_s: tuple[float, float] = (1.5, 4.5)
+    latency_s: tuple[float, float] = (0.1, 0.9)
+    model_gain: tuple[float, float] = (0.4, 1.15)
+    bias_sigma_rad: float = 0.06
+    yaw_gain_per_s: tuple[float, float] = (0.7, 1.5)
+    beta_yaw: float = 0.5
+    yaw_rate_max_rad_s: float = math.radians(60.0)
+    duration_s: float = 25.0  # a flight restarts after this or on leaving the road
+    step_s: float = 0.05
+
+
+def lagging_flight(
+    route: Route,
+    rng: np.random.Generator,
+    n_poses: int,
+    labels: LabelConfig | None = None,
+    lag: LagConfig | None = None,
+    altitude_m: float = DEFAULT_ALTITUDE_M,
+) -> list[tuple[float, DronePose]]:
+    """``n_poses`` (s, pose) pairs visited by drones flying ``route`` on late, weak
+    decisions (see :class:`LagConfig`): the outward drift and lagging heading of a drone
+    in a bend, the overshoot after it, the weave of a late loop on a straight. Flights
+    start anywhere along the route and end on leaving the road (its last poses, the
+    ones a model most needs to recover from, are kept) or after ``duration_s``."""
+    lab = labels or LabelConfig()
+    c = lag or LagConfig()
+    hw = route.half_width_m
+    visited: list[tuple[float, DronePose]] = []
+    # Poses are recorded every step; keep about one in four so one flight does not
+    # dominate (neighbouring poses are near duplicates).
+    keep_every = 4
+    if n_poses <= 0:
+        return []
+    flights = 0
+    while len(visited) < n_poses * keep_every:
+        flights += 1
+        if flights > 100 + 10 * n_poses:
+            raise ConfigError(f"dataset: {route.name} is too short for lagging flights")
+        v = float(rng.uniform(*c.speed_m_s))
+        latency = float(rng.uniform(*c.latency_s))
+        gain = float(rng.uniform(*c.model_gain))
+        k_yaw = float(rng.uniform(*c.yaw_gain_per_s))
+        s = float(rng.uniform(0.0, max(route.length_m - 10.0, 0.0)))
+        p = route.pose_at(s)
+        rn, re = p.right
+        lat0 = float(rng.normal(0.0, 0.2 * hw))
+        n, e = p.north_m + lat0 * rn, p.east_m + lat0 * re
+        yaw = p.heading_rad + float(rng.normal(0.0, 0.1))
+        theta = bias = rate = 0.0
+        pending: list[tuple[float, float]] = []  # (apply time, decision)
+        next_capture = 0.0
+        t = 0.0
+        while t < c.duration_s and s < route.length_m:
+            if t >= next_capture:
+                bias = 0.8 * bias + 0.6 * c.bias_sigma_rad * float(rng.normal())
+                true = steering_label(route, n, e, yaw, s_hint_m=s, config=lab)
+                pending.append((t + latency, gain * true + bias))
+                next_capture = t + latency
+            while pending and pending[0][0] <= t:
+                theta = (1.0 - c.beta_yaw) * theta + c.beta_yaw * pending.pop(0)[1]
+            rate = min(max(k_yaw * theta, -c.yaw_rate_max_rad_s), c.yaw_rate_max_rad_s)
+            yaw += rate * c.step_s
+            n += v * math.cos(yaw) * c.step_s
+            e += v * math.sin(yaw) * c.step_s
+            t += c.step_s
+            proj = route.project(n, e, s)
+            s = proj.s_m
+            if abs(proj.lateral_m) > hw:
+                break
+            pose = DronePose(
+                n,
+                e,
+                -altitude_m,
+                wrap_angle(yaw),
+                -math.atan(_DRAG_PER_S * v / GRAVITY_M_S2),  # nose down against the drag
+                math.atan(v * rate / GRAVITY_M_S2),  # banked into the turn
+            )
+            visited.append((s, pose))
+    pick = rng.choice(len(visited), size=n_poses, replace=False)
+    return [visited[int(i)] for i in np.sort(pick)]
+
+
+def _bend_s(route: Route, rng: np.random.Generator, before_m: float) -> float | None:
+    """An arc length on an arc or up to ``before_m`` before it (arcs weighted by that span)."""
+    arcs = [p for p in route.centreline.primitives if p.is_arc]
+    if not arcs:
+        return None
+    spans = np.array([a.length_m + before_m for a in arcs])
+    a = arcs[int(rng.choice(len(arcs), p=spans / spans.sum()))]
+    return a.s0_m - before_m + float(rng.uniform(0.0, a.length_m + before_m))
+
+
+def _plan(job: _Job, cfg: SampleConfig, labels: LabelConfig) -> list[tuple[DronePose, int]]:
     """Poses for one (route, variant), sorted along the route (the map cache follows)."""
     rng = np.random.default_rng([job.seed, 1])
     route = job.route
     hw = route.half_width_m
     tall = _reachable_obstacles(route, cfg.altitude_m, cfg.max_lateral_frac * hw)
+    kinds = rng.choice(
+        4,
+        size=job.n,
+        p=[
+            cfg.near_obstacle_frac if tall else 0.0,
+            cfg.flown_frac,
+            cfg.bend_frac,
+            1.0 - cfg.flown_frac - cfg.bend_frac - (cfg.near_obstacle_frac if tall else 0.0),
+        ],
+    )
+    flown = lagging_flight(
+        route, np.random.default_rng([job.seed, 7]), int(np.sum(kinds == 1)), labels
+    )
     poses: list[tuple[float, DronePose]] = []
-    for _ in range(job.n):
+    for kind in kinds:
         alt = cfg.altitude_m + float(rng.uniform(-1.0, 1.0)) * cfg.altitude_jitter_m
-        if tall and rng.random() < cfg.near_obstacle_frac:
+        if kind == 1:
+            s, fp = flown.pop()
+            poses.append(
+                (
+                    s,
+                    DronePose(
+                        fp.north_m,
+                        fp.east_m,
+                        -alt,
+                        fp.yaw_rad,
+                        fp.pitch_rad + float(rng.normal(0.0, 0.5 * cfg.attitude_sigma_rad)),
+                        fp.roll_rad + float(rng.normal(0.0, 0.5 * cfg.attitude_sigma_rad)),
+                    ),
+                )
+            )
+            continue
+        if kind == 0:
             o = route.obstacles[tall[int(rng.integers(len(tall)))]]
             proj = route.project(o.north_m, o.east_m)
             s = proj.s_m - float(rng.uniform(1.0, 10.0))
             lat = proj.lateral_m + float(rng.uniform(-1.0, 1.0))
             yaw_err = float(rng.normal(0.0, 0.1))
         else:
-            s = float(rng.uniform(0.0, route.length_m))
+            bend = _bend_s(route, rng, labels.far_lookahead_m) if kind == 2 else None
+            s = bend if bend is not None else float(rng.uniform(0.0, route.length_m))
             if rng.random() < cfg.uniform_frac:
                 lat = float(rng.uniform(-1.0, 1.0)) * cfg.max_lateral_frac * hw
             else:
@@ -152,12 +308,15 @@ def _plan(job: _Job, cfg: SampleConfig) -> list[tuple[DronePose, int]]:
         s = min(max(s, 0.0), route.length_m)
         p = route.pose_at(s)
         rn, re = p.right
+        trim = math.atan(
+            _DRAG_PER_S * float(rng.uniform(0.0, cfg.cruise_speed_max_m_s)) / GRAVITY_M_S2
+        )
         pose = DronePose(
             p.north_m + lat * rn,
             p.east_m + lat * re,
             -alt,
             p.heading_rad + yaw_err,
-            float(rng.normal(0.0, cfg.attitude_sigma_rad)),
+            float(rng.normal(0.0, cfg.attitude_sigma_rad)) - trim,
             float(rng.normal(0.0, cfg.attitude_sigma_rad)),
         )
         poses.append((s, pose))
@@ -202,7 +361,7 @@ def sample_frames(
                     j.route, np.random.default_rng([j.seed, 3]), cfg.texture_strength
                 )
             j.renderer = Renderer(look, cam, texture_seed=j.seed % (2**31), noise_seed=j.seed)
-            plans.append(_plan(j, cfg))
+            plans.append(_plan(j, cfg, labels or LabelConfig()))
         # Round-robin over the group's routes, each in its own arc-length order.
         order = np.concatenate([np.full(len(p), k) for k, p in enumerate(plans)])
         rng.shuffle(order)
@@ -220,6 +379,28 @@ def sample_frames(
             )
         for j in group:
             j.renderer = None  # free the map caches before the next group
+
+
+def stream_frames(
+    routes: Sequence[Route | str],
+    seed: int,
+    frames_per_route: int = 300,
+    config: SampleConfig | None = None,
+    camera: CameraConfig | None = None,
+    labels: LabelConfig | None = None,
+) -> Iterator[Frame]:
+    """An endless :func:`sample_frames`: round after round, every route in a seeded
+    order, a few at a time, ``frames_per_route`` fresh frames each (new poses, looks and
+    texture variants every round). For training on frames nobody stored."""
+    rs = _as_routes(routes)
+    rng = np.random.default_rng([seed, 9])
+    while True:
+        order = rng.permutation(len(rs))
+        for g0 in range(0, len(rs), _ACTIVE_ROUTES):
+            group = [rs[int(i)] for i in order[g0 : g0 + _ACTIVE_ROUTES]]
+            n = frames_per_route * len(group)
+            group_seed = int(rng.integers(0, 2**31 - 1))
+            yield from sample_frames(group, n, group_seed, config, camera, labels)
 
 
 def _shard_arrays(frames: list[Frame]) -> dict[str, NDArray[Any]]:

@@ -1,11 +1,24 @@
 """Ground-truth labels from geometry: steering angle and collision, DroNet style.
 
-Steering: the angle (rad, right positive, clipped to +-pi/2) from the drone's heading to
-a look-ahead point on the centreline ``lookahead_m`` beyond the drone's own projection.
-The default 5 m is far enough ahead to smooth the path (a pure-pursuit target; a 1 m
-lateral error gives atan(1 / 5) = 0.2 rad of correction) and near enough to lie in the
-camera's view at 2.5 m altitude (the 448 px frame sees the ground from 1.8 m ahead) and to
-turn early enough for a 6 m radius bend (steering L / 2R = 0.42 rad there).
+Steering (rad, right positive, clipped to +-pi/2): the blend of the angles from the
+drone's heading to two points on the centreline beyond the drone's own projection,
+``(1 - w) * angle(near) + w * angle(far)`` with the near point ``lookahead_m`` (8 m) and
+the far point ``far_lookahead_m`` (16 m) ahead, ``w = far_weight`` (0.5). At the 3 m/s
+design speed (``v_max``) these are 2.7 s and 5.3 s of flight ahead:
+
+* The near point is farther than the drone flies during a decision's latency and the
+  command law's filter lag (~1 s with an offloaded decision): pursuing a point inside
+  that lag overshoots. A drone flying the 5 m label perfectly but with the latencies of
+  offloading wove off the campus route; 8 m is damped (a 1 m lateral error gives about
+  0.09 rad of correction, a yaw error e gives -e).
+* The far point turns the drone before a bend: 16 m ahead it is in the bend while the
+  drone is still on the straight, so a decision that arrives late (or not at all for a
+  second when the link drops) already carries the turn. It is also what makes the label
+  depend on the far, thin part of the image (the road 10-20 m ahead, where lane markings
+  are a pixel or two wide at 448 px and below a pixel at 112 px).
+* On an arc each angle is half the angle its point subtends: ``(8 + 16) / 4R`` = 0.3
+  rad on a 20 m radius, more than the 0.15 rad a 3 m/s drone needs at a yaw gain of
+  1/s, so it keeps to the inside rather than drifting out of tight bends.
 
 Collision: 1 when an obstacle that reaches the drone's altitude band intrudes into the
 flight corridor straight ahead of the drone, ``corridor_length_m`` long (6 m: a little
@@ -20,6 +33,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from a3d.errors import ConfigError
 from hil.world.camera import DronePose
 from hil.world.geometry import wrap_angle
 from hil.world.route import Obstacle, Route
@@ -29,11 +43,24 @@ STEERING_LIMIT_RAD = math.pi / 2
 
 @dataclass(frozen=True)
 class LabelConfig:
-    lookahead_m: float = 5.0
+    lookahead_m: float = 8.0  # the near look-ahead point
+    far_lookahead_m: float = 16.0  # the far look-ahead point
+    far_weight: float = 0.5  # share of the far point's angle in the steering label
     corridor_length_m: float = 6.0
     corridor_half_width_m: float = 0.6
     # The drone's vertical extent counted as "at its altitude" (half its height + margin).
     altitude_band_m: float = 0.3
+
+    def __post_init__(self) -> None:
+        positive = ("lookahead_m", "far_lookahead_m", "corridor_length_m", "corridor_half_width_m")
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"labels: {name} must be > 0, got {value}")
+        if not 0.0 <= self.far_weight <= 1.0:
+            raise ConfigError(f"labels: far_weight must be within [0, 1], got {self.far_weight}")
+        if not self.altitude_band_m >= 0.0:
+            raise ConfigError(f"labels: altitude_band_m must be >= 0, got {self.altitude_band_m}")
 
 
 @dataclass(frozen=True)
@@ -59,10 +86,19 @@ def steering_label(
     return _steer(route, north_m, east_m, yaw_rad, proj.s_m, cfg)
 
 
+def _bearing(route: Route, n: float, e: float, yaw: float, s: float) -> float:
+    """Angle from the heading ``yaw`` to the centreline point at arc length ``s``."""
+    target = route.pose_at(s)
+    return wrap_angle(math.atan2(target.east_m - e, target.north_m - n) - yaw)
+
+
 def _steer(route: Route, n: float, e: float, yaw: float, s: float, cfg: LabelConfig) -> float:
-    target = route.pose_at(s + cfg.lookahead_m)
-    bearing = math.atan2(target.east_m - e, target.north_m - n)
-    a = wrap_angle(bearing - yaw)
+    a = _bearing(route, n, e, yaw, s + cfg.lookahead_m)
+    if cfg.far_weight > 0.0:
+        far = _bearing(route, n, e, yaw, s + cfg.far_lookahead_m)
+        # Blend on the near angle's side of the circle, so that a drone facing backwards
+        # (near ~ +pi, far ~ -pi) does not average to "straight on".
+        a += cfg.far_weight * wrap_angle(far - a)
     return min(max(a, -STEERING_LIMIT_RAD), STEERING_LIMIT_RAD)
 
 

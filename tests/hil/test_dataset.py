@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from pathlib import Path
@@ -11,14 +12,25 @@ import pytest
 
 from a3d.errors import ConfigError, InputError
 from hil.world.camera import CameraConfig
-from hil.world.dataset import SampleConfig, fly_route, read_shard, sample_frames, write_dataset
+from hil.world.dataset import (
+    SampleConfig,
+    fly_route,
+    lagging_flight,
+    read_shard,
+    sample_frames,
+    stream_frames,
+    write_dataset,
+)
 from hil.world.generator import (
     centreline_blockers,
+    curvy_evaluation_routes,
+    curvy_training_routes,
     evaluation_routes,
     generate_route,
     generate_route_json,
     training_routes,
 )
+from hil.world.labels import LabelConfig, labels_for
 from hil.world.route_io import load_route, parse_route, route_to_json
 
 SMALL = CameraConfig(width_px=96, height_px=96)
@@ -38,8 +50,22 @@ def test_sampling_is_seeded_and_perturbed() -> None:
     hw = routes[0].half_width_m
     assert np.all(np.abs(lat) <= hw)
     assert lat.std() > 0.3 * hw and head.std() > 0.1, "frames must be off the ideal path"
-    # Recovery: the label steers back against the offset and the heading error.
-    assert np.corrcoef(steer, -(head + lat / 5.0))[0, 1] > 0.8
+    # Recovery: on a straight the label steers back against the offset and the heading
+    # error (small-angle: each look-ahead point L contributes lat / L).
+    cfg_l = LabelConfig()
+    gain = (1 - cfg_l.far_weight) / cfg_l.lookahead_m + cfg_l.far_weight / cfg_l.far_lookahead_m
+    straight = np.array(
+        [
+            all(
+                routes[0].centreline.curvature_at(f.labels.s_m + d) == 0.0
+                for d in np.arange(0.0, cfg_l.far_lookahead_m + 1.0, 0.5)
+            )
+            for f in a
+        ]
+    )
+    assert straight.sum() > 10
+    expected = -(head + lat * gain)
+    assert np.corrcoef(steer[straight], expected[straight])[0, 1] > 0.9
     assert any(f.labels.collision for f in a), "near-obstacle frames give collisions"
     assert not np.all([f.appearance == a[0].appearance for f in a])
     c = list(sample_frames(routes, 10, seed=5, config=cfg, camera=SMALL))
@@ -150,3 +176,75 @@ def test_generator_is_seeded_valid_and_varied() -> None:
         generate_route(-1)
     with pytest.raises(ConfigError, match="length_m"):
         generate_route(1, length_m=1.0)
+
+
+def test_curvy_routes_have_tight_sharp_bends_and_stay_valid() -> None:
+    curvy = curvy_training_routes(6)
+    assert [x.name for x in curvy] == [f"curvy-{i}" for i in range(6)]
+    arcs = [p for x in curvy for p in x.centreline.primitives if p.is_arc]
+    roads = [p for x in training_routes(6) for p in x.centreline.primitives if p.is_arc]
+    share = sum(p.length_m for p in arcs) / sum(x.length_m for x in curvy)
+    assert share > 0.25, "curvy routes spend a good part of their length in bends"
+    assert min(p.radius_m for p in arcs) < 6.0 <= min(p.radius_m for p in roads)
+    assert np.mean([abs(p.angle_rad) > math.radians(60) for p in arcs]) > 0.5
+    for x in curvy[:3]:
+        assert centreline_blockers(x) == {}
+        assert route_to_json(parse_route(route_to_json(x))) == route_to_json(x)
+    held_out = curvy_evaluation_routes(2)
+    assert not {x.name for x in held_out} & {x.name for x in curvy_training_routes(40)}
+    # The road family is unchanged by the curvy one (the held-out evaluation relies on it).
+    assert generate_route_json(3) == generate_route_json(3, curvy=False)
+    assert generate_route_json(3) != generate_route_json(3, curvy=True)
+
+
+def test_lagging_flights_drift_out_of_bends_and_are_seeded() -> None:
+    route = curvy_training_routes(1)[0]
+    a = lagging_flight(route, np.random.default_rng(1), 300)
+    b = lagging_flight(route, np.random.default_rng(1), 300)
+    assert a == b and len(a) == 300
+    labels = [labels_for(route, pose, s_hint_m=s) for s, pose in a]
+    hw = route.half_width_m
+    assert all(abs(x.lateral_offset_m) <= hw for x in labels)
+    steer = np.array([x.steering_rad for x in labels])
+    assert np.mean(np.abs(steer) > 0.4) > 0.1, "late drones need large corrections"
+    # In a bend a late drone is off the centreline and must steer into the bend.
+    turn = np.array([np.sign(route.centreline.curvature_at(x.s_m)) for x in labels])
+    in_bend = turn != 0
+    assert in_bend.sum() > 30
+    lat = np.array([x.lateral_offset_m for x in labels])
+    assert np.std(lat[in_bend]) > 0.15 * hw
+    assert np.mean((turn * steer)[in_bend]) > 0.1
+    # The nose is down at cruise and the drone banks into its turns.
+    assert all(-0.2 < pose.pitch_rad < -0.04 for _, pose in a)
+    roll = np.array([pose.roll_rad for _, pose in a])
+    assert np.mean((turn * roll)[in_bend]) > 0.02
+    assert lagging_flight(route, np.random.default_rng(1), 0) == []
+
+
+def test_sampling_places_frames_in_bends_and_on_flights() -> None:
+    route = load_route("campus")
+    only_bends = SampleConfig(near_obstacle_frac=0.0, flown_frac=0.0, bend_frac=1.0)
+    frames = list(sample_frames([route], 40, 2, only_bends, camera=SMALL))
+    near = [
+        any(
+            route.centreline.curvature_at(f.labels.s_m + d) != 0.0
+            for d in np.arange(0.0, LabelConfig().far_lookahead_m + 0.5, 0.5)
+        )
+        for f in frames
+    ]
+    assert all(near), "bend frames are on an arc or just before one"
+    pitch = [f.pose.pitch_rad for f in frames]
+    assert min(pitch) < -0.1, "cruise trim tilts the nose down"
+    with pytest.raises(ConfigError, match="sum"):
+        SampleConfig(near_obstacle_frac=0.5, flown_frac=0.4, bend_frac=0.2)
+
+
+def test_the_frame_stream_is_endless_seeded_and_fresh() -> None:
+    routes = [load_route("campus"), generate_route(3, length_m=200.0)]
+    cfg = SampleConfig(texture_variants=1)
+    a = list(itertools.islice(stream_frames(routes, 5, 6, cfg, SMALL), 30))
+    b = list(itertools.islice(stream_frames(routes, 5, 6, cfg, SMALL), 30))
+    assert all(np.array_equal(x.image, y.image) for x, y in zip(a, b, strict=True))
+    assert {f.route for f in a} == {"campus", "generated-3"}
+    # Three rounds of 6 frames per route: no pose comes twice.
+    assert len({(f.pose.north_m, f.pose.east_m) for f in a}) == 30

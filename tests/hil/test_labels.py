@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from a3d.errors import ConfigError
 from hil.world.camera import DronePose
 from hil.world.generator import generate_route
 from hil.world.labels import LabelConfig, labels_for, steering_label
@@ -31,27 +32,77 @@ def _route(obstacles: list[dict[str, Any]] | None = None) -> Route:
     )
 
 
+NEAR_ONLY = LabelConfig(lookahead_m=5.0, far_weight=0.0)
+
+
 def test_steering_on_a_straight() -> None:
     r = _route()
+    cfg = LabelConfig()
     assert steering_label(r, 20.0, 0.0, 0.0) == pytest.approx(0.0, abs=1e-12)
-    # Yawed right by 0.3 rad: steer back left by 0.3 (right positive).
+    # Yawed right by 0.3 rad: steer back left by 0.3 (right positive), whatever the points.
     assert steering_label(r, 20.0, 0.0, 0.3) == pytest.approx(-0.3)
     assert steering_label(r, 20.0, 0.0, -0.2) == pytest.approx(0.2)
-    # 1 m right of the centreline, heading along it: steer left towards the point 5 m on.
-    assert steering_label(r, 20.0, 1.0, 0.0) == pytest.approx(-math.atan2(1.0, 5.0))
+    # 1 m right of the centreline, heading along it: steer left towards both points.
+    w = cfg.far_weight
+    blend = (1 - w) * math.atan2(1.0, cfg.lookahead_m) + w * math.atan2(1.0, cfg.far_lookahead_m)
+    assert steering_label(r, 20.0, 1.0, 0.0) == pytest.approx(-blend)
+    assert steering_label(r, 20.0, 1.0, 0.0, config=NEAR_ONLY) == pytest.approx(
+        -math.atan2(1.0, 5.0)
+    )
     # Facing backwards: clipped to the +-pi/2 limit, on the shorter side.
     assert steering_label(r, 20.0, 0.0, 2.5) == pytest.approx(-math.pi / 2)
     assert steering_label(r, 20.0, 0.0, -2.5) == pytest.approx(math.pi / 2)
 
 
+def test_facing_backwards_the_blend_does_not_cancel_out() -> None:
+    """Near and far bearings of about +pi and -pi are one direction, not opposites."""
+    r = _route()
+    cfg = LabelConfig(lookahead_m=5.0, far_lookahead_m=15.0, far_weight=0.5)
+    # 0.5 m right of the road, facing back along it (yawed pi - 0.06): the near point
+    # is a little more than pi to the right (wrapped to the left), the far one a little
+    # less; an average of the wrapped angles would say "straight on".
+    yaw = math.pi - 0.06
+    near = steering_label(r, 20.0, 0.5, yaw, config=NEAR_ONLY)
+    far = steering_label(r, 20.0, 0.5, yaw, config=LabelConfig(lookahead_m=15.0, far_weight=0.0))
+    assert near == pytest.approx(math.pi / 2) and far == pytest.approx(-math.pi / 2)
+    assert steering_label(r, 20.0, 0.5, yaw, config=cfg) == pytest.approx(math.pi / 2)
+
+
 def test_steering_on_an_arc_is_half_the_subtended_angle() -> None:
     r = _route()
-    cfg = LabelConfig(lookahead_m=5.0)
+    cfg = LabelConfig(lookahead_m=5.0, far_weight=0.0)
     p = r.pose_at(110.0)  # on the right-hand arc of radius 20
     got = steering_label(r, p.north_m, p.east_m, p.heading_rad, config=cfg)
     assert got == pytest.approx(5.0 / (2 * 20.0))
-    cfg8 = LabelConfig(lookahead_m=8.0)
+    cfg8 = LabelConfig(lookahead_m=8.0, far_weight=0.0)
     assert steering_label(r, p.north_m, p.east_m, p.heading_rad, config=cfg8) == pytest.approx(0.2)
+    # Both points on the arc: the blend of the two half angles.
+    both = LabelConfig(lookahead_m=6.0, far_lookahead_m=16.0, far_weight=0.25)
+    got = steering_label(r, p.north_m, p.east_m, p.heading_rad, config=both)
+    assert got == pytest.approx(0.75 * 6.0 / 40.0 + 0.25 * 16.0 / 40.0)
+
+
+def test_the_far_point_turns_before_the_bend() -> None:
+    """Before a bend only a look-ahead that reaches into it steers; on the straight 10 m
+    before the arc the near-only label is 0 and the default one already turns right."""
+    r = _route()
+    cfg = LabelConfig()
+    assert cfg.far_lookahead_m > 10.0 > cfg.lookahead_m
+    p = r.pose_at(90.0)
+    assert steering_label(r, p.north_m, p.east_m, p.heading_rad, config=NEAR_ONLY) == 0.0
+    assert steering_label(r, p.north_m, p.east_m, p.heading_rad) > 0.02
+
+
+def test_bad_label_configs_are_config_errors() -> None:
+    for bad in (
+        {"lookahead_m": 0.0},
+        {"far_lookahead_m": -1.0},
+        {"far_weight": 1.5},
+        {"far_weight": -0.1},
+        {"corridor_length_m": 0.0},
+    ):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            LabelConfig(**bad)
 
 
 def test_steering_past_the_end_follows_the_extended_road() -> None:
