@@ -20,16 +20,12 @@ import logging
 import math
 import signal
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
-import psutil
 import zmq.asyncio
 
 from a3d import msgs
-from a3d.bus import AsyncSubscriber
 from a3d.clock import MonotonicClock
 from a3d.device_profile import load_onboard_profile
 from a3d.errors import A3DError, ConfigError
@@ -37,7 +33,7 @@ from a3d.flight_log import BackgroundFlightLog, FlightLogWriter
 from a3d.nav.engines import load_engine
 from a3d.scheduler.actions import Action
 from a3d.scheduler.policies import make_policy
-from a3d.topics import topic
+from onboard.app_config import OnboardConfig
 from onboard.camera import CameraError, CameraFrame, open_camera
 from onboard.executor import Executor, ExecutorConfig, TransferSample
 from onboard.flight import CommandLawConfig, FlightConfig, FlightController
@@ -45,41 +41,10 @@ from onboard.flight.controller import State
 from onboard.local_inference import LocalInference
 from onboard.offload_client import OffloadClient, OffloadClientConfig
 from onboard.scheduler_runtime import SchedulerRuntime
+from onboard.telemetry_log import log_interface, log_vehicle_state, record_topic
 
 log = logging.getLogger(__name__)
 NS = 1_000_000_000
-
-
-@dataclass(frozen=True)
-class OnboardConfig:
-    drone_id: str = "drone1"
-    connect_url: str = "udpin://0.0.0.0:14540"
-    camera: str = "opencv:0"
-    edge_endpoint: str | None = None  # None: no edge, everything runs on board
-    edge_pub_endpoint: str | None = None
-    edge_server_key: Path | None = None
-    client_secret: Path | None = None
-    policy: str = "dynamic"
-    fixed_action: Action | None = None
-    tau_s: float = 5.0
-    v_max_m_s: float = 3.0
-    altitude_m: float = 2.5
-    yaw_gain_per_s: float = 1.0
-    device_profile: str | None = None  # onboard profile to pad local inference to
-    engine: str = "fastest"
-    threads: int = 1
-    offload_deadline_s: float | None = None
-    log_path: Path = Path("logs/flight.mcap")
-    log_frames: str = "png"  # png (lossless: exact replay), jpeg, none
-    record: tuple[tuple[str, str], ...] = ()  # (topic, endpoint): more topics for the log
-    attachments: tuple[Path, ...] = ()
-    metadata: tuple[tuple[str, str], ...] = ()
-    max_flight_s: float | None = None
-    camera_timeout_s: float = 2.0
-    on_exit: str = "land"  # land | hold
-    interface: str | None = None  # network interface whose counters to log
-    bring_up: bool = True  # False: the vehicle is already flying in offboard (tests)
-    edge_warmup_s: float = 20.0  # before take-off: how long the first offload may take
 
 
 @dataclass
@@ -452,62 +417,17 @@ class OnboardApp:
         assert self.scheduler
         return self.scheduler.bandwidth.value(self.clock.now_ns())
 
-    # -- periodic loggers --------------------------------------------------------------
-    async def _periodic(self, period_s: float, fn: Callable[[int], None]) -> None:
-        loop = asyncio.get_running_loop()
-        deadline = loop.time()
-        while True:
-            fn(self.clock.now_ns())
-            deadline += period_s
-            await asyncio.sleep(max(0.0, deadline - loop.time()))
-
     async def _log_vehicle_state(self) -> None:
         assert self.fc and self.log
-        v, lg = self.fc.vehicle, self.log
-
-        def sample(now: int) -> None:
-            st = v.state_message(now)
-            if st is not None:
-                lg.write("/vehicle/state", st)
-
-        await self._periodic(0.1, sample)
+        await log_vehicle_state(self.fc.vehicle, self.log, self.clock)
 
     async def _log_interface(self, iface: str) -> None:
         assert self.log
-        from onboard.profiler import InterfaceThroughput
-
-        counters = psutil.net_io_counters(pernic=True)
-        if iface not in counters:
-            raise ConfigError(f"no network interface {iface!r}; there are {sorted(counters)}")
-        it, lg = InterfaceThroughput(), self.log
-
-        def sample(now: int) -> None:
-            c = psutil.net_io_counters(pernic=True)[iface]
-            tx, _rx = it.update(c.bytes_sent, c.bytes_recv, now)
-            if math.isfinite(tx):
-                lg.write(
-                    "/link/sample",
-                    msgs.LinkSample(
-                        timestamp_ns=now,
-                        bandwidth_mbit_s=tx,
-                        rtt_s=math.nan,
-                        loss_frac=math.nan,
-                        source="interface",
-                    ),
-                )
-
-        await self._periodic(1.0, sample)
+        await log_interface(iface, self.log, self.clock)
 
     async def _record(self, topic_name: str, endpoint: str) -> None:
-        """Log everything another process publishes on ``topic_name`` at ``endpoint``."""
         assert self.log
-        t = topic(topic_name)
-        sub: AsyncSubscriber[msgs.VehicleState] = AsyncSubscriber(self._zctx, endpoint, t)
-        try:
-            while True:
-                self.log.write(topic_name, await sub.recv())
-        finally:
-            sub.close()
+        await record_topic(self._zctx, topic_name, endpoint, self.log)
 
 
 def run_app(cfg: OnboardConfig) -> int:

@@ -161,7 +161,8 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 def _cmd_fly(ns: argparse.Namespace) -> int:
     from a3d.errors import ConfigError
     from a3d.scheduler.actions import Action
-    from onboard.app import OnboardConfig, run_app
+    from onboard.app import run_app
+    from onboard.app_config import OnboardConfig
 
     if ns.policy == "fixed" and ns.action is None:
         raise ConfigError("--policy fixed needs --action, e.g. --action 224/edge-q60")
