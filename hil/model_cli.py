@@ -18,13 +18,19 @@ from a3d.errors import ConfigError
 
 DEFAULT_DATASET_DIR = Path("artifacts/nav_dataset")
 DEFAULT_TRAIN_DIR = Path("artifacts/nav_model")
-# Held out from training: the shipped routes (never trained on) plus generated routes
-# with seeds outside the training range.
+# Training routes: generated roads and curvy paths (training seeds). Validation uses
+# training-range seeds never trained on; evaluation the shipped routes (never trained
+# on) plus generated routes with seeds outside the training range.
+DEFAULT_TRAIN_ROUTES = 40
+DEFAULT_CURVY_ROUTES = 40
+DEFAULT_VAL_ROUTES = 2  # of each family
+DEFAULT_VAL_FRAMES = 600
 DEFAULT_EVAL_ROUTES: tuple[str, ...] = ("campus", "coastline")
-DEFAULT_EVAL_GENERATED = 2  # plus this many routes from the world's held-out seeds
-DEFAULT_EVAL_FRAMES = 600
+DEFAULT_EVAL_GENERATED = 2  # plus this many routes of each family from held-out seeds
+DEFAULT_EVAL_FRAMES = 1000
 EVAL_SEED = 1_000_003
 VAL_SEED_OFFSET = 500_000
+FRAMES_PER_ROUTE = 300  # per route and round of the rendered training stream
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:
@@ -46,26 +52,38 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         "generated routes. Validation uses other seeds; the shipped routes stay held out.",
     )
     ds.add_argument("--out", type=Path, default=DEFAULT_DATASET_DIR, help="output folder")
-    ds.add_argument("--train-routes", type=int, default=20, help="generated training routes")
+    _route_args(ds)
     ds.add_argument("--train-frames", type=int, default=8000)
-    ds.add_argument("--val-routes", type=int, default=2, help="generated validation routes")
-    ds.add_argument("--val-frames", type=int, default=800)
-    ds.add_argument("--seed", type=int, default=0, help="first training route seed")
+    ds.add_argument("--val-frames", type=int, default=DEFAULT_VAL_FRAMES)
     ds.set_defaults(func=_dataset)
 
     tr = msub.add_parser(
         "train",
         help="train from shards, write curves and a weight set",
         description="Train DroNet+SPP with DroNet's hard-mined loss and beta schedule, "
-        "random resolution per batch and JPEG augmentation; export the weight set.",
+        "random resolution per batch and JPEG augmentation; export the weight set. "
+        "Without --data the training frames are rendered as training goes (a pool "
+        "refreshed from the simulated world; nothing stored), as the shipped model was.",
     )
-    tr.add_argument("--data", type=Path, default=DEFAULT_DATASET_DIR, help="dataset folder")
+    tr.add_argument(
+        "--data",
+        type=Path,
+        default=None,
+        help="train on the shards of this dataset folder (train/, val/) instead",
+    )
     tr.add_argument("--out", type=Path, default=DEFAULT_TRAIN_DIR, help="output folder")
+    _route_args(tr)
     tr.add_argument("--epochs", type=int, default=None)
     tr.add_argument("--steps-per-epoch", type=int, default=None)
     tr.add_argument("--batch-size", type=int, default=None)
+    tr.add_argument("--pool-size", type=int, default=None, help="rendered frames held in memory")
+    tr.add_argument(
+        "--pool-refresh", type=int, default=None, help="rendered frames replaced per step"
+    )
+    tr.add_argument(
+        "--val-frames", type=int, default=DEFAULT_VAL_FRAMES, help="rendered validation frames"
+    )
     tr.add_argument("--threads", type=int, default=2)
-    tr.add_argument("--seed", type=int, default=0)
     tr.set_defaults(func=_train)
 
     ex = msub.add_parser(
@@ -100,6 +118,94 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     ev.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
     ev.set_defaults(func=_eval)
 
+    fc = msub.add_parser(
+        "flight-check",
+        help="compare a flight's decisions with the geometric labels along it",
+        description="For every /nav/decision of a HIL flight log, the steering label "
+        "(hil.world.labels) at the true pose (/sim/vehicle_pose) when its frame was "
+        "captured: RMSE by |label| and the mean prediction/label ratio (below 1: the "
+        "model under-steers), and with --trace the whole flight decision by decision.",
+    )
+    fc.add_argument("log", type=Path, help="flight log (.mcap) of a3d hil run")
+    fc.add_argument("--route", help="route name or file (default: the one in the log)")
+    fc.add_argument("--trace", action="store_true", help="print every decision")
+    fc.set_defaults(func=_flight_check)
+
+
+def _route_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--train-routes", type=int, default=DEFAULT_TRAIN_ROUTES, help="generated roads")
+    p.add_argument(
+        "--curvy-routes",
+        type=int,
+        default=DEFAULT_CURVY_ROUTES,
+        help="generated curvy paths (tight, sharp bends)",
+    )
+    p.add_argument(
+        "--val-routes",
+        type=int,
+        default=DEFAULT_VAL_ROUTES,
+        help="validation routes of each family",
+    )
+    p.add_argument("--seed", type=int, default=0, help="first route seed; training seed")
+
+
+def _flight_check(ns: argparse.Namespace) -> int:
+    import math
+
+    import numpy as np
+
+    from a3d.flight_log import FlightLogReader
+    from a3d.nav.metrics import rmse_by_angle
+    from hil.world.camera import DronePose
+    from hil.world.labels import labels_for
+    from hil.world.route_io import load_route
+
+    log = FlightLogReader(ns.log)
+    route_name = ns.route or log.flight_metadata().get("route")
+    if not route_name:
+        raise ConfigError(f"{ns.log}: the log names no route; give --route")
+    route = load_route(route_name)
+    poses: list[Any] = [r.msg for r in log.messages("/sim/vehicle_pose")]
+    decisions: list[Any] = [r.msg for r in log.messages("/nav/decision")]
+    if not poses or not decisions:
+        raise ConfigError(
+            f"{ns.log}: needs /sim/vehicle_pose and /nav/decision messages "
+            f"(has {len(poses)} poses, {len(decisions)} decisions)"
+        )
+    stamps = np.array([p.timestamp_ns for p in poses])
+    rows = []
+    s_hint = None
+    for d in decisions:
+        i = int(np.clip(np.searchsorted(stamps, d.capture_time_ns), 0, len(poses) - 1))
+        if i > 0 and abs(stamps[i - 1] - d.capture_time_ns) < abs(stamps[i] - d.capture_time_ns):
+            i -= 1
+        m = poses[i]
+        pose = DronePose(
+            m.position_ned_m.x, m.position_ned_m.y, m.position_ned_m.z, m.yaw_rad,
+            m.pitch_rad, m.roll_rad,
+        )  # fmt: skip
+        lab = labels_for(route, pose, s_hint_m=s_hint)
+        s_hint = lab.s_m
+        rows.append((lab.s_m, lab.steering_rad, d.steering_rad, lab.lateral_offset_m))
+    a = np.array(rows)
+    bins = rmse_by_angle(a[:, 2], a[:, 1])
+    print(
+        f"{ns.log}: {len(a)} decisions on {route.name}, s = {a[0, 0]:.0f}-{a[-1, 0]:.0f} m; "
+        f"steering RMSE against the geometric label at the capture pose "
+        f"{math.sqrt(float(np.mean((a[:, 2] - a[:, 1]) ** 2))):.3f} rad\n"
+    )
+    print("| abs(label) rad | decisions | RMSE rad | mean prediction / label |")
+    print("|---|---|---|---|")
+    for name, (err, ratio, n) in bins.items():
+        if n:
+            r = "-" if math.isnan(ratio) else f"{ratio:.2f}"
+            print(f"| {name} | {n} | {err:.3f} | {r} |")
+    if ns.trace:
+        print("\n    s_m  lateral_m   label    pred")
+        for s, lab_v, pred, lat in rows:
+            print(f"{s:7.1f}  {lat:+9.2f}  {lab_v:+6.2f}  {pred:+6.2f}")
+    return 0
+
 
 def _info(ns: argparse.Namespace) -> int:
     from a3d.nav.artifacts import load_weight_set
@@ -119,29 +225,69 @@ def _info(ns: argparse.Namespace) -> int:
 
 
 def sample_config() -> Any:
-    """The world's frame sampling, with more frames placed before obstacles than its
-    default so that about one training frame in six is a collision."""
+    """How the model's training and evaluation frames are placed (the world's
+    :class:`~hil.world.dataset.SampleConfig` defaults: a third before obstacles, a
+    quarter on lagging flights, a fifth in bends, nose-down cruise trim)."""
     from hil.world.dataset import SampleConfig
 
-    return SampleConfig(near_obstacle_frac=0.45)
+    return SampleConfig()
+
+
+def route_sets(n_road: int, n_curvy: int, n_val: int, seed: int) -> tuple[list[Any], list[Any]]:
+    """(training routes, validation routes): generated roads and curvy paths."""
+    from hil.world.generator import curvy_training_routes, training_routes
+
+    train = training_routes(n_road, seed) + curvy_training_routes(n_curvy, seed)
+    vseed = seed + VAL_SEED_OFFSET
+    val = training_routes(n_val, vseed) + curvy_training_routes(n_val, vseed)
+    if not train:
+        raise ConfigError("no training routes: give --train-routes or --curvy-routes > 0")
+    return train, val
+
+
+class RenderedFrames:
+    """A :class:`~a3d.nav.stream.FrameSource`: the world's endless frame stream."""
+
+    def __init__(self, routes: list[Any], seed: int, frames_per_route: int = FRAMES_PER_ROUTE):
+        from hil.world.dataset import stream_frames
+
+        self._frames = stream_frames(routes, seed, frames_per_route, sample_config())
+        self._desc = (
+            f"frames rendered on the fly from {len(routes)} routes "
+            f"({frames_per_route} per route and round, seed {seed})"
+        )
+
+    def take(self, n: int) -> Any:
+        import itertools
+
+        return frames_to_dataset(list(itertools.islice(self._frames, n)), self._desc)
+
+    def describe(self) -> str:
+        return self._desc
+
+
+def frames_to_dataset(frames: list[Any], where: str) -> Any:
+    import numpy as np
+
+    from a3d.nav.data import check_arrays
+
+    return check_arrays(
+        np.stack([f.image for f in frames]),
+        np.array([f.labels.steering_rad for f in frames], np.float32),
+        np.array([f.labels.collision for f in frames], np.uint8),
+        where,
+    )
 
 
 def _dataset(ns: argparse.Namespace) -> int:
     from hil.world.dataset import write_dataset
-    from hil.world.generator import training_routes
 
     out: Path = ns.out
     t0 = time.monotonic()
-    # Validation routes are generated training-range seeds never used for training;
-    # evaluation (a model eval) uses the world's held-out seeds and the shipped routes.
+    train, val = route_sets(ns.train_routes, ns.curvy_routes, ns.val_routes, ns.seed)
     splits = [
-        ("train", training_routes(ns.train_routes, ns.seed), ns.train_frames, ns.seed),
-        (
-            "val",
-            training_routes(ns.val_routes, ns.seed + VAL_SEED_OFFSET),
-            ns.val_frames,
-            ns.seed + 1,
-        ),
+        ("train", train, ns.train_frames, ns.seed),
+        ("val", val, ns.val_frames, ns.seed + 1),
     ]
     for split, routes, frames, seed in splits:
         paths = write_dataset(out / split, routes, frames, seed, config=sample_config())
@@ -162,43 +308,66 @@ def _shards(folder: Path, split: str) -> list[Path]:
     return paths
 
 
-def eval_frames(routes: list[str] | None, frames: int, seed: int = EVAL_SEED) -> tuple[Any, str]:
-    """Held-out frames rendered on the fly (as a NavDataset) and a description of them."""
-    import numpy as np
-
-    from a3d.nav.data import check_arrays
-    from hil.world.dataset import sample_frames
-    from hil.world.generator import evaluation_routes
+def eval_routes(routes: list[str] | None) -> list[Any]:
+    from hil.world.generator import curvy_evaluation_routes, evaluation_routes
     from hil.world.route_io import load_route
 
-    chosen: list[Any] = (
-        [load_route(r) for r in routes]
-        if routes
-        else [load_route(r) for r in DEFAULT_EVAL_ROUTES]
+    if routes:
+        return [load_route(r) for r in routes]
+    return (
+        [load_route(r) for r in DEFAULT_EVAL_ROUTES]
         + evaluation_routes(DEFAULT_EVAL_GENERATED)
+        + curvy_evaluation_routes(DEFAULT_EVAL_GENERATED)
     )
+
+
+def eval_frames(routes: list[str] | None, frames: int, seed: int = EVAL_SEED) -> tuple[Any, str]:
+    """Held-out frames rendered on the fly (as a NavDataset) and a description of them."""
+    from hil.world.dataset import sample_frames
+
+    chosen = eval_routes(routes)
     fr = list(sample_frames(chosen, frames, seed, sample_config()))
-    data = check_arrays(
-        np.stack([f.image for f in fr]),
-        np.array([f.labels.steering_rad for f in fr], np.float32),
-        np.array([f.labels.collision for f in fr], np.uint8),
-        "rendered evaluation frames",
-    )
+    data = frames_to_dataset(fr, "rendered evaluation frames")
     names = ", ".join(r.name for r in chosen)
     return data, f"{frames} frames rendered from {names} (seed {seed})"
 
 
-def _train(ns: argparse.Namespace) -> int:
+def train_config(ns: argparse.Namespace) -> Any:
     from dataclasses import replace
 
-    from a3d.nav.pipeline import train_and_export
     from a3d.nav.training import TrainConfig
 
     cfg = TrainConfig(threads=ns.threads, seed=ns.seed)
-    for field in ("epochs", "steps_per_epoch", "batch_size"):
-        value = getattr(ns, field)
+    for field in ("epochs", "steps_per_epoch", "batch_size", "pool_size", "pool_refresh"):
+        value = getattr(ns, field, None)
         if value is not None:
             cfg = replace(cfg, **{field: value})
+    return cfg
+
+
+def train_rendered(cfg: Any, ns: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """Train on frames rendered as training goes; validation frames rendered once."""
+    from hil.world.dataset import sample_frames
+
+    train, val = route_sets(ns.train_routes, ns.curvy_routes, ns.val_routes, ns.seed)
+    t0 = time.monotonic()
+    val_data = frames_to_dataset(
+        list(sample_frames(val, ns.val_frames, ns.seed + 1, sample_config())),
+        "rendered validation frames",
+    )
+    print(f"{len(val_data)} validation frames rendered in {time.monotonic() - t0:.0f} s")
+    from a3d.nav.pipeline import train_and_export
+
+    return train_and_export(cfg, RenderedFrames(train, ns.seed), val_data, out)
+
+
+def _train(ns: argparse.Namespace) -> int:
+    from a3d.nav.pipeline import train_and_export
+
+    cfg = train_config(ns)
+    if ns.data is None:
+        train_rendered(cfg, ns, ns.out)
+        return 0
     train_and_export(cfg, _shards(ns.data, "train"), _shards(ns.data, "val"), ns.out)
     return 0
 
@@ -218,7 +387,7 @@ def _export(ns: argparse.Namespace) -> int:
 def _eval(ns: argparse.Namespace) -> int:
     from a3d.nav.data import load_shards
     from a3d.nav.engines import load_engine
-    from a3d.nav.pipeline import evaluate_grid, format_table
+    from a3d.nav.pipeline import evaluate_grid, format_angle_table, format_table
 
     if ns.frames < 2:
         raise ConfigError(f"--frames must be at least 2, got {ns.frames}")
@@ -237,6 +406,8 @@ def _eval(ns: argparse.Namespace) -> int:
         return 0
     print(f"{desc}\non {source}, in {time.monotonic() - t0:.0f} s\n")
     print(format_table(rows))
+    print()
+    print(format_angle_table(rows))
     return 0
 
 

@@ -1,13 +1,15 @@
-"""Reproduce the shipped navigation model: data -> training -> export -> install.
+"""Reproduce the shipped navigation model: render -> train -> export -> install.
 
-    .venv/bin/python scripts/train_model.py [--data artifacts/nav_dataset]
-        [--out artifacts/nav_model] [--install] [--epochs N --steps-per-epoch N]
+    .venv/bin/python scripts/train_model.py [--install] [--out artifacts/nav_model]
+        [--data artifacts/nav_dataset] [--epochs N --steps-per-epoch N]
 
-1. Renders the dataset with ``a3d model dataset`` defaults if ``--data`` holds no shards.
-2. Trains with the default :class:`a3d.nav.training.TrainConfig` (seed 0, 2 threads),
-   at a lowered CPU priority, since the machine may be shared.
-3. Writes curves and the weight set to ``--out``.
-4. With ``--install``, copies the weight set into ``a3d/nav/weights/`` (what the package
+1. Trains with the default :class:`a3d.nav.training.TrainConfig` (seed 0, 2 threads) at
+   a lowered CPU priority, since the machine may be shared: on frames rendered as
+   training goes from the default training routes (``a3d model train`` without
+   ``--data``; nothing is stored), or on the shards of ``--data`` (made with
+   ``a3d model dataset``).
+2. Writes curves and the weight set to ``--out``.
+3. With ``--install``, copies the weight set into ``a3d/nav/weights/`` (what the package
    ships) and the training curve to ``docs/model_training_curve.png``.
 """
 
@@ -23,9 +25,15 @@ from pathlib import Path
 from a3d.nav.artifacts import MANIFEST_NAME, load_weight_set
 from a3d.nav.curves import CURVE_PNG
 from a3d.nav.pipeline import train_and_export
-from a3d.nav.training import TrainConfig
-from hil.model_cli import DEFAULT_DATASET_DIR, DEFAULT_TRAIN_DIR
-from hil.model_cli import main_dataset as make_dataset
+from hil.model_cli import (
+    DEFAULT_CURVY_ROUTES,
+    DEFAULT_TRAIN_DIR,
+    DEFAULT_TRAIN_ROUTES,
+    DEFAULT_VAL_FRAMES,
+    DEFAULT_VAL_ROUTES,
+    train_config,
+    train_rendered,
+)
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE_WEIGHTS = REPO / "a3d" / "nav" / "weights"
@@ -34,12 +42,20 @@ DOCS_CURVE = REPO / "docs" / "model_training_curve.png"
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--data", type=Path, default=DEFAULT_DATASET_DIR)
+    ap.add_argument("--data", type=Path, help="train on these shards instead of rendering")
     ap.add_argument("--out", type=Path, default=DEFAULT_TRAIN_DIR)
     ap.add_argument("--install", action="store_true", help="copy into the package and docs")
     ap.add_argument("--epochs", type=int)
     ap.add_argument("--steps-per-epoch", type=int)
+    ap.add_argument("--batch-size", type=int)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--train-routes", type=int, default=DEFAULT_TRAIN_ROUTES)
+    ap.add_argument("--curvy-routes", type=int, default=DEFAULT_CURVY_ROUTES)
+    ap.add_argument("--val-routes", type=int, default=DEFAULT_VAL_ROUTES)
+    ap.add_argument("--val-frames", type=int, default=DEFAULT_VAL_FRAMES)
+    ap.add_argument("--pool-size", type=int)
+    ap.add_argument("--pool-refresh", type=int)
     ap.add_argument(
         "--resolution-weights",
         type=float,
@@ -57,21 +73,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.install_only:
         install(args.out)
         return 0
-    if not sorted((args.data / "train").glob("*.npz")):
-        make_dataset(["--out", str(args.data)])
-    cfg = TrainConfig(threads=args.threads)
-    if args.epochs:
-        cfg = replace(cfg, epochs=args.epochs)
-    if args.steps_per_epoch:
-        cfg = replace(cfg, steps_per_epoch=args.steps_per_epoch)
+    cfg = train_config(args)
     if args.resolution_weights:
         cfg = replace(cfg, resolution_weights=tuple(args.resolution_weights))
-    train_and_export(
-        cfg,
-        sorted((args.data / "train").glob("*.npz")),
-        sorted((args.data / "val").glob("*.npz")),
-        args.out,
-    )
+    if args.data is None:
+        train_rendered(cfg, args, args.out)
+    else:
+        train_and_export(
+            cfg,
+            sorted((args.data / "train").glob("*.npz")),
+            sorted((args.data / "val").glob("*.npz")),
+            args.out,
+        )
     if args.install:
         install(args.out)
     return 0

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import itertools
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -12,6 +14,9 @@ from a3d.errors import InputError
 
 ArrayLike = npt.ArrayLike
 COLLISION_THRESHOLD = 0.5
+# Bins of |steering label| (rad) for the RMSE by angle: straight on, corrections,
+# bends, sharp bends and recoveries.
+ANGLE_BIN_EDGES_RAD: tuple[float, ...] = (0.0, 0.1, 0.2, 0.4, 0.6, 0.9, math.pi)
 
 
 def _pair(pred: ArrayLike, true: ArrayLike, what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -68,6 +73,34 @@ def f1_score(prob: ArrayLike, label: ArrayLike) -> float:
     return 0.0 if tp == 0 else 2 * tp / (2 * tp + fp + fn)
 
 
+def angle_bin_names(edges: tuple[float, ...] = ANGLE_BIN_EDGES_RAD) -> list[str]:
+    return [f"{a:.1f}-{b:.1f}" if b < 3 else f">{a:.1f}" for a, b in itertools.pairwise(edges)]
+
+
+def rmse_by_angle(
+    pred: ArrayLike, true: ArrayLike, edges: tuple[float, ...] = ANGLE_BIN_EDGES_RAD
+) -> dict[str, tuple[float, float, int]]:
+    """Per bin of |label|: (RMSE, mean of pred / label, samples); NaN for an empty bin.
+
+    The mean ratio shows under-steering (below 1) where the RMSE alone does not say
+    which way the error goes.
+    """
+    p, t = _pair(pred, true, "rmse_by_angle")
+    a = np.abs(t)
+    out: dict[str, tuple[float, float, int]] = {}
+    bins = itertools.pairwise(edges)
+    for name, (lo, hi) in zip(angle_bin_names(edges), bins, strict=True):
+        m = (a >= lo) & (a < hi) if hi < edges[-1] else (a >= lo)
+        n = int(m.sum())
+        if n == 0:
+            out[name] = (math.nan, math.nan, 0)
+            continue
+        err = float(np.sqrt(np.mean((p[m] - t[m]) ** 2)))
+        ratio = float(np.mean(p[m] * np.sign(t[m])) / np.mean(a[m])) if lo > 0 else math.nan
+        out[name] = (err, ratio, n)
+    return out
+
+
 @dataclass(frozen=True)
 class NavMetrics:
     resolution: int
@@ -77,13 +110,26 @@ class NavMetrics:
     collision_acc: float
     collision_f1: float
     samples: int
+    # |label| bin -> (RMSE, mean pred/label, samples); see rmse_by_angle.
+    by_angle: dict[str, tuple[float, float, int]] = field(default_factory=dict, compare=False)
 
-    def as_json(self) -> dict[str, float | int | None]:
-        """A JSON-safe dict (NaN becomes null)."""
-        return {
-            k: (None if isinstance(v, float) and math.isnan(v) else v)
+    def as_json(self) -> dict[str, Any]:
+        """A JSON-safe dict (NaN becomes null); ``by_angle`` as ``rmse_by_angle``."""
+
+        def clean(v: float) -> float | None:
+            return None if math.isnan(v) else v
+
+        out: dict[str, Any] = {
+            k: (clean(v) if isinstance(v, float) else v)
             for k, v in asdict(self).items()
+            if k != "by_angle"
         }
+        if self.by_angle:
+            out["rmse_by_angle"] = {
+                k: {"rmse": clean(e), "ratio": clean(r), "samples": n}
+                for k, (e, r, n) in self.by_angle.items()
+            }
+        return out
 
 
 def nav_metrics(
@@ -102,4 +148,5 @@ def nav_metrics(
         collision_acc=accuracy(coll_prob, coll_true),
         collision_f1=f1_score(coll_prob, coll_true),
         samples=int(np.asarray(steer_true).size),
+        by_angle=rmse_by_angle(steer_pred, steer_true),
     )

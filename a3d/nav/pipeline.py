@@ -6,6 +6,8 @@ IO around the pure pieces (:mod:`a3d.nav.training`, :mod:`a3d.nav.metrics`), sha
 
 from __future__ import annotations
 
+import math
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
@@ -20,6 +22,7 @@ from a3d.nav.engines import NavEngine
 from a3d.nav.export import export_weight_set
 from a3d.nav.metrics import NavMetrics, nav_metrics
 from a3d.nav.preprocess import RESOLUTIONS_PX
+from a3d.nav.stream import FrameSource
 from a3d.nav.training import EpochRecord, TrainConfig, train
 
 EVAL_QUALITIES: tuple[int, ...] = (0, 95, 60, 10)  # 0 = raw
@@ -27,22 +30,45 @@ EVAL_QUALITIES: tuple[int, ...] = (0, 95, 60, 10)  # 0 = raw
 
 def train_and_export(
     cfg: TrainConfig,
-    train_shards: Sequence[str | Path],
-    val_shards: Sequence[str | Path],
+    train_data: Sequence[str | Path] | NavDataset | FrameSource,
+    val_data: Sequence[str | Path] | NavDataset | None,
     out_dir: str | Path,
     log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
-    """Train from shards, write curves (CSV, PNG) and the weight set into ``out_dir``."""
+    """Train (from shards, a dataset or a frame source), write curves (CSV, PNG) and the
+    weight set into ``out_dir``."""
     out = Path(out_dir)
-    train_data = load_shards(train_shards)
-    val_data = load_shards(val_shards) if val_shards else None
+    t_load = time.monotonic()
+    train_shards: list[str] = []
+    val_shards: list[str] = []
+    if isinstance(train_data, str | Path):
+        train_data = [train_data]
+    if isinstance(val_data, str | Path):
+        val_data = [val_data]
+    if isinstance(train_data, NavDataset):
+        data: NavDataset | FrameSource = train_data
+        source = f"{len(train_data)} frames"
+    elif isinstance(train_data, Sequence):
+        train_shards = [Path(p).name for p in train_data]
+        data = load_shards(train_data)
+        source = f"{len(data)} frames in {len(train_shards)} shards"
+    else:
+        data = train_data
+        source = train_data.describe()
+    if val_data is None or isinstance(val_data, NavDataset):
+        val = val_data
+    else:
+        val_shards = [Path(p).name for p in val_data]
+        val = load_shards(val_data) if val_data else None
     log(
-        f"training on {len(train_data)} frames"
-        + (f", validating on {len(val_data)}" if val_data is not None else "")
+        f"training on {source}"
+        + (f", validating on {len(val)}" if val is not None else "")
         + f"; {cfg.epochs} epochs x {cfg.steps_per_epoch} steps of {cfg.batch_size}, "
         f"{cfg.threads} thread(s), seed {cfg.seed}"
     )
     t0 = time.monotonic()
+    cpu0 = time.process_time()
+    load1 = _load_average()
 
     def on_epoch(e: EpochRecord) -> None:
         vals = "  ".join(
@@ -50,25 +76,43 @@ def train_and_export(
         )
         log(
             f"epoch {e.epoch + 1}/{cfg.epochs}: train {e.train_loss:.4f} "
-            f"val {e.val_loss:.4f}  {vals}  ({time.monotonic() - t0:.0f} s)"
+            f"val {e.val_loss:.4f}  {vals}  ({time.monotonic() - t0:.0f} s, "
+            f"load average {_load_average():.1f})"
         )
 
-    model, history = train(cfg, train_data, val_data, on_epoch)
+    model, history = train(cfg, data, val, on_epoch)
     minutes = (time.monotonic() - t0) / 60
+    cpu_minutes = (time.process_time() - cpu0) / 60
     write_csv(history, out)
     plot(history, out / CURVE_PNG)
     info = {
         "config": asdict(cfg),
-        "train_frames": len(train_data),
-        "val_frames": len(val_data) if val_data is not None else 0,
-        "train_shards": [Path(p).name for p in train_shards],
-        "val_shards": [Path(p).name for p in val_shards],
+        "train_source": source,
+        "train_frames": history.frames_seen,
+        "val_frames": len(val) if val is not None else 0,
+        "train_shards": train_shards,
+        "val_shards": val_shards,
         "train_minutes": round(minutes, 2),
+        "train_cpu_minutes": round(cpu_minutes, 2),
+        "setup_minutes": round((t0 - t_load) / 60, 2),
+        "load_average_start_end": [round(load1, 2), round(_load_average(), 2)],
         "final_val": [m.as_json() for m in history.epochs[-1].val] if history.epochs else [],
     }
     export_weight_set(model, out, trained=True, info=info)
-    log(f"trained in {minutes:.1f} min; weight set, curves and manifest in {out}")
+    log(
+        f"trained in {minutes:.1f} min ({cpu_minutes:.1f} CPU min) on "
+        f"{history.frames_seen} distinct frames; "
+        f"weight set, curves and manifest in {out}"
+    )
     return info
+
+
+def _load_average() -> float:
+    """The 1-minute load average (the machine may be shared: reported with the time)."""
+    try:
+        return float(os.getloadavg()[0])
+    except OSError:
+        return math.nan
 
 
 def evaluate_grid(
@@ -93,6 +137,31 @@ def evaluate_grid(
                 steer[i], prob[i] = out.steering_rad, out.collision_prob
             rows.append(nav_metrics(r, q, steer, data.steering_rad, prob, data.collision))
     return rows
+
+
+def format_angle_table(rows: Sequence[NavMetrics]) -> str:
+    """Steering RMSE per bin of |label| (and the mean pred/label ratio), one row each."""
+    if not rows or not rows[0].by_angle:
+        return ""
+    bins = list(rows[0].by_angle)
+    counts = " / ".join(str(rows[0].by_angle[b][2]) for b in bins)
+    lines = [
+        f"Steering RMSE (rad) by |label| (rad); in brackets mean prediction / label; "
+        f"frames per bin: {counts}",
+        "",
+        "| resolution | JPEG quality | " + " | ".join(bins) + " |",
+        "|---|---|" + "---|" * len(bins),
+    ]
+    for m in rows:
+        q = "raw" if m.jpeg_quality == 0 else str(m.jpeg_quality)
+        cells = []
+        for b in bins:
+            e, ratio, n = m.by_angle[b]
+            cells.append(
+                "-" if n == 0 else f"{e:.3f}" + ("" if math.isnan(ratio) else f" ({ratio:.2f})")
+            )
+        lines.append(f"| {m.resolution} | {q} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def format_table(rows: Sequence[NavMetrics]) -> str:

@@ -31,6 +31,7 @@ from a3d.nav.data import AugmentConfig, NavDataset, downscale, jpeg_roundtrip, m
 from a3d.nav.metrics import NavMetrics, nav_metrics
 from a3d.nav.model import DroNetSPP, PreActResidualBlock
 from a3d.nav.preprocess import RESOLUTIONS_PX, to_unit_float
+from a3d.nav.stream import FramePool, FrameSource
 
 DRONET_EPOCHS = 100.0
 
@@ -73,7 +74,7 @@ def hard_mined_bce(logit: Tensor, label: Tensor, k: int, mask: Tensor | None = N
 @dataclass(frozen=True)
 class TrainConfig:
     epochs: int = 16
-    steps_per_epoch: int = 150
+    steps_per_epoch: int = 225
     batch_size: int = 32
     lr: float = 1e-3
     lr_final_fraction: float = 0.05  # cosine decay to this share of lr
@@ -85,6 +86,10 @@ class TrainConfig:
     seed: int = 0
     threads: int = 2
     val_samples: int = 400
+    dropout: float = 0.5  # DroNet's, before the heads
+    # Training on a FrameSource: frames held in memory, and replaced before each batch.
+    pool_size: int = 3000
+    pool_refresh: int = 5
     augment: AugmentConfig = field(default_factory=AugmentConfig)
 
 
@@ -114,6 +119,7 @@ class EpochRecord:
 class TrainHistory:
     steps: list[StepRecord] = field(default_factory=list)
     epochs: list[EpochRecord] = field(default_factory=list)
+    frames_seen: int = 0  # distinct training frames the run drew its batches from
 
 
 def predict(
@@ -151,19 +157,23 @@ def _l2_penalty(model: DroNetSPP) -> Tensor:
 
 def train(
     cfg: TrainConfig,
-    train_data: NavDataset,
+    train_data: NavDataset | FrameSource,
     val_data: NavDataset | None = None,
     on_epoch: Callable[[EpochRecord], None] | None = None,
 ) -> tuple[DroNetSPP, TrainHistory]:
-    """Train from scratch; returns the model (eval mode, contiguous) and its history."""
-    if len(train_data) < cfg.batch_size:
-        raise ValueError(f"need at least {cfg.batch_size} training samples, got {len(train_data)}")
+    """Train from scratch; returns the model (eval mode, contiguous) and its history.
+
+    ``train_data`` is a fixed dataset (batches walk through seeded permutations of it)
+    or a :class:`~a3d.nav.stream.FrameSource` (batches come from a
+    :class:`~a3d.nav.stream.FramePool` of ``cfg.pool_size`` frames refreshed by
+    ``cfg.pool_refresh`` new ones per step).
+    """
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     rng = np.random.default_rng(cfg.seed)
     weights = np.asarray(cfg.resolution_weights, dtype=np.float64)
     weights /= weights.sum()
-    model = DroNetSPP().to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+    model = DroNetSPP(dropout=cfg.dropout).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     total = cfg.epochs * cfg.steps_per_epoch
     history = TrainHistory()
@@ -171,19 +181,35 @@ def train(
     if val_data is not None and len(val_data) > 0:
         keep = rng.permutation(len(val_data))[: cfg.val_samples]
         val = val_data.subset(np.sort(keep))
-    order = rng.permutation(len(train_data))
+    pool: FramePool | None = None
+    if isinstance(train_data, NavDataset):
+        if len(train_data) < cfg.batch_size:
+            raise ValueError(
+                f"need at least {cfg.batch_size} training samples, got {len(train_data)}"
+            )
+        data = train_data
+        history.frames_seen = len(train_data)
+    else:
+        if cfg.pool_size < cfg.batch_size:
+            raise ValueError(f"pool_size {cfg.pool_size} is below the batch size")
+        pool = FramePool(train_data, cfg.pool_size, cfg.pool_refresh, rng)
+        data = pool.data
+    order = rng.permutation(len(data))
     cursor = 0
     for epoch in range(cfg.epochs):
         model.train()
         losses = []
         for _ in range(cfg.steps_per_epoch):
             step = len(history.steps)
-            if cursor + cfg.batch_size > len(order):
-                order, cursor = rng.permutation(len(train_data)), 0
-            index = order[cursor : cursor + cfg.batch_size]
-            cursor += cfg.batch_size
+            if pool is not None:
+                index = pool.batch_index(cfg.batch_size)
+            else:
+                if cursor + cfg.batch_size > len(order):
+                    order, cursor = rng.permutation(len(data)), 0
+                index = order[cursor : cursor + cfg.batch_size]
+                cursor += cfg.batch_size
             r = int(rng.choice(cfg.resolutions_px, p=weights))
-            x, s, c = make_batch(train_data, index, r, rng, cfg.augment)
+            x, s, c = make_batch(data, index, r, rng, cfg.augment)
             e = DRONET_EPOCHS * step / total
             beta = dronet_beta(e)
             k_mse = dronet_k(e, cfg.batch_size, cfg.k_mse_min)
@@ -216,6 +242,8 @@ def train(
             val_loss = float(np.mean([m.rmse**2 + bce for m, bce in results]))
         record = EpochRecord(epoch, float(np.mean(losses)), val_loss, val_metrics)
         history.epochs.append(record)
+        if pool is not None:
+            history.frames_seen = pool.frames_seen
         if on_epoch is not None:
             on_epoch(record)
     model = model.eval().to(memory_format=torch.contiguous_format)

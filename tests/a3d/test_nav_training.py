@@ -12,6 +12,7 @@ import torch
 from a3d.errors import ConfigError, InputError
 from a3d.nav.data import AugmentConfig, NavDataset, jpeg_roundtrip, load_shards, make_batch
 from a3d.nav.metrics import accuracy, explained_variance, f1_score, nav_metrics, rmse
+from a3d.nav.stream import FramePool
 from a3d.nav.training import (
     TrainConfig,
     dronet_beta,
@@ -167,3 +168,50 @@ def test_training_is_seeded_and_learns_a_visible_rule() -> None:
     assert h1.epochs[-1].val[0].resolution == 112
     assert h1.steps[0].beta == 0.0 and h1.steps[-1].beta > 0.0
     assert h1.steps[0].k_mse == 16 and h1.steps[-1].k_mse < 16
+
+
+class SyntheticSource:
+    """A FrameSource of synthetic frames, the next ones each time (seeded)."""
+
+    def __init__(self, seed: int) -> None:
+        self.seed = seed
+        self.taken = 0
+
+    def take(self, n: int) -> NavDataset:
+        self.taken += n
+        return synthetic(n, seed=self.seed * 1000 + self.taken)
+
+    def describe(self) -> str:
+        return "synthetic frames"
+
+
+def test_training_on_a_frame_source_refreshes_a_pool_and_repeats() -> None:
+    cfg = TrainConfig(
+        epochs=2,
+        steps_per_epoch=10,
+        batch_size=8,
+        resolutions_px=(112,),
+        resolution_weights=(1.0,),
+        threads=1,
+        pool_size=24,
+        pool_refresh=3,
+    )
+    val = synthetic(16, seed=99)
+    _, h1 = train(cfg, SyntheticSource(1), val)
+    _, h2 = train(cfg, SyntheticSource(1), val)
+    assert [s.loss for s in h1.steps] == [s.loss for s in h2.steps]
+    assert h1.frames_seen == 24 + 20 * 3
+    _, h3 = train(cfg, SyntheticSource(2), val)
+    assert [s.loss for s in h3.steps] != [s.loss for s in h1.steps]
+
+
+def test_frame_pool_replaces_frames_and_draws_batches_without_repeats() -> None:
+    src = SyntheticSource(3)
+    pool = FramePool(src, 10, 4, np.random.default_rng(0))
+    before = pool.data.images.copy()
+    index = pool.batch_index(6)
+    assert len(set(index.tolist())) == 6
+    changed = [i for i in range(10) if not np.array_equal(before[i], pool.data.images[i])]
+    assert len(changed) == 4 and pool.frames_seen == 14
+    with pytest.raises(ConfigError, match="refresh"):
+        FramePool(src, 4, 5, np.random.default_rng(0))

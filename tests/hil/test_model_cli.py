@@ -67,3 +67,54 @@ def test_eval_renders_held_out_frames_on_the_fly(capsys: pytest.CaptureFixture[s
     assert main(argv) == 0
     rows = json.loads(capsys.readouterr().out)
     assert len(rows) == 12 and all(r["samples"] == 6 for r in rows)
+
+
+def test_train_on_frames_rendered_as_training_goes(tmp_path: Path) -> None:
+    out = tmp_path / "model"
+    argv = ["model", "train", "--out", str(out), "--train-routes", "1", "--curvy-routes", "1"]
+    argv += ["--val-routes", "1", "--val-frames", "8", "--pool-size", "16"]
+    argv += ["--pool-refresh", "2", "--epochs", "1", "--steps-per-epoch", "3"]
+    argv += ["--batch-size", "8", "--threads", "1"]
+    assert main(argv) == 0
+    info = load_weight_set(out).manifest["info"]
+    assert info["train_frames"] == 16 + 3 * 2  # the pool, then two fresh frames a step
+    assert info["val_frames"] == 8
+    assert "rendered on the fly from 2 routes" in info["train_source"]
+
+
+def test_flight_check_compares_decisions_with_labels_along_the_flight(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A made-up flight along campus's first bend whose "model" says half the label."""
+    from a3d import msgs
+    from a3d.flight_log import FlightLogWriter
+    from hil.world.camera import DronePose
+    from hil.world.labels import labels_for
+    from hil.world.route_io import load_route
+
+    route = load_route("campus")
+    path = tmp_path / "flight.mcap"
+    log = FlightLogWriter(path, metadata={"route": "campus"}, monotonic_ns=0)
+    for k, s in enumerate(np.arange(30.0, 60.0, 0.5)):
+        p = route.pose_at(float(s))
+        t = 1_000_000_000 + k * 100_000_000
+        pos = msgs.Vector3(x=p.north_m, y=p.east_m, z=-2.5)
+        log.write(
+            "/sim/vehicle_pose",
+            msgs.VehicleState(timestamp_ns=t, position_ned_m=pos, yaw_rad=p.heading_rad),
+        )
+        label = labels_for(route, DronePose.level(p.north_m, p.east_m, p.heading_rad)).steering_rad
+        if k % 2 == 0:
+            log.write(
+                "/nav/decision",
+                msgs.NavDecision(
+                    timestamp_ns=t, capture_time_ns=t, steering_rad=0.5 * label, collision_prob=0.0
+                ),
+            )
+    log.close()
+    assert main(["model", "flight-check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "30 decisions on campus" in out
+    ratios = [line.split("|")[4].strip() for line in out.splitlines() if line.startswith("| 0.")]
+    assert "0.50" in ratios and set(ratios) <= {"-", "0.50"}
+    assert main(["model", "flight-check", str(tmp_path / "missing.mcap")]) == 2

@@ -1,0 +1,74 @@
+"""Training on freshly rendered frames: a fixed-size pool refreshed from a frame stream.
+
+A fixed set of a few thousand renders is seen ten times or more in a run, and the model
+learns its routes rather than roads. A :class:`FrameSource` (in this project the
+simulated world's renderer, ``hil.model_cli.RenderedFrames``) yields an endless,
+seeded sequence of labelled 448 px frames instead; :class:`FramePool` keeps ``size`` of
+them in memory and replaces ``refresh`` randomly chosen ones with new frames before each
+batch, so every frame is used a few times while it is in the pool (rendering costs a
+few ms a frame, a training step far more) and a run sees tens of thousands of frames.
+
+Both are pure and seeded: the pool's choices come from the generator it is given, the
+source's frames from its own seed, so a run repeats exactly.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from a3d.errors import ConfigError
+from a3d.nav.data import SOURCE_RESOLUTION_PX, NavDataset
+
+
+class FrameSource(Protocol):
+    """An endless, deterministic sequence of labelled 448 px frames."""
+
+    def take(self, n: int) -> NavDataset:
+        """The next ``n`` frames of the sequence."""
+        ...
+
+    def describe(self) -> str:
+        """One line for the training log and the manifest."""
+        ...
+
+
+class FramePool:
+    """``size`` frames drawn from ``source``, ``refresh`` of them replaced per batch."""
+
+    def __init__(
+        self, source: FrameSource, size: int, refresh: int, rng: np.random.Generator
+    ) -> None:
+        if size < 1 or refresh < 0 or refresh > size:
+            raise ConfigError(
+                f"frame pool: need 1 <= size and 0 <= refresh <= size, got {size}, {refresh}"
+            )
+        self.source = source
+        self.refresh = refresh
+        self.rng = rng
+        self.data = source.take(size)
+        if len(self.data) != size or self.data.images.shape[1:] != (
+            SOURCE_RESOLUTION_PX,
+            SOURCE_RESOLUTION_PX,
+        ):
+            raise ConfigError(
+                f"frame source {source.describe()}: asked for {size} frames of "
+                f"{SOURCE_RESOLUTION_PX} px, got {self.data.images.shape}"
+            )
+        self.frames_seen = size
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def batch_index(self, batch_size: int) -> npt.NDArray[np.int64]:
+        """Refresh the pool, then choose a batch (without repeats) from it."""
+        if self.refresh:
+            slots = self.rng.choice(len(self.data), size=self.refresh, replace=False)
+            fresh = self.source.take(self.refresh)
+            self.data.images[slots] = fresh.images
+            self.data.steering_rad[slots] = fresh.steering_rad
+            self.data.collision[slots] = fresh.collision
+            self.frames_seen += self.refresh
+        return self.rng.choice(len(self.data), size=batch_size, replace=False).astype(np.int64)
