@@ -86,7 +86,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         "inference to, so a desk machine behaves like the drone's computer",
     )
     g = f.add_argument_group("scheduler")
-    g.add_argument("--policy", choices=POLICY_NAMES, default="dynamic")
+    g.add_argument("--policy", choices=POLICY_NAMES, default="a3d")
     g.add_argument(
         "--action",
         default=None,

@@ -17,7 +17,7 @@ class OnboardConfig:
     edge_pub_endpoint: str | None = None
     edge_server_key: Path | None = None
     client_secret: Path | None = None
-    policy: str = "dynamic"
+    policy: str = "a3d"  # the trained DRL scheduler (a3d/scheduler/data/a3d.npz)
     fixed_action: Action | None = None
     tau_s: float = 5.0
     v_max_m_s: float = 3.0

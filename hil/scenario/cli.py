@@ -32,7 +32,7 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--route", default="campus", help="shipped route name or route file")
-    p.add_argument("--policy", choices=POLICY_NAMES, default="dynamic")
+    p.add_argument("--policy", choices=POLICY_NAMES, default="a3d")
     p.add_argument("--action", default=None, help="the action of --policy fixed")
     p.add_argument(
         "--trace",

@@ -26,7 +26,7 @@ START_SPACING_M = 12.0  # drones start this far apart along the route
 @dataclass(frozen=True)
 class FlightSpec:
     route: str = "campus"
-    policy: str = "dynamic"
+    policy: str = "a3d"
     action: str | None = None  # for policy "fixed"
     traces: tuple[str, ...] = (DEFAULT_TRACE,)
     v_max_m_s: float = 3.0
