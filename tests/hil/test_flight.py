@@ -145,7 +145,17 @@ def test_offload_flight(route_file: Path, tmp_path: Path) -> None:
 
 
 def test_edge_dies_mid_flight_and_the_drone_falls_back(route_file: Path, tmp_path: Path) -> None:
-    s = _fly(route_file, tmp_path, "edge_dies", policy="offload", kills=(("edge", 6.0),))
+    # A steady 20 Mbit/s link, so that the edge serves before it dies whatever the
+    # machine's load (on the default poor trace a loaded machine can miss every deadline
+    # of the first 6 s and back off, and the test would prove nothing about the kill).
+    s = _fly(
+        route_file,
+        tmp_path,
+        "edge_dies",
+        policy="offload",
+        traces=("const:20",),
+        kills=(("edge", 6.0),),
+    )
     assert s.completed, s.text()
     log = FlightLogReader(s.log_path)
     killed = int(log.flight_metadata()["killed_edge_ns"])
