@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -56,25 +57,33 @@ def test_parse_names_the_problem() -> None:
 
 
 def test_shipped_fit_matches_its_data(tmp_path: Path) -> None:
-    """The shipped JSON is what the fitting script gives on the shipped CSV."""
+    """The shipped JSON is what the fitting script gives on the data its source names:
+    the trained a3d policy's offloading ratio, not the Dynamic-rule stand-in."""
     sys.path.insert(0, str(REPO / "scripts"))
     import fit_offload_regression as script
 
     shipped = load_regression()
     assert shipped.slope > 0
-    assert "STAND-IN" in shipped.source  # it says how it was made
+    m = re.match(r"least squares on (\d+) observations in (\S+): ", shipped.source)
+    assert m, shipped.source  # it says how it was made
+    data = REPO / m.group(2)
+    assert data != script.DEFAULT_CSV and "STAND-IN" not in shipped.source
+    text = data.read_text()
+    assert text.startswith("# offloading ratio of the trained a3d scheduler")
     out = tmp_path / "r.json"
-    script.fit(script.DEFAULT_CSV, out)
+    script.fit(data, out)
     refit = json.loads(out.read_text())
     assert refit["intercept"] == pytest.approx(shipped.intercept)
     assert refit["slope"] == pytest.approx(shipped.slope)
-    text = script.DEFAULT_CSV.read_text()
-    assert text.startswith("# STAND-IN DATA")
-    b, f, _ = script.read_csv(script.DEFAULT_CSV)
+    assert refit["samples"] == shipped.samples == int(m.group(1))
+    b, f, _ = script.read_csv(data)
     # More bandwidth, more offloading, on average over the sweep.
     lo = np.mean([fi for bi, fi in zip(b, f, strict=True) if bi <= 0.5])
     hi = np.mean([fi for bi, fi in zip(b, f, strict=True) if bi >= 8])
     assert hi > lo + 0.5
+    # The Dynamic-rule stand-in the allocator used before stays, marked as such (the
+    # script's no-argument run regenerates it).
+    assert script.DEFAULT_CSV.read_text().startswith("# STAND-IN DATA")
 
 
 def test_csv_errors_name_the_line(tmp_path: Path) -> None:
