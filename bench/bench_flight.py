@@ -3,9 +3,9 @@ setpoint stream during a real flight, and the virtual-time flight's speed-up.
 
     .venv/bin/python bench/bench_flight.py [--route campus] [--time-limit 40] [--json out.json]
 
-For each policy (``local``, ``offload``) it flies the route once in real time (every part
-its own process, MAVSDK, ZeroMQ, cgroups, the shaped link) and once in virtual time, over
-the same stretch (the real flight's time limit), and reports:
+For each policy (``a3d``, ``local``, ``offload``) it flies the route once in real time
+(every part its own process, MAVSDK, ZeroMQ, cgroups, the shaped link) and once in
+virtual time, over the same stretch (the real flight's time limit), and reports:
 
 * framework overhead per decision: the decision loop's own time, i.e. its wall time minus
   the camera wait and the model's and the link's time (what the onboard app measures and
@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--time-limit", type=float, default=40.0, help="seconds after take-off each flight may last"
     )
-    p.add_argument("--policies", default="local,offload")
+    p.add_argument("--policies", default="a3d,local,offload")
     p.add_argument("--json", type=Path, default=None)
     ns = p.parse_args(argv)
     rows = []
