@@ -280,7 +280,7 @@ def frames_to_dataset(frames: list[Any], where: str) -> Any:
 
 
 def _dataset(ns: argparse.Namespace) -> int:
-    from hil.world.dataset import write_dataset
+    from hil.world.shards import write_dataset
 
     out: Path = ns.out
     t0 = time.monotonic()

@@ -3,7 +3,7 @@
     nice -n 10 .venv/bin/python scripts/make_prediction_table.py [--out PATH] [--fps 15]
         [--train-flights 10] [--flight-s 140] [--quick]
 
-Records flights with the simulated world (``hil.world.dataset.fly_route``: the route's
+Records flights with the simulated world (``hil.world.recorded_flight.fly_route``: the route's
 centreline at a speed and frame rate, with a smooth lateral wander and a seeded look)
 and runs the shipped navigation model on every frame for all 12 scheduler actions
 (``hil.sim_env.table_gen``). Flights:
@@ -36,8 +36,8 @@ from hil.sim_env.defaults import shipped_table_path
 from hil.sim_env.table_gen import RecordedFlight, build_table
 from hil.world import load_route
 from hil.world.appearance import Appearance
-from hil.world.dataset import fly_route
 from hil.world.generator import EVAL_SEEDS, TRAIN_SEEDS, generate_route
+from hil.world.recorded_flight import fly_route
 from hil.world.route import Route
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,7 +110,8 @@ def main() -> int:
     fl = flights(ns.fps, ns.train_flights, ns.flight_s, ns.quick)
     meta = {
         "source": (
-            f"scripts/make_prediction_table.py: {len(fl)} flights of hil.world.dataset.fly_route "
+            f"scripts/make_prediction_table.py: {len(fl)} flights of "
+            "hil.world.recorded_flight.fly_route "
             f"at {ns.fps:g} fps, the shipped navigation model "
             f"({'trained' if weights.trained else 'UNTRAINED'} weights)"
         ),

@@ -8,7 +8,8 @@ lateral offsets and steering angles are positive to the right (DroNet convention
 * :mod:`hil.world.generator` - seeded training routes (``generate_route``)
 * :mod:`hil.world.renderer` - the pinhole camera renderer (``Renderer``)
 * :mod:`hil.world.labels` - ground-truth steering and collision labels
-* :mod:`hil.world.dataset` - frames, shards and recorded flights for the model
+* :mod:`hil.world.dataset` - labelled frames for the model; :mod:`hil.world.shards` -
+  datasets on disk; :mod:`hil.world.recorded_flight` - a camera flying a route
 
 Camera model and appearance: ``docs/world.md``.
 """

@@ -1,18 +1,13 @@
-"""Training and evaluation data for the navigation model, and recorded flights.
+"""Training and evaluation frames for the navigation model.
 
 * :func:`sample_frames` - frames at random places along routes, with lateral and heading
-  perturbations (so the model learns to recover, not only to follow), near-obstacle
-  placements (so collisions are not rare), randomised appearance and texture variants;
-  each with its geometric labels. In memory, an iterator.
-* :func:`write_dataset` - the same, written as ``.npz`` shards plus ``manifest.json``.
-  Shard keys: ``images`` uint8 [N, H, W] (448 x 448 by default), ``steering_rad`` float32
-  [N], ``collision`` uint8 [N] (0/1), and per frame ``lateral_offset_m``,
-  ``heading_error_rad``, ``s_m``, ``obstacle_distance_m`` (inf = none), ``altitude_m``,
-  ``yaw_rad``, ``pitch_rad``, ``roll_rad``, ``route`` (str), ``texture_variant``.
-* :func:`read_shard` - one shard back, with its shapes and dtypes checked.
-* :func:`fly_route` - what a drone's camera sees flying a route's centreline at a speed
-  and frame rate, with a small smooth lateral wander: "recorded flights" for offline
-  prediction tables.
+  perturbations (so the model learns to recover, not only to follow), near-obstacle,
+  lagging-flight and bend placements (so collisions and bends are not rare), randomised
+  appearance and texture variants; each with its geometric labels. In memory, an
+  iterator; :func:`stream_frames` an endless one over many routes.
+
+Shards on disk are :mod:`hil.world.shards`; recorded flights along a route's centreline
+are :mod:`hil.world.recorded_flight`.
 
 Everything is seeded: the same arguments give the same frames, byte for byte.
 Training uses :func:`hil.world.generator.training_routes`; evaluation uses held-out
@@ -21,19 +16,14 @@ seeds (:func:`~hil.world.generator.evaluation_routes`) plus ``campus`` and ``coa
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import math
-import zipfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from a3d.errors import ConfigError, InputError
+from a3d.errors import ConfigError
 from hil.dynamics import GRAVITY_M_S2, MultirotorConfig
 from hil.world.appearance import Appearance, vary_textures
 from hil.world.camera import DEFAULT_ALTITUDE_M, CameraConfig, DronePose
@@ -43,7 +33,6 @@ from hil.world.renderer import Renderer
 from hil.world.route import Route
 from hil.world.route_io import load_route
 
-DATASET_FORMAT = "a3d.world-dataset/1"
 # How many routes are rendered at once (each holds its own map cache, ~40 MB).
 _ACTIVE_ROUTES = 4
 # The air drag of the simulated airframe: what the velocity loop tilts the nose down for.
@@ -97,14 +86,6 @@ class Frame:
     appearance: Appearance
 
 
-@dataclass(frozen=True)
-class FlightFrame:
-    t_s: float  # time since the flight's first frame
-    image: NDArray[np.uint8]
-    labels: Labels
-    pose: DronePose
-
-
 @dataclass
 class _Job:
     route: Route
@@ -114,7 +95,7 @@ class _Job:
     renderer: Renderer | None = field(default=None, repr=False)
 
 
-def _as_routes(routes: Sequence[Route | str]) -> list[Route]:
+def as_routes(routes: Sequence[Route | str]) -> list[Route]:
     out = [load_route(r) if isinstance(r, str) else r for r in routes]
     if not out:
         raise ConfigError("dataset: give at least one route")
@@ -341,7 +322,7 @@ def sample_frames(
         raise ConfigError(f"dataset: n_frames must be >= 0, got {n_frames}")
     cfg = config or SampleConfig()
     cam = camera or CameraConfig()
-    rs = _as_routes(routes)
+    rs = as_routes(routes)
     variants = max(1, cfg.texture_variants)
     counts = _allocate(n_frames, [r.length_m for r in rs for _ in range(variants)])
     jobs = [
@@ -392,7 +373,7 @@ def stream_frames(
     """An endless :func:`sample_frames`: round after round, every route in a seeded
     order, a few at a time, ``frames_per_route`` fresh frames each (new poses, looks and
     texture variants every round). For training on frames nobody stored."""
-    rs = _as_routes(routes)
+    rs = as_routes(routes)
     rng = np.random.default_rng([seed, 9])
     while True:
         order = rng.permutation(len(rs))
@@ -401,174 +382,3 @@ def stream_frames(
             n = frames_per_route * len(group)
             group_seed = int(rng.integers(0, 2**31 - 1))
             yield from sample_frames(group, n, group_seed, config, camera, labels)
-
-
-def _shard_arrays(frames: list[Frame]) -> dict[str, NDArray[Any]]:
-    lab = [f.labels for f in frames]
-    return {
-        "images": np.stack([f.image for f in frames]),
-        "steering_rad": np.array([x.steering_rad for x in lab], np.float32),
-        "collision": np.array([x.collision for x in lab], np.uint8),
-        "lateral_offset_m": np.array([x.lateral_offset_m for x in lab], np.float32),
-        "heading_error_rad": np.array([x.heading_error_rad for x in lab], np.float32),
-        "s_m": np.array([x.s_m for x in lab], np.float32),
-        "obstacle_distance_m": np.array([x.obstacle_distance_m for x in lab], np.float32),
-        "altitude_m": np.array([f.pose.altitude_m for f in frames], np.float32),
-        "yaw_rad": np.array([f.pose.yaw_rad for f in frames], np.float32),
-        "pitch_rad": np.array([f.pose.pitch_rad for f in frames], np.float32),
-        "roll_rad": np.array([f.pose.roll_rad for f in frames], np.float32),
-        "route": np.array([f.route for f in frames]),
-        "texture_variant": np.array([f.texture_variant for f in frames], np.uint8),
-    }
-
-
-def write_dataset(
-    out_dir: str | Path,
-    routes: Sequence[Route | str],
-    n_frames: int,
-    seed: int,
-    shard_size: int = 500,
-    config: SampleConfig | None = None,
-    camera: CameraConfig | None = None,
-    labels: LabelConfig | None = None,
-    compress: bool = True,
-) -> list[Path]:
-    """Write ``n_frames`` frames as shards ``shard-00000.npz``... and a manifest.
-
-    Each shard's frames are shuffled (seeded). Returns the shard paths in order.
-    ``compress`` uses zip deflate (about 3x smaller, slower to write).
-    """
-    if shard_size < 1:
-        raise ConfigError(f"dataset: shard_size must be >= 1, got {shard_size}")
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"{out}: cannot create the dataset directory: {exc.strerror}") from None
-    rs = _as_routes(routes)
-    cfg = config or SampleConfig()
-    cam = camera or CameraConfig()
-    lab = labels or LabelConfig()
-    rng = np.random.default_rng([seed, 5])
-    paths: list[Path] = []
-    buf: list[Frame] = []
-    collisions = 0
-
-    def flush() -> None:
-        nonlocal collisions
-        perm = rng.permutation(len(buf))
-        arrays = _shard_arrays([buf[i] for i in perm])
-        collisions += int(arrays["collision"].sum())
-        path = out / f"shard-{len(paths):05d}.npz"
-        save: Any = np.savez_compressed if compress else np.savez  # (stubs cannot type **arrays)
-        save(path, **arrays)
-        paths.append(path)
-        buf.clear()
-
-    for fr in sample_frames(rs, n_frames, seed, cfg, cam, lab):
-        buf.append(fr)
-        if len(buf) >= shard_size:
-            flush()
-    if buf:
-        flush()
-    manifest = {
-        "format": DATASET_FORMAT,
-        "frames": n_frames,
-        "seed": seed,
-        "shards": [p.name for p in paths],
-        "collision_frames": collisions,
-        "routes": [{"name": r.name, "length_m": r.length_m, "source": r.source} for r in rs],
-        "camera": dataclasses.asdict(cam),
-        "sampling": dataclasses.asdict(cfg),
-        "labels": dataclasses.asdict(lab),
-    }
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
-    return paths
-
-
-_SHARD_KEYS = {
-    "images": (np.uint8, 3),
-    "steering_rad": (np.float32, 1),
-    "collision": (np.uint8, 1),
-}
-
-
-def read_shard(path: str | Path) -> dict[str, NDArray[Any]]:
-    """A shard's arrays (loaded into memory), checked for the keys and dtypes above."""
-    p = Path(path)
-    try:
-        with np.load(p, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise InputError(f"{p}: not a readable dataset shard: {exc}") from None
-    n = None
-    for key, (dtype, ndim) in _SHARD_KEYS.items():
-        if key not in arrays:
-            raise InputError(f"{p}: dataset shard lacks {key!r} (has {sorted(arrays)})")
-        a = arrays[key]
-        if a.dtype != dtype or a.ndim != ndim:
-            raise InputError(
-                f"{p}: {key} must be {np.dtype(dtype).name} with {ndim} dims, "
-                f"got {a.dtype} {a.shape}"
-            )
-        if n is None:
-            n = len(a)
-        elif len(a) != n:
-            raise InputError(f"{p}: {key} has {len(a)} frames, images have {n}")
-    return arrays
-
-
-def fly_route(
-    route: Route | str,
-    speed_m_s: float = 5.0,
-    rate_hz: float = 30.0,
-    wander_m: float = 0.3,
-    seed: int = 0,
-    start_s_m: float = 0.0,
-    distance_m: float | None = None,
-    appearance: Appearance | None = None,
-    camera: CameraConfig | None = None,
-    labels: LabelConfig | None = None,
-    altitude_m: float = DEFAULT_ALTITUDE_M,
-) -> Iterator[FlightFrame]:
-    """Frames a drone's camera would record flying ``route``'s centreline at
-    ``speed_m_s``, one every 1 / ``rate_hz`` s, with a smooth lateral wander of about
-    ``wander_m`` (a sum of slow sinusoids; heading follows the wandering path, roll the
-    turn rate) until ``distance_m`` is flown or the route ends."""
-    r = load_route(route) if isinstance(route, str) else route
-    if not speed_m_s > 0 or not rate_hz > 0:
-        raise ConfigError(f"fly_route: speed and rate must be > 0, got {speed_m_s}, {rate_hz}")
-    rng = np.random.default_rng([seed, 6])
-    # Wander: three sinusoids with wavelengths 15-80 m, amplitudes summing to wander_m.
-    wl = rng.uniform(15.0, 80.0, 3)
-    ph = rng.uniform(0.0, 2.0 * math.pi, 3)
-    amp = rng.dirichlet(np.ones(3)) * wander_m
-    end = r.length_m if distance_m is None else min(r.length_m, start_s_m + distance_m)
-    renderer = Renderer(r, camera, texture_seed=seed, noise_seed=seed)
-    ap = appearance or Appearance()
-    dt = 1.0 / rate_hz
-    g = 9.81
-    i = 0
-    while True:
-        s = start_s_m + i * speed_m_s * dt
-        if s > end:
-            return
-        k = 2.0 * math.pi / wl
-        lat = float(np.sum(amp * np.sin(k * s + ph)))
-        dlat = float(np.sum(amp * k * np.cos(k * s + ph)))
-        d2lat = float(np.sum(-amp * k * k * np.sin(k * s + ph)))
-        p = r.pose_at(s)
-        rn, re = p.right
-        curvature = r.centreline.curvature_at(s) + d2lat
-        pose = DronePose(
-            p.north_m + lat * rn,
-            p.east_m + lat * re,
-            -altitude_m,
-            p.heading_rad + math.atan(dlat),
-            -0.04 * speed_m_s / 5.0,  # nose down to fly forward
-            math.atan(speed_m_s**2 * curvature / g),  # banked into the turn
-        )
-        img = renderer.render(pose, ap, frame_seed=seed * 100_003 + i)
-        yield FlightFrame(i * dt, img, labels_for(r, pose, s_hint_m=s, config=labels), pose)
-        renderer.prefetch(pose, 1)
-        i += 1

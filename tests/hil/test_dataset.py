@@ -12,15 +12,7 @@ import pytest
 
 from a3d.errors import ConfigError, InputError
 from hil.world.camera import CameraConfig
-from hil.world.dataset import (
-    SampleConfig,
-    fly_route,
-    lagging_flight,
-    read_shard,
-    sample_frames,
-    stream_frames,
-    write_dataset,
-)
+from hil.world.dataset import SampleConfig, lagging_flight, sample_frames, stream_frames
 from hil.world.generator import (
     centreline_blockers,
     curvy_evaluation_routes,
@@ -31,7 +23,9 @@ from hil.world.generator import (
     training_routes,
 )
 from hil.world.labels import LabelConfig, labels_for
+from hil.world.recorded_flight import fly_route
 from hil.world.route_io import load_route, parse_route, route_to_json
+from hil.world.shards import read_shard, write_dataset
 
 SMALL = CameraConfig(width_px=96, height_px=96)
 
