@@ -1,25 +1,24 @@
 """Fit the allocator's offloading-ratio regression R(b) (paper Sec. VI-A, Fig. 12 right).
 
-Two steps, each a subcommand; with no subcommand both run with the defaults below and
-rewrite ``groundstation/data/offload_regression.{csv,json}``::
-
-    python scripts/fit_offload_regression.py                     # generate + fit
-    python scripts/fit_offload_regression.py generate --out obs.csv
-    python scripts/fit_offload_regression.py fit obs.csv --out r.json
+    python scripts/fit_offload_regression.py            # = fit TRAINED_CSV (what ships)
+    python scripts/fit_offload_regression.py fit obs.csv [--out r.json]
+    python scripts/fit_offload_regression.py generate [--out obs.csv]   # the stand-in data
 
 ``fit`` takes any CSV with the columns ``mean_bandwidth_mbit_s`` and ``offload_ratio``
 (lines starting with ``#`` are comments) and fits ``ratio = a + c ln(b)`` by least
-squares. That is the format to use for the trained scheduler's behaviour: run the policy
-over bandwidth traces scaled to a sweep of mean bandwidths, and record the fraction of
-its tau windows that offloaded.
+squares. The shipped fit (``groundstation/data/offload_regression.json``) is, as in the
+paper, fitted on the *trained* scheduler's behaviour: ``scripts/scheduler_figures.py``
+runs the shipped A3D policy over bandwidth traces scaled to a sweep of mean bandwidths
+and records the fraction of its tau windows that offloaded in
+``docs/figures/data/offload_ratio_a3d.csv``; with no subcommand this script refits that.
 
-``generate`` makes the stand-in data set that ships now, because the paper fitted R on its
-*trained* neural scheduler and ours is not trained yet: the latency-optimal Dynamic
-rule (the paper's baseline; ``a3d.scheduler.policies.DynamicPolicy``) decides each
-5 s window offload-or-local from the bandwidth measured over the previous window, over
-every real HSDPA trace scaled to each mean bandwidth of a sweep, for two onboard
-computers (UP Core, Jetson Nano) and several edge allocations on the paper's workstation
-profile. Re-fit on the trained policy's behaviour once it exists.
+``generate`` makes the stand-in data set (``groundstation/data/offload_regression.csv``)
+that shipped before the scheduler was trained: the latency-optimal Dynamic rule (the
+paper's baseline; ``a3d.scheduler.policies.DynamicPolicy``) decides each 5 s window
+offload-or-local from the bandwidth measured over the previous window, over every real
+HSDPA trace scaled to each mean bandwidth of a sweep, for two onboard computers (UP
+Core, Jetson Nano) and several edge allocations on the paper's workstation profile. It
+never touches the shipped fit.
 """
 
 from __future__ import annotations
@@ -44,6 +43,7 @@ from groundstation.regression import fit_log_regression  # noqa: E402
 DATA = REPO / "groundstation" / "data"
 DEFAULT_CSV = DATA / "offload_regression.csv"
 DEFAULT_JSON = DATA / "offload_regression.json"
+TRAINED_CSV = REPO / "docs" / "figures" / "data" / "offload_ratio_a3d.csv"
 DEFAULT_TRACES = Path("/work/shared/data/hsdpa")
 DEFAULT_BANDWIDTHS = (0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0, 5.6, 8.0, 11.3, 16.0)
 DEFAULT_ONBOARD = ("up_core", "jetson_nano")
@@ -244,36 +244,31 @@ def main(argv: list[str] | None = None) -> int:
     fp.add_argument("--out", type=Path, default=DEFAULT_JSON)
     ns = parser.parse_args(argv)
     try:
-        if ns.cmd in (None, "generate"):
-            traces = ns.traces if ns.cmd else DEFAULT_TRACES
-            out = ns.out if ns.cmd else DEFAULT_CSV
-            bws = ns.bandwidths if ns.cmd else list(DEFAULT_BANDWIDTHS)
-            onboard = ns.onboard if ns.cmd else list(DEFAULT_ONBOARD)
-            edge_profile = ns.edge_profile if ns.cmd else "paper_workstation"
-            cores = ns.edge_cores if ns.cmd else list(DEFAULT_EDGE_CORES)
-            given = ns.jpeg_bytes if ns.cmd else None
-            jpeg, jpeg_src = (given, "given") if given else jpeg_bytes_448_q95()
-            rows = generate(traces, bws, onboard, edge_profile, cores, jpeg)
+        if ns.cmd is None:
+            fit(TRAINED_CSV, DEFAULT_JSON)
+        elif ns.cmd == "generate":
+            jpeg, jpeg_src = (ns.jpeg_bytes, "given") if ns.jpeg_bytes else jpeg_bytes_448_q95()
+            rows = generate(
+                ns.traces, ns.bandwidths, ns.onboard, ns.edge_profile, ns.edge_cores, jpeg
+            )
             header = [
                 "STAND-IN DATA: offloading ratio of the latency-optimal Dynamic rule, not of "
                 "the trained A3D scheduler (re-fit on the trained policy's behaviour)",
                 f"procedure: scripts/fit_offload_regression.py generate; every trace in "
-                f"{traces} ({rows[0].traces if rows else 0} HSDPA traces) scaled to each "
+                f"{ns.traces} ({rows[0].traces if rows else 0} HSDPA traces) scaled to each "
                 "mean bandwidth; one decision per 5 s window "
                 "from the mean bandwidth of the window before (looped trace); offload iff "
                 "RTT + JPEG/bandwidth + edge latency < onboard latency at 448 px "
                 "(a3d.scheduler DynamicPolicy, LatencyModel RTT)",
-                f"onboard profiles {', '.join(onboard)}; edge profile {edge_profile} at "
-                f"{', '.join(f'{c:g}' for c in cores)} allocated cores; 448 px JPEG-95 of "
+                f"onboard profiles {', '.join(ns.onboard)}; edge profile {ns.edge_profile} at "
+                f"{', '.join(f'{c:g}' for c in ns.edge_cores)} allocated cores; 448 px JPEG-95 of "
                 f"{jpeg:.0f} bytes ({jpeg_src})",
                 "one row per (bandwidth, onboard, cores), pooled over the traces: "
                 "offload_ratio = offloaded_windows / windows; offload_ratio_std = std of "
                 "the per-trace ratios",
             ]
-            write_csv(out, rows, header)
-            print(f"{len(rows)} observations -> {out}")
-            if ns.cmd is None:
-                fit(out, DEFAULT_JSON)
+            write_csv(ns.out, rows, header)
+            print(f"{len(rows)} observations -> {ns.out}")
         else:
             fit(ns.csv, ns.out)
     except A3DError as exc:

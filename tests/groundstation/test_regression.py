@@ -81,8 +81,9 @@ def test_shipped_fit_matches_its_data(tmp_path: Path) -> None:
     lo = np.mean([fi for bi, fi in zip(b, f, strict=True) if bi <= 0.5])
     hi = np.mean([fi for bi, fi in zip(b, f, strict=True) if bi >= 8])
     assert hi > lo + 0.5
-    # The Dynamic-rule stand-in the allocator used before stays, marked as such (the
-    # script's no-argument run regenerates it).
+    # The script's no-argument run refits exactly this; the Dynamic-rule stand-in the
+    # allocator used before stays, marked as such (`generate` regenerates it).
+    assert data == script.TRAINED_CSV
     assert script.DEFAULT_CSV.read_text().startswith("# STAND-IN DATA")
 
 
