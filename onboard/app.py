@@ -248,9 +248,11 @@ class OnboardApp:
             except A3DError as exc:
                 log.error("could not %s on exit: %s", self.cfg.on_exit, exc)
             finally:
+                # The loggers read the vehicle's telemetry: stop them before the link.
                 await self._cancel(loggers)
                 await fc.shutdown()
-        await self._cancel(loggers)
+        else:
+            await self._cancel(loggers)
         with contextlib.suppress(Exception):
             await self.camera.close()
         if self.client is not None:
