@@ -74,7 +74,8 @@ def f1_score(prob: ArrayLike, label: ArrayLike) -> float:
 
 
 def angle_bin_names(edges: tuple[float, ...] = ANGLE_BIN_EDGES_RAD) -> list[str]:
-    return [f"{a:.1f}-{b:.1f}" if b < 3 else f">{a:.1f}" for a, b in itertools.pairwise(edges)]
+    last = edges[-1]  # the open-ended bin, as in rmse_by_angle
+    return [f"{a:.1f}-{b:.1f}" if b < last else f">{a:.1f}" for a, b in itertools.pairwise(edges)]
 
 
 def rmse_by_angle(
