@@ -159,7 +159,29 @@ def load_profile(name_or_path: str | Path) -> Profile:
     return parse_profile(data, origin)
 
 
+CONST_PREFIX = "const:"
+
+
+def const_onboard_profile(latency_s: float) -> OnboardProfile:
+    """The same latency at every resolution: a forced end-to-end latency (the paper's
+    Fig. 3 and 13a experiments), spelled ``const:SECONDS`` wherever a profile is named."""
+    if not (math.isfinite(latency_s) and latency_s > 0):
+        raise ConfigError(f"a forced latency must be a finite time > 0 s, got {latency_s}")
+    return OnboardProfile(
+        f"{CONST_PREFIX}{latency_s:g}",
+        dict.fromkeys(RESOLUTIONS_PX, float(latency_s)),
+        "forced: the same latency at every resolution",
+    )
+
+
 def load_onboard_profile(name_or_path: str | Path) -> OnboardProfile:
+    text = str(name_or_path)
+    if text.startswith(CONST_PREFIX):
+        try:
+            value = float(text.removeprefix(CONST_PREFIX))
+        except ValueError:
+            raise ConfigError(f"{text!r}: expected const:SECONDS, e.g. const:0.588") from None
+        return const_onboard_profile(value)
     p = load_profile(name_or_path)
     if not isinstance(p, OnboardProfile):
         raise ConfigError(f"{name_or_path}: is an edge profile, an onboard one is needed")

@@ -135,7 +135,7 @@ class OnboardApp:
             media = "application/json" if path.suffix == ".json" else "application/octet-stream"
             self.log.attach(path.name, media, data, self.clock.now_ns())
         profile = load_onboard_profile(cfg.device_profile) if cfg.device_profile else None
-        self.local = LocalInference(load_engine(cfg.engine, cfg.threads), profile)
+        self.local = LocalInference(load_engine(cfg.engine, cfg.threads, cfg.weights), profile)
         policy = make_policy(cfg.policy, action=cfg.fixed_action)
         self.scheduler = SchedulerRuntime(policy, cfg.tau_s)
         if cfg.edge_endpoint:

@@ -80,6 +80,13 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     g.add_argument("--engine", choices=("fastest", "onnx", "torchscript"), default="fastest")
     g.add_argument("--threads", type=int, default=1, help="inference threads on board")
     g.add_argument(
+        "--weights",
+        type=Path,
+        default=None,
+        help="the navigation model's weight set (a folder with manifest.json; "
+        "default: the shipped model)",
+    )
+    g.add_argument(
         "--device-profile",
         default=None,
         help="onboard profile (up_core, jetson_nano or a file) to pad local "
@@ -182,6 +189,7 @@ def _cmd_fly(ns: argparse.Namespace) -> int:
         yaw_gain_per_s=ns.yaw_gain,
         device_profile=ns.device_profile,
         engine=ns.engine,
+        weights=ns.weights,
         threads=ns.threads,
         offload_deadline_s=ns.offload_deadline_s,
         log_path=ns.log or default_log_path(ns.drone_id),

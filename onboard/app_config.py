@@ -25,6 +25,7 @@ class OnboardConfig:
     yaw_gain_per_s: float = 1.0
     device_profile: str | None = None  # onboard profile to pad local inference to
     engine: str = "fastest"
+    weights: Path | None = None  # a weight set folder; None: the shipped model
     threads: int = 1
     offload_deadline_s: float | None = None
     log_path: Path = Path("logs/flight.mcap")

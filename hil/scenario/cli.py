@@ -97,6 +97,19 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
     )
     p.add_argument("--insecure", action="store_true", help="plain TCP to the edge (no CURVE)")
     p.add_argument(
+        "--forced-latency-s",
+        type=float,
+        default=None,
+        help="every decision at 448 px on board, applied this long after its capture "
+        "(sets --policy fixed --action 448/onboard --device-profile const:L)",
+    )
+    p.add_argument(
+        "--weights",
+        default=None,
+        help="the navigation model's weight set (a folder with manifest.json; "
+        "default: the shipped model)",
+    )
+    p.add_argument(
         "--log",
         type=Path,
         default=None,
@@ -159,6 +172,8 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         appearance=ns.appearance,
         kills=tuple(ns.kill),
         insecure=ns.insecure,
+        forced_latency_s=ns.forced_latency_s,
+        weights=ns.weights,
     )
     summary = run_flight(spec)
     print(summary.to_json() if ns.json else summary.text(), flush=True)

@@ -348,6 +348,8 @@ class HilFlight:
         ]
         if s.action:
             args += _opts(action=s.action)
+        if s.weights:
+            args += _opts(weights=s.weights)
         if not s.insecure:
             args += _opts(
                 edge_key=keys / "edge.key", drone_secret=keys / f"{d.drone_id}.key_secret"

@@ -21,6 +21,7 @@ MULTI_DRONE_TRACES = (
     "synthetic:synth_b4_0",
 )
 START_SPACING_M = 12.0  # drones start this far apart along the route
+FORCED_LATENCY_ACTION = "448/onboard"
 
 
 @dataclass(frozen=True)
@@ -49,8 +50,20 @@ class FlightSpec:
     kills: tuple[tuple[str, float], ...] = ()
     insecure: bool = False
     extra_onboard_args: tuple[str, ...] = ()
+    # Every decision at 448 px on board, applied exactly this long after its capture (the
+    # paper's Fig. 3 / 13a): sets policy, action and onboard profile accordingly.
+    forced_latency_s: float | None = None
+    # The navigation model's weight set (a folder with manifest.json); None: the shipped one.
+    weights: str | None = None
 
     def __post_init__(self) -> None:
+        if self.forced_latency_s is not None:
+            L = self.forced_latency_s
+            if not (math.isfinite(L) and 0 < L <= 10):
+                raise ConfigError(f"--forced-latency-s must be within (0, 10] s, got {L}")
+            object.__setattr__(self, "policy", "fixed")
+            object.__setattr__(self, "action", FORCED_LATENCY_ACTION)
+            object.__setattr__(self, "device_profile", f"const:{L:g}")
         if self.drones < 1 or self.drones > 15:
             raise ConfigError(f"--drones must be 1..15, got {self.drones}")
         if not 0 < self.v_max_m_s <= 10:

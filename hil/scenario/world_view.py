@@ -17,4 +17,8 @@ from hil.world.route import Route
 
 def ground_truth_world(route: Route, spec: FlightSpec) -> tuple[Renderer, Appearance, NavEngine]:
     renderer = Renderer(route, CameraConfig(), texture_seed=spec.seed, noise_seed=spec.seed)
-    return renderer, named_appearance(spec.appearance, spec.seed), load_engine("fastest", 1)
+    return (
+        renderer,
+        named_appearance(spec.appearance, spec.seed),
+        load_engine("fastest", 1, weights_dir=spec.weights),
+    )

@@ -56,3 +56,11 @@ def test_bad_profiles_name_the_problem(tmp_path: Path) -> None:
         load_profile(bad)
     with pytest.raises(ConfigError, match="is an edge profile"):
         load_onboard_profile("paper_workstation")
+
+
+def test_const_profile_forces_one_latency_everywhere() -> None:
+    p = load_onboard_profile("const:0.588")
+    assert {r: p.latency(r) for r in (448, 224, 112)} == dict.fromkeys((448, 224, 112), 0.588)
+    for bad in ("const:0", "const:-1", "const:inf", "const:abc"):
+        with pytest.raises(ConfigError, match=r"const|forced latency"):
+            load_onboard_profile(bad)

@@ -74,3 +74,17 @@ def test_virtual_drones_share_the_edge(route_file: Path, tmp_path: Path) -> None
     cores = [next(r.msg for r in lg.messages("/edge/allocation")) for lg in logs]
     total = sum(c.enforced_cores for c in cores)  # type: ignore[attr-defined]
     assert 0 < total <= 4.0 + 1e-9
+
+
+def test_forced_latency_flies_448_onboard_at_that_latency(route_file: Path, tmp_path: Path) -> None:
+    s = _fly(route_file, tmp_path, "L", forced_latency_s=0.3, time_limit_s=20.0)
+    spec = s["spec"]
+    assert isinstance(spec, dict)
+    assert (spec["policy"], spec["action"], spec["device_profile"]) == (
+        "fixed",
+        "448/onboard",
+        "const:0.3",
+    )
+    assert s["offload_ratio"] == 0.0
+    # applied at the first keeper tick (30 Hz) after the decision is ready
+    assert 300.0 <= s["latency_ms_p50"] <= 300.0 + 1000.0 / 30 + 1e-6
