@@ -14,9 +14,10 @@ import numpy as np
 import numpy.typing as npt
 
 from a3d.errors import InputError
+from a3d.timing import TAU_S
 
 EPSILON_RAD = 0.13  # the paper's simulation setting (Sec. VIII-A)
-WINDOW_S = 5.0  # tau: one scheduler step
+WINDOW_S = TAU_S  # one scheduler step
 
 
 def _as_finite(name: str, values: Sequence[float] | npt.ArrayLike) -> npt.NDArray[np.float64]:

@@ -12,6 +12,7 @@ import logging
 from pathlib import Path
 from typing import Any
 
+from a3d.timing import TAU_S
 from groundstation.defaults import (
     ALLOCATOR_NAMES,
     DEFAULT_BIND,
@@ -123,7 +124,7 @@ def _register_serve(esub: Any) -> None:
         default=DEFAULT_STEP_CORES,
         help="share granularity in cores (%(default)s, as Docker --cpus)",
     )
-    al.add_argument("--tau", type=float, default=5.0, help="seconds between rounds (%(default)s)")
+    al.add_argument("--tau", type=float, default=TAU_S, help="seconds between rounds (%(default)s)")
     al.add_argument(
         "--regression",
         type=Path,

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from a3d.errors import ConfigError
+from a3d.timing import TAU_S
 from groundstation.allocator import AllocatorKind
 from groundstation.defaults import (
     DEFAULT_BIND,
@@ -46,7 +47,7 @@ class EdgeServerConfig:
     upper_bound: float = DEFAULT_UPPER_BOUND_CORES
     lower_bound: float = DEFAULT_LOWER_BOUND_CORES
     step_cores: float = DEFAULT_STEP_CORES
-    tau_s: float = 5.0
+    tau_s: float = TAU_S
     regression: Path | None = None  # None: the shipped fit
     unknown_bandwidth_mbit_s: float = DEFAULT_UNKNOWN_BANDWIDTH_MBIT_S
     # Serving containers.

@@ -22,13 +22,14 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 import zmq.asyncio
 
 from a3d.device_profile import RESOLUTIONS_PX, EdgeProfile
 from a3d.errors import A3DError
 from a3d.msgs import OffloadRequest
+from a3d.nav.edge_view import encode_gray_jpeg
+from a3d.wire import PROTOCOL_VERSION
 from groundstation.config import host_cores
 from groundstation.container import (
     ServingContainer,
@@ -39,7 +40,6 @@ from groundstation.container import (
     threads_for,
 )
 from groundstation.controller import make_controller
-from groundstation.protocol import PROTOCOL_VERSION
 
 log = logging.getLogger(__name__)
 
@@ -70,12 +70,7 @@ def test_frame_jpeg(resolution_px: int, quality: int) -> bytes:
     rng = np.random.default_rng(resolution_px)
     y, x = np.mgrid[0:resolution_px, 0:resolution_px] / resolution_px
     img = 110 + 60 * np.sin(6 * x + 3 * y) + rng.normal(0, 12, (resolution_px, resolution_px))
-    ok, buf = cv2.imencode(
-        ".jpg", np.clip(img, 0, 255).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, quality]
-    )
-    if not ok:
-        raise A3DError("OpenCV could not encode the profiling frame")
-    return bytes(buf)
+    return encode_gray_jpeg(np.clip(img, 0, 255).astype(np.uint8), quality)
 
 
 async def _measure_point(

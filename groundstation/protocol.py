@@ -22,10 +22,10 @@ from google.protobuf.message import DecodeError
 
 from a3d.errors import InputError
 from a3d.msgs import EdgeAllocation, OffloadReply, OffloadRequest
+from a3d.wire import PROTOCOL_VERSION
 from groundstation.defaults import DEFAULT_MAX_JPEG_BYTES
 from groundstation.jpeg_header import has_end_marker, read_jpeg_header
 
-PROTOCOL_VERSION = 1
 SUPPORTED_VERSIONS: frozenset[int] = frozenset({PROTOCOL_VERSION})
 RESOLUTIONS_PX: tuple[int, ...] = (448, 224, 112)
 DRONE_ID_RE = re.compile(r"[A-Za-z0-9_.-]{1,64}")

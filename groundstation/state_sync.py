@@ -4,11 +4,7 @@ Every tau the edge runs the allocator on the latest bandwidth each drone reporte
 request headers, turns the shares into whole kernel steps, and tells every drone its
 ``EdgeAllocation`` (in each reply, and on the allocation PUB socket). Pure functions.
 
-PUB framing (one frame, so a subscriber can keep only the newest with ``ZMQ_CONFLATE``,
-and a drone subscribes to its own allocation only)::
-
-    b"/edge/allocation\\x00" + drone_id + b"\\x00" + EdgeAllocation bytes
-    b"/edge/stats\\x00" + EdgeStats bytes
+The PUB framing is the wire contract's (``a3d/wire.py``).
 """
 
 from __future__ import annotations
@@ -20,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from a3d.msgs import EdgeAllocation
+from a3d.wire import STATS_TOPIC, allocation_frame, allocation_prefix, stats_frame
 from groundstation.allocator import AllocatorKind, allocate, quantize_shares
 from groundstation.defaults import (
     DEFAULT_LOWER_BOUND_CORES,
@@ -28,10 +25,6 @@ from groundstation.defaults import (
     DEFAULT_UPPER_BOUND_CORES,
 )
 from groundstation.regression import OffloadRegression
-
-ALLOCATION_TOPIC = b"/edge/allocation"
-STATS_TOPIC = b"/edge/stats"
-_SEP = b"\x00"
 
 
 @dataclass(frozen=True)
@@ -94,13 +87,11 @@ def plan_round(
     ]
 
 
-def allocation_prefix(drone_id: str) -> bytes:
-    return ALLOCATION_TOPIC + _SEP + drone_id.encode() + _SEP
-
-
-def allocation_frame(alloc: EdgeAllocation) -> bytes:
-    return allocation_prefix(alloc.drone_id) + alloc.SerializeToString()
-
-
-def stats_frame(payload: bytes) -> bytes:
-    return STATS_TOPIC + _SEP + payload
+__all__ = [
+    "STATS_TOPIC",
+    "AllocationPolicy",
+    "allocation_frame",
+    "allocation_prefix",
+    "plan_round",
+    "stats_frame",
+]

@@ -28,14 +28,14 @@ import time
 from collections.abc import Callable
 
 import cv2
-import numpy as np
 
 from a3d.device_profile import EdgeProfile, load_edge_profile
 from a3d.errors import A3DError
 from a3d.msgs import OffloadReply, OffloadRequest
 from a3d.msgs.edge_pb2 import EdgeWorkerConfig, EdgeWorkerStatus
+from a3d.nav.edge_view import decode_gray_jpeg
 from a3d.nav.engines import FastestEngine, NavEngine, load_engine
-from groundstation.protocol import PROTOCOL_VERSION
+from a3d.wire import PROTOCOL_VERSION
 
 log = logging.getLogger("groundstation.worker")
 
@@ -105,7 +105,7 @@ class WorkerCore:
             return reply
         cpu0 = time.process_time_ns()
         t0 = time.perf_counter_ns()
-        image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_GRAYSCALE)
+        image = decode_gray_jpeg(jpeg)
         t1 = time.perf_counter_ns()
         reply.decode_time_ns = t1 - t0
         r = header.resolution_px

@@ -7,6 +7,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from a3d.timing import TAU_S
+
 
 def _record(text: str) -> tuple[str, str]:
     name, sep, endpoint = text.partition("@")
@@ -99,7 +101,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         default=None,
         help="the action of --policy fixed, e.g. 224/edge-q60 or 448/onboard",
     )
-    g.add_argument("--tau", type=float, default=5.0, help="scheduler window [s]")
+    g.add_argument("--tau", type=float, default=TAU_S, help="scheduler window [s]")
     g = f.add_argument_group("edge")
     g.add_argument("--edge", default=None, help="edge ROUTER endpoint, e.g. tcp://edge:5570")
     g.add_argument("--edge-pub", default=None, help="edge state-sync PUB endpoint")

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from a3d.scheduler.actions import Action
+from a3d.timing import TAU_S
 
 
 @dataclass(frozen=True)
@@ -19,7 +20,7 @@ class OnboardConfig:
     client_secret: Path | None = None
     policy: str = "a3d"  # the trained DRL scheduler (a3d/scheduler/data/a3d.npz)
     fixed_action: Action | None = None
-    tau_s: float = 5.0
+    tau_s: float = TAU_S
     v_max_m_s: float = 3.0
     altitude_m: float = 2.5
     yaw_gain_per_s: float = 1.0

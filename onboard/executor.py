@@ -22,10 +22,11 @@ import numpy.typing as npt
 
 from a3d import msgs
 from a3d.clock import Clock
+from a3d.nav.edge_view import encode_for_edge
 from a3d.scheduler.actions import Action
 from onboard.camera.base import CameraFrame
 from onboard.local_inference import LocalInference
-from onboard.offload_client import OffloadClient, OffloadResult, OffloadStatus, encode_jpeg
+from onboard.offload_client import OffloadClient, OffloadResult, OffloadStatus
 
 NS = 1_000_000_000
 _FB = msgs.NavDecision.Fallback
@@ -141,7 +142,7 @@ class Executor:
         deadline_s: float | None = None,
     ) -> OffloadResult:
         assert self.client is not None
-        jpeg = encode_jpeg(image, action.resolution_px, action.jpeg_quality)
+        jpeg = encode_for_edge(image, action.resolution_px, action.jpeg_quality)
         start = self.clock.now_ns()
         budget = self.deadline_s(action.resolution_px) if deadline_s is None else deadline_s
         result = await self.client.offload(

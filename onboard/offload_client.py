@@ -6,7 +6,7 @@ Usage (inside the onboard executor)::
         "tcp://edge:5570", "drone1", server_key="keys/edge.key",
         client_secret="keys/drone1.key_secret", pub_endpoint="tcp://edge:5571")
     async with OffloadClient(cfg) as client:
-        jpeg = encode_jpeg(frame, 224, quality=60)
+        jpeg = encode_for_edge(frame, 224, quality=60)   # a3d.nav.edge_view
         result = await client.offload(
             jpeg, resolution_px=224, jpeg_quality=60, capture_time_ns=frame_t_ns,
             deadline_ns=now_ns + 250_000_000, bandwidth_mbit_s=b_estimate)
@@ -51,8 +51,6 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
-import cv2
-import numpy as np
 import zmq
 import zmq.asyncio
 from google.protobuf.message import DecodeError
@@ -62,36 +60,12 @@ from a3d.clock import Clock, MonotonicClock
 from a3d.curve_keys import KeyPair, load_keypair, load_public_key
 from a3d.errors import ConfigError
 from a3d.msgs import EdgeAllocation, OffloadReply, OffloadRequest
-from a3d.nav.preprocess import resize_gray
+from a3d.wire import PROTOCOL_VERSION, allocation_prefix
 
 log = logging.getLogger(__name__)
 
-PROTOCOL_VERSION = 1
-ALLOCATION_TOPIC = b"/edge/allocation"
 MIN_DEADLINE_AFTER_NS = 1_000_000  # below 1 ms a round trip cannot make it
 _EDGE_RESTART_NS = 60 * 1_000_000_000
-
-
-def allocation_prefix(drone_id: str) -> bytes:
-    return ALLOCATION_TOPIC + b"\x00" + drone_id.encode() + b"\x00"
-
-
-def encode_jpeg(image: np.ndarray, resolution_px: int, quality: int) -> bytes:
-    """A camera frame as the edge expects it: the model's crop and resize, grayscale
-    (the model's input; a third of the bytes of colour), JPEG at ``quality``."""
-    if not 1 <= quality <= 100:
-        raise ConfigError(f"JPEG quality must be in 1..100, got {quality}")
-    gray = resize_gray(image, resolution_px)
-    ok, buf = cv2.imencode(".jpg", gray, [cv2.IMWRITE_JPEG_QUALITY, quality])
-    if not ok:
-        raise ConfigError("OpenCV could not encode the frame as JPEG")
-    return bytes(buf)
-
-
-def decode_jpeg(jpeg: bytes) -> np.ndarray | None:
-    """Decode as the edge does (grayscale), for local comparisons."""
-    img = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_GRAYSCALE)
-    return img
 
 
 class OffloadStatus(StrEnum):

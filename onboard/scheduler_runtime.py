@@ -13,6 +13,7 @@ from a3d import msgs
 from a3d.scheduler.actions import Action
 from a3d.scheduler.observation import SchedulerObservation
 from a3d.scheduler.policies import Policy
+from a3d.timing import TAU_S
 from onboard.profiler import BandwidthEstimator, DecisionWindow
 
 NS = 1_000_000_000
@@ -29,7 +30,7 @@ class SchedulerRuntime:
     def __init__(
         self,
         policy: Policy,
-        tau_s: float = 5.0,
+        tau_s: float = TAU_S,
         bandwidth: BandwidthEstimator | None = None,
     ) -> None:
         if not tau_s > 0:

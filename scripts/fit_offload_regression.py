@@ -38,6 +38,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from a3d.errors import A3DError, ConfigError  # noqa: E402
+from a3d.timing import TAU_S  # noqa: E402
 from groundstation.regression import fit_log_regression  # noqa: E402
 
 DATA = REPO / "groundstation" / "data"
@@ -48,7 +49,6 @@ DEFAULT_TRACES = Path("/work/shared/data/hsdpa")
 DEFAULT_BANDWIDTHS = (0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0, 5.6, 8.0, 11.3, 16.0)
 DEFAULT_ONBOARD = ("up_core", "jetson_nano")
 DEFAULT_EDGE_CORES = (1.0, 2.0, 4.0)
-TAU_S = 5.0
 COLUMNS = (
     "mean_bandwidth_mbit_s",
     "onboard_profile",
@@ -89,8 +89,7 @@ def jpeg_bytes_448_q95() -> tuple[float, str]:
         return load_jpeg_sizes()[(448, 95)], "a3d/scheduler/data/jpeg_sizes.json"
     except ConfigError:
         pass
-    import cv2
-
+    from a3d.nav.edge_view import edge_view
     from hil.world.camera import DronePose
     from hil.world.renderer import Renderer
     from hil.world.route_io import load_route
@@ -101,10 +100,7 @@ def jpeg_bytes_448_q95() -> tuple[float, str]:
     for s in np.linspace(5.0, route.length_m - 5.0, 30):
         p = route.centreline.pose_at(float(s))
         img = renderer.render(DronePose.level(p.north_m, p.east_m, p.heading_rad))
-        ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 95])
-        if not ok:
-            raise A3DError("OpenCV could not encode a render")
-        sizes.append(len(buf))
+        sizes.append(edge_view(img, 448, 95).jpeg_bytes)
     return float(np.median(sizes)), "median of 30 campus-route renders (448 px gray, JPEG 95)"
 
 

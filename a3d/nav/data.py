@@ -19,6 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from a3d.errors import ConfigError, InputError
+from a3d.nav.edge_view import jpeg_roundtrip_gray
 from a3d.nav.preprocess import INTERPOLATION, to_unit_float
 
 SOURCE_RESOLUTION_PX = 448
@@ -90,13 +91,7 @@ def jpeg_roundtrip(gray: npt.NDArray[np.uint8], quality: int) -> npt.NDArray[np.
     """Encode and decode as an offloaded frame would be; quality 0 returns the frame."""
     if quality == 0:
         return gray
-    if not 1 <= quality <= 100:
-        raise InputError(f"jpeg quality must be 1..100 (or 0 for raw), got {quality}")
-    ok, buf = cv2.imencode(".jpg", gray, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
-    if not ok:
-        raise InputError("JPEG encoding failed")
-    out = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
-    return np.asarray(out, dtype=np.uint8)
+    return jpeg_roundtrip_gray(gray, quality).image
 
 
 def downscale(gray: npt.NDArray[np.uint8], resolution_px: int) -> npt.NDArray[np.uint8]:

@@ -18,12 +18,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 from google.protobuf.message import Message
 
 from a3d import msgs
 from a3d.flight_log import FLIGHT_METADATA, FlightLogReader, FlightLogWriter
+from a3d.nav.edge_view import TRUTH_RESOLUTION_PX, truth_view
 from a3d.nav.engines import NavEngine
 from a3d.qon import EPSILON_RAD, WINDOW_S, windowed_qon
 from hil.world.appearance import Appearance
@@ -80,11 +80,7 @@ def truth_at(
 ) -> float:
     """The ideal decision for the scene at ``pose``: 448 px, JPEG 95, no latency."""
     img = renderer.render(pose, appearance, frame_seed=seed)
-    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 95])
-    assert ok
-    decoded = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
-    assert decoded is not None
-    return engine.infer(np.asarray(decoded, np.uint8), 448).steering_rad
+    return engine.infer(truth_view(img), TRUTH_RESOLUTION_PX).steering_rad
 
 
 def analyse_flight(

@@ -24,6 +24,7 @@ from a3d import msgs
 from a3d.eie import dynamics
 from a3d.errors import ConfigError
 from a3d.flight_log import FlightLogReader
+from a3d.nav.edge_view import edge_view
 from a3d.nav.engines import NavEngine
 from a3d.scheduler.actions import Action
 from a3d.scheduler.observation import SchedulerObservation
@@ -74,10 +75,7 @@ def _as_input(image: np.ndarray, d: msgs.NavDecision) -> tuple[np.ndarray, int]:
     r = d.action.resolution_px
     if d.location != msgs.Location.LOCATION_EDGE:
         return image, r
-    small = cv2.resize(image, (r, r), interpolation=cv2.INTER_LINEAR)
-    ok, buf = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, d.action.jpeg_quality])
-    assert ok
-    return np.asarray(cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE), np.uint8), r
+    return edge_view(image, r, d.action.jpeg_quality).image, r
 
 
 def replay(

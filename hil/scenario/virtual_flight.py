@@ -24,12 +24,12 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 
 from a3d import msgs
 from a3d.device_profile import load_edge_profile, load_onboard_profile
 from a3d.flight_log import FlightLogWriter
+from a3d.nav.edge_view import edge_view
 from a3d.nav.engines import NavEngine
 from a3d.qon import EPSILON_RAD, windowed_qon
 from a3d.scheduler.actions import Action
@@ -131,13 +131,9 @@ class VirtualDrone:
         if not action.offload:
             out = self.engine.infer(image, action.resolution_px)
             return out.steering_rad, out.collision_prob, 0
-        r = action.resolution_px
-        small = cv2.resize(image, (r, r), interpolation=cv2.INTER_LINEAR)
-        ok, buf = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, action.jpeg_quality])
-        assert ok
-        dec = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
-        out = self.engine.infer(np.asarray(dec, np.uint8), r)
-        return out.steering_rad, out.collision_prob, int(buf.size)
+        view = edge_view(image, action.resolution_px, action.jpeg_quality)
+        out = self.engine.infer(view.image, action.resolution_px)
+        return out.steering_rad, out.collision_prob, view.jpeg_bytes
 
     # -- events ------------------------------------------------------------------------
     def scheduler_tick(self, t_s: float) -> None:

@@ -4,9 +4,9 @@ For each frame: at each resolution the model's crop/resize/grayscale of the fram
 (``a3d.nav.preprocess.resize_gray``, as on board), then
 
 * onboard: inference on that raw image;
-* edge q95/q60/q10: JPEG encode at q as the offload client does
-  (``onboard.offload_client.encode_jpeg``: grayscale, OpenCV), decode as the edge does,
-  inference on the decoded image; the JPEG's size is recorded.
+* edge q95/q60/q10: the image as the edge sees it (``a3d.nav.edge_view``: JPEG at q on
+  board, decoded on the edge), inference on the decoded image; the JPEG's size is
+  recorded.
 """
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 
 from a3d.errors import A3DError
+from a3d.nav.edge_view import jpeg_roundtrip_gray
 from a3d.nav.preprocess import resize_gray
 from a3d.scheduler.actions import ACTIONS, JPEG_QUALITIES, N_ACTIONS, RESOLUTIONS_PX, Action
 from hil.sim_env.table import PredictionTable
@@ -52,15 +52,10 @@ def frame_predictions(
         i = Action(r, False).index
         steer[i], coll[i] = out.steering_rad, out.collision_prob
         for q in JPEG_QUALITIES:
-            ok, buf = cv2.imencode(".jpg", gray, [cv2.IMWRITE_JPEG_QUALITY, q])
-            if not ok:
-                raise A3DError("OpenCV could not encode a frame as JPEG")
-            dec = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
-            if dec is None:
-                raise A3DError("OpenCV could not decode its own JPEG")
-            out = engine.infer_resized(np.asarray(dec, dtype=np.uint8))
+            view = jpeg_roundtrip_gray(gray, q)
+            out = engine.infer_resized(view.image)
             i = Action(r, True, q).index
-            steer[i], coll[i], size[i] = out.steering_rad, out.collision_prob, buf.size
+            steer[i], coll[i], size[i] = out.steering_rad, out.collision_prob, view.jpeg_bytes
     return steer, coll, size
 
 

@@ -18,8 +18,8 @@ import zmq
 import zmq.asyncio
 
 from a3d.msgs import OffloadReply, OffloadRequest
+from a3d.wire import PROTOCOL_VERSION
 from groundstation.config import EdgeServerConfig
-from groundstation.protocol import PROTOCOL_VERSION
 from groundstation.server import EdgeServer
 from onboard.offload_client import OffloadClient, OffloadClientConfig, OffloadResult
 

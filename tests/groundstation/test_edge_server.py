@@ -14,8 +14,9 @@ import zmq
 import zmq.asyncio
 
 from a3d.msgs import OffloadReply
+from a3d.nav.edge_view import decode_gray_jpeg
 from a3d.nav.engines import load_engine
-from onboard.offload_client import OffloadStatus, decode_jpeg
+from onboard.offload_client import OffloadStatus
 from tests.groundstation.edge_harness import (
     RawDrone,
     client,
@@ -40,7 +41,7 @@ def test_reply_matches_local_inference_with_the_fastest_engine() -> None:
                 res = await offload(c, data, r, deadline_s=30.0)
                 assert res.ok, res.detail
                 assert res.reply is not None
-                img = decode_jpeg(data)
+                img = decode_gray_jpeg(data)
                 assert img is not None
                 want = local.infer(img, r)
                 assert abs(res.reply.steering_rad - want.steering_rad) <= 1e-4
@@ -320,7 +321,7 @@ def test_a_worker_that_cannot_start_is_reported() -> None:
 
 def test_stats_and_allocations_are_published() -> None:
     from a3d.msgs.edge_pb2 import EdgeStats
-    from groundstation.state_sync import STATS_TOPIC
+    from a3d.wire import STATS_TOPIC
 
     async def run() -> None:
         async with running_server(stats_interval_s=0.1, tau_s=0.1) as server, client(server) as c:

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from a3d.msgs import EdgeAllocation, OffloadReply, OffloadRequest
+from a3d.wire import PROTOCOL_VERSION
 from groundstation.protocol import (
-    PROTOCOL_VERSION,
     Admitted,
     Limits,
     Rejected,

@@ -7,10 +7,10 @@ import math
 import pytest
 
 from a3d.msgs import EdgeAllocation
+from a3d.wire import allocation_prefix
 from groundstation.allocator import AllocatorKind
 from groundstation.regression import OffloadRegression
 from groundstation.state_sync import AllocationPolicy, allocation_frame, plan_round
-from onboard import offload_client
 
 REG = OffloadRegression(0.35, 0.24)
 
@@ -44,12 +44,12 @@ def test_lambda_beyond_the_host_scales_the_kernel_share() -> None:
     assert policy(AllocatorKind.EVEN, 1.0, 2.0).host_scale == 1.0
 
 
-def test_client_and_server_agree_on_the_pub_frame() -> None:
+def test_a_drone_subscription_matches_only_its_own_allocation() -> None:
     alloc = EdgeAllocation(drone_id="drone-7", allocated_cores=2.5, epoch=3)
     frame = allocation_frame(alloc)
-    prefix = offload_client.allocation_prefix("drone-7")
+    prefix = allocation_prefix("drone-7")
     assert frame.startswith(prefix)
-    assert not frame.startswith(offload_client.allocation_prefix("drone-"))
+    assert not frame.startswith(allocation_prefix("drone-"))
     got = EdgeAllocation()
     got.ParseFromString(frame[len(prefix) :])
     assert got == alloc

@@ -10,9 +10,9 @@ import pytest
 from a3d.device_profile import EdgeProfile
 from a3d.msgs import OffloadReply, OffloadRequest
 from a3d.msgs.edge_pb2 import EdgeWorkerConfig
+from a3d.nav.edge_view import decode_gray_jpeg
 from a3d.nav.engines import load_engine
 from groundstation.worker import WorkerCore, resolved_kind
-from onboard.offload_client import decode_jpeg
 from tests.groundstation.edge_harness import jpeg
 
 
@@ -32,7 +32,7 @@ def test_result_is_local_inference_on_the_same_jpeg(core: WorkerCore, r: int) ->
     data = jpeg(r, 60, seed=r)
     reply = core.serve(req(r), data)
     assert reply.error == OffloadReply.ERROR_NONE, reply.error_detail
-    img = decode_jpeg(data)
+    img = decode_gray_jpeg(data)
     assert img is not None
     local = load_engine("onnx", 1).infer(img, r)
     assert reply.steering_rad == pytest.approx(local.steering_rad, abs=1e-4)

@@ -11,12 +11,13 @@ import pytest
 
 from a3d import msgs
 from a3d.clock import MonotonicClock
+from a3d.nav.edge_view import decode_gray_jpeg, encode_for_edge
 from a3d.nav.engines import load_engine
 from a3d.scheduler.actions import Action
 from onboard.camera.base import CameraFrame
 from onboard.executor import Executor, ExecutorConfig, TransferSample
 from onboard.local_inference import LocalInference
-from onboard.offload_client import OffloadClient, OffloadClientConfig, decode_jpeg, encode_jpeg
+from onboard.offload_client import OffloadClient, OffloadClientConfig
 from tests.groundstation.edge_harness import client, frame, running_server, slow_profile
 
 FB = msgs.NavDecision.Fallback
@@ -47,7 +48,7 @@ def test_offload_then_local_when_asked(local: LocalInference) -> None:
             assert 0 < d.sent_time_ns < d.received_time_ns <= d.ready_time_ns
             assert d.request_bytes > 0 and d.action.policy == "fixed"
             # the edge ran the model on exactly what the drone sent
-            sent = decode_jpeg(encode_jpeg(f.image, 224, 95))
+            sent = decode_gray_jpeg(encode_for_edge(f.image, 224, 95))
             assert sent is not None
             ref = local.engine.infer(sent, 224)
             assert d.steering_rad == pytest.approx(ref.steering_rad, abs=1e-4)

@@ -10,19 +10,16 @@ import time
 from collections.abc import AsyncIterator
 
 import numpy as np
-import pytest
 import zmq
 import zmq.asyncio
 
-from a3d.errors import ConfigError
 from a3d.msgs import EdgeAllocation, OffloadReply, OffloadRequest
+from a3d.nav.edge_view import encode_for_edge
+from a3d.wire import allocation_prefix
 from onboard.offload_client import (
     OffloadClient,
     OffloadClientConfig,
     OffloadStatus,
-    allocation_prefix,
-    decode_jpeg,
-    encode_jpeg,
 )
 
 MS = 1_000_000
@@ -84,7 +81,7 @@ async def recv_request(router: zmq.asyncio.Socket) -> tuple[bytes, OffloadReques
 def test_request_header_and_reply_matching() -> None:
     async def run() -> None:
         async with peers() as (router, _, c):
-            jpeg = encode_jpeg(np.zeros((480, 640, 3), np.uint8), 224, 60)
+            jpeg = encode_for_edge(np.zeros((480, 640, 3), np.uint8), 224, 60)
             now = time.monotonic_ns()
             task = asyncio.create_task(
                 c.offload(
@@ -222,14 +219,3 @@ def test_no_edge_means_unreachable_at_once() -> None:
             await c.close()
 
     asyncio.run(run())
-
-
-def test_encode_jpeg_is_the_models_crop_in_gray() -> None:
-    img = np.zeros((480, 640, 3), np.uint8)
-    img[:, 80:560] = 200  # the centre square is bright, the sides dark
-    data = encode_jpeg(img, 112, 90)
-    gray = decode_jpeg(data)
-    assert gray is not None and gray.shape == (112, 112)
-    assert gray.mean() > 190
-    with pytest.raises(ConfigError, match="quality"):
-        encode_jpeg(img, 112, 0)

@@ -1,0 +1,43 @@
+"""The image as the edge sees it: crop, gray, resize, JPEG, decode: one definition."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from a3d.errors import InputError
+from a3d.nav.data import jpeg_roundtrip
+from a3d.nav.edge_view import (
+    decode_gray_jpeg,
+    edge_view,
+    encode_for_edge,
+    truth_view,
+)
+from a3d.nav.preprocess import resize_gray
+
+
+def test_the_edge_gets_the_models_crop_in_gray() -> None:
+    img = np.zeros((480, 640, 3), np.uint8)
+    img[:, 80:560] = 200  # the centre square is bright, the sides dark
+    data = encode_for_edge(img, 112, 90)
+    gray = decode_gray_jpeg(data)
+    assert gray is not None and gray.shape == (112, 112)
+    assert gray.mean() > 190
+    with pytest.raises(InputError, match="quality"):
+        encode_for_edge(img, 112, 0)
+
+
+def test_edge_view_is_the_onboard_input_through_jpeg() -> None:
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 255, (300, 400), dtype=np.uint8)
+    for r, q in ((448, 95), (224, 60), (112, 10)):
+        view = edge_view(img, r, q)
+        assert view.image.shape == (r, r)
+        assert view.jpeg_bytes == len(encode_for_edge(img, r, q))
+        # training's augmentation is the same round trip on the same onboard input
+        assert np.array_equal(view.image, jpeg_roundtrip(resize_gray(img, r), q))
+    assert np.array_equal(truth_view(img), edge_view(img, 448, 95).image)
+
+
+def test_garbage_does_not_decode() -> None:
+    assert decode_gray_jpeg(b"not a jpeg") is None
