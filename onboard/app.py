@@ -17,7 +17,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import math
 import signal
 import time
 from dataclasses import dataclass, field
@@ -27,19 +26,23 @@ import zmq.asyncio
 
 from a3d import msgs
 from a3d.clock import MonotonicClock
-from a3d.device_profile import load_onboard_profile
+from a3d.device_profile import load_edge_profile, load_onboard_profile
 from a3d.errors import A3DError, ConfigError
 from a3d.flight_log import BackgroundFlightLog, FlightLogWriter
 from a3d.nav.engines import load_engine
 from a3d.scheduler.actions import Action
-from a3d.scheduler.policies import make_policy
+from a3d.scheduler.latency import DEFAULT_ONBOARD_PROFILE, LatencyModel
+from a3d.scheduler.policies import make_policy, observes_complexity
 from onboard.app_config import OnboardConfig
 from onboard.camera import CameraError, CameraFrame, open_camera
-from onboard.executor import Executor, ExecutorConfig, TransferSample
+from onboard.decision_ledger import DecisionLedger, plan_probes
+from onboard.edge_fallback import FallbackConfig
+from onboard.executor import Executor
 from onboard.flight import CommandLawConfig, FlightConfig, FlightController
 from onboard.flight.controller import State
 from onboard.local_inference import LocalInference
 from onboard.offload_client import OffloadClient, OffloadClientConfig
+from onboard.profiler import complexity_from_probe
 from onboard.scheduler_runtime import SchedulerRuntime
 from onboard.telemetry_log import log_interface, log_vehicle_state, record_topic
 
@@ -49,15 +52,24 @@ NS = 1_000_000_000
 
 @dataclass
 class FlightStats:
-    decisions: int = 0
-    offloaded: int = 0
-    fallbacks: int = 0
+    ledger: DecisionLedger = field(default_factory=DecisionLedger)
     setpoints: int = 0
     camera_faults: int = 0
     exit_reason: str = ""
-    pending: dict[int, msgs.NavDecision] = field(default_factory=dict)
     # Per decision: loop time minus camera wait, model and link time (the framework's own).
     overhead_s: list[float] = field(default_factory=list)
+
+    @property
+    def decisions(self) -> int:
+        return self.ledger.decisions
+
+    @property
+    def offloaded(self) -> int:
+        return self.ledger.offloaded
+
+    @property
+    def fallbacks(self) -> int:
+        return self.ledger.fallbacks
 
     def overhead_ms(self) -> dict[str, str]:
         if not self.overhead_s:
@@ -136,7 +148,13 @@ class OnboardApp:
             self.log.attach(path.name, media, data, self.clock.now_ns())
         profile = load_onboard_profile(cfg.device_profile) if cfg.device_profile else None
         self.local = LocalInference(load_engine(cfg.engine, cfg.threads, cfg.weights), profile)
-        policy = make_policy(cfg.policy, action=cfg.fixed_action)
+        # Dynamic's expected latencies: the onboard computer's profile (or the default one
+        # when none is named) and the edge's.
+        latency = LatencyModel(
+            profile or load_onboard_profile(DEFAULT_ONBOARD_PROFILE),
+            load_edge_profile(cfg.edge_profile),
+        )
+        policy = make_policy(cfg.policy, action=cfg.fixed_action, latency=latency)
         self.scheduler = SchedulerRuntime(policy, cfg.tau_s)
         if cfg.edge_endpoint:
             client_cfg = OffloadClientConfig.from_key_files(
@@ -153,9 +171,9 @@ class OnboardApp:
             self.local,
             self.client,
             self.clock,
-            ExecutorConfig(offload_deadline_s=cfg.offload_deadline_s),
-            on_transfer=self._on_transfer,
-            bandwidth_mbit_s=self._bandwidth_now,
+            FallbackConfig(offload_deadline_s=cfg.offload_deadline_s),
+            bandwidth=self.scheduler.bandwidth,
+            on_link_sample=self._on_link_sample,
         )
         for topic_name, endpoint in cfg.record:
             self._spawn(self._record(topic_name, endpoint), f"record {topic_name}")
@@ -260,7 +278,7 @@ class OnboardApp:
         if self.local is not None:
             self.local.close()
         if self.log is not None:
-            for d in self.stats.pending.values():  # ready but never applied
+            for d in self.stats.ledger.drain():  # ready but never applied
                 self.log.write("/nav/decision", d)
             self.log.add_metadata("a3d.onboard", self.stats.overhead_ms())
             self.log.close()
@@ -286,9 +304,8 @@ class OnboardApp:
     # -- the decision loop -------------------------------------------------------------
     async def _decision_loop(self) -> None:
         assert self.scheduler and self.executor and self.fc and self.log
-        sched, ex, fc = self.scheduler, self.executor, self.fc
+        sched, ex, fc, ledger = self.scheduler, self.executor, self.fc, self.stats.ledger
         seq = -1
-        probed_step = -1
         faults = 0
         while not self._stop.is_set():
             if not fc.commanding:
@@ -317,42 +334,37 @@ class OnboardApp:
             seq = frame.sequence
             assert sched.current is not None
             action = sched.current.action
-            if sched.current.state.timestamp_ns != probed_step:  # once a window
-                probed_step = sched.current.state.timestamp_ns
+            if ledger.probe_due(sched.current.state.timestamp_ns):  # once a window
                 t_probe = time.perf_counter()
-                await self._idle_probes(frame, action)
+                await self._probes(frame, action)
                 waited += time.perf_counter() - t_probe  # model work, not framework
             self._log_frame(frame)
             d = await ex.decide(frame, action, sched.policy.name)
-            self.stats.decisions += 1
-            self.stats.offloaded += d.location == msgs.Location.LOCATION_EDGE
-            self.stats.fallbacks += d.fallback != msgs.NavDecision.Fallback.FALLBACK_NONE
             sched.on_decision(d.steering_rad, d.collision_prob)
-            self.stats.pending[d.capture_time_ns] = d
-            if not fc.submit(d):
-                self.log.write("/nav/decision", self.stats.pending.pop(d.capture_time_ns))
+            for refused in ledger.on_ready(d, fc.submit(d)):
+                self.log.write("/nav/decision", refused)
             self.stats.overhead_s.append(time.perf_counter() - t_iter - waited - ex.last_work_s)
 
-    async def _idle_probes(self, frame: CameraFrame, action: Action) -> None:
-        """Once a window: complexity (448 vs 112 px on this frame) and, while computing
-        on board, a background offload that keeps the bandwidth estimate alive."""
-        assert self.local and self.scheduler and self.executor
-        if action.offload:
-            # The onboard computer idles while the edge works: probe alongside.
-            self._spawn(self._complexity(frame), "complexity probe")
-        else:
+    async def _probes(self, frame: CameraFrame, action: Action) -> None:
+        """The window's probes (``plan_probes``): complexity, and the link while on board."""
+        assert self.scheduler and self.executor
+        plan = plan_probes(
+            action,
+            observes_complexity=observes_complexity(self.scheduler.policy),
+            has_edge=self.client is not None,
+            now_ns=self.clock.now_ns(),
+            last_offload_ns=self.executor.last_offload_ns,
+            tau_ns=self.scheduler.tau_ns,
+        )
+        if plan.complexity and plan.complexity_blocks:
             await self._complexity(frame)
-            ex = self.executor
-            if (
-                self.client is not None
-                and self.clock.now_ns() - ex.last_offload_ns > self.scheduler.tau_ns
-            ):
-                self._spawn(self._bandwidth_probe(frame), "bandwidth probe")
+        elif plan.complexity:
+            self._spawn(self._complexity(frame), "complexity probe")
+        if plan.bandwidth:
+            self._spawn(self._bandwidth_probe(frame), "bandwidth probe")
 
     async def _complexity(self, frame: CameraFrame) -> None:
         assert self.local and self.scheduler
-        from onboard.profiler import complexity_from_probe
-
         high, low = await self.local.probe(frame.image)
         self.scheduler.on_complexity(
             complexity_from_probe(
@@ -374,13 +386,8 @@ class OnboardApp:
         assert self.log
         self.stats.setpoints += 1
         self.log.write("/control/setpoint", sp)
-        d = self.stats.pending.pop(sp.decision_capture_time_ns, None)
-        if d is not None:
-            d.applied_time_ns = sp.timestamp_ns
+        for d in self.stats.ledger.on_setpoint(sp.decision_capture_time_ns, sp.timestamp_ns):
             self.log.write("/nav/decision", d)
-            # Older decisions still pending were superseded before their first setpoint.
-            for k in [k for k in self.stats.pending if k < sp.decision_capture_time_ns]:
-                self.log.write("/nav/decision", self.stats.pending.pop(k))
 
     def _on_mode_change(self, change: msgs.FlightModeChange) -> None:
         if self.log is not None:
@@ -395,29 +402,9 @@ class OnboardApp:
             stamped.timestamp_ns = self.clock.now_ns()  # the edge's clock is not ours
             self.log.write("/edge/allocation", stamped)
 
-    def _on_transfer(self, t: TransferSample) -> None:
-        assert self.scheduler and self.log
-        bw = self.scheduler.bandwidth
-        if t.ok and math.isfinite(t.edge_time_s):
-            sample = bw.on_transfer(t.request_bytes, t.rtt_s, t.edge_time_s, t.t_ns)
-        else:
-            bw.on_failure(t.request_bytes, t.rtt_s, t.t_ns)
-            sample = math.nan
-        self.log.write(
-            "/link/sample",
-            msgs.LinkSample(
-                timestamp_ns=t.t_ns,
-                bandwidth_mbit_s=sample,
-                rtt_s=t.rtt_s,
-                loss_frac=math.nan,
-                source="transfer",
-                bytes=t.request_bytes,
-            ),
-        )
-
-    def _bandwidth_now(self) -> float:
-        assert self.scheduler
-        return self.scheduler.bandwidth.value(self.clock.now_ns())
+    def _on_link_sample(self, sample: msgs.LinkSample) -> None:
+        if self.log is not None:
+            self.log.write("/link/sample", sample)
 
     async def _log_vehicle_state(self) -> None:
         assert self.fc and self.log

@@ -7,6 +7,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from a3d.scheduler.latency import DEFAULT_EDGE_PROFILE
 from a3d.timing import TAU_S
 
 
@@ -93,6 +94,12 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         default=None,
         help="onboard profile (up_core, jetson_nano or a file) to pad local "
         "inference to, so a desk machine behaves like the drone's computer",
+    )
+    g.add_argument(
+        "--edge-profile",
+        default=DEFAULT_EDGE_PROFILE,
+        help="edge device profile (or a file): the edge latencies the dynamic policy "
+        "expects at the allocated cores",
     )
     g = f.add_argument_group("scheduler")
     g.add_argument("--policy", choices=POLICY_NAMES, default="a3d")
@@ -190,6 +197,7 @@ def _cmd_fly(ns: argparse.Namespace) -> int:
         altitude_m=ns.altitude,
         yaw_gain_per_s=ns.yaw_gain,
         device_profile=ns.device_profile,
+        edge_profile=ns.edge_profile,
         engine=ns.engine,
         weights=ns.weights,
         threads=ns.threads,

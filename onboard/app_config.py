@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from a3d.scheduler.actions import Action
+from a3d.scheduler.latency import DEFAULT_EDGE_PROFILE
 from a3d.timing import TAU_S
 
 
@@ -25,6 +26,7 @@ class OnboardConfig:
     altitude_m: float = 2.5
     yaw_gain_per_s: float = 1.0
     device_profile: str | None = None  # onboard profile to pad local inference to
+    edge_profile: str = DEFAULT_EDGE_PROFILE  # the edge's latencies, for Dynamic's rule
     engine: str = "fastest"
     weights: Path | None = None  # a weight set folder; None: the shipped model
     threads: int = 1

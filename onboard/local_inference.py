@@ -20,6 +20,10 @@ import numpy.typing as npt
 from a3d.device_profile import OnboardProfile
 from a3d.nav.engines import NavEngine, NavOutput
 
+# EIE's complexity (Eq. 3): the highest against the lowest resolution.
+PROBE_HIGH_PX = 448
+PROBE_LOW_PX = 112
+
 
 @dataclass(frozen=True)
 class LocalResult:
@@ -56,14 +60,27 @@ class LocalInference:
             self.busy = False
         return LocalResult(out, compute, loop.time() - start)
 
+    def probe_s(self) -> float:
+        """What the complexity probe costs on the profiled computer (0 without a profile:
+        then it takes what it takes here)."""
+        if self.profile is None:
+            return 0.0
+        return self.profile.latency(PROBE_HIGH_PX) + self.profile.latency(PROBE_LOW_PX)
+
     async def probe(self, image: npt.NDArray[np.uint8]) -> tuple[NavOutput, NavOutput]:
-        """The frame at 448 and at 112 px, unpadded: the complexity probe of idle times."""
+        """The frame at 448 and at 112 px: the complexity probe, padded as two inferences
+        on the profiled computer would take."""
         loop = asyncio.get_running_loop()
+        start = loop.time()
 
         def both() -> tuple[NavOutput, NavOutput]:
-            return self.engine.infer(image, 448), self.engine.infer(image, 112)
+            return self.engine.infer(image, PROBE_HIGH_PX), self.engine.infer(image, PROBE_LOW_PX)
 
-        return await loop.run_in_executor(self._pool, both)
+        out = await loop.run_in_executor(self._pool, both)
+        wait = start + self.probe_s() - loop.time()
+        if wait > 0:
+            await asyncio.sleep(wait)
+        return out
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)

@@ -47,7 +47,6 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -61,19 +60,11 @@ from a3d.curve_keys import KeyPair, load_keypair, load_public_key
 from a3d.errors import ConfigError
 from a3d.msgs import EdgeAllocation, OffloadReply, OffloadRequest
 from a3d.wire import PROTOCOL_VERSION, allocation_prefix
+from onboard.edge_fallback import OffloadStatus, edge_budget_ns, expires, upload_ns
 
 log = logging.getLogger(__name__)
 
-MIN_DEADLINE_AFTER_NS = 1_000_000  # below 1 ms a round trip cannot make it
 _EDGE_RESTART_NS = 60 * 1_000_000_000
-
-
-class OffloadStatus(StrEnum):
-    OK = "ok"
-    EDGE_ERROR = "edge_error"
-    TIMEOUT = "timeout"
-    UNREACHABLE = "unreachable"
-    EXPIRED = "expired"
 
 
 @dataclass(frozen=True)
@@ -359,11 +350,8 @@ class OffloadClient:
             raise RuntimeError("OffloadClient.offload before start()")
         seq = next(self._seq)
         now = self.clock.now_ns()
-        upload_ns = 0
-        if math.isfinite(bandwidth_mbit_s) and bandwidth_mbit_s > 0:
-            upload_ns = round(len(jpeg) * 8 / (bandwidth_mbit_s * 1e6) * 1e9)
-        after_ns = deadline_ns - now - upload_ns
-        if after_ns < MIN_DEADLINE_AFTER_NS:
+        after_ns = edge_budget_ns(deadline_ns, now, len(jpeg), bandwidth_mbit_s)
+        if expires(deadline_ns, now, len(jpeg), bandwidth_mbit_s):
             self.counters.expired += 1
             return OffloadResult(
                 OffloadStatus.EXPIRED,
@@ -373,7 +361,7 @@ class OffloadClient:
                 0,
                 0,
                 f"{(deadline_ns - now) / 1e6:.1f} ms left, upload alone takes "
-                f"{upload_ns / 1e6:.1f} ms",
+                f"{upload_ns(len(jpeg), bandwidth_mbit_s) / 1e6:.1f} ms",
             )
         header = OffloadRequest(
             protocol_version=self.config.protocol_version,

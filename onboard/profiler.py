@@ -18,7 +18,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from a3d import msgs
 from a3d.eie import complexity, dynamics
+from onboard.edge_fallback import OffloadStatus
 
 NS = 1_000_000_000
 
@@ -57,11 +59,38 @@ class BandwidthEstimator:
             self.estimate_mbit_s = bound
         self.last_sample_ns = t_ns
 
+    def on_offload(
+        self, status: OffloadStatus, nbytes: int, waited_s: float, edge_time_s: float, t_ns: int
+    ) -> float:
+        """Account one offload by its outcome; returns its sample (NaN when none).
+
+        Any reply (an error reply too: the edge answers only once the whole request is in)
+        is a sample of the link; a timeout bounds the estimate from above; a request that
+        was never sent says nothing about the link.
+        """
+        if status in (OffloadStatus.OK, OffloadStatus.EDGE_ERROR):
+            return self.on_transfer(nbytes, waited_s, edge_time_s, t_ns)
+        if status is OffloadStatus.TIMEOUT:
+            self.on_failure(nbytes, waited_s, t_ns)
+        return math.nan
+
     def stale(self, t_ns: int) -> bool:
         return self.samples == 0 or (t_ns - self.last_sample_ns) > self.max_age_s * NS
 
     def value(self, t_ns: int) -> float:
         return math.nan if self.stale(t_ns) else self.estimate_mbit_s
+
+
+def link_sample(t_ns: int, sample_mbit_s: float, waited_s: float, nbytes: int) -> msgs.LinkSample:
+    """The log record of one offload transfer (``/link/sample``, source ``transfer``)."""
+    return msgs.LinkSample(
+        timestamp_ns=t_ns,
+        bandwidth_mbit_s=sample_mbit_s,
+        rtt_s=waited_s,
+        loss_frac=math.nan,
+        source="transfer",
+        bytes=nbytes,
+    )
 
 
 @dataclass

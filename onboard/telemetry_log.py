@@ -17,7 +17,7 @@ from a3d.clock import Clock
 from a3d.errors import ConfigError
 from a3d.flight_log import BackgroundFlightLog
 from a3d.topics import topic
-from onboard.flight.mavsdk_vehicle import MavsdkVehicle
+from onboard.flight.vehicle import Vehicle
 from onboard.profiler import InterfaceThroughput
 
 
@@ -32,7 +32,7 @@ async def periodic(period_s: float, clock: Clock, fn: Callable[[int], None]) -> 
 
 
 async def log_vehicle_state(
-    vehicle: MavsdkVehicle, log: BackgroundFlightLog, clock: Clock, period_s: float = 0.1
+    vehicle: Vehicle, log: BackgroundFlightLog, clock: Clock, period_s: float = 0.1
 ) -> None:
     """``/vehicle/state`` from MAVSDK's telemetry (nothing until real data has come)."""
 

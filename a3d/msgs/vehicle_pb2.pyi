@@ -59,7 +59,7 @@ class VehicleState(_message.Message):
     def __init__(self, timestamp_ns: _Optional[int] = ..., position_ned_m: _Optional[_Union[_common_pb2.Vector3, _Mapping]] = ..., velocity_ned_m_s: _Optional[_Union[_common_pb2.Vector3, _Mapping]] = ..., roll_rad: _Optional[float] = ..., pitch_rad: _Optional[float] = ..., yaw_rad: _Optional[float] = ..., yaw_rate_rad_s: _Optional[float] = ..., flight_mode: _Optional[_Union[FlightMode, str]] = ..., armed: _Optional[bool] = ..., in_air: _Optional[bool] = ..., battery_remaining_frac: _Optional[float] = ..., sim_time_s: _Optional[float] = ...) -> None: ...
 
 class VelocitySetpoint(_message.Message):
-    __slots__ = ("timestamp_ns", "forward_m_s", "right_m_s", "down_m_s", "yaw_rate_rad_s", "decision_capture_time_ns", "hover")
+    __slots__ = ("timestamp_ns", "forward_m_s", "right_m_s", "down_m_s", "yaw_rate_rad_s", "decision_capture_time_ns", "hover", "altitude_m")
     TIMESTAMP_NS_FIELD_NUMBER: _ClassVar[int]
     FORWARD_M_S_FIELD_NUMBER: _ClassVar[int]
     RIGHT_M_S_FIELD_NUMBER: _ClassVar[int]
@@ -67,6 +67,7 @@ class VelocitySetpoint(_message.Message):
     YAW_RATE_RAD_S_FIELD_NUMBER: _ClassVar[int]
     DECISION_CAPTURE_TIME_NS_FIELD_NUMBER: _ClassVar[int]
     HOVER_FIELD_NUMBER: _ClassVar[int]
+    ALTITUDE_M_FIELD_NUMBER: _ClassVar[int]
     timestamp_ns: int
     forward_m_s: float
     right_m_s: float
@@ -74,7 +75,8 @@ class VelocitySetpoint(_message.Message):
     yaw_rate_rad_s: float
     decision_capture_time_ns: int
     hover: bool
-    def __init__(self, timestamp_ns: _Optional[int] = ..., forward_m_s: _Optional[float] = ..., right_m_s: _Optional[float] = ..., down_m_s: _Optional[float] = ..., yaw_rate_rad_s: _Optional[float] = ..., decision_capture_time_ns: _Optional[int] = ..., hover: _Optional[bool] = ...) -> None: ...
+    altitude_m: float
+    def __init__(self, timestamp_ns: _Optional[int] = ..., forward_m_s: _Optional[float] = ..., right_m_s: _Optional[float] = ..., down_m_s: _Optional[float] = ..., yaw_rate_rad_s: _Optional[float] = ..., decision_capture_time_ns: _Optional[int] = ..., hover: _Optional[bool] = ..., altitude_m: _Optional[float] = ...) -> None: ...
 
 class FlightModeChange(_message.Message):
     __slots__ = ("timestamp_ns", "previous", "current", "reason")

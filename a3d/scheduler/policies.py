@@ -80,6 +80,12 @@ class DynamicPolicy:
         return OFFLOAD_448_Q95 if edge < local else LOCAL_448
 
 
+def observes_complexity(policy: Policy) -> bool:
+    """Whether the policy's state includes EIE's complexity c (so the drone must probe it:
+    one frame at 448 and at 112 px each window). The baselines ignore c."""
+    return getattr(policy, "encoding", None) == "eie"
+
+
 def make_policy(
     name: str,
     *,

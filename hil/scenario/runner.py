@@ -331,6 +331,7 @@ class HilFlight:
                 yaw_gain=s.yaw_gain_per_s,
                 altitude=s.altitude_m,
                 device_profile=s.device_profile,
+                edge_profile=s.edge_profile,
                 log=d.raw_log,
                 record=f"/sim/vehicle_pose@{net.pose_local}",
                 attach=map_path,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -18,6 +19,9 @@ class FlightConfig:
     stall_action_after_s: float = 5.0  # no fresh decision this long: hold/land
     loop_stall_hover_s: float = 0.3  # event loop blocked this long: the guard hovers
     loop_stall_action_s: float = 2.0  # blocked this long: the guard holds/lands
+    # No autopilot heartbeat this long: the vehicle link is lost (PX4 and MAVSDK count a
+    # link as lost after 1-3 s of silence); commanding ends, the flight ends.
+    link_timeout_s: float = 2.0
     hold_altitude: bool = True
     connect_timeout_s: float = 30.0
     health_timeout_s: float = 60.0
@@ -36,6 +40,8 @@ class FlightConfig:
             raise ConfigError(f"stall_action {self.stall_action!r} must be 'hold' or 'land'")
         if not 0 < self.loop_stall_hover_s < self.loop_stall_action_s:
             raise ConfigError("need 0 < loop_stall_hover_s < loop_stall_action_s")
+        if not (math.isfinite(self.link_timeout_s) and 0.5 <= self.link_timeout_s <= 60.0):
+            raise ConfigError(f"link_timeout_s {self.link_timeout_s} must be within 0.5..60 s")
         if not self.stall_action_after_s > self.law.decision_timeout_s:
             raise ConfigError("stall_action_after_s must exceed the law's decision_timeout_s")
 

@@ -32,30 +32,28 @@ import asyncio
 import contextlib
 import logging
 import math
-import time
 from collections.abc import Callable
 
 from a3d import msgs
 from a3d.clock import Clock, MonotonicClock
 from a3d.errors import A3DError, ConfigError
-from onboard.flight.command_law import (
-    BodySetpoint,
-    CommandLaw,
-    Decision,
-    from_nav_decision,
-)
+from onboard.flight.command_law import BodySetpoint, Decision, from_nav_decision
 from onboard.flight.config import FlightConfig, FlightControllerError, State
-from onboard.flight.mavsdk_vehicle import MavsdkVehicle, VehicleError
 from onboard.flight.stall_guard import LoopStallGuard
+from onboard.flight.supervisor import (
+    OFFBOARD,
+    OffboardSupervisor,
+    Telemetry,
+    Tick,
+    is_alarm,
+    mode_change_reason,
+)
+from onboard.flight.vehicle import Vehicle, VehicleError
 
 log = logging.getLogger(__name__)
-
-OFFBOARD = msgs.FlightMode.FLIGHT_MODE_OFFBOARD
-_PILOT_MODES = (
-    msgs.FlightMode.FLIGHT_MODE_POSCTL,
-    msgs.FlightMode.FLIGHT_MODE_ALTCTL,
-    msgs.FlightMode.FLIGHT_MODE_MANUAL,
-)
+NS = 1_000_000_000
+# Altitude telemetry older than this is not used for the altitude hold.
+ALTITUDE_FRESH_NS = NS
 
 
 class FlightController:
@@ -64,17 +62,21 @@ class FlightController:
         config: FlightConfig | None = None,
         *,
         clock: Clock | None = None,
-        vehicle: MavsdkVehicle | None = None,
+        vehicle: Vehicle | None = None,
     ) -> None:
         self.cfg = config or FlightConfig()
         self.clock = clock or MonotonicClock()
-        self.vehicle = vehicle or MavsdkVehicle()
-        self.law = CommandLaw(self.cfg.law)
+        if vehicle is None:
+            from onboard.flight.mavsdk_vehicle import MavsdkVehicle
+
+            vehicle = MavsdkVehicle(self.clock.now_ns)
+        self.vehicle = vehicle
+        self.supervisor = OffboardSupervisor(self.cfg)
+        self.law = self.supervisor.law
         self.on_setpoint: list[Callable[[msgs.VelocitySetpoint], None]] = []
         self.on_mode_change: list[Callable[[msgs.FlightModeChange], None]] = []
         self.state = State.IDLE
         self.release_reason = ""
-        self.target_altitude_m: float | None = None
         # Read and written from MAVSDK's thread and the guard thread: plain attributes
         # whose single assignments are atomic under the GIL.
         self._commanding = False
@@ -87,10 +89,7 @@ class FlightController:
         self._stall_task: asyncio.Task[None] | None = None
         self._guard: LoopStallGuard | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._offboard_started_ns = 0
         self._guard_reason = ""
-        self._scripted: BodySetpoint | None = None
-        self._scripted_ns = 0
         self.setpoints_sent = 0
         self.decisions_rejected = 0
 
@@ -103,6 +102,14 @@ class FlightController:
     @property
     def flight_mode(self) -> msgs.FlightMode:
         return self._mode
+
+    @property
+    def target_altitude_m(self) -> float | None:
+        return self.supervisor.target_altitude_m
+
+    @property
+    def link_lost(self) -> bool:
+        return self.release_reason.startswith("vehicle link lost")
 
     # --- connection -------------------------------------------------------------------------
 
@@ -127,22 +134,14 @@ class FlightController:
                 self._loop.call_soon_threadsafe(self._mode_changed, previous, fm, t_ns)
 
     def _mode_changed(self, previous: msgs.FlightMode, current: msgs.FlightMode, t_ns: int) -> None:
-        if self._guard_reason and previous == OFFBOARD:
-            reason = self._guard_reason
-        elif current in self._expected_modes:
-            reason = "commanded by the flight controller"
-        elif previous == OFFBOARD and current in _PILOT_MODES:
-            reason = "pilot takeover"
-        elif previous == OFFBOARD:
-            reason = "left offboard: autopilot failsafe or ground station"
-        else:
-            reason = ""
+        reason = mode_change_reason(previous, current, self._expected_modes, self._guard_reason)
         if previous == OFFBOARD and self.state is State.OFFBOARD and not self._commanding:
             self._release(reason or "left offboard")
         change = msgs.FlightModeChange(
             timestamp_ns=t_ns, previous=previous, current=current, reason=reason
         )
-        log.info(
+        log.log(
+            logging.WARNING if is_alarm(reason) else logging.INFO,
             "flight mode %s -> %s %s",
             msgs.FlightMode.Name(previous),
             msgs.FlightMode.Name(current),
@@ -154,6 +153,7 @@ class FlightController:
     def _release(self, reason: str) -> None:
         """Commanding is over for this flight; the pilot or the autopilot has the drone."""
         self._commanding = False
+        self.supervisor.release(reason)
         if self.state is State.OFFBOARD:
             self.state = State.RELEASED
             self.release_reason = reason
@@ -193,7 +193,7 @@ class FlightController:
         except BaseException:
             await self._abort_bring_up()
             raise
-        self.target_altitude_m = altitude_m
+        self.supervisor.target_altitude_m = altitude_m
         self.state = State.AIRBORNE
 
     async def _abort_bring_up(self) -> None:
@@ -214,17 +214,16 @@ class FlightController:
         v = self.vehicle
         if self.state is State.CONNECTED and v.armed.value and v.in_air.value:
             pos = v.position.value
-            self.target_altitude_m = pos.relative_altitude_m if pos is not None else None
+            self.supervisor.target_altitude_m = pos.relative_altitude_m if pos else None
             self.state = State.AIRBORNE
         if self.state is not State.AIRBORNE:
             raise FlightControllerError(
                 f"start_offboard needs an airborne vehicle, not {self.state.value}"
             )
-        self.law.reset()
+        self.supervisor.start(self.clock.now_ns(), self.supervisor.target_altitude_m)
         self._offboard_confirmed = False
         self._commanding = True
-        self._offboard_started_ns = self.clock.now_ns()
-        self._last_tick_ns = time.monotonic_ns()
+        self._last_tick_ns = self.clock.now_ns()
         # The keeper streams (a hover: no decision yet) before and while the switch happens.
         self._keeper = asyncio.create_task(self._keep(), name="setpoint-keeper")
         try:
@@ -262,6 +261,7 @@ class FlightController:
             action=self._guard_action,
             hover_after_s=self.cfg.loop_stall_hover_s,
             action_after_s=self.cfg.loop_stall_action_s,
+            now_ns=self.clock.now_ns,
         )
         self._guard.start()
 
@@ -283,40 +283,17 @@ class FlightController:
         are clipped to the law's limits; a NaN is refused.
         """
         vals = (forward_m_s, right_m_s, down_m_s, yaw_rate_rad_s)
-        if not all(math.isfinite(x) for x in vals):
+        if not self.supervisor.submit_velocity(*vals, self.clock.now_ns()):
             self.decisions_rejected += 1
             log.warning("scripted velocity refused: not finite: %s", vals)
             return False
-        c = self.cfg.law
-        vmax, zmax, rmax = c.v_max_m_s, c.vertical_speed_max_m_s, c.yaw_rate_max_rad_s
-        n = math.hypot(forward_m_s, right_m_s)
-        k = vmax / n if n > vmax else 1.0
-        self._scripted = BodySetpoint(
-            forward_m_s * k,
-            right_m_s * k,
-            max(-zmax, min(zmax, down_m_s)),
-            max(-rmax, min(rmax, yaw_rate_rad_s)),
-            False,
-            0,
-        )
-        self._scripted_ns = self.clock.now_ns()
         self._wake.set()
         return True
-
-    def _setpoint(self, now_ns: int, altitude_m: float | None) -> BodySetpoint:
-        law_sp = self.law.setpoint(now_ns, altitude_m, self.target_altitude_m)
-        sc = self._scripted
-        newest = self.law.newest
-        if sc is None or (newest is not None and newest.ready_time_ns > self._scripted_ns):
-            return law_sp
-        if now_ns - self._scripted_ns > self.cfg.law.decision_timeout_s * 1e9:
-            return law_sp  # stale: the law's hover (with its altitude hold)
-        return sc
 
     def submit(self, decision: msgs.NavDecision | Decision) -> bool:
         """Give the newest decision to the keeper; it is applied at once. Never blocks."""
         d = decision if isinstance(decision, Decision) else from_nav_decision(decision)
-        why = self.law.update(d, self.clock.now_ns())
+        why = self.supervisor.submit(d, self.clock.now_ns())
         if why:
             self.decisions_rejected += 1
             log.warning("decision refused: %s", why)
@@ -324,90 +301,56 @@ class FlightController:
         self._wake.set()
         return True
 
+    def telemetry(self, now_ns: int) -> Telemetry:
+        """What the keeper knows of the vehicle now: a fresh altitude, the link's age."""
+        alt = None
+        pos = self.vehicle.position
+        if self.cfg.hold_altitude and pos.value is not None:
+            if now_ns - pos.received_ns < ALTITUDE_FRESH_NS:
+                alt = pos.value.relative_altitude_m
+        return Telemetry(alt, self.vehicle.last_heard_ns)
+
     async def _keep(self) -> None:
-        loop = asyncio.get_running_loop()
-        period = 1.0 / self.cfg.setpoint_rate_hz
-        deadline = loop.time()
         while self._commanding:
             self._wake.clear()
             now_ns = self.clock.now_ns()
-            alt = None
-            pos = self.vehicle.position
-            if (
-                self.cfg.hold_altitude
-                and pos.value is not None
-                and time.monotonic_ns() - pos.received_ns < 1e9
-            ):
-                alt = pos.value.relative_altitude_m
-            sp = self._setpoint(now_ns, alt)
+            tel = self.telemetry(now_ns)
+            tick = self.supervisor.tick(now_ns, tel)
+            if tick.release_reason:
+                self._end_by_supervisor(tick)
+                break
             if not self._still_commanding():
                 break  # the mode changed while we computed: not one more setpoint
+            sp = tick.setpoint
             self.vehicle.send_velocity_body(
                 sp.forward_m_s, sp.right_m_s, sp.down_m_s, sp.yaw_rate_rad_s
             )
-            self._last_tick_ns = time.monotonic_ns()
+            self._last_tick_ns = self.clock.now_ns()
             self.setpoints_sent += 1
-            msg = msgs.VelocitySetpoint(
-                timestamp_ns=now_ns,
-                forward_m_s=sp.forward_m_s,
-                right_m_s=sp.right_m_s,
-                down_m_s=sp.down_m_s,
-                yaw_rate_rad_s=sp.yaw_rate_rad_s,
-                decision_capture_time_ns=sp.decision_capture_time_ns,
-                hover=sp.hover,
-            )
+            msg = setpoint_message(now_ns, sp, tel.altitude_m)
             for cb in self.on_setpoint:
                 cb(msg)
-            self._check_decision_stall(now_ns)
-            # Absolute deadlines; a decision arriving early re-phases the stream from now.
-            deadline += period
-            now = loop.time()
-            if deadline < now:
-                deadline = now + period if now - deadline > period else deadline + period
-            # Wake exactly when the output would change by itself (a decision goes stale),
-            # so the hover goes out at the limit, not up to a period after it.
-            change_s = self._next_change_ns(now_ns)
-            wake_at = deadline
-            if change_s is not None:
-                wake_at = min(deadline, loop.time() + (change_s - self.clock.now_ns()) / 1e9 + 1e-4)
-            try:
-                await asyncio.wait_for(self._wake.wait(), max(0.0, wake_at - loop.time()))
-                deadline = loop.time()  # woken by a decision: send it now
-            except TimeoutError:
-                if wake_at < deadline:
-                    deadline = loop.time()  # gone stale: send the hover now, re-phase
+            timeout_s = max(0.0, (tick.next_wake_ns - self.clock.now_ns()) / NS)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._wake.wait(), timeout_s)
 
-    def _next_change_ns(self, now_ns: int) -> int | None:
-        """When the setpoint would change without new input (a decision timing out)."""
-        timeout_ns = round(self.cfg.law.decision_timeout_s * 1e9)
-        times = []
-        newest = self.law.newest
-        if newest is not None:
-            times.append(newest.ready_time_ns + timeout_ns)
-        if self._scripted is not None:
-            times.append(self._scripted_ns + timeout_ns)
-        future = [t for t in times if t >= now_ns]
-        return min(future) if future else None
-
-    def _check_decision_stall(self, now_ns: int) -> None:
-        newest = self.law.newest
-        since_ns = max(
-            newest.ready_time_ns if newest else 0, self._scripted_ns, self._offboard_started_ns
+    def _end_by_supervisor(self, tick: Tick) -> None:
+        """The supervisor ended commanding: a stall (hold or land now) or a lost link."""
+        self._commanding = False
+        if tick.stall_action is None:
+            log.error("%s: commanding stops", tick.release_reason)
+            self._release(tick.release_reason)
+            return
+        log.error("app stalled: %s", tick.release_reason)
+        self._expected_modes = {
+            msgs.FlightMode.FLIGHT_MODE_HOLD
+            if tick.stall_action == "hold"
+            else msgs.FlightMode.FLIGHT_MODE_LAND
+        }
+        self._release(tick.release_reason)
+        self._stall_task = asyncio.create_task(
+            self.vehicle.action(tick.stall_action, self.cfg.command_timeout_s)
         )
-        if self._stall_task is None and now_ns - since_ns > self.cfg.stall_action_after_s * 1e9:
-            self._commanding = False
-            why = f"no fresh decision for {self.cfg.stall_action_after_s:g} s"
-            why += f": {self.cfg.stall_action}"
-            log.error("app stalled: %s", why)
-            self._expected_modes = {
-                msgs.FlightMode.FLIGHT_MODE_HOLD
-                if self.cfg.stall_action == "hold"
-                else msgs.FlightMode.FLIGHT_MODE_LAND
-            }
-            self._release(why)
-            self._stall_task = asyncio.create_task(
-                self.vehicle.action(self.cfg.stall_action, self.cfg.command_timeout_s)
-            )
 
     def _still_commanding(self) -> bool:
         """Re-read the flag another thread may have cleared since the loop last looked."""
@@ -453,6 +396,22 @@ class FlightController:
         self.vehicle.on_flight_mode = None
         self.vehicle.close()
         self.state = State.CLOSED
+
+
+def setpoint_message(
+    t_ns: int, sp: BodySetpoint, altitude_m: float | None = None
+) -> msgs.VelocitySetpoint:
+    """The log record of one setpoint, with the altitude the law saw (for replay)."""
+    return msgs.VelocitySetpoint(
+        timestamp_ns=t_ns,
+        forward_m_s=sp.forward_m_s,
+        right_m_s=sp.right_m_s,
+        down_m_s=sp.down_m_s,
+        yaw_rate_rad_s=sp.yaw_rate_rad_s,
+        decision_capture_time_ns=sp.decision_capture_time_ns,
+        hover=sp.hover,
+        altitude_m=math.nan if altitude_m is None else altitude_m,
+    )
 
 
 __all__ = ["FlightConfig", "FlightController", "FlightControllerError", "State"]

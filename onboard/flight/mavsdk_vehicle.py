@@ -26,11 +26,10 @@ import threading
 import time
 from collections.abc import Awaitable, Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
-from typing import Any, Generic, TypeVar
+from typing import Any, TypeVar
 
 from a3d import msgs
-from a3d.errors import A3DError
+from onboard.flight.vehicle import Latest, Position, VehicleError
 
 log = logging.getLogger(__name__)
 
@@ -57,72 +56,11 @@ def to_flight_mode(mavsdk_mode: int) -> msgs.FlightMode:
     return _MODES.get(int(mavsdk_mode), msgs.FlightMode.FLIGHT_MODE_UNKNOWN)
 
 
-class VehicleError(A3DError):
-    """A command the vehicle refused or did not answer; the message says which and why."""
-
-
-class Latest(Generic[T]):
-    """A latest-value mailbox written from MAVSDK's threads, read in the event loop.
-
-    ``value`` is None until real data has arrived (unlike MAVSDK's cached getters);
-    ``changed`` wakes waiters on every new value.
-    """
-
-    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
-        self._loop = loop
-        self.value: T | None = None
-        self.received_ns = 0
-        self.count = 0
-        self._waiters: set[asyncio.Future[None]] = set()
-
-    def put(self, value: T) -> None:
-        """Called on a MAVSDK thread."""
-        # A callback racing the loop's end (close() not yet called) has nowhere to go.
-        with contextlib.suppress(RuntimeError):
-            self._loop.call_soon_threadsafe(self._set, value, time.monotonic_ns())
-
-    def _set(self, value: T, t_ns: int) -> None:
-        self.value = value
-        self.received_ns = t_ns
-        self.count += 1
-        for w in list(self._waiters):
-            if not w.done():
-                w.set_result(None)
-
-    async def wait_for(self, pred: Callable[[T], bool], timeout_s: float, what: str) -> T:
-        """The first value (current or future) for which ``pred`` holds; VehicleError on timeout."""
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        while True:
-            v = self.value
-            if v is not None and pred(v):
-                return v
-            remaining = deadline - loop.time()
-            if remaining <= 0:
-                raise VehicleError(
-                    f"timed out after {timeout_s:g} s waiting for {what} (last: {v})"
-                )
-            fut: asyncio.Future[None] = loop.create_future()
-            self._waiters.add(fut)
-            try:
-                with contextlib.suppress(asyncio.TimeoutError):
-                    await asyncio.wait_for(fut, remaining)
-            finally:
-                self._waiters.discard(fut)
-
-
-@dataclass(frozen=True)
-class Position:
-    latitude_deg: float
-    longitude_deg: float
-    absolute_altitude_m: float
-    relative_altitude_m: float
-
-
 class MavsdkVehicle:
     """One autopilot through MAVSDK: connect, telemetry mailboxes, commands, setpoints."""
 
-    def __init__(self) -> None:
+    def __init__(self, now_ns: Callable[[], int] = time.monotonic_ns) -> None:
+        self._now_ns = now_ns
         self._mavsdk: Any = None
         self._system: Any = None  # the synchronous mavsdk.System
         self._plugins: dict[str, Any] = {}
@@ -140,6 +78,7 @@ class MavsdkVehicle:
         self.attitude_rad: Latest[tuple[float, float, float]]  # roll, pitch, yaw
         self.battery_frac: Latest[float]
         self.on_flight_mode: Callable[[msgs.FlightMode], None] | None = None
+        self._boxes: list[Latest[Any]] = []
         self.setpoints_sent = 0
         self.setpoint_errors = 0
 
@@ -155,9 +94,9 @@ class MavsdkVehicle:
         from mavsdk.plugins.telemetry import Telemetry
 
         self.loop = loop = asyncio.get_running_loop()
-        self.flight_mode, self.armed, self.in_air = Latest(loop), Latest(loop), Latest(loop)
-        self.position, self.health = Latest(loop), Latest(loop)
-        self.ned, self.attitude_rad, self.battery_frac = Latest(loop), Latest(loop), Latest(loop)
+        self.flight_mode, self.armed, self.in_air = self._mailboxes(loop, 3)
+        self.position, self.health = self._mailboxes(loop, 2)
+        self.ned, self.attitude_rad, self.battery_frac = self._mailboxes(loop, 3)
         cfg = Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
         self._mavsdk = Mavsdk(cfg)
         try:
@@ -189,6 +128,17 @@ class MavsdkVehicle:
                 )
             ),
         )
+
+    def _mailboxes(self, loop: asyncio.AbstractEventLoop, n: int) -> list[Latest[Any]]:
+        boxes: list[Latest[Any]] = [Latest(loop, self._now_ns) for _ in range(n)]
+        self._boxes.extend(boxes)
+        return boxes
+
+    @property
+    def last_heard_ns(self) -> int | None:
+        """When anything last arrived from the autopilot (None before the first)."""
+        heard = [b.received_ns for b in self._boxes if b.count]
+        return max(heard) if heard else None
 
     def _subscribe_log_telemetry(self, tel: Any) -> None:
         def ned(pv: Any, _: Any) -> None:

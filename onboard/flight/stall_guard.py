@@ -30,6 +30,7 @@ class LoopStallGuard:
         hover_after_s: float,
         action_after_s: float,
         check_every_s: float = 0.05,
+        now_ns: Callable[[], int] = time.monotonic_ns,
     ) -> None:
         if not 0 < hover_after_s < action_after_s:
             raise ValueError("the guard needs 0 < hover_after_s < action_after_s")
@@ -40,6 +41,7 @@ class LoopStallGuard:
         self.hover_after_s = hover_after_s
         self.action_after_s = action_after_s
         self._check_every_s = check_every_s
+        self._now_ns = now_ns  # the clock the keeper stamps its ticks with
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="flight-stall-guard", daemon=True)
         self.hovers = 0
@@ -60,7 +62,7 @@ class LoopStallGuard:
             if not self._commanding():
                 hovered = acted = False
                 continue
-            age_s = (time.monotonic_ns() - self._last_tick_ns()) / 1e9
+            age_s = (self._now_ns() - self._last_tick_ns()) / 1e9
             self.stalled_s = max(self.stalled_s, age_s)
             if age_s < self.hover_after_s:
                 hovered = acted = False

@@ -15,7 +15,8 @@ from a3d.nav.edge_view import decode_gray_jpeg, encode_for_edge
 from a3d.nav.engines import load_engine
 from a3d.scheduler.actions import Action
 from onboard.camera.base import CameraFrame
-from onboard.executor import Executor, ExecutorConfig, TransferSample
+from onboard.edge_fallback import FallbackConfig
+from onboard.executor import Executor
 from onboard.local_inference import LocalInference
 from onboard.offload_client import OffloadClient, OffloadClientConfig
 from tests.groundstation.edge_harness import client, frame, running_server, slow_profile
@@ -34,13 +35,13 @@ def local() -> LocalInference:
 
 
 def test_offload_then_local_when_asked(local: LocalInference) -> None:
-    samples: list[TransferSample] = []
+    samples: list[msgs.LinkSample] = []
 
     async def run() -> None:
         async with running_server() as server, client(server) as c:
             # A deadline no loaded CI machine misses: this test is about the happy path.
-            cfg = ExecutorConfig(offload_deadline_s=10.0)
-            ex = Executor(local, c, MonotonicClock(), cfg, on_transfer=samples.append)
+            cfg = FallbackConfig(offload_deadline_s=10.0)
+            ex = Executor(local, c, MonotonicClock(), cfg, on_link_sample=samples.append)
             f = _frame()
             d = await ex.decide(f, EDGE, "fixed")
             assert d.location == msgs.Location.LOCATION_EDGE and d.fallback == FB.FALLBACK_NONE
@@ -56,7 +57,8 @@ def test_offload_then_local_when_asked(local: LocalInference) -> None:
             onboard = await ex.decide(f, Action(448, False, 0))
             assert onboard.location == msgs.Location.LOCATION_ONBOARD
             assert onboard.sent_time_ns == 0 and onboard.request_bytes == 0
-        assert samples and samples[0].ok and samples[0].rtt_s > samples[0].edge_time_s >= 0
+        assert samples and samples[0].bandwidth_mbit_s > 0 and samples[0].rtt_s > 0
+        assert ex.bandwidth.samples == 1  # the same transfer refreshed the estimate
 
     asyncio.run(run())
 
@@ -87,7 +89,7 @@ def test_late_edge_falls_back_by_the_deadline_then_backs_off(
             running_server(device_profile=slow_profile(tmp_path, 2.0)) as server,
             client(server) as c,
         ):
-            cfg = ExecutorConfig(offload_deadline_s=0.2, edge_backoff_s=30.0)
+            cfg = FallbackConfig(offload_deadline_s=0.2, edge_backoff_s=30.0)
             ex = Executor(local, c, MonotonicClock(), cfg)
             loop = asyncio.get_running_loop()
             for i in range(2):
@@ -106,13 +108,13 @@ def test_late_edge_falls_back_by_the_deadline_then_backs_off(
 
 
 def test_probe_measures_the_link(local: LocalInference) -> None:
-    samples: list[TransferSample] = []
+    samples: list[msgs.LinkSample] = []
 
     async def run() -> None:
         async with running_server() as server, client(server) as c:
-            ex = Executor(local, c, MonotonicClock(), on_transfer=samples.append)
+            ex = Executor(local, c, MonotonicClock(), on_link_sample=samples.append)
             res = await ex.probe(np.asarray(frame(2)), 5)
             assert res is not None and res.ok
 
     asyncio.run(run())
-    assert len(samples) == 1 and samples[0].request_bytes > 1000
+    assert len(samples) == 1 and samples[0].bytes > 1000

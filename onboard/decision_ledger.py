@@ -1,0 +1,98 @@
+"""The decision loop's bookkeeping, pure: which decisions are waiting for their first
+setpoint, and what the loop probes once per scheduler window.
+
+The real-time app (``onboard/app.py``) and the virtual-time flight drive the same ledger:
+
+* a decision is *ready* when the executor returns it; the flight controller takes it at
+  once (or refuses it: then it is logged at once, never applied);
+* it is *applied* when the first setpoint that flies on it goes out; it is logged then,
+  with ``applied_time_ns`` set, so the log holds each decision's whole timing trail
+  (end-to-end latency = applied - capture). Older decisions still waiting at that moment
+  were superseded before any setpoint flew on them: logged unapplied;
+* once per scheduler window the loop probes (:func:`plan_probes`): the complexity c of
+  EIE (one frame at 448 and at 112 px on board) when the policy observes it, and, while
+  the window computes on board, one background offload when no transfer has refreshed
+  the bandwidth estimate for tau.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from a3d import msgs
+from a3d.scheduler.actions import Action
+
+_FB = msgs.NavDecision.Fallback
+
+
+@dataclass(frozen=True)
+class ProbePlan:
+    complexity: bool  # run the complexity probe on this frame
+    complexity_blocks: bool  # ... before the decision (on board: the model is busy)
+    bandwidth: bool  # send one background offload to measure the link
+
+
+def plan_probes(
+    action: Action,
+    *,
+    observes_complexity: bool,
+    has_edge: bool,
+    now_ns: int,
+    last_offload_ns: int,
+    tau_ns: int,
+) -> ProbePlan:
+    """What to probe at the first frame of a window (see the module docstring).
+
+    While offloading, the onboard computer idles waiting for the edge: the complexity
+    probe runs alongside. On board it has to run before the window's first decision.
+    """
+    return ProbePlan(
+        complexity=observes_complexity,
+        complexity_blocks=observes_complexity and not action.offload,
+        bandwidth=(not action.offload) and has_edge and now_ns - last_offload_ns > tau_ns,
+    )
+
+
+@dataclass
+class DecisionLedger:
+    pending: dict[int, msgs.NavDecision] = field(default_factory=dict)  # by capture time
+    decisions: int = 0
+    offloaded: int = 0
+    fallbacks: int = 0
+    refused: int = 0
+    _probed_step_ns: int | None = None
+
+    def probe_due(self, step_timestamp_ns: int) -> bool:
+        """True once per scheduler step (named by its state's timestamp)."""
+        if step_timestamp_ns == self._probed_step_ns:
+            return False
+        self._probed_step_ns = step_timestamp_ns
+        return True
+
+    def on_ready(self, d: msgs.NavDecision, accepted: bool) -> list[msgs.NavDecision]:
+        """A decision came out of the executor; ``accepted``: the controller took it.
+        Returns what to log now (a refused decision)."""
+        self.decisions += 1
+        self.offloaded += d.location == msgs.Location.LOCATION_EDGE
+        self.fallbacks += d.fallback != _FB.FALLBACK_NONE
+        if not accepted:
+            self.refused += 1
+            return [d]
+        self.pending[d.capture_time_ns] = d
+        return []
+
+    def on_setpoint(self, decision_capture_time_ns: int, t_ns: int) -> list[msgs.NavDecision]:
+        """A setpoint flying on the decision about that capture went out at ``t_ns``.
+        Returns what to log now: that decision (applied) and the ones it superseded."""
+        d = self.pending.pop(decision_capture_time_ns, None)
+        if d is None:
+            return []
+        d.applied_time_ns = t_ns
+        older = sorted(k for k in self.pending if k < decision_capture_time_ns)
+        return [d] + [self.pending.pop(k) for k in older]
+
+    def drain(self) -> list[msgs.NavDecision]:
+        """At the end: decisions ready but never applied."""
+        out = [self.pending[k] for k in sorted(self.pending)]
+        self.pending.clear()
+        return out
