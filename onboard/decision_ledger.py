@@ -23,6 +23,13 @@ from a3d import msgs
 from a3d.scheduler.actions import Action
 
 _FB = msgs.NavDecision.Fallback
+# The complexity probe (EIE, Eq. 3): one frame at the highest and the lowest resolution.
+PROBE_HIGH_PX = 448
+PROBE_LOW_PX = 112
+# The bandwidth probe: one frame as the edge's ground truth would be sent, with a
+# generous deadline (it measures the link; no decision waits for it).
+BANDWIDTH_PROBE_ACTION = Action(448, True, 95)
+BANDWIDTH_PROBE_DEADLINE_S = 5.0
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,7 @@ from a3d.clock import Clock
 from a3d.nav.edge_view import encode_for_edge
 from a3d.scheduler.actions import Action
 from onboard.camera.base import CameraFrame
+from onboard.decision_ledger import BANDWIDTH_PROBE_ACTION, BANDWIDTH_PROBE_DEADLINE_S
 from onboard.edge_fallback import EdgeFallback, FallbackConfig, OffloadStatus, fallback_reason
 from onboard.local_inference import LocalInference
 from onboard.offload_client import OffloadClient, OffloadResult
@@ -33,9 +34,6 @@ from onboard.profiler import BandwidthEstimator, link_sample
 
 NS = 1_000_000_000
 _FB = msgs.NavDecision.Fallback
-# The bandwidth probe's generous deadline: it measures the link, nothing waits for it.
-PROBE_DEADLINE_S = 5.0
-PROBE_ACTION = Action(448, True, 95)
 
 
 class Executor:
@@ -153,10 +151,12 @@ class Executor:
         self,
         image: npt.NDArray[np.uint8],
         capture_time_ns: int,
-        deadline_s: float = PROBE_DEADLINE_S,
+        deadline_s: float = BANDWIDTH_PROBE_DEADLINE_S,
     ) -> OffloadResult | None:
         """A background offload of a frame at 448 px / JPEG 95, only to measure the link
         (and refresh the allocation) while decisions run on board."""
         if self.client is None or not self.client.connected:
             return None
-        return await self._offload(image, capture_time_ns, PROBE_ACTION, deadline_s=deadline_s)
+        return await self._offload(
+            image, capture_time_ns, BANDWIDTH_PROBE_ACTION, deadline_s=deadline_s
+        )

@@ -19,10 +19,7 @@ import numpy.typing as npt
 
 from a3d.device_profile import OnboardProfile
 from a3d.nav.engines import NavEngine, NavOutput
-
-# EIE's complexity (Eq. 3): the highest against the lowest resolution.
-PROBE_HIGH_PX = 448
-PROBE_LOW_PX = 112
+from onboard.decision_ledger import PROBE_HIGH_PX, PROBE_LOW_PX
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from a3d.scheduler.latency import (
 )
 from hil.sim_env.sim import SimConfig
 from hil.sim_env.table import PredictionTable
+from onboard.edge_fallback import FallbackConfig
 
 TABLE_NAME = "prediction_table.npz"
 
@@ -43,4 +44,4 @@ def sim_config(
     latency = LatencyModel(
         load_onboard_profile(onboard_profile), load_edge_profile(edge_profile), rtt_s
     )
-    return SimConfig(latency, offload_deadline_s=offload_deadline_s)
+    return SimConfig(latency, fallback=FallbackConfig(offload_deadline_s=offload_deadline_s))

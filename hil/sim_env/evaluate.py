@@ -3,8 +3,11 @@
 For each trace, the scenarios are fixed (no randomness): consecutive ``episode_s``
 windows of the trace, each flown on the held-out ("eval") flights of the prediction
 table, with a fixed edge allocation. Every policy flies exactly the same scenarios, and
-``oracle`` takes the best action per step in hindsight (the exact upper bound, since a
-step's outcome depends only on its own action; see :mod:`hil.sim_env.sim`).
+``oracle`` takes the best action per step in hindsight from the state the drone is in
+(a step's decisions depend only on its own action; steps share only what the drone knows,
+its bandwidth estimate and probes, so the oracle is the greedy per-window optimum; see
+:mod:`hil.sim_env.sim`). A policy that does not observe EIE's complexity flies without
+the complexity probe, as on board; the oracle probes, as the learned policy does.
 
 Per (policy, trace): QoN = mean of the step QoNs; latency mean and p95 over all applied
 decisions (end to end); offload ratio = fraction of steps (time) with an edge action.
@@ -12,6 +15,7 @@ decisions (end to end); offload ratio = fraction of steps (time) with an edge ac
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -20,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from a3d.errors import ConfigError
-from a3d.scheduler.policies import Policy
+from a3d.scheduler.policies import Policy, observes_complexity
 from hil.sim_env.env import valid_starts
 from hil.sim_env.sim import DroneSim, SimConfig, WindowResult
 from hil.sim_env.table import PredictionTable
@@ -73,6 +77,13 @@ def scenarios_for_trace(
     return out
 
 
+def drone_for(table: PredictionTable, sim: SimConfig, policy: Policy | None) -> DroneSim:
+    """The simulated drone a policy flies: it probes complexity only if the policy uses it
+    (the oracle stands for the learned policy, which does)."""
+    probes = sim.probe_complexity and (policy is None or observes_complexity(policy))
+    return DroneSim(table, dataclasses.replace(sim, probe_complexity=probes))
+
+
 def run_episode(
     sim: DroneSim, scenario: Scenario, policy: Policy | None, name: str
 ) -> EpisodeRecord:
@@ -113,11 +124,11 @@ def evaluate(
     edge_cores: float = DEFAULT_EVAL_CORES,
 ) -> tuple[list[dict[str, Any]], dict[tuple[str, str], list[EpisodeRecord]]]:
     """Rows (policy-major, then trace) and the episode records behind them."""
-    drone = DroneSim(table, sim)
     rows: list[dict[str, Any]] = []
     records: dict[tuple[str, str], list[EpisodeRecord]] = {}
     scen = {t.name: scenarios_for_trace(table, t, sim, episode_s, edge_cores) for t in traces}
     for pname, pol in policies.items():
+        drone = drone_for(table, sim, pol)
         for t in traces:
             recs = [run_episode(drone, s, pol, pname) for s in scen[t.name]]
             records[(pname, t.name)] = recs

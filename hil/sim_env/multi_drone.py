@@ -1,10 +1,12 @@
 """The multi-drone study of the paper's Sec. VIII-D, in the numerical simulator.
 
 N drones share one edge server of lambda cores. Every tau each drone reports its
-bandwidth (the mean of the window just flown); the allocator (the edge server's own pure
-function, :func:`groundstation.allocator.allocate`) turns the reports into the cores each
-drone is told (its scheduler's ``s``) and the cores its container really gets; then every
-drone's policy picks its action and flies the window with the enforced cores.
+bandwidth (its own estimate, as in its request headers); the edge's allocation round
+(:func:`groundstation.state_sync.plan_round`, the server's own: the allocator, the
+quantisation to kernel steps, the default for an unknown bandwidth) turns the reports into
+the cores each drone is told (its scheduler's ``s``) and the cores its container really
+gets; then every drone's policy picks its action and flies the window with the enforced
+cores.
 
 Allocators: ``a3d`` (Algorithm 1), ``nobounds`` (its initialisation only), ``even``
 (lambda / N, drones told so), ``agnostic`` (lambda / N enforced, drones told lambda).
@@ -19,8 +21,9 @@ import numpy as np
 
 from a3d.errors import ConfigError
 from a3d.scheduler.policies import Policy
-from groundstation.allocator import AllocatorKind, allocate
+from groundstation.allocator import AllocatorKind
 from groundstation.regression import OffloadRegression
+from groundstation.state_sync import AllocationPolicy, plan_round
 from hil.sim_env.env import valid_starts
 from hil.sim_env.sim import DroneSim, SimConfig, WindowResult
 from hil.sim_env.table import PredictionTable
@@ -71,14 +74,16 @@ def fly_fleet(
     for d, t, s, o in zip(drones, traces, starts, trace_offsets_s, strict=True):
         d.reset(s, t, o)
     out = FleetResult(allocator, n, total_cores)
-    for _ in range(steps):
-        # the bandwidth each drone measured over the window it just flew
-        b = np.array([d.observation(0.0).bandwidth_mbit_s for d in drones])
-        alloc = allocate(allocator, b, regression, total_cores)
+    rounds = AllocationPolicy(AllocatorKind(allocator), total_cores, regression, total_cores)
+    ids = [f"d{i}" for i in range(n)]
+    for k in range(steps):
+        # the bandwidth each drone reports: its own estimate
+        b = [d.observation(0.0).bandwidth_mbit_s for d in drones]
+        allocs = plan_round(ids, b, rounds, k, round(k * sim.window_s * 1e9))
         row = []
-        for i, d in enumerate(drones):
-            action = policy.act(d.observation(float(alloc.told_cores[i])))
-            row.append(d.step(action.index, float(alloc.enforced_cores[i])))
+        for d, a in zip(drones, allocs, strict=True):
+            action = policy.act(d.observation(a.allocated_cores))
+            row.append(d.step(action.index, a.enforced_cores))
         out.steps.append(row)
     return out
 

@@ -1,33 +1,41 @@
 """One drone's decision loop, simulated frame by frame over a prediction table. Pure.
 
+The rules are the drone's own: each offload is decided by
+:func:`hil.virtual_offload.offload` with the onboard executor's
+:class:`~onboard.edge_fallback.EdgeFallback` (deadline, expiry at the current bandwidth
+estimate, back-off after failures) and the drone's
+:class:`~onboard.profiler.BandwidthEstimator`; the window's probes follow
+:func:`onboard.decision_ledger.plan_probes`. What the table cannot be is a camera and
+a model: those are the recorded frames and the model's predictions on them.
+
 Within each scheduler step (a window of tau = 5 s) the navigation pipeline runs back to
 back, as on board:
 
 * when the pipeline is free at time t it takes the newest camera frame (captured at
   ``floor(t * fps) / fps``; if that frame was already used it waits for the next one);
 * onboard: the decision is ready after the onboard profile's latency at the resolution;
-  offload: the JPEG is sent at t and has arrived when the trace has delivered its bytes
-  (the bandwidth may change during the transfer), then the round trip and the edge
-  inference at the allocated cores follow;
-* as the onboard executor (``onboard/executor.py``) does: an offload not back within its
-  deadline (default: the onboard latency at the resolution) runs the same frame on board,
-  costing deadline + onboard latency; an edge that gives this drone no cores answers
-  with an error once the JPEG is in, and the frame runs on board at once; after two
-  timeouts in a row the edge is skipped (frames run on board) for a back-off of 2 s;
+  offload: see :mod:`hil.virtual_offload` (upload through the trace, round trip, edge
+  inference at the allocated cores; late, refused, expired or backing off: on board);
+* the window's probes: with ``probe_complexity`` (the policy observes EIE's c), a window
+  computed on board first runs the complexity probe (the frame at 448 and at 112 px on
+  board: the first decision waits for it); while on board with no transfer for tau, one
+  448 px / JPEG 95 background offload refreshes the bandwidth estimate;
 * the decision is applied when it is ready; its error is its steering minus the ground
   truth (448 px / JPEG 95, zero latency) at the frame nearest to the apply time, and the
   next decision starts then.
 
 The step's reward is the QoN (Eq. 2) of the decisions applied inside the window. A step
-is self-contained: its action takes effect at the window's start with a fresh decision
-(and a fresh edge attempt: the back-off does not carry over), and a decision still in
-flight when the window ends is dropped. So a step's outcome depends on its own action
-and the world only, and the best action per step in hindsight (the oracle) is the exact
-optimum of an episode.
+is self-contained in its decisions: its action takes effect at the window's start with
+a fresh decision and a fresh :class:`EdgeFallback` (the back-off does not carry over),
+and a decision still in flight when the window ends is dropped. What carries over is
+what the drone knows: the bandwidth estimate (fed by the window's transfers, as the
+drone's own), the last decision, the dynamics, and when it last offloaded. So the best
+action per step in hindsight (the oracle) is the optimum given that knowledge.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -41,10 +49,18 @@ from a3d.scheduler.latency import LatencyModel
 from a3d.scheduler.observation import SchedulerObservation
 from hil.sim_env.table import TRUTH_ACTION, PredictionTable
 from hil.traces.trace import BandwidthTrace
+from hil.virtual_offload import TraceEdge, offload
+from onboard.decision_ledger import (
+    BANDWIDTH_PROBE_ACTION,
+    BANDWIDTH_PROBE_DEADLINE_S,
+    PROBE_HIGH_PX,
+    PROBE_LOW_PX,
+    plan_probes,
+)
+from onboard.edge_fallback import EdgeFallback, FallbackConfig, OffloadStatus
+from onboard.profiler import BandwidthEstimator
 
-# The onboard executor's defaults (onboard/executor.py, ExecutorConfig).
-EDGE_BACKOFF_S = 2.0
-FAILURES_BEFORE_BACKOFF = 2
+NS = 1_000_000_000
 
 
 @dataclass(frozen=True)
@@ -52,21 +68,18 @@ class SimConfig:
     latency: LatencyModel
     window_s: float = WINDOW_S
     epsilon_rad: float = EPSILON_RAD
-    # None: the onboard latency at the action's resolution, as the onboard executor
-    offload_deadline_s: float | None = None
-    edge_backoff_s: float = EDGE_BACKOFF_S
-    failures_before_backoff: int = FAILURES_BEFORE_BACKOFF
+    fallback: FallbackConfig = field(default_factory=FallbackConfig)
+    # The policy observes EIE's complexity, so the drone probes it every window.
+    probe_complexity: bool = True
 
     def __post_init__(self) -> None:
         if not self.window_s > 0:
             raise ConfigError(f"window must be > 0 s, got {self.window_s}")
-        if self.offload_deadline_s is not None and not self.offload_deadline_s > 0:
-            raise ConfigError(f"offload deadline must be > 0 s, got {self.offload_deadline_s}")
-        if self.edge_backoff_s < 0 or self.failures_before_backoff < 1:
-            raise ConfigError("edge back-off must be >= 0 s after >= 1 failures")
 
-    def deadline_s(self, local_s: float) -> float:
-        return local_s if self.offload_deadline_s is None else self.offload_deadline_s
+    @property
+    def probe_s(self) -> float:
+        """What the complexity probe costs on board (two inferences)."""
+        return self.latency.local_s(PROBE_HIGH_PX) + self.latency.local_s(PROBE_LOW_PX)
 
     @classmethod
     def default(cls) -> SimConfig:
@@ -85,6 +98,9 @@ class WindowResult:
     steering_rad: list[float] = field(default_factory=list)  # the applied decisions
     collision_prob: list[float] = field(default_factory=list)
     fallbacks: int = 0  # offload decisions that ran on board (late, refused, backed off)
+    # What the drone knows after the window (committed by DroneSim.advance).
+    bandwidth: BandwidthEstimator = field(default_factory=BandwidthEstimator)
+    last_offload_s: float = -math.inf
 
     @property
     def n_decisions(self) -> int:
@@ -116,11 +132,13 @@ class DroneSim:
         self._trace_offset_s = 0.0
         self.t_s = 0.0
         self.last: WindowResult | None = None
-        # What the drone knows of its latest decisions; an empty window keeps the last
-        # values, as the onboard scheduler runtime does.
+        # What the drone knows of its latest decisions and of the link; an empty window
+        # keeps the last values, as the onboard scheduler runtime does.
         self._dynamics = math.nan
         self._steering = math.nan
         self._collision = math.nan
+        self._bandwidth = BandwidthEstimator()
+        self._last_offload_s = -math.inf
 
     def reset(
         self, start_frame: int, trace: BandwidthTrace, trace_offset_s: float, warmup: bool = True
@@ -128,7 +146,8 @@ class DroneSim:
         """Start at table frame ``start_frame`` (time 0) with the trace ``trace_offset_s`` in.
 
         With ``warmup``, the window before time 0 is flown with 448 px onboard so that the
-        first observation has dynamics, as a drone already flying would.
+        first observation has dynamics (and, through its link probe, a bandwidth
+        estimate), as a drone already flying would.
         """
         flight = int(np.searchsorted(self.table.flight_start, start_frame, side="right")) - 1
         if not 0 <= flight < self.table.n_flights:
@@ -141,6 +160,8 @@ class DroneSim:
         self.t_s = 0.0
         self.last = None
         self._dynamics = self._steering = self._collision = math.nan
+        self._bandwidth = BandwidthEstimator()
+        self._last_offload_s = -math.inf
         if warmup and start_frame - self._lo >= math.ceil(w * self._fps) + 1:
             self._remember(self.simulate(-w, LOCAL_448.index, 0.0))
 
@@ -152,13 +173,10 @@ class DroneSim:
         assert self._trace is not None, "reset() first"
         k = self._f0 + math.floor(self.t_s * self._fps + 1e-9)
         k = min(max(k, self._lo), self._hi - 1)
-        w = self.config.window_s
-        off = self._trace_offset_s
-        b = self._trace.mean_between(off + self.t_s - w, off + self.t_s)
         return SchedulerObservation(
             complexity=float(self.table.complexity[k]),
             dynamics=self._dynamics,
-            bandwidth_mbit_s=b,
+            bandwidth_mbit_s=self._bandwidth.value(round(self.t_s * NS)),
             edge_cores=edge_cores,
             steering_rad=self._steering,
             collision_prob=self._collision,
@@ -166,6 +184,8 @@ class DroneSim:
 
     def _remember(self, r: WindowResult) -> None:
         self.last = r
+        self._bandwidth = r.bandwidth
+        self._last_offload_s = r.last_offload_s
         if r.n_decisions:
             self._dynamics = dynamics(r.steering_rad, r.collision_prob)
             self._steering, self._collision = r.steering_rad[-1], r.collision_prob[-1]
@@ -198,6 +218,35 @@ class DroneSim:
                 f"(frames {a0}..{a1} of {self._lo}..{self._hi})"
             )
         act = ACTIONS[action]
+        res = WindowResult(action, edge_cores, 0.0)
+        bw = res.bandwidth = copy.copy(self._bandwidth)
+        last_off = self._last_offload_s
+        edge = TraceEdge(trace, cfg.latency, self._trace_offset_s)
+        edge.cores = edge_cores
+        fb = EdgeFallback(cfg.fallback, cfg.latency.local_s)
+        plan = plan_probes(
+            act,
+            observes_complexity=cfg.probe_complexity,
+            has_edge=True,
+            now_ns=round(t0_s * NS),
+            last_offload_ns=round(last_off * NS) if math.isfinite(last_off) else -(2**62),
+            tau_ns=round(cfg.window_s * NS),
+        )
+        if plan.bandwidth:
+            probe = BANDWIDTH_PROBE_ACTION
+            nbytes = int(self.table.jpeg_bytes[a0, probe.index])
+            p = offload(
+                t0_s,
+                nbytes,
+                probe.resolution_px,
+                0.0,
+                fb,
+                bw,
+                edge,
+                probe_deadline_s=BANDWIDTH_PROBE_DEADLINE_S,
+            )
+            if p.status is not None:
+                last_off = t0_s + p.waited_s
         truth = self._truth[a0:a1].tolist()
         pred = self.table.steering_rad[a0:a1, action].tolist()
         coll = self.table.collision_prob[a0:a1, action].tolist()
@@ -206,22 +255,16 @@ class DroneSim:
             lc = self._local_col[action]
             pred_fb = self.table.steering_rad[a0:a1, lc].tolist()
             coll_fb = self.table.collision_prob[a0:a1, lc].tolist()
-            mbit = (self.table.jpeg_bytes[a0:a1, action] * 8e-6).tolist()
-            rtt = cfg.latency.rtt_s
-            served = edge_cores > 0
-            edge = cfg.latency.edge_compute_s(act.resolution_px, edge_cores) if served else 0.0
-            deadline = cfg.deadline_s(local)
-            off = self._trace_offset_s
-            transfer_end = trace.transfer_end
-            failures = 0
-            skip_until = -math.inf
-        res = WindowResult(action, edge_cores, 0.0)
+            nbytes_k = self.table.jpeg_bytes[a0:a1, action].tolist()
+            r_px = act.resolution_px
         lat, err, st, cp = res.latencies_s, res.errors_rad, res.steering_rad, res.collision_prob
         applied: list[float] = []
         truths: list[float] = []
         fallbacks = 0
         inv = 1.0 / fps
         t = t0_s
+        # The window's first decision waits for a complexity probe on board.
+        probe_wait = cfg.probe_s if plan.complexity_blocks else 0.0
         last_k = k0 - 1
         while True:
             k = math.floor(t * fps + 1e-9)
@@ -230,32 +273,19 @@ class DroneSim:
                 t = max(t, k * inv)
             i = k - k0
             if act.offload:
-                if t < skip_until:  # backing off: on board at once
-                    fell_back = True
-                    done = t + local
-                else:
-                    back = transfer_end(off + t, mbit[i]) - off - t + rtt + edge
-                    if back > deadline:  # timeout: on board after the deadline
-                        fell_back = True
-                        done = t + deadline + local
-                        failures += 1
-                        if failures >= cfg.failures_before_backoff:
-                            skip_until = t + deadline + cfg.edge_backoff_s
-                            failures = 0
-                    elif not served:  # the edge's error reply, then on board
-                        fell_back = True
-                        done = t + back + local
-                    else:
-                        fell_back = False
-                        done = t + back
-                        failures = 0
+                r = offload(t, nbytes_k[i], r_px, local, fb, bw, edge)
+                done = r.ready_s
+                if r.status is not None:
+                    last_off = t + r.waited_s
+                fell_back = r.status is not OffloadStatus.OK
                 if fell_back:
                     s, p = pred_fb[i], coll_fb[i]
                 else:
                     s, p = pred[i], coll[i]
             else:
                 fell_back = False
-                done, s, p = t + local, pred[i], coll[i]
+                done, s, p = t + probe_wait + local, pred[i], coll[i]
+                probe_wait = 0.0
             if done >= end - 1e-9:  # lands on or after the boundary: dropped
                 break
             fallbacks += fell_back
@@ -270,6 +300,7 @@ class DroneSim:
             t = done
         res.qon = qon(applied, truths, cfg.epsilon_rad)
         res.fallbacks = fallbacks
+        res.last_offload_s = last_off
         return res
 
     def best_action(self, edge_cores: float) -> tuple[int, WindowResult]:

@@ -305,9 +305,9 @@ class FlightController:
         """What the keeper knows of the vehicle now: a fresh altitude, the link's age."""
         alt = None
         pos = self.vehicle.position
-        if self.cfg.hold_altitude and pos.value is not None:
-            if now_ns - pos.received_ns < ALTITUDE_FRESH_NS:
-                alt = pos.value.relative_altitude_m
+        fresh = pos.value is not None and now_ns - pos.received_ns < ALTITUDE_FRESH_NS
+        if self.cfg.hold_altitude and fresh and pos.value is not None:
+            alt = pos.value.relative_altitude_m
         return Telemetry(alt, self.vehicle.last_heard_ns)
 
     async def _keep(self) -> None:

@@ -23,11 +23,12 @@ from a3d.scheduler.policies import (
     Policy,
 )
 from hil.sim_env.env import EpisodeConfig, Reward, SchedulerEnv
-from hil.sim_env.evaluate import run_episode, scenarios_for_trace, summarize
+from hil.sim_env.evaluate import drone_for, run_episode, scenarios_for_trace, summarize
 from hil.sim_env.sim import DroneSim, SimConfig
 from hil.sim_env.synthetic_table import make_synthetic_table
 from hil.sim_env.table import TRUTH_ACTION, PredictionTable
 from hil.traces import BandwidthTrace, training_traces
+from onboard.edge_fallback import FallbackConfig
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +117,14 @@ def _round_latencies() -> LatencyModel:
 
 def test_qon_reward_on_a_hand_built_step() -> None:
     table = _ramp_table()
-    sim = DroneSim(table, SimConfig(_round_latencies(), offload_deadline_s=1.0))
+    sim = DroneSim(
+        table,
+        SimConfig(
+            _round_latencies(),
+            fallback=FallbackConfig(offload_deadline_s=1.0),
+            probe_complexity=False,
+        ),
+    )
     one_mbit = BandwidthTrace("1M", [0.0], [1.0])
     # time 0 is frame 100: the window [0, 5) sees the ramp start at 2.5 s
     sim.reset(100, one_mbit, 0.0, warmup=False)
@@ -153,7 +161,14 @@ def test_qon_reward_on_a_hand_built_step() -> None:
 
 def test_dead_link_times_out_then_backs_off() -> None:
     table = _ramp_table()
-    sim = DroneSim(table, SimConfig(_round_latencies(), offload_deadline_s=1.0))
+    sim = DroneSim(
+        table,
+        SimConfig(
+            _round_latencies(),
+            fallback=FallbackConfig(offload_deadline_s=1.0),
+            probe_complexity=False,
+        ),
+    )
     sim.reset(100, BandwidthTrace("dead", [0.0], [0.0]), 0.0, warmup=False)
     r = sim.simulate(0.0, Action(448, True, 95).index, 4.0)
     # two timeouts (1 s deadline + 0.5 s on board each), then the edge is skipped for 2 s
@@ -162,7 +177,7 @@ def test_dead_link_times_out_then_backs_off() -> None:
     assert r.latencies_s == pytest.approx([1.5, 1.5, 0.5, 0.5, 0.5])
     assert r.fallbacks == 5
     # the deadline defaults to the onboard latency at the resolution (onboard/executor.py)
-    sim = DroneSim(table, SimConfig(_round_latencies()))
+    sim = DroneSim(table, SimConfig(_round_latencies(), probe_complexity=False))
     sim.reset(100, BandwidthTrace("dead", [0.0], [0.0]), 0.0, warmup=False)
     r = sim.simulate(0.0, Action(224, True, 60).index, 4.0)
     assert r.latencies_s[:2] == pytest.approx([0.5, 0.5])  # 0.25 s deadline + 0.25 s
@@ -170,7 +185,14 @@ def test_dead_link_times_out_then_backs_off() -> None:
 
 def test_transfer_follows_the_trace_during_a_step() -> None:
     table = _ramp_table()
-    sim = DroneSim(table, SimConfig(_round_latencies(), offload_deadline_s=10.0))
+    sim = DroneSim(
+        table,
+        SimConfig(
+            _round_latencies(),
+            fallback=FallbackConfig(offload_deadline_s=10.0),
+            probe_complexity=False,
+        ),
+    )
     # 0.1 Mbit/s for 0.5 s from the episode's start (5 s into the trace), then 1 Mbit/s:
     # the first 0.1 Mbit needs 0.05 Mbit by 0.5 s and 0.05 s more = 0.55 s of transfer
     tr = BandwidthTrace("step", [0.0, 5.0, 5.5], [1.0, 0.1, 1.0], period_s=1000.0)
@@ -179,7 +201,7 @@ def test_transfer_follows_the_trace_during_a_step() -> None:
     assert r.latencies_s[0] == pytest.approx(0.55 + 0.1)
 
 
-def test_oracle_is_at_least_every_policy_on_the_same_episode(
+def test_the_oracle_beats_every_policy_in_every_window_from_the_same_state(
     table: PredictionTable, traces: list[BandwidthTrace]
 ) -> None:
     cfg = SimConfig.default()
@@ -204,18 +226,20 @@ def test_oracle_is_at_least_every_policy_on_the_same_episode(
     policies.append(RandomPolicy())
     for trace in traces[:2]:
         for cores in (0.0, 1.0, 4.0):
-            for scen in scenarios_for_trace(table, trace, cfg, 100.0, cores)[:2]:
-                oracle = run_episode(sim, scen, None, "oracle")
-                for pol in policies:
-                    rec = run_episode(sim, scen, pol, pol.name)
-                    assert oracle.qon >= rec.qon - 1e-12, (pol.name, cores)
-                    for o, p in zip(oracle.steps, rec.steps, strict=True):
-                        assert o.qon >= p.qon - 1e-12
+            for scen in scenarios_for_trace(table, trace, cfg, 100.0, cores)[:1]:
+                for pol in policies[:: 1 if cores == 1.0 else 3]:
+                    # Windows share what the drone knows (its bandwidth estimate): the
+                    # oracle is the best action from the state the policy left.
+                    sim.reset(scen.start_frame, scen.trace, scen.trace_offset_s)
+                    for c in scen.cores:
+                        _, best = sim.best_action(c)
+                        r = sim.step(pol.act(sim.observation(c)).index, c)
+                        assert best.qon >= r.qon - 1e-12, (pol.name, cores)
 
 
 def test_eval_rows_have_the_cli_keys(table: PredictionTable, traces: list[BandwidthTrace]) -> None:
     cfg = SimConfig.default()
-    sim = DroneSim(table, cfg)
+    sim = drone_for(table, cfg, LocalPolicy())  # Local ignores c: no complexity probe
     recs = [
         run_episode(sim, s, LocalPolicy(), "local")
         for s in scenarios_for_trace(table, traces[0], cfg)

@@ -1,0 +1,134 @@
+"""An offload in virtual time: the onboard executor's own rules, with the link and the
+edge simulated. Pure.
+
+The virtual-time flight (``hil/scenario/virtual_flight.py``) and the numerical training
+environment (``hil/sim_env/sim.py``) both decide an offload here, with the drone's own
+:class:`~onboard.edge_fallback.EdgeFallback` (deadline, expiry, back-off) and
+:class:`~onboard.profiler.BandwidthEstimator` (the sample each outcome gives). What the
+real executor learns by waiting on a socket, this module computes from the edge model:
+
+* not tried (backing off, no link): on board at once, ``FALLBACK_EDGE_ABSENT``;
+* expired (the deadline leaves less than 1 ms after the JPEG's estimated upload): not
+  sent, on board at once, ``FALLBACK_EDGE_ABSENT``;
+* the round trip (upload through the trace + round-trip time + edge inference at the
+  allocated cores) is over the deadline: a timeout at the deadline, then on board,
+  ``FALLBACK_EDGE_LATE``;
+* the edge gives this drone no cores: its error reply once the JPEG is in, then on
+  board, ``FALLBACK_EDGE_ERROR``;
+* otherwise the edge's answer, ready at the end of the round trip.
+
+``tests/hil/test_pipeline_equivalence.py`` checks that the real executor, fed the same
+edge timings, makes the same decisions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+from a3d import msgs
+from a3d.scheduler.latency import LatencyModel
+from hil.traces.trace import BandwidthTrace
+from onboard.edge_fallback import EdgeFallback, OffloadStatus, expires, fallback_reason
+from onboard.profiler import BandwidthEstimator
+
+NS = 1_000_000_000
+_FB = msgs.NavDecision.Fallback
+
+
+class EdgeModel(Protocol):
+    """The link and the edge as one drone meets them."""
+
+    def connected(self, t_s: float) -> bool: ...
+
+    def round_trip(self, t_s: float, nbytes: int, resolution_px: int) -> tuple[float, float, bool]:
+        """(round trip s, edge compute s, served) of a request sent at ``t_s``."""
+        ...
+
+
+class TraceEdge:
+    """The edge behind a trace-shaped link: upload integrated over the trace, a fixed
+    round-trip time, and the edge profile at this drone's allocated cores."""
+
+    def __init__(self, trace: BandwidthTrace, latency: LatencyModel, trace_offset_s: float = 0.0):
+        self.trace = trace
+        self.latency = latency
+        self.trace_offset_s = trace_offset_s
+        self.cores = 0.0  # what this drone's container gets (the allocator's enforced share)
+        self.alive_until_s = math.inf  # a killed edge or link: no connection from then on
+
+    def connected(self, t_s: float) -> bool:
+        return t_s < self.alive_until_s
+
+    def round_trip(self, t_s: float, nbytes: int, resolution_px: int) -> tuple[float, float, bool]:
+        off = self.trace_offset_s
+        upload = self.trace.transfer_end(off + t_s, nbytes * 8e-6) - off - t_s
+        served = self.cores > 0
+        edge = self.latency.edge_compute_s(resolution_px, self.cores) if served else 0.0
+        return upload + self.latency.rtt_s + edge, edge, served
+
+
+@dataclass(frozen=True, slots=True)
+class VirtualOffload:
+    """What became of one decision meant for the edge."""
+
+    status: OffloadStatus | None  # None: not sent (backing off, no link, expired)
+    ready_s: float  # the decision is ready (on the edge, or on board after a fallback)
+    fallback: msgs.NavDecision.Fallback
+    sent_s: float  # NaN when nothing was sent
+    received_s: float  # NaN without a reply
+    sample_mbit_s: float  # the bandwidth sample it gave (NaN: none)
+    waited_s: float  # how long the drone waited for the edge
+
+    @property
+    def on_edge(self) -> bool:
+        return self.status is OffloadStatus.OK
+
+
+def offload(
+    t_s: float,
+    nbytes: int,
+    resolution_px: int,
+    local_s: float,
+    fallback: EdgeFallback,
+    bandwidth: BandwidthEstimator,
+    edge: EdgeModel,
+    *,
+    probe_deadline_s: float | None = None,
+) -> VirtualOffload:
+    """Decide one offload sent at ``t_s`` (see the module docstring).
+
+    With ``probe_deadline_s``: the executor's bandwidth probe, which goes whenever the
+    link is up (it blocks no decision, so the back-off does not hold it) and waits that
+    long; its ``ready_s`` means nothing.
+    """
+    nan = math.nan
+    now = round(t_s * NS)
+    usable = (
+        edge.connected(t_s)
+        if probe_deadline_s is not None
+        else fallback.edge_usable(now, edge.connected(t_s))
+    )
+    if not usable:
+        return VirtualOffload(None, t_s + local_s, _FB.FALLBACK_EDGE_ABSENT, nan, nan, nan, 0.0)
+    deadline_s = (
+        fallback.deadline_s(resolution_px) if probe_deadline_s is None else probe_deadline_s
+    )
+    if expires(now + round(deadline_s * NS), now, nbytes, bandwidth.value(now)):
+        return VirtualOffload(None, t_s + local_s, _FB.FALLBACK_EDGE_ABSENT, nan, nan, nan, 0.0)
+    back_s, edge_s, served = edge.round_trip(t_s, nbytes, resolution_px)
+    if back_s > deadline_s:
+        status, waited, received, ready = OffloadStatus.TIMEOUT, deadline_s, nan, nan
+    elif not served:
+        status, waited, received, ready = OffloadStatus.EDGE_ERROR, back_s, t_s + back_s, nan
+    else:
+        status, waited, received = OffloadStatus.OK, back_s, t_s + back_s
+        ready = t_s + back_s
+    known_ns = round((t_s + waited) * NS)
+    fallback.on_outcome(status, known_ns)
+    sample = bandwidth.on_offload(status, nbytes, waited, edge_s, known_ns)
+    if status is not OffloadStatus.OK:
+        ready = t_s + waited + local_s
+    reason = _FB.FALLBACK_NONE if status is OffloadStatus.OK else fallback_reason(status)
+    return VirtualOffload(status, ready, reason, t_s, received, sample, waited)
