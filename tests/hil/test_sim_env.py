@@ -115,16 +115,19 @@ def _round_latencies() -> LatencyModel:
     return LatencyModel(onboard, edge, rtt_s=0.05)
 
 
+def _hand_sim(table: PredictionTable, deadline_s: float | None = None) -> DroneSim:
+    """Round latencies, and no complexity probe: the windows are worked out by hand."""
+    cfg = SimConfig(
+        _round_latencies(),
+        fallback=FallbackConfig(offload_deadline_s=deadline_s),
+        probe_complexity=False,
+    )
+    return DroneSim(table, cfg)
+
+
 def test_qon_reward_on_a_hand_built_step() -> None:
     table = _ramp_table()
-    sim = DroneSim(
-        table,
-        SimConfig(
-            _round_latencies(),
-            fallback=FallbackConfig(offload_deadline_s=1.0),
-            probe_complexity=False,
-        ),
-    )
+    sim = _hand_sim(table, deadline_s=1.0)
     one_mbit = BandwidthTrace("1M", [0.0], [1.0])
     # time 0 is frame 100: the window [0, 5) sees the ramp start at 2.5 s
     sim.reset(100, one_mbit, 0.0, warmup=False)
@@ -161,14 +164,7 @@ def test_qon_reward_on_a_hand_built_step() -> None:
 
 def test_dead_link_times_out_then_backs_off() -> None:
     table = _ramp_table()
-    sim = DroneSim(
-        table,
-        SimConfig(
-            _round_latencies(),
-            fallback=FallbackConfig(offload_deadline_s=1.0),
-            probe_complexity=False,
-        ),
-    )
+    sim = _hand_sim(table, deadline_s=1.0)
     sim.reset(100, BandwidthTrace("dead", [0.0], [0.0]), 0.0, warmup=False)
     r = sim.simulate(0.0, Action(448, True, 95).index, 4.0)
     # two timeouts (1 s deadline + 0.5 s on board each), then the edge is skipped for 2 s
@@ -177,7 +173,7 @@ def test_dead_link_times_out_then_backs_off() -> None:
     assert r.latencies_s == pytest.approx([1.5, 1.5, 0.5, 0.5, 0.5])
     assert r.fallbacks == 5
     # the deadline defaults to the onboard latency at the resolution (onboard/executor.py)
-    sim = DroneSim(table, SimConfig(_round_latencies(), probe_complexity=False))
+    sim = _hand_sim(table)
     sim.reset(100, BandwidthTrace("dead", [0.0], [0.0]), 0.0, warmup=False)
     r = sim.simulate(0.0, Action(224, True, 60).index, 4.0)
     assert r.latencies_s[:2] == pytest.approx([0.5, 0.5])  # 0.25 s deadline + 0.25 s
@@ -185,14 +181,7 @@ def test_dead_link_times_out_then_backs_off() -> None:
 
 def test_transfer_follows_the_trace_during_a_step() -> None:
     table = _ramp_table()
-    sim = DroneSim(
-        table,
-        SimConfig(
-            _round_latencies(),
-            fallback=FallbackConfig(offload_deadline_s=10.0),
-            probe_complexity=False,
-        ),
-    )
+    sim = _hand_sim(table, deadline_s=10.0)
     # 0.1 Mbit/s for 0.5 s from the episode's start (5 s into the trace), then 1 Mbit/s:
     # the first 0.1 Mbit needs 0.05 Mbit by 0.5 s and 0.05 s more = 0.55 s of transfer
     tr = BandwidthTrace("step", [0.0, 5.0, 5.5], [1.0, 0.1, 1.0], period_s=1000.0)
@@ -311,3 +300,23 @@ def test_shipped_table_serves_training_and_evaluation() -> None:
         assert valid_starts(t, t.flights(split), 100.0, 5.0), split
     assert {"campus", "coastline"} <= {t.flight_route[f] for f in t.flights("eval")}
     assert not {t.flight_route[f] for f in t.flights("train")} & {"campus", "coastline"}
+
+
+def test_the_drone_pays_its_probes_and_measures_its_own_bandwidth() -> None:
+    table = _ramp_table()
+    cfg = SimConfig(_round_latencies(), fallback=FallbackConfig(offload_deadline_s=1.0))
+    sim = DroneSim(table, cfg)
+    sim.reset(50, BandwidthTrace("1M", [0.0], [1.0]), 0.0, warmup=False)
+    assert math.isnan(sim.observation(1.0).bandwidth_mbit_s)  # nothing measured yet
+    r = sim.step(LOCAL_448.index, 1.0)
+    # on board, the first decision waits for the complexity probe (448 + 112 px on board)
+    assert r.latencies_s[0] == pytest.approx(cfg.probe_s + 0.5) and cfg.probe_s == 0.6
+    assert r.latencies_s[1:] == pytest.approx([0.5] * (r.n_decisions - 1))
+    # ... and the background link probe gave the estimator a sample of the 1 Mbit/s link
+    # (upload time over the round trip minus the edge's time: below the true rate)
+    b = sim.observation(1.0).bandwidth_mbit_s
+    assert r.bandwidth.samples == 1 and 0.5 < b < 1.0
+    # offloading: every transfer is a sample; the estimate follows the link
+    sim.step(Action(448, True, 95).index, 1.0)
+    assert sim.observation(1.0).bandwidth_mbit_s == pytest.approx(b, rel=0.05)
+    assert sim.last is not None and sim.last.bandwidth.samples > 10
