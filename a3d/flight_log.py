@@ -141,6 +141,12 @@ class FlightLogWriter:
         img.timestamp.seconds, img.timestamp.nanos = divmod(max(0, unix), 1_000_000_000)
         self.write("/camera/image", img, capture_time_ns)
 
+    def write_frame(self, capture_time_ns: int, image: Any, fmt: str = "png") -> None:
+        """Log a raw grayscale/BGR frame, encoded here (png: lossless, exact replay)."""
+        if fmt not in ("png", "jpeg"):
+            raise ValueError(f"frame format must be png or jpeg, not {fmt!r}")
+        self.write_image(*_encode(capture_time_ns, image, fmt))
+
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """A metadata record (e.g. statistics known only at the end of the flight)."""
         self._writer.add_metadata(name, dict(data))

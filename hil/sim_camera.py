@@ -35,6 +35,7 @@ DEFAULT_FRAME_ENDPOINT = "tcp://127.0.0.1:5681"
 # A drone standing on the ground has its camera this high (landing gear).
 MIN_CAMERA_ALTITUDE_M = 0.2
 STALE_POSE_S = 0.5
+DEFAULT_RATE_HZ = 30.0  # frames per second, as a typical UVC camera
 
 
 @dataclass
@@ -115,7 +116,7 @@ class SimCamera:
 class CameraOptions:
     pose_endpoint: str = DEFAULT_POSE_ENDPOINT
     frame_endpoint: str = DEFAULT_FRAME_ENDPOINT
-    rate_hz: float = 30.0
+    rate_hz: float = DEFAULT_RATE_HZ
     camera_id: str = "sim0"
     stale_pose_s: float = STALE_POSE_S
     report_every_s: float = 10.0

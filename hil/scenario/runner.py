@@ -35,7 +35,13 @@ from hil.link.netns_link import NetnsLink
 from hil.link.trace_spec import resolve_trace
 from hil.scenario.monitor import FlightMonitor
 from hil.scenario.processes import Child, ProcessGroup, a3d_command, free_port, wait_until
-from hil.scenario.spec import START_SPACING_M, DroneSummary, FlightSpec, FlightSummary
+from hil.scenario.spec import (
+    START_SPACING_M,
+    DroneSummary,
+    FlightSpec,
+    FlightSummary,
+    kill_target,
+)
 from hil.traces.trace import BandwidthTrace
 from hil.world.route import Route
 from hil.world.route_io import load_route
@@ -351,6 +357,8 @@ class HilFlight:
             args += _opts(action=s.action)
         if s.weights:
             args += _opts(weights=s.weights)
+        if s.log_frames:
+            args += _opts(log_frames=s.log_frames)
         if not s.insecure:
             args += _opts(
                 edge_key=keys / "edge.key", drone_secret=keys / f"{d.drone_id}.key_secret"
@@ -380,7 +388,8 @@ class HilFlight:
             airborne = self.drones[0].monitor.airborne_ns
             while kills and airborne and now - airborne >= kills[0][1] * NS:
                 part, after = kills.pop(0)
-                name = part if "-" in part or part == "edge" else f"d0-{part}"
+                drone, kind = kill_target(part, len(self.drones))
+                name = kind if drone is None else f"d{drone}-{kind}"
                 child = by_name.get(name)
                 if child is None:
                     raise ConfigError(f"--kill {part}: no such part (have {sorted(by_name)})")

@@ -22,6 +22,26 @@ MULTI_DRONE_TRACES = (
 )
 START_SPACING_M = 12.0  # drones start this far apart along the route
 FORCED_LATENCY_ACTION = "448/onboard"
+# What --kill may name: the edge (shared), or one drone's part as dN-PART (PART alone is
+# the first drone's).
+DRONE_PARTS: tuple[str, ...] = ("link", "camera", "autopilot", "onboard")
+
+
+def kill_target(part: str, drones: int) -> tuple[int | None, str]:
+    """(drone index or None for the edge, part kind) of a --kill name; ConfigError if none."""
+    if part == "edge":
+        return None, "edge"
+    name = part if "-" in part else f"d0-{part}"
+    drone, _, kind = name.partition("-")
+    index = drone[1:]
+    if not (drone.startswith("d") and index.isdigit() and int(index) < drones):
+        raise ConfigError(f"--kill {part}: no drone {drone!r} (this flight has d0..d{drones - 1})")
+    if kind not in DRONE_PARTS:
+        raise ConfigError(
+            f"--kill {part}: no part {kind!r}; parts: edge, {', '.join(DRONE_PARTS)} "
+            "(dN-PART for drone N)"
+        )
+    return int(index), kind
 
 
 @dataclass(frozen=True)
@@ -55,6 +75,9 @@ class FlightSpec:
     forced_latency_s: float | None = None
     # The navigation model's weight set (a folder with manifest.json); None: the shipped one.
     weights: str | None = None
+    # Camera frames in the log: png (exact replay), jpeg, none; None: png in real time,
+    # none in virtual time (rendering them again is what costs; replay needs them).
+    log_frames: str | None = None
 
     def __post_init__(self) -> None:
         if self.forced_latency_s is not None:
@@ -74,6 +97,12 @@ class FlightSpec:
             raise ConfigError(f"--edge-cores must be > 0, got {self.edge_cores}")
         if not self.traces:
             raise ConfigError("at least one trace")
+        for part, after_s in self.kills:
+            kill_target(part, self.drones)
+            if not (math.isfinite(after_s) and after_s >= 0):
+                raise ConfigError(f"--kill {part}@{after_s}: the time must be >= 0 s")
+        if self.log_frames not in (None, "png", "jpeg", "none"):
+            raise ConfigError(f"--log-frames must be png, jpeg or none, not {self.log_frames!r}")
 
     def trace_for(self, drone: int) -> tuple[str, float]:
         """(trace spec, start offset in s) of drone ``drone``."""
