@@ -80,6 +80,7 @@ class VirtualOffload:
     received_s: float  # NaN without a reply
     sample_mbit_s: float  # the bandwidth sample it gave (NaN: none)
     waited_s: float  # how long the drone waited for the edge
+    edge_time_s: float = math.nan  # the edge's own time, as its reply reports it
 
     @property
     def on_edge(self) -> bool:
@@ -131,4 +132,5 @@ def offload(
     if status is not OffloadStatus.OK:
         ready = t_s + waited + local_s
     reason = _FB.FALLBACK_NONE if status is OffloadStatus.OK else fallback_reason(status)
-    return VirtualOffload(status, ready, reason, t_s, received, sample, waited)
+    replied_edge_s = nan if status is OffloadStatus.TIMEOUT else edge_s
+    return VirtualOffload(status, ready, reason, t_s, received, sample, waited, replied_edge_s)

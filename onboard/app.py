@@ -135,6 +135,9 @@ class OnboardApp:
             "policy": cfg.policy,
             "camera": cfg.camera,
             "v_max_m_s": str(cfg.v_max_m_s),
+            # the command law's settings, so replay can run the same law
+            "yaw_gain_per_s": str(cfg.yaw_gain_per_s),
+            "altitude_m": str(cfg.altitude_m),
             "device_profile": cfg.device_profile or "",
             **dict(cfg.metadata),
         }

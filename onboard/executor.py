@@ -145,7 +145,9 @@ class Executor:
             result.status, result.request_bytes, waited_s, edge_s, now
         )
         if self.on_link_sample is not None and result.status is not OffloadStatus.UNREACHABLE:
-            self.on_link_sample(link_sample(now, sample, waited_s, result.request_bytes))
+            self.on_link_sample(
+                link_sample(now, sample, waited_s, result.request_bytes, result.status, edge_s)
+            )
 
     async def probe(
         self,

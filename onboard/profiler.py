@@ -81,8 +81,16 @@ class BandwidthEstimator:
         return math.nan if self.stale(t_ns) else self.estimate_mbit_s
 
 
-def link_sample(t_ns: int, sample_mbit_s: float, waited_s: float, nbytes: int) -> msgs.LinkSample:
-    """The log record of one offload transfer (``/link/sample``, source ``transfer``)."""
+def link_sample(
+    t_ns: int,
+    sample_mbit_s: float,
+    waited_s: float,
+    nbytes: int,
+    outcome: OffloadStatus,
+    edge_time_s: float,
+) -> msgs.LinkSample:
+    """The log record of one offload transfer (``/link/sample``, source ``transfer``):
+    everything :meth:`BandwidthEstimator.on_offload` was given, so replay can redo it."""
     return msgs.LinkSample(
         timestamp_ns=t_ns,
         bandwidth_mbit_s=sample_mbit_s,
@@ -90,6 +98,8 @@ def link_sample(t_ns: int, sample_mbit_s: float, waited_s: float, nbytes: int) -
         loss_frac=math.nan,
         source="transfer",
         bytes=nbytes,
+        outcome=outcome.value,
+        edge_time_s=edge_time_s,
     )
 
 

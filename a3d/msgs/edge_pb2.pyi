@@ -27,20 +27,24 @@ class EdgeAllocation(_message.Message):
     def __init__(self, timestamp_ns: _Optional[int] = ..., drone_id: _Optional[str] = ..., allocated_cores: _Optional[float] = ..., enforced_cores: _Optional[float] = ..., total_cores: _Optional[float] = ..., allocator: _Optional[str] = ..., epoch: _Optional[int] = ..., bandwidth_mbit_s: _Optional[float] = ...) -> None: ...
 
 class LinkSample(_message.Message):
-    __slots__ = ("timestamp_ns", "bandwidth_mbit_s", "rtt_s", "loss_frac", "source", "bytes")
+    __slots__ = ("timestamp_ns", "bandwidth_mbit_s", "rtt_s", "loss_frac", "source", "bytes", "outcome", "edge_time_s")
     TIMESTAMP_NS_FIELD_NUMBER: _ClassVar[int]
     BANDWIDTH_MBIT_S_FIELD_NUMBER: _ClassVar[int]
     RTT_S_FIELD_NUMBER: _ClassVar[int]
     LOSS_FRAC_FIELD_NUMBER: _ClassVar[int]
     SOURCE_FIELD_NUMBER: _ClassVar[int]
     BYTES_FIELD_NUMBER: _ClassVar[int]
+    OUTCOME_FIELD_NUMBER: _ClassVar[int]
+    EDGE_TIME_S_FIELD_NUMBER: _ClassVar[int]
     timestamp_ns: int
     bandwidth_mbit_s: float
     rtt_s: float
     loss_frac: float
     source: str
     bytes: int
-    def __init__(self, timestamp_ns: _Optional[int] = ..., bandwidth_mbit_s: _Optional[float] = ..., rtt_s: _Optional[float] = ..., loss_frac: _Optional[float] = ..., source: _Optional[str] = ..., bytes: _Optional[int] = ...) -> None: ...
+    outcome: str
+    edge_time_s: float
+    def __init__(self, timestamp_ns: _Optional[int] = ..., bandwidth_mbit_s: _Optional[float] = ..., rtt_s: _Optional[float] = ..., loss_frac: _Optional[float] = ..., source: _Optional[str] = ..., bytes: _Optional[int] = ..., outcome: _Optional[str] = ..., edge_time_s: _Optional[float] = ...) -> None: ...
 
 class EdgeWorkerConfig(_message.Message):
     __slots__ = ("timestamp_ns", "threads", "enforced_cores", "profile_cores")

@@ -120,11 +120,14 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
 
     r = sub.add_parser(
         "replay",
-        help="re-run a flight's decisions on its recorded frames and compare (regression)",
-        description="Open-loop replay: every decision of a logged flight is made again on its "
-        "recorded frame with the action and location that produced it, and every scheduler "
-        "window is decided again from its recorded state. Exits 1 when anything differs "
-        "beyond the tolerance.",
+        help="re-run a flight's decision core on its recorded inputs and compare (regression)",
+        description="Process replay: the onboard app's own objects driven from a logged "
+        "flight's inputs. Every decision is made again on its recorded frame with the action "
+        "and location that produced it; the scheduler runtime, fed the recorded decisions, "
+        "allocations, transfers and probes, must reach every recorded state and action; the "
+        "flight controller's supervisor and command law, fed the recorded decisions, must "
+        "produce every recorded setpoint. Exits 1 when anything differs beyond the "
+        "tolerance.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     r.add_argument("log", type=Path, help="a flight log (.mcap) with recorded frames")
@@ -141,6 +144,18 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
         help="(default 1e-4 with PNG frames, 0.05 with JPEG frames)",
     )
     r.add_argument("--engine", choices=("fastest", "onnx", "torchscript"), default="fastest")
+    r.add_argument(
+        "--v-max",
+        type=float,
+        default=None,
+        help="replay the command law with this v_max [m/s] instead of the flight's",
+    )
+    r.add_argument(
+        "--yaw-gain",
+        type=float,
+        default=None,
+        help="replay the command law with this yaw gain [1/s] instead of the flight's",
+    )
     r.add_argument("--json", action="store_true", help="print the report as JSON")
     r.set_defaults(func=_cmd_replay)
 
@@ -188,7 +203,12 @@ def _cmd_replay(ns: argparse.Namespace) -> int:
     from hil.scenario.replay import replay
 
     with load_engine(ns.engine, threads=1) as engine:
-        report = replay(ns.log, engine, ns.steering_tol, ns.collision_tol)
+        law: dict[str, float] = {}
+        if ns.v_max is not None:
+            law["v_max_m_s"] = ns.v_max
+        if ns.yaw_gain is not None:
+            law["yaw_gain_per_s"] = ns.yaw_gain
+        report = replay(ns.log, engine, ns.steering_tol, ns.collision_tol, **law)
     if ns.json:
         print(json.dumps({**dataclasses.asdict(report), "ok": report.ok}, indent=2))
     else:

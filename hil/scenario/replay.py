@@ -1,38 +1,43 @@
-"""``a3d hil replay LOG.mcap``: the onboard pipeline again on a flight's recorded frames.
+"""``a3d hil replay LOG.mcap``: the onboard decision core again on a flight's inputs.
 
-Open loop, as openpilot's process replay: every decision of the flight is made again on
-its recorded frame, with the action that produced it and at the place it ran (on board:
-the frame resized; on the edge: resized, JPEG-encoded at the action's quality and decoded,
-as the edge sees it), and every scheduler window is decided again from the state
-recorded for it; dynamics (Eq. 4) is recomputed from the window's decisions. The report
-says how far the new outputs are from the recorded ones. With frames logged as PNG
-(the default) the model sees exactly what it saw in flight, so any difference beyond
-float noise means the decision logic or the model changed.
+As openpilot's process replay, the onboard app's own objects are driven from what the
+log recorded and their outputs are compared with what the flight produced:
+
+* the model: every decision made again on its recorded frame, with the action that
+  produced it and at the place it ran (on the edge: the image as the edge sees it,
+  ``a3d.nav.edge_view``);
+* the scheduler runtime (``replay_scheduler``): fed the recorded decisions, allocation
+  pushes, transfers and (re-run) complexity probes, it must reach every recorded state
+  and choose every recorded action;
+* the flight controller's supervisor and command law (``replay_control``): fed the
+  recorded decisions, it must produce every recorded setpoint.
+
+With frames logged as PNG (the default) the model sees exactly what it saw in flight, so
+any difference beyond float noise means the decision logic, the command law or the model
+changed. ``--json`` adds ``setpoints`` (how many were compared) and ``setpoint_max_diff``
+(the largest difference, in m/s or rad/s).
 """
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 import cv2
 import numpy as np
 
 from a3d import msgs
-from a3d.eie import dynamics
 from a3d.errors import ConfigError
 from a3d.flight_log import FlightLogReader
 from a3d.nav.edge_view import edge_view
 from a3d.nav.engines import NavEngine
-from a3d.scheduler.actions import Action
-from a3d.scheduler.observation import SchedulerObservation
-from a3d.scheduler.policies import make_policy
+from hil.scenario.replay_control import law_from_metadata, replay_control
+from hil.scenario.replay_scheduler import replay_scheduler
 
 STEERING_TOL_RAD = 1e-4
 COLLISION_TOL = 1e-4
-DYNAMICS_TOL = 1e-6
 
 
 @dataclass
@@ -46,11 +51,20 @@ class ReplayReport:
     windows: int = 0
     action_mismatches: list[str] = field(default_factory=list)
     dynamics_max_diff: float = 0.0
+    state_max_diff: float = 0.0
+    setpoints: int = 0
+    setpoint_max_diff: float = 0.0
+    setpoint_mismatches: list[str] = field(default_factory=list)
     lossy_frames: bool = False
 
     @property
     def ok(self) -> bool:
-        return not self.decision_mismatches and not self.action_mismatches and self.decisions > 0
+        return (
+            not self.decision_mismatches
+            and not self.action_mismatches
+            and not self.setpoint_mismatches
+            and self.decisions > 0
+        )
 
     def text(self) -> str:
         verdict = "reproduced" if self.ok else "DIFFERS"
@@ -60,13 +74,16 @@ class ReplayReport:
             f"{self.steering_max_diff_rad:.2e} rad, max |d collision| "
             f"{self.collision_max_diff:.2e}, {len(self.decision_mismatches)} beyond tolerance, "
             f"{self.frames_missing} without a recorded frame",
-            f"  scheduler: {self.windows} windows re-decided, "
-            f"{len(self.action_mismatches)} different actions, max |d dynamics| "
-            f"{self.dynamics_max_diff:.2e}",
+            f"  scheduler: {self.windows} windows re-run, "
+            f"{len(self.action_mismatches)} differ, max relative state difference "
+            f"{self.state_max_diff:.2e}",
+            f"  control: {self.setpoints} setpoints re-run, "
+            f"{len(self.setpoint_mismatches)} differ, max |d| {self.setpoint_max_diff:.2e}",
         ]
         if self.lossy_frames:
             lines.append("  note: frames were logged as JPEG, so small differences are expected")
-        lines += [f"  - {m}" for m in (self.decision_mismatches + self.action_mismatches)[:20]]
+        found = self.decision_mismatches + self.action_mismatches + self.setpoint_mismatches
+        lines += [f"  - {m}" for m in found[:20]]
         return "\n".join(lines)
 
 
@@ -83,7 +100,10 @@ def replay(
     engine: NavEngine,
     steering_tol_rad: float | None = None,
     collision_tol: float | None = None,
+    **law_override: float,
 ) -> ReplayReport:
+    """Replay a flight log; ``law_override`` (``v_max_m_s``, ``yaw_gain_per_s``,
+    ``altitude_m``) replaces what the log's metadata says the law flew with."""
     reader = FlightLogReader(log_path)
     report = ReplayReport(str(log_path))
     frames = {r.time_ns: r.msg for r in reader.messages("/camera/image")}
@@ -93,6 +113,14 @@ def replay(
             "(the flight was logged with --log-frames none?)"
         )
     report.lossy_frames = any(getattr(f, "format", "") != "png" for f in frames.values())
+
+    def frame_at(capture_time_ns: int) -> np.ndarray | None:
+        f = frames.get(capture_time_ns)
+        if f is None:
+            return None
+        img = cv2.imdecode(np.frombuffer(f.data, np.uint8), cv2.IMREAD_GRAYSCALE)  # type: ignore[attr-defined]
+        return None if img is None else np.asarray(img, np.uint8)
+
     s_tol = steering_tol_rad or (0.05 if report.lossy_frames else STEERING_TOL_RAD)
     c_tol = collision_tol or (0.05 if report.lossy_frames else COLLISION_TOL)
     decisions = [
@@ -101,18 +129,11 @@ def replay(
     for d in decisions:
         if not math.isfinite(d.steering_rad):
             continue
-        f = frames.get(d.capture_time_ns)
-        if f is None:
-            report.frames_missing += 1
-            continue
-        img = cv2.imdecode(
-            np.frombuffer(f.data, np.uint8),  # type: ignore[attr-defined]
-            cv2.IMREAD_GRAYSCALE,
-        )
+        img = frame_at(d.capture_time_ns)
         if img is None:
             report.frames_missing += 1
             continue
-        x, r = _as_input(np.asarray(img, np.uint8), d)
+        x, r = _as_input(img, d)
         out = engine.infer(x, r)
         ds, dc = abs(out.steering_rad - d.steering_rad), abs(out.collision_prob - d.collision_prob)
         report.decisions += 1
@@ -124,57 +145,29 @@ def replay(
                 f"{out.steering_rad:+.4f}, collision {d.collision_prob:.4f} -> "
                 f"{out.collision_prob:.4f}"
             )
-    _replay_scheduler(reader, decisions, report)
+    sched = replay_scheduler(
+        _msgs(reader, "/scheduler/state", msgs.SchedulerState),
+        _msgs(reader, "/scheduler/action", msgs.SchedulerAction),
+        decisions,
+        _msgs(reader, "/edge/allocation", msgs.EdgeAllocation),
+        _msgs(reader, "/link/sample", msgs.LinkSample),
+        frame_at,
+        engine,
+    )
+    report.windows, report.action_mismatches = sched.windows, sched.mismatches
+    report.dynamics_max_diff, report.state_max_diff = sched.dynamics_max_diff, sched.state_max_diff
+    law, altitude = law_from_metadata(reader.flight_metadata(), **law_override)
+    control = replay_control(
+        decisions, _msgs(reader, "/control/setpoint", msgs.VelocitySetpoint), law, altitude
+    )
+    report.setpoints = control.setpoints
+    report.setpoint_max_diff = control.setpoint_max_diff
+    report.setpoint_mismatches = control.mismatches
     return report
 
 
-def _replay_scheduler(
-    reader: FlightLogReader, decisions: list[msgs.NavDecision], report: ReplayReport
-) -> None:
-    states = [r.msg for r in reader.messages("/scheduler/state")]
-    actions = [r.msg for r in reader.messages("/scheduler/action")]
-    if not actions:
-        return
-    policy_name = actions[0].policy  # type: ignore[attr-defined]
-    fixed = None
-    if policy_name.startswith("fixed:"):
-        policy_name, fixed = "fixed", Action.parse(policy_name.removeprefix("fixed:"))
-    try:
-        policy = make_policy(policy_name, action=fixed)
-    except ConfigError as exc:
-        report.action_mismatches.append(f"cannot rebuild policy {policy_name!r}: {exc}")
-        return
-    ready = sorted((d.ready_time_ns, d) for d in decisions if math.isfinite(d.steering_rad))
-    keys = [k for k, _ in ready]
-    prev_t = None
-    for st, act in zip(states, actions, strict=False):
-        assert isinstance(st, msgs.SchedulerState) and isinstance(act, msgs.SchedulerAction)
-        report.windows += 1
-        obs = SchedulerObservation(
-            st.complexity,
-            st.dynamics,
-            st.bandwidth_mbit_s,
-            st.edge_cores,
-            st.steering_rad,
-            st.collision_prob,
-        )
-        again = policy.act(obs)
-        if again != Action.from_proto(act):
-            report.action_mismatches.append(
-                f"window at {st.timestamp_ns / 1e9:.1f} s: {Action.from_proto(act).label} "
-                f"-> {again.label}"
-            )
-        if prev_t is not None and math.isfinite(st.dynamics):
-            lo, hi = bisect.bisect_left(keys, prev_t), bisect.bisect_left(keys, st.timestamp_ns)
-            window = [d for _, d in ready[lo:hi]]
-            if window:
-                d_again = dynamics(
-                    [d.steering_rad for d in window], [d.collision_prob for d in window]
-                )
-                report.dynamics_max_diff = max(report.dynamics_max_diff, abs(d_again - st.dynamics))
-                if abs(d_again - st.dynamics) > DYNAMICS_TOL:
-                    report.action_mismatches.append(
-                        f"window at {st.timestamp_ns / 1e9:.1f} s: dynamics "
-                        f"{st.dynamics:.6f} -> {d_again:.6f}"
-                    )
-        prev_t = st.timestamp_ns
+M = TypeVar("M")
+
+
+def _msgs(reader: FlightLogReader, topic: str, kind: type[M]) -> list[M]:
+    return [r.msg for r in reader.messages(topic) if isinstance(r.msg, kind)]

@@ -275,7 +275,8 @@ class VirtualDrone:
             if math.isfinite(value):
                 self.reported_mbit_s = value
             self.log.write(
-                "/link/sample", link_sample(known_ns, r.sample_mbit_s, r.waited_s, nbytes)
+                "/link/sample",
+                link_sample(known_ns, r.sample_mbit_s, r.waited_s, nbytes, r.status, r.edge_time_s),
             )
         return r
 

@@ -187,6 +187,8 @@ def run_virtual_flight(spec: FlightSpec) -> FlightSummary:
                 "clock": "virtual",
                 "trace": trace_spec,
                 "v_max_m_s": str(spec.v_max_m_s),
+                "yaw_gain_per_s": str(spec.yaw_gain_per_s),
+                "altitude_m": str(spec.altitude_m),
                 "seed": str(spec.seed),
                 "device_profile": spec.device_profile,
                 "edge_profile": spec.edge_profile,

@@ -87,6 +87,15 @@ def _decisions(log: FlightLogReader) -> list[msgs.NavDecision]:
     ]
 
 
+def _replay(log_path: str, *args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "a3d.cli", "hil", "replay", log_path, "--json", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
 def test_local_flight(route_file: Path, tmp_path: Path) -> None:
     s = _fly(route_file, tmp_path, "local", policy="local")
     assert s.completed, s.text()
@@ -102,15 +111,17 @@ def test_local_flight(route_file: Path, tmp_path: Path) -> None:
     assert log.flight_metadata()["outcome"] == "finished"
     assert float(log.metadata["a3d.onboard"]["framework_overhead_ms_p95"]) < 50
 
-    # the regression test of the decision logic: replay reproduces every decision
-    res = subprocess.run(
-        [sys.executable, "-m", "a3d.cli", "hil", "replay", s.log_path],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    # the regression test of the decision core: replay reproduces every decision, every
+    # scheduler window and every setpoint ...
+    res = _replay(s.log_path)
     assert res.returncode == 0, res.stdout + res.stderr
-    assert "reproduced" in res.stdout
+    report = json.loads(res.stdout)
+    assert report["ok"] and report["decisions"] == len(ds) and report["windows"] >= 1
+    assert report["setpoints"] == log.count("/control/setpoint")
+    assert report["setpoint_max_diff"] < 1e-6
+    # ... and fails loudly on a changed command law
+    res = _replay(s.log_path, "--yaw-gain", "1.3")
+    assert res.returncode == 1 and json.loads(res.stdout)["setpoint_max_diff"] > 1e-3
 
     # and the review recording is one Rerun accepts
     rrd = tmp_path / "local.rrd"
@@ -142,6 +153,12 @@ def test_offload_flight(route_file: Path, tmp_path: Path) -> None:
     assert edge and all(0 < d.sent_time_ns < d.received_time_ns <= d.ready_time_ns for d in edge)
     assert log.count("/edge/allocation") > 0 and log.count("/link/sample") > 0
     assert _setpoint_gaps_s(log).max() < MAX_SETPOINT_GAP_S
+    # replay feeds the recorded edge replies, transfers and allocations to the decision
+    # core: it reaches the same scheduler states (the bandwidth estimate included) and
+    # the same setpoints
+    res = _replay(s.log_path)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert json.loads(res.stdout)["setpoints"] == log.count("/control/setpoint")
 
 
 def test_edge_dies_mid_flight_and_the_drone_falls_back(route_file: Path, tmp_path: Path) -> None:
