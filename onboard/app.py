@@ -32,7 +32,7 @@ from a3d.flight_log import BackgroundFlightLog, FlightLogWriter
 from a3d.nav.engines import load_engine
 from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import DEFAULT_ONBOARD_PROFILE, LatencyModel
-from a3d.scheduler.policies import make_policy, observes_complexity
+from a3d.scheduler.policies import make_policy, observes_complexity, profile_mismatch
 from onboard.app_config import OnboardConfig
 from onboard.camera import CameraError, CameraFrame, open_camera
 from onboard.decision_ledger import DecisionLedger, plan_probes
@@ -158,6 +158,8 @@ class OnboardApp:
             load_edge_profile(cfg.edge_profile),
         )
         policy = make_policy(cfg.policy, action=cfg.fixed_action, latency=latency)
+        if warning := profile_mismatch(policy, latency.onboard.name):
+            log.warning("%s", warning)
         self.scheduler = SchedulerRuntime(policy, cfg.tau_s)
         if cfg.edge_endpoint:
             client_cfg = OffloadClientConfig.from_key_files(

@@ -24,7 +24,9 @@ from a3d.device_profile import (
 from a3d.errors import ConfigError
 from a3d.scheduler.actions import Action
 
-DEFAULT_ONBOARD_PROFILE = "jetson_nano"
+# The PX4 Vision kit's companion computer (the paper's prototype): the profile the shipped
+# policies are trained for, and the one a HIL flight pads to.
+DEFAULT_ONBOARD_PROFILE = "up_core"
 DEFAULT_EDGE_PROFILE = "paper_workstation"
 # Drone-edge round trip excluding the image transfer (request header + reply). An
 # assumption: a 3G/HSDPA link of the traces' kind has 40-100 ms; WiFi a few ms.
@@ -43,7 +45,7 @@ class LatencyModel:
 
     @classmethod
     def default(cls) -> LatencyModel:
-        """The paper's hardware: a Jetson Nano on board, its 8-core workstation as edge."""
+        """The paper's prototype: an UP Core on board, its workstation as the edge."""
         return cls(
             load_onboard_profile(DEFAULT_ONBOARD_PROFILE), load_edge_profile(DEFAULT_EDGE_PROFILE)
         )

@@ -86,6 +86,21 @@ def observes_complexity(policy: Policy) -> bool:
     return getattr(policy, "encoding", None) == "eie"
 
 
+def profile_mismatch(policy: Policy, onboard_profile: str) -> str:
+    """A warning when a trained policy was tuned for another onboard computer ("" if not).
+
+    The policy runs unchanged anywhere, but its choices are tuned to the latencies it was
+    trained with."""
+    trained = getattr(policy, "meta", {}).get("onboard_profile")
+    if trained and trained != onboard_profile:
+        return (
+            f"policy {policy.name!r} was trained for the {trained!r} onboard profile, this "
+            f"drone uses {onboard_profile!r}: retrain it with `a3d scheduler train "
+            f"--onboard-profile {onboard_profile}` for choices tuned to this computer"
+        )
+    return ""
+
+
 def make_policy(
     name: str,
     *,

@@ -14,6 +14,7 @@ sleeps: a 100 s flight takes seconds, and the same spec gives the same flight.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import time
 
@@ -25,7 +26,7 @@ from a3d.flight_log import FlightLogWriter
 from a3d.qon import EPSILON_RAD, windowed_qon
 from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import LatencyModel
-from a3d.scheduler.policies import make_policy
+from a3d.scheduler.policies import make_policy, profile_mismatch
 from a3d.timing import TAU_S
 from groundstation.allocator import AllocatorKind
 from groundstation.regression import load_regression
@@ -48,6 +49,7 @@ from hil.world.route_io import load_route
 from onboard.flight.command_law import CommandLawConfig
 from onboard.flight.config import FlightConfig
 
+logger = logging.getLogger(__name__)
 NS = 1_000_000_000
 POSE_HZ = 30.0  # /sim/vehicle_pose, and the runner's end-of-flight checks
 STATE_LOG_HZ = 10.0  # /vehicle/state, as the onboard app logs the autopilot's telemetry
@@ -196,6 +198,9 @@ def run_virtual_flight(spec: FlightSpec) -> FlightSummary:
         )
         log.attach("map.json", "application/json", json.dumps(route_map_json(route)).encode())
         action = Action.parse(spec.action) if spec.action else None
+        policy = make_policy(spec.policy, latency=latency, action=action)
+        if i == 0 and (warning := profile_mismatch(policy, latency.onboard.name)):
+            logger.warning("%s", warning)
         drones.append(
             VirtualDrone(
                 name,
@@ -204,7 +209,7 @@ def run_virtual_flight(spec: FlightSpec) -> FlightSummary:
                 appearance,
                 engine,
                 latency,
-                make_policy(spec.policy, latency=latency, action=action),
+                policy,
                 flight,
                 TraceEdge(trace, latency),
                 start,

@@ -22,6 +22,7 @@ held-out traces of ``a3d scheduler eval``.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import logging
 import math
@@ -173,8 +174,9 @@ def train(
 
     torch.set_num_threads(1)
     set_random_seed(cfg.seed)
-    sim_cfg = sim or SimConfig.default()
     v = VARIANTS[cfg.variant]
+    # Train as the drone flies: it probes EIE's complexity only for a policy that uses it.
+    sim_cfg = dataclasses.replace(sim or SimConfig.default(), probe_complexity=v.encoding == "eie")
     out_dir.mkdir(parents=True, exist_ok=True)
 
     def make(i: int) -> Callable[[], SchedulerEnv]:
@@ -200,6 +202,10 @@ def train(
         "seed": cfg.seed,
         "train_traces": len(traces),
         "table": table.meta.get("source", "synthetic" if table.meta.get("synthetic") else ""),
+        # the computers it was trained for: on board it runs unchanged, but its choices
+        # are tuned to these latencies
+        "onboard_profile": sim_cfg.latency.onboard.name,
+        "edge_profile": sim_cfg.latency.edge.name,
     }
 
     def validate() -> float:
