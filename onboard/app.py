@@ -38,6 +38,7 @@ from onboard.camera import CameraError, CameraFrame, open_camera
 from onboard.decision_ledger import DecisionLedger, plan_probes
 from onboard.edge_fallback import FallbackConfig
 from onboard.executor import Executor
+from onboard.exit_codes import exit_code_for
 from onboard.flight import CommandLawConfig, FlightConfig, FlightController
 from onboard.flight.controller import State
 from onboard.local_inference import LocalInference
@@ -126,7 +127,7 @@ class OnboardApp:
             code = 2
         finally:
             await self._shutdown()
-        return code
+        return code or exit_code_for(self.stats.exit_reason)
 
     async def _start(self) -> None:
         cfg = self.cfg

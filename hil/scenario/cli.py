@@ -192,7 +192,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     )
     summary = run_flight(spec)
     print(summary.to_json() if ns.json else summary.text(), flush=True)
-    return 0
+    return summary.exit_code
 
 
 def _cmd_replay(ns: argparse.Namespace) -> int:

@@ -78,7 +78,13 @@ class FlightMonitor:
             }
             self.reason = f"{what[check.end]} at s = {self.s_m:.1f} m"
             return True
-        if self.airborne and (t_ns - self.airborne_ns) / NS > self.time_limit_s:
+        return self.on_time(t_ns)
+
+    def on_time(self, t_ns: int) -> bool:
+        """The time limit, checked also when no pose comes (a dead autopilot sends none)."""
+        if self.ended or not self.airborne:
+            return False
+        if (t_ns - self.airborne_ns) / NS > self.time_limit_s:
             self.reason = f"time limit of {self.time_limit_s:g} s after take-off"
             self.end_ns = t_ns
             return True

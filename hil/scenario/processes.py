@@ -122,14 +122,20 @@ class ProcessGroup:
 
     def check_except(self, names: set[str]) -> None:
         """As :meth:`check`, but the children in ``names`` may exit (they end by design)."""
+        crash = self.crash_except(names)
+        if crash is not None:
+            raise ProcessFailed(crash)
+
+    def crash_except(self, names: set[str]) -> str | None:
+        """What the first critical child not in ``names`` that has exited said, or None."""
         for c in self.children:
             rc = c.returncode
             if rc is not None and c.critical and c.name not in names:
                 tail = c.tail()
-                raise ProcessFailed(
-                    f"{c.name} exited with code {rc}"
-                    + (f"; its last output ({c.log_path}):\n{tail}" if tail else "")
+                return f"{c.name} exited with code {rc}" + (
+                    f"; its last output ({c.log_path}):\n{tail}" if tail else ""
                 )
+        return None
 
     def signal(self, child: Child, sig: int = signal.SIGTERM) -> None:
         """Ask ``child`` to stop (SIGTERM by default) without waiting for it."""

@@ -144,6 +144,7 @@ class HilFlight:
         self.drones: list[DroneRun] = []
         self.edge: Child | None = None
         self.killed: dict[str, int] = {}  # parts killed on purpose (fault injection) -> when
+        self.crash = ""  # a part that died by itself, and what it said
         self.netns: list[NetnsLink] = []
         self._replay_stops: list[Callable[[], None]] = []
         self._replay_threads: list[threading.Thread] = []
@@ -368,18 +369,33 @@ class HilFlight:
     # -- the flight --------------------------------------------------------------------
     def _watch(self) -> None:
         """Follow every drone's true pose until all flights have ended."""
-        kills = sorted(self.spec.kills, key=lambda k: k[1])
         by_name = {c.name: c for c in self.group.children}
+        kills = []
+        for part, after in sorted(self.spec.kills, key=lambda k: k[1]):
+            drone, kind = kill_target(part, len(self.drones))
+            name = kind if drone is None else f"d{drone}-{kind}"
+            if name not in by_name:  # before take-off: nothing has flown yet
+                raise ConfigError(
+                    f"--kill {part}: no such part in this flight (have {sorted(by_name)})"
+                )
+            kills.append((name, after))
         while True:
-            self.group.check_except(
+            now = time.monotonic_ns()
+            crash = self.group.crash_except(
                 {d.onboard.name for d in self.drones if d.onboard} | set(self.killed)
             )
-            now = time.monotonic_ns()
+            if crash is not None and not self.crash:
+                self.crash = crash
+                log.error("%s: the flight ends", crash.splitlines()[0])
+                for d in self.drones:
+                    d.monitor.stop(crash.splitlines()[0], now)
             for d in self.drones:
                 assert d.subscriber is not None and d.onboard is not None
                 while (state := d.subscriber.recv(timeout_s=0)) is not None:
                     if d.monitor.on_pose(state, now):
                         log.warning("%s: %s", d.drone_id, d.monitor.reason)
+                if d.monitor.on_time(now):  # also when no pose comes any more
+                    log.warning("%s: %s", d.drone_id, d.monitor.reason)
                 if d.onboard.returncode is not None and not d.monitor.ended:
                     d.monitor.stop(f"the onboard app exited (code {d.onboard.returncode})", now)
                 if d.monitor.ended and not d.stop_sent_ns:
@@ -387,15 +403,10 @@ class HilFlight:
                     self.group.signal(d.onboard)  # SIGTERM: it lands and closes its log
             airborne = self.drones[0].monitor.airborne_ns
             while kills and airborne and now - airborne >= kills[0][1] * NS:
-                part, after = kills.pop(0)
-                drone, kind = kill_target(part, len(self.drones))
-                name = kind if drone is None else f"d{drone}-{kind}"
-                child = by_name.get(name)
-                if child is None:
-                    raise ConfigError(f"--kill {part}: no such part (have {sorted(by_name)})")
+                name, after = kills.pop(0)
                 log.warning("fault injection: killing %s %.0f s after take-off", name, after)
                 self.killed[name] = time.monotonic_ns()
-                self.group.kill(child)
+                self.group.kill(by_name[name])
             if all(d.onboard is not None and d.onboard.returncode is not None for d in self.drones):
                 return
             time.sleep(0.02)
@@ -435,6 +446,9 @@ class HilFlight:
         summaries = [self._analyse(d) for d in self.drones]
         shutil.rmtree(self.work, ignore_errors=True)
         summary = FlightSummary.of(s, summaries)
+        if self.crash:
+            summary.end_reason = f"{self.crash.splitlines()[0]}; {summary.end_reason}"
+            summary.exit_code = 1
         summary.duration_s = (
             summary.duration_s if math.isfinite(summary.duration_s) else time.monotonic() - t_start
         )
@@ -447,6 +461,9 @@ class HilFlight:
         m = d.monitor
         duration = (m.end_ns - m.airborne_ns) / NS if m.end_ns and m.airborne_ns else 0.0
         end_reason = m.reason
+        app_reason = onboard_exit_reason(d.raw_log)
+        if end_reason.startswith("the onboard app exited") and app_reason:
+            end_reason = f"{end_reason}: {app_reason}"
         if not d.raw_log.exists():
             raise A3DError(
                 f"{d.drone_id}: the onboard app wrote no flight log; see "
@@ -472,7 +489,9 @@ class HilFlight:
             },
         )
         engine.close()
+        code = d.onboard.returncode if d.onboard is not None else None
         return DroneSummary(
+            exit_code=code or 0,
             drone_id=d.drone_id,
             route=self.spec.route,
             policy=self.spec.policy,
@@ -490,6 +509,16 @@ class HilFlight:
             fallbacks=res.fallbacks,
             log_path=str(d.final_log),
         )
+
+
+def onboard_exit_reason(raw_log: Path) -> str:
+    """Why the onboard app ended, from its log's metadata ("" when it could not say)."""
+    from a3d.flight_log import FlightLogReader
+
+    try:
+        return FlightLogReader(raw_log).metadata.get("a3d.onboard", {}).get("exit_reason", "")
+    except A3DError:
+        return ""
 
 
 def run_flight(spec: FlightSpec) -> FlightSummary:

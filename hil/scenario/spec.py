@@ -144,6 +144,7 @@ class DroneSummary:
     offload_ratio: float
     fallbacks: int
     log_path: str
+    exit_code: int = 0  # the onboard app's (non-zero: it ended on a fault)
 
 
 @dataclass
@@ -163,6 +164,8 @@ class FlightSummary:
     end_reason: str = ""
     drones: list[DroneSummary] = field(default_factory=list)
     spec: dict[str, Any] = field(default_factory=dict)
+    # non-zero: a part crashed or a drone's flight ended on a fault (`a3d hil run`'s exit)
+    exit_code: int = 0
 
     @staticmethod
     def of(spec: FlightSpec, drones: list[DroneSummary]) -> FlightSummary:
@@ -190,6 +193,7 @@ class FlightSummary:
             ),
             drones=drones if len(drones) > 1 else [],
             spec={k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(spec).items()},
+            exit_code=1 if any(d.exit_code for d in drones) else 0,
         )
 
     def to_json(self) -> str:

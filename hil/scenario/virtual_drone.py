@@ -354,6 +354,8 @@ class VirtualDrone:
             to = FM.FLIGHT_MODE_HOLD if stall_action == "hold" else FM.FLIGHT_MODE_LAND
             self._mode(t_ns, FM.FLIGHT_MODE_OFFBOARD, to, reason)
             self.command = Command()
+        else:  # the vehicle link is lost: nobody knows the mode any more
+            self._mode(t_ns, FM.FLIGHT_MODE_OFFBOARD, FM.FLIGHT_MODE_UNKNOWN, reason)
         self.end(t_ns, f"released: {reason}")
 
     def _truth(self, t_ns: int, d: msgs.NavDecision) -> None:

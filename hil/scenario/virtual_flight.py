@@ -46,6 +46,7 @@ from hil.scenario.world_view import ground_truth_world
 from hil.sim_camera import DEFAULT_RATE_HZ
 from hil.virtual_offload import TraceEdge
 from hil.world.route_io import load_route
+from onboard.exit_codes import exit_code_for
 from onboard.flight.command_law import CommandLawConfig
 from onboard.flight.config import FlightConfig
 
@@ -266,6 +267,7 @@ def _finish(d: VirtualDrone, spec: FlightSpec) -> DroneSummary:
     duration = (m.end_ns - m.airborne_ns) / NS if m.end_ns else 0.0
     d.log.close()
     return DroneSummary(
+        exit_code=exit_code_for(m.reason),
         drone_id=d.name,
         route=spec.route,
         policy=spec.policy,

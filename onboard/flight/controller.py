@@ -37,6 +37,7 @@ from collections.abc import Callable
 from a3d import msgs
 from a3d.clock import Clock, MonotonicClock
 from a3d.errors import A3DError, ConfigError
+from onboard.exit_codes import LINK_LOST
 from onboard.flight.command_law import BodySetpoint, Decision, from_nav_decision
 from onboard.flight.config import FlightConfig, FlightControllerError, State
 from onboard.flight.stall_guard import LoopStallGuard
@@ -109,7 +110,7 @@ class FlightController:
 
     @property
     def link_lost(self) -> bool:
-        return self.release_reason.startswith("vehicle link lost")
+        return self.release_reason.startswith(LINK_LOST)
 
     # --- connection -------------------------------------------------------------------------
 
@@ -340,6 +341,15 @@ class FlightController:
         if tick.stall_action is None:
             log.error("%s: commanding stops", tick.release_reason)
             self._release(tick.release_reason)
+            # a flight event the log must show: nobody knows the mode any more
+            change = msgs.FlightModeChange(
+                timestamp_ns=self.clock.now_ns(),
+                previous=self._mode,
+                current=msgs.FlightMode.FLIGHT_MODE_UNKNOWN,
+                reason=tick.release_reason,
+            )
+            for cb in self.on_mode_change:
+                cb(change)
             return
         log.error("app stalled: %s", tick.release_reason)
         self._expected_modes = {

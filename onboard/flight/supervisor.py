@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass
 
 from a3d import msgs
+from onboard.exit_codes import LINK_LOST
 from onboard.flight.command_law import BodySetpoint, CommandLaw, Decision
 from onboard.flight.config import FlightConfig
 
@@ -163,7 +164,7 @@ class OffboardSupervisor:
             limit_ns = self.cfg.link_timeout_s * NS
             if tel.heartbeat_ns is not None and now_ns - tel.heartbeat_ns > limit_ns:
                 age = (now_ns - tel.heartbeat_ns) / NS
-                reason = f"vehicle link lost: no heartbeat for {age:.1f} s"
+                reason = f"{LINK_LOST}: no heartbeat for {age:.1f} s"
             elif now_ns - self._fresh_since_ns() > self.cfg.stall_action_after_s * NS:
                 action = self.cfg.stall_action
                 self.stalled = True

@@ -89,3 +89,51 @@ def test_forced_latency_flies_448_onboard_at_that_latency(route_file: Path, tmp_
     assert s["offload_ratio"] == 0.0
     # applied at the first keeper tick (30 Hz) after the decision is ready
     assert 300.0 <= s["latency_ms_p50"] <= 300.0 + 1000.0 / 30 + 1e-6
+
+
+@pytest.mark.parametrize(
+    ("part", "ends", "reason"),
+    [
+        ("edge", False, ""),  # the drone falls back and flies on
+        ("link", False, ""),
+        ("autopilot", True, "vehicle link lost"),  # no heartbeat: commanding ends
+        ("camera", True, "no fresh decision"),  # no frames: hover, then the stall action
+    ],
+)
+def test_faults_act_in_virtual_time(
+    route_file: Path, tmp_path: Path, part: str, ends: bool, reason: str
+) -> None:
+    s = _fly(
+        route_file, tmp_path, part, policy="offload", traces=("const:20",), kills=((part, 5.0),)
+    )
+    log = FlightLogReader(str(s["log_path"]))
+    after = [
+        r.msg
+        for r in log.messages("/nav/decision")
+        if isinstance(r.msg, msgs.NavDecision) and r.msg.capture_time_ns > 5e9
+    ]
+    before = [
+        r.msg
+        for r in log.messages("/nav/decision")
+        if isinstance(r.msg, msgs.NavDecision) and r.msg.capture_time_ns < 5e9
+    ]
+    assert any(d.location == msgs.Location.LOCATION_EDGE for d in before)  # it was serving
+    if not ends:
+        assert s["completed"] is True and s["exit_code"] == 0
+        assert after and all(
+            d.fallback == msgs.NavDecision.Fallback.FALLBACK_EDGE_ABSENT for d in after
+        )
+        return
+    assert s["completed"] is False and s["exit_code"] == 1
+    assert reason in str(s["end_reason"])
+    last = [r.msg for r in log.messages("/vehicle/mode")][-1]
+    assert isinstance(last, msgs.FlightModeChange) and reason in last.reason
+
+
+def test_a_bad_kill_is_refused_before_take_off(route_file: Path, tmp_path: Path) -> None:
+    from a3d.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="no part 'bogus'"):
+        _fly(route_file, tmp_path, "bogus", kills=(("bogus", 5.0),))
+    with pytest.raises(ConfigError, match="no drone 'd3'"):
+        _fly(route_file, tmp_path, "d3", kills=(("d3-camera", 5.0),))
