@@ -34,7 +34,11 @@ from onboard.edge_fallback import EdgeFallback, OffloadStatus, expires, fallback
 from onboard.profiler import BandwidthEstimator
 
 NS = 1_000_000_000
-_FB = msgs.NavDecision.Fallback
+# The enum values as plain ints: the protobuf enum wrapper's attribute lookup is slow,
+# and the training environment decides thousands of offloads a second.
+_NONE = msgs.NavDecision.FALLBACK_NONE
+_ABSENT = msgs.NavDecision.FALLBACK_EDGE_ABSENT
+_OK, _ERROR, _TIMEOUT = OffloadStatus.OK, OffloadStatus.EDGE_ERROR, OffloadStatus.TIMEOUT
 
 
 class EdgeModel(Protocol):
@@ -55,8 +59,20 @@ class TraceEdge:
         self.trace = trace
         self.latency = latency
         self.trace_offset_s = trace_offset_s
-        self.cores = 0.0  # what this drone's container gets (the allocator's enforced share)
+        self._cores = 0.0
+        self._edge_s: dict[int, float] = {}  # edge compute per resolution at these cores
         self.alive_until_s = math.inf  # a killed edge or link: no connection from then on
+
+    @property
+    def cores(self) -> float:
+        """What this drone's container gets (the allocator's enforced share)."""
+        return self._cores
+
+    @cores.setter
+    def cores(self, value: float) -> None:
+        if value != self._cores:
+            self._cores = value
+            self._edge_s.clear()
 
     def connected(self, t_s: float) -> bool:
         return t_s < self.alive_until_s
@@ -64,8 +80,14 @@ class TraceEdge:
     def round_trip(self, t_s: float, nbytes: int, resolution_px: int) -> tuple[float, float, bool]:
         off = self.trace_offset_s
         upload = self.trace.transfer_end(off + t_s, nbytes * 8e-6) - off - t_s
-        served = self.cores > 0
-        edge = self.latency.edge_compute_s(resolution_px, self.cores) if served else 0.0
+        served = self._cores > 0
+        edge = 0.0
+        if served:
+            edge = self._edge_s.get(resolution_px, -1.0)
+            if edge < 0:
+                edge = self._edge_s[resolution_px] = self.latency.edge_compute_s(
+                    resolution_px, self._cores
+                )
         return upload + self.latency.rtt_s + edge, edge, served
 
 
@@ -112,25 +134,32 @@ def offload(
         else fallback.edge_usable(now, edge.connected(t_s))
     )
     if not usable:
-        return VirtualOffload(None, t_s + local_s, _FB.FALLBACK_EDGE_ABSENT, nan, nan, nan, 0.0)
+        return VirtualOffload(None, t_s + local_s, _ABSENT, nan, nan, nan, 0.0)
     deadline_s = (
         fallback.deadline_s(resolution_px) if probe_deadline_s is None else probe_deadline_s
     )
     if expires(now + round(deadline_s * NS), now, nbytes, bandwidth.value(now)):
-        return VirtualOffload(None, t_s + local_s, _FB.FALLBACK_EDGE_ABSENT, nan, nan, nan, 0.0)
+        return VirtualOffload(None, t_s + local_s, _ABSENT, nan, nan, nan, 0.0)
     back_s, edge_s, served = edge.round_trip(t_s, nbytes, resolution_px)
     if back_s > deadline_s:
-        status, waited, received, ready = OffloadStatus.TIMEOUT, deadline_s, nan, nan
+        status, waited, received = _TIMEOUT, deadline_s, nan
     elif not served:
-        status, waited, received, ready = OffloadStatus.EDGE_ERROR, back_s, t_s + back_s, nan
+        status, waited, received = _ERROR, back_s, t_s + back_s
     else:
-        status, waited, received = OffloadStatus.OK, back_s, t_s + back_s
-        ready = t_s + back_s
+        status, waited, received = _OK, back_s, t_s + back_s
     known_ns = round((t_s + waited) * NS)
     fallback.on_outcome(status, known_ns)
     sample = bandwidth.on_offload(status, nbytes, waited, edge_s, known_ns)
-    if status is not OffloadStatus.OK:
-        ready = t_s + waited + local_s
-    reason = _FB.FALLBACK_NONE if status is OffloadStatus.OK else fallback_reason(status)
-    replied_edge_s = nan if status is OffloadStatus.TIMEOUT else edge_s
-    return VirtualOffload(status, ready, reason, t_s, received, sample, waited, replied_edge_s)
+    if status is _OK:
+        return VirtualOffload(status, t_s + back_s, _NONE, t_s, received, sample, waited, edge_s)
+    replied_edge_s = nan if status is _TIMEOUT else edge_s
+    return VirtualOffload(
+        status,
+        t_s + waited + local_s,
+        fallback_reason(status),
+        t_s,
+        received,
+        sample,
+        waited,
+        replied_edge_s,
+    )

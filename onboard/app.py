@@ -266,11 +266,13 @@ class OnboardApp:
                     # Landing by itself (our stall action or a failsafe): command nothing,
                     # but keep logging until it is down, so the log shows the touchdown.
                     log.info("the vehicle is landing by itself: logging until it is down")
-                    await fc.vehicle.in_air.wait_for(
-                        lambda x: not x, fc.cfg.land_timeout_s, "landed"
-                    )
+                    await fc.wait_landed()
             except A3DError as exc:
                 log.error("could not %s on exit: %s", self.cfg.on_exit, exc)
+                # a landing the log cannot confirm is a fault (e.g. the link died on the way)
+                self.stats.exit_reason = (
+                    f"{self.stats.exit_reason}; could not {self.cfg.on_exit}: {exc}"
+                )
             finally:
                 # The loggers read the vehicle's telemetry: stop them before the link.
                 await self._cancel(loggers)

@@ -30,7 +30,6 @@ from a3d.errors import ConfigError
 NS = 1_000_000_000
 MIN_DEADLINE_AFTER_NS = 1_000_000  # below 1 ms a round trip cannot make it
 DEFAULT_DEADLINE_S = 0.5  # without a device profile
-_FB = msgs.NavDecision.Fallback
 
 
 class OffloadStatus(StrEnum):
@@ -67,11 +66,12 @@ class FallbackConfig:
 
 def fallback_reason(status: OffloadStatus) -> msgs.NavDecision.Fallback:
     """Why a decision meant for the edge ran on board, as the log records it."""
+    # the message class's int constants: the enum wrapper's lookup is slow in a hot loop
     if status is OffloadStatus.TIMEOUT:
-        return _FB.FALLBACK_EDGE_LATE
+        return msgs.NavDecision.FALLBACK_EDGE_LATE
     if status is OffloadStatus.EDGE_ERROR:
-        return _FB.FALLBACK_EDGE_ERROR
-    return _FB.FALLBACK_EDGE_ABSENT
+        return msgs.NavDecision.FALLBACK_EDGE_ERROR
+    return msgs.NavDecision.FALLBACK_EDGE_ABSENT
 
 
 def upload_ns(nbytes: int, bandwidth_mbit_s: float) -> int:

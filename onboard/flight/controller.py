@@ -32,7 +32,7 @@ import asyncio
 import contextlib
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 
 from a3d import msgs
 from a3d.clock import Clock, MonotonicClock
@@ -55,6 +55,7 @@ log = logging.getLogger(__name__)
 NS = 1_000_000_000
 # Altitude telemetry older than this is not used for the altitude hold.
 ALTITUDE_FRESH_NS = NS
+_LINK_POLL_S = 0.25  # how often a wait on the vehicle checks that its link lives
 
 
 class FlightController:
@@ -387,12 +388,40 @@ class FlightController:
         v = self.vehicle
         if self.state in (State.OFFBOARD, State.RELEASED, State.AIRBORNE) or v.in_air.value:
             self._expected_modes = {msgs.FlightMode.FLIGHT_MODE_LAND}
-            await v.action("land", self.cfg.command_timeout_s)
-            await v.in_air.wait_for(lambda x: not x, self.cfg.land_timeout_s, "landed")
-            await v.armed.wait_for(
-                lambda x: not x, self.cfg.land_timeout_s, "disarmed after landing"
-            )
+            await self._unless_link_lost(v.action("land", self.cfg.command_timeout_s), "landing")
+            await self.wait_landed()
         self.state = State.LANDED
+
+    async def wait_landed(self) -> None:
+        """Wait until the vehicle is down and disarmed; VehicleError at once when its link
+        is lost on the way (nothing will report the touchdown), or after the timeout."""
+        v, t = self.vehicle, self.cfg.land_timeout_s
+        await self._unless_link_lost(
+            v.in_air.wait_for(lambda x: not x, t, "landed"), "waiting to be landed"
+        )
+        await self._unless_link_lost(
+            v.armed.wait_for(lambda x: not x, t, "disarmed after landing"), "waiting to be disarmed"
+        )
+
+    async def _unless_link_lost(self, aw: Awaitable[object], what: str) -> None:
+        """Await ``aw`` (a command's answer, a wait for telemetry), but give up with a
+        VehicleError as soon as the vehicle link is lost: no answer will come."""
+        task = asyncio.ensure_future(aw)
+        try:
+            while not task.done():
+                heard = self.vehicle.last_heard_ns
+                now = self.clock.now_ns()
+                if heard is not None and now - heard > self.cfg.link_timeout_s * NS:
+                    raise VehicleError(
+                        f"{LINK_LOST} while {what}: no heartbeat for {(now - heard) / NS:.1f} s"
+                    )
+                await asyncio.wait({task}, timeout=_LINK_POLL_S)
+            task.result()
+        finally:
+            if not task.done():
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError, Exception):
+                    await task
 
     async def shutdown(self) -> None:
         """Release everything (does not land: call ``land()`` first in flight)."""

@@ -37,6 +37,7 @@ class FakeVehicle:
         self.actions: list[tuple[int, str]] = []
         self.alive = True
         self.altitude_m = altitude_m
+        self.landing_s = 0.0  # how long a landing takes until touchdown
         self._heartbeat: asyncio.Task[None] | None = None
         self._last_heard_ns: int | None = None
 
@@ -76,13 +77,18 @@ class FakeVehicle:
         self.flight_mode.set(mode, self.clock.now_ns())
 
     async def action(self, name: str, timeout_s: float = 10.0) -> None:
-        if not self.alive:
+        if not self.alive:  # as MAVSDK: the command goes out, no answer comes back
+            await asyncio.sleep(timeout_s)
             raise VehicleError(f"{name}: no answer within {timeout_s:g} s")
         self.actions.append((self.clock.now_ns(), name))
         modes = {"hold": FM.FLIGHT_MODE_HOLD, "land": FM.FLIGHT_MODE_LAND}
         if name in modes:
             self._switch(modes[name])
         if name == "land":
+            asyncio.get_running_loop().call_later(self.landing_s, self._touch_down)
+
+    def _touch_down(self) -> None:
+        if self.alive:  # a dead link reports nothing, touchdown included
             self.in_air.set(False, self.clock.now_ns())
             self.armed.set(False, self.clock.now_ns())
 

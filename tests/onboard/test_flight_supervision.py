@@ -188,3 +188,23 @@ def test_the_supervisor_validates_its_link_timeout() -> None:
 
     with pytest.raises(ConfigError, match="link_timeout_s"):
         config(link_timeout_s=0.0)
+
+
+def test_a_link_lost_while_landing_ends_the_wait_at_once() -> None:
+    from onboard.flight.vehicle import VehicleError
+
+    waited: dict[str, float] = {}
+
+    async def scenario(fc: FlightController, v: FakeVehicle, clock: LoopClock) -> None:
+        fc.submit(decide(clock))
+        await asyncio.sleep(1.0)
+        v.landing_s = 30.0
+        v.kill_link()
+        t = clock.now_ns()
+        with pytest.raises(VehicleError, match="vehicle link lost while landing"):
+            await fc.land()
+        waited["s"] = (clock.now_ns() - t) / NS
+
+    fly(config(link_timeout_s=2.0), scenario)
+    # the last heartbeat was at most half a second before the kill: 2 s later, not 120 s
+    assert 1.5 <= waited["s"] <= 2.6
