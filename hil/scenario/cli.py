@@ -161,6 +161,9 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
 
 
 def _cmd_run(ns: argparse.Namespace) -> int:
+    import dataclasses
+    import sys
+
     from hil.link.trace_spec import DEFAULT_TRACE
     from hil.scenario.runner import run_flight
     from hil.scenario.spec import FlightSpec
@@ -190,6 +193,9 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         forced_latency_s=ns.forced_latency_s,
         weights=ns.weights,
     )
+    if spec.log is None:  # one name for the whole run (it carries the start time)
+        spec = dataclasses.replace(spec, log=spec.log_path())
+    print(f"a3d hil run: flight log {spec.log}", file=sys.stderr, flush=True)
     summary = run_flight(spec)
     print(summary.to_json() if ns.json else summary.text(), flush=True)
     return summary.exit_code

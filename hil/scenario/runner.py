@@ -16,6 +16,7 @@ import contextlib
 import json
 import logging
 import math
+import os
 import shutil
 import tempfile
 import threading
@@ -191,6 +192,7 @@ class HilFlight:
     def _plan_drones(self) -> None:
         s = self.spec
         stem = self.final_log.stem
+        self.final_log.parent.mkdir(parents=True, exist_ok=True)
         for i in range(s.drones):
             start = min(i * START_SPACING_M, max(0.0, self.route.length_m - 50.0))
             trace, offset = s.trace_for(i)
@@ -209,7 +211,10 @@ class HilFlight:
                     pose_endpoint=f"tcp://127.0.0.1:{free_port()}",
                     frame_endpoint=f"tcp://127.0.0.1:{free_port()}",
                     link_port=free_port(),
-                    raw_log=self.work / f"{name}.raw.mcap",
+                    # The onboard app writes its log where the user asked for it, so a flight
+                    # whose runner dies (even SIGKILLed) leaves its log up to that moment
+                    # there; the analysis later rewrites it in place, whole.
+                    raw_log=final,
                     final_log=final,
                     monitor=FlightMonitor(self.route, start, s.time_limit(self.route.length_m)),
                 )
@@ -297,6 +302,9 @@ class HilFlight:
                 *_opts(
                     instance=d.index,
                     offboard_port=d.mavlink_port,
+                    # any free local port: PX4 SITL's fixed 14580+N would collide with
+                    # another flight on the same machine
+                    offboard_local_port=0,
                     gcs_port=0,
                     control_endpoint="",
                     pose_endpoint=net.pose_bind,
@@ -471,9 +479,10 @@ class HilFlight:
             )
         d.final_log.parent.mkdir(parents=True, exist_ok=True)
         renderer, appearance, engine = ground_truth_world(self.route, self.spec)
+        part = d.final_log.with_name(d.final_log.name + ".part")
         res = analyse_flight(
             d.raw_log,
-            d.final_log,
+            part,
             renderer,
             appearance,
             engine,
@@ -489,6 +498,7 @@ class HilFlight:
             },
         )
         engine.close()
+        os.replace(part, d.final_log)  # atomic: the log is always one whole file
         code = d.onboard.returncode if d.onboard is not None else None
         return DroneSummary(
             exit_code=code or 0,

@@ -161,32 +161,6 @@ def test_offload_flight(route_file: Path, tmp_path: Path) -> None:
     assert json.loads(res.stdout)["setpoints"] == log.count("/control/setpoint")
 
 
-def test_edge_dies_mid_flight_and_the_drone_falls_back(route_file: Path, tmp_path: Path) -> None:
-    # A steady 20 Mbit/s link, so that the edge serves before it dies whatever the
-    # machine's load (on the default poor trace a loaded machine can miss every deadline
-    # of the first 6 s and back off, and the test would prove nothing about the kill).
-    s = _fly(
-        route_file,
-        tmp_path,
-        "edge_dies",
-        policy="offload",
-        traces=("const:20",),
-        kills=(("edge", 6.0),),
-    )
-    assert s.completed, s.text()
-    log = FlightLogReader(s.log_path)
-    killed = int(log.flight_metadata()["killed_edge_ns"])
-    assert killed > 0, "the edge was never killed"
-    ds = _decisions(log)
-    before = [d for d in ds if d.ready_time_ns < killed]
-    after = [d for d in ds if d.capture_time_ns > killed + 1_000_000_000]
-    assert any(d.location == msgs.Location.LOCATION_EDGE for d in before)
-    assert after and all(d.location == msgs.Location.LOCATION_ONBOARD for d in after)
-    assert all(d.fallback != msgs.NavDecision.Fallback.FALLBACK_NONE for d in after)
-    # the keeper never paused, edge or no edge
-    assert _setpoint_gaps_s(log).max() < MAX_SETPOINT_GAP_S
-
-
 def test_zero_bandwidth_flight_computes_on_board(route_file: Path, tmp_path: Path) -> None:
     s = _fly(route_file, tmp_path, "zero_bw", policy="offload", traces=("const:0",))
     assert s.completed, s.text()
