@@ -85,7 +85,7 @@ def test_encodings() -> None:
 
 def test_latency_model() -> None:
     m = LatencyModel.default()
-    assert m.local_s(448) == pytest.approx(0.709)
+    assert m.local_s(448) == pytest.approx(0.588)  # the default: the UP Core of the PX4 Vision
     edge = load_edge_profile("paper_workstation")
     assert m.edge_compute_s(448, 4.0) == pytest.approx(edge.latency(448, 4.0))
     # below the profile's smallest core count the CPU quota throttles: 1 / cores
@@ -108,12 +108,12 @@ def test_dynamic_picks_the_faster_location() -> None:
     rich = SchedulerObservation(bandwidth_mbit_s=5.0, edge_cores=4.0)
     poor = SchedulerObservation(bandwidth_mbit_s=0.3, edge_cores=4.0)
     starved = SchedulerObservation(bandwidth_mbit_s=5.0, edge_cores=0.0)
-    assert dyn.act(rich) == OFFLOAD_448_Q95  # 0.05 + 0.064 + 0.074 s < 0.709 s
+    assert dyn.act(rich) == OFFLOAD_448_Q95  # 0.05 + 0.064 + 0.074 s < 0.588 s (UP Core)
     assert dyn.act(poor) == LOCAL_448  # 1.07 s of transfer alone
     assert dyn.act(starved) == LOCAL_448
     assert dyn.act(SchedulerObservation()) == LOCAL_448  # nothing measured yet
     local, edge = dyn.expected_latencies_s(rich)
-    assert local == pytest.approx(0.709) and edge == pytest.approx(
+    assert local == pytest.approx(0.588) and edge == pytest.approx(
         m.rtt_s + 40_000 * 8e-6 / 5.0 + m.edge_compute_s(448, 4.0)
     )
 

@@ -243,8 +243,8 @@ def test_eval_rows_have_the_cli_keys(table: PredictionTable, traces: list[Bandwi
         "offload_ratio",
     }
     assert row["offload_ratio"] == 0.0
-    # the Jetson Nano's 448 px latency plus the age of the newest frame (< 1/fps)
-    assert 709.0 <= row["latency_ms_mean"] <= 709.0 + 1000 / table.fps
+    # the UP Core's 448 px latency plus the age of the newest frame (< 1/fps)
+    assert 588.0 <= row["latency_ms_mean"] <= 588.0 + 1000 / table.fps
 
 
 def test_latency_reward_is_minus_mean_latency(
