@@ -2,7 +2,9 @@
 
 Every channel is a registered topic (``a3d.topics``) with its protobuf schema embedded,
 so Foxglove and Rerun decode the file without our code. Camera frames go on
-``/camera/image`` as ``foxglove.CompressedImage``.
+``/camera/image`` as ``foxglove.CompressedImage``; the writer adds the Foxglove channels
+derived from what is written (poses as transforms, the route as a scene:
+``a3d.log_channels``), so every writer of a log gets them the same way.
 
 Times: our messages carry monotonic nanoseconds. MCAP viewers expect wall-clock log
 times, so the writer records one (unix, monotonic) pair when it opens the file and logs
@@ -38,11 +40,17 @@ from mcap.writer import Writer as McapWriter
 from mcap_protobuf.schema import register_schema
 
 from a3d.errors import ConfigError
+from a3d.log_channels import Deriver, timestamp
 from a3d.topics import TOPICS, topic
 
 log = logging.getLogger(__name__)
 
 FLIGHT_METADATA = "a3d.flight"
+#: The flight's verdict, written when the flight has ended (``hil.scenario.analysis``):
+#: ``outcome``, ``end_reason``, ``completed``, ``distance_m``, ``duration_s``,
+#: ``decisions``, ``qon``, ``latency_ms_p50``, ``latency_ms_p95``, ``offload_ratio``,
+#: ``fallbacks``, ``epsilon_rad``. ``a3d review`` shows it.
+SUMMARY_METADATA = "a3d.summary"
 OFFSET_KEY = "monotonic_to_unix_offset_ns"
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 
@@ -51,7 +59,9 @@ class FlightLogWriter:
     """Writes registered topics into one MCAP file. Not thread-safe: one writer thread.
 
     ``metadata`` (route, policy, seed, versions ...) is stored as the ``a3d.flight``
-    metadata record together with the clock offset.
+    metadata record together with the clock offset. ``rates_hz`` overrides a channel's
+    ``rate_hz`` metadata (by default the topic's nominal rate), e.g. with the rate
+    measured when a whole flight is rewritten.
     """
 
     def __init__(
@@ -63,6 +73,7 @@ class FlightLogWriter:
         flush_interval_s: float = 1.0,
         monotonic_ns: int | None = None,
         unix_ns: int | None = None,
+        rates_hz: Mapping[str, float] | None = None,
     ) -> None:
         self.path = Path(path)
         try:
@@ -87,6 +98,8 @@ class FlightLogWriter:
         meta = dict(metadata or {})
         meta[OFFSET_KEY] = str(self.offset_ns)
         self._writer.add_metadata(FLIGHT_METADATA, meta)
+        self._rates_hz = dict(rates_hz or {})
+        self._deriver = Deriver(meta)
         self.messages_written = 0
 
     def _channel(self, topic_name: str, msg: Message) -> int:
@@ -105,7 +118,7 @@ class FlightLogWriter:
             topic=topic_name,
             message_encoding=MessageEncoding.Protobuf,
             schema_id=schema_id,
-            metadata={"rate_hz": str(t.rate_hz)},
+            metadata={"rate_hz": _rate_text(self._rates_hz.get(topic_name, t.rate_hz))},
         )
         self._channels[topic_name] = ch
         return ch
@@ -117,6 +130,11 @@ class FlightLogWriter:
         ch = self._channel(topic_name, msg)
         if time_ns is None:
             time_ns = _message_time_ns(msg)
+        self._add(topic_name, ch, msg, time_ns)
+        for derived, dmsg in self._deriver.from_message(topic_name, msg, time_ns + self.offset_ns):
+            self._add(derived, self._channel(derived, dmsg), dmsg, time_ns)
+
+    def _add(self, topic_name: str, ch: int, msg: Message, time_ns: int) -> None:
         seq = self._sequence.get(topic_name, 0)
         self._sequence[topic_name] = seq + 1
         log_time = max(0, time_ns + self.offset_ns)
@@ -136,9 +154,12 @@ class FlightLogWriter:
         self, capture_time_ns: int, data: bytes, fmt: str = "jpeg", frame_id: str = "camera"
     ) -> None:
         """Log an encoded camera image (jpeg or png) as ``foxglove.CompressedImage``."""
-        img = CompressedImage(data=data, format=fmt, frame_id=frame_id)
-        unix = capture_time_ns + self.offset_ns
-        img.timestamp.seconds, img.timestamp.nanos = divmod(max(0, unix), 1_000_000_000)
+        img = CompressedImage(
+            data=data,
+            format=fmt,
+            frame_id=frame_id,
+            timestamp=timestamp(capture_time_ns + self.offset_ns),
+        )
         self.write("/camera/image", img, capture_time_ns)
 
     def write_frame(self, capture_time_ns: int, image: Any, fmt: str = "png") -> None:
@@ -157,6 +178,8 @@ class FlightLogWriter:
         self._writer.add_attachment(
             create_time=t, log_time=t, name=name, media_type=media_type, data=data
         )
+        for derived, dmsg in self._deriver.from_attachment(name, data, t):
+            self._add(derived, self._channel(derived, dmsg), dmsg, time_ns)
 
     def flush(self) -> None:
         """Close the open chunk and push everything to the OS."""
@@ -170,6 +193,10 @@ class FlightLogWriter:
             self._writer.finish()
         finally:
             self._file.close()
+
+
+def _rate_text(rate_hz: float) -> str:
+    return f"{rate_hz:.3g}"
 
 
 def _message_time_ns(msg: Message) -> int:

@@ -10,6 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf.message import Message
 
 from a3d import msgs
@@ -20,10 +24,13 @@ from a3d.errors import ConfigError
 class Topic:
     name: str
     msg_type: type[Message]
-    rate_hz: float  # nominal; 0 for event topics
+    rate_hz: float  # nominal, as the code that logs it runs; 0 for event topics
     logged: bool
     depth: int  # 1 = latest value only
     doc: str
+    # The topic (or attachment) the flight log's writer derives this one from
+    # (a3d.log_channels); empty for a topic someone writes directly.
+    derived_from: str = ""
 
     @property
     def schema_name(self) -> str:
@@ -58,10 +65,18 @@ _TOPICS: tuple[Topic, ...] = (
     Topic(
         "/vehicle/state",
         msgs.VehicleState,
-        20.0,
+        10.0,
         True,
         1,
         "vehicle state as the autopilot reports it through MAVSDK",
+    ),
+    Topic(
+        "/vehicle/location",
+        LocationFix,
+        10.0,
+        True,
+        1,
+        "the autopilot's global position, where it has a geodetic reference (foxglove.LocationFix)",
     ),
     Topic(
         "/vehicle/mode",
@@ -74,7 +89,7 @@ _TOPICS: tuple[Topic, ...] = (
     Topic(
         "/control/setpoint",
         msgs.VelocitySetpoint,
-        20.0,
+        30.0,
         True,
         1,
         "body velocity + yaw rate setpoints as sent to the autopilot",
@@ -134,6 +149,33 @@ _TOPICS: tuple[Topic, ...] = (
         True,
         16,
         "post-flight: QoN of each window tau (HIL)",
+    ),
+    Topic(
+        "/tf",
+        FrameTransforms,
+        10.0,
+        True,
+        1,
+        "world -> body -> camera at the reported pose, for Foxglove's 3D panel",
+        derived_from="/vehicle/state",
+    ),
+    Topic(
+        "/sim/pose",
+        PoseInFrame,
+        50.0,
+        True,
+        1,
+        "the simulator's true pose in world, for Foxglove's 3D panel (HIL)",
+        derived_from="/sim/vehicle_pose",
+    ),
+    Topic(
+        "/map/scene",
+        SceneUpdate,
+        0.0,
+        True,
+        1,
+        "the road and the obstacles as one scene, for Foxglove's 3D panel",
+        derived_from="map.json",
     ),
 )
 

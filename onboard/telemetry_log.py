@@ -16,6 +16,7 @@ from a3d.bus import AsyncSubscriber
 from a3d.clock import Clock
 from a3d.errors import ConfigError
 from a3d.flight_log import BackgroundFlightLog
+from a3d.log_channels import location_fix
 from a3d.topics import topic
 from onboard.flight.vehicle import Vehicle
 from onboard.profiler import InterfaceThroughput
@@ -34,12 +35,20 @@ async def periodic(period_s: float, clock: Clock, fn: Callable[[int], None]) -> 
 async def log_vehicle_state(
     vehicle: Vehicle, log: BackgroundFlightLog, clock: Clock, period_s: float = 0.1
 ) -> None:
-    """``/vehicle/state`` from MAVSDK's telemetry (nothing until real data has come)."""
+    """``/vehicle/state`` from MAVSDK's telemetry (nothing until real data has come), and
+    ``/vehicle/location`` where the autopilot reports a global position."""
 
     def sample(now: int) -> None:
         st = vehicle.state_message(now)
         if st is not None:
             log.write("/vehicle/state", st)
+        pos = vehicle.position.value
+        if pos is not None:
+            fix = location_fix(
+                pos.latitude_deg, pos.longitude_deg, pos.absolute_altitude_m, now + log.offset_ns
+            )
+            if fix is not None:
+                log.write("/vehicle/location", fix, now)
 
     await periodic(period_s, clock, sample)
 
