@@ -6,15 +6,17 @@ true pose at ``applied_time_ns``, interpolated between the simulator's logged po
 through the same camera and appearance as in flight. QoN (Eq. 2) is computed per window
 of tau seconds; the flight's QoN is the mean over its windows, as the scheduler's reward.
 
-The final log is the flight's raw log with ``/analysis/truth`` and ``/analysis/qon`` added
-(and the summary in its metadata), so one file holds the flight and its verdict.
+The final log is the flight's raw log with ``/analysis/truth`` and ``/analysis/qon`` added,
+the summary in its metadata (:func:`summary_metadata`, the ``a3d.summary`` record) and
+each channel's ``rate_hz`` as measured, so one file holds the flight and its verdict.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,10 +24,12 @@ import numpy as np
 from google.protobuf.message import Message
 
 from a3d import msgs
-from a3d.flight_log import FLIGHT_METADATA, FlightLogReader, FlightLogWriter
+from a3d.flight_log import FLIGHT_METADATA, SUMMARY_METADATA, FlightLogReader, FlightLogWriter
 from a3d.nav.edge_view import TRUTH_RESOLUTION_PX, truth_view
 from a3d.nav.engines import NavEngine
 from a3d.qon import EPSILON_RAD, WINDOW_S, windowed_qon
+from a3d.topics import TOPICS
+from hil.scenario.spec import DroneSummary
 from hil.world.appearance import Appearance
 from hil.world.camera import DronePose
 from hil.world.renderer import Renderer
@@ -43,6 +47,52 @@ class FlightAnalysis:
     offload_ratio: float
     fallbacks: int
     mean_abs_error_rad: float
+
+
+# The ``a3d.summary`` record's keys (``a3d.flight_log``) and how each value is written.
+_SUMMARY_FORMAT: dict[str, Callable[[Any], str]] = {
+    "outcome": str,
+    "end_reason": str,
+    "completed": lambda x: str(bool(x)).lower(),
+    "distance_m": "{:.2f}".format,
+    "duration_s": "{:.2f}".format,
+    "decisions": str,
+    "qon": "{:.4f}".format,
+    "latency_ms_p50": "{:.1f}".format,
+    "latency_ms_p95": "{:.1f}".format,
+    "offload_ratio": "{:.4f}".format,
+    "fallbacks": str,
+}
+
+
+def summary_metadata(values: Mapping[str, Any], epsilon_rad: float = EPSILON_RAD) -> dict[str, str]:
+    """The ``a3d.summary`` metadata record of a flight from its verdict's values (the
+    fields of a :class:`DroneSummary`, or a :class:`FlightAnalysis` and the runner's)."""
+    out = {key: fmt(values[key]) for key, fmt in _SUMMARY_FORMAT.items()}
+    out["epsilon_rad"] = f"{epsilon_rad:g}"
+    return out
+
+
+def summary_metadata_of(d: DroneSummary, epsilon_rad: float = EPSILON_RAD) -> dict[str, str]:
+    """:func:`summary_metadata` of a drone's summary (the virtual-time flight's)."""
+    return summary_metadata(asdict(d), epsilon_rad)
+
+
+def measured_rates_hz(records: list[tuple[str, int]]) -> dict[str, float]:
+    """Each topic's logged rate: messages per second over its own span (0 for one)."""
+    first: dict[str, int] = {}
+    last: dict[str, int] = {}
+    count: dict[str, int] = {}
+    for name, t in records:
+        first.setdefault(name, t)
+        last[name] = t
+        count[name] = count.get(name, 0) + 1
+    return {
+        name: (count[name] - 1) / ((last[name] - first[name]) / NS)
+        if last[name] > first[name]
+        else 0.0
+        for name in count
+    }
 
 
 def _interp_pose(times: list[int], states: list[msgs.VehicleState], t: int) -> DronePose | None:
@@ -167,7 +217,7 @@ def analyse_flight(
         fallbacks=sum(d.fallback != msgs.NavDecision.Fallback.FALLBACK_NONE for d in applied),
         mean_abs_error_rad=float(np.mean([t.error_rad for t in truths])) if truths else math.nan,
     )
-    _write_final(reader, records, truths, windows, final_log, result, summary or {})
+    _write_final(reader, records, truths, windows, final_log, result, summary or {}, epsilon_rad)
     return result
 
 
@@ -179,35 +229,45 @@ def _write_final(
     path: Path,
     result: FlightAnalysis,
     summary: dict[str, str],
+    epsilon_rad: float,
 ) -> None:
+    runner = {
+        "outcome": summary.get("outcome", ""),
+        "end_reason": summary.get("end_reason", ""),
+        "completed": summary.get("completed", "").lower() == "true",
+        "distance_m": float(summary.get("distance_m", "nan")),
+        "duration_s": float(summary.get("duration_s", "nan")),
+    }
+    verdict = summary_metadata({**runner, **asdict(result)}, epsilon_rad)
     meta = dict(reader.flight_metadata())
     meta.update(summary)
-    meta.update(
-        {
-            "qon": f"{result.qon:.4f}",
-            "decisions": str(result.decisions),
-            "offload_ratio": f"{result.offload_ratio:.4f}",
-            "latency_ms_p50": f"{result.latency_ms_p50:.1f}",
-            "latency_ms_p95": f"{result.latency_ms_p95:.1f}",
-            "analysed_from": str(reader.path),
-        }
-    )
+    meta.update(verdict)
+    meta["analysed_from"] = str(reader.path)
     offset = reader.offset_ns
+    # The channels the writer derives (Foxglove's transforms, scene) are derived again
+    # from what they came from, so each is written by one rule.
+    extra: list[tuple[str, int, Message]] = [("/analysis/truth", t.timestamp_ns, t) for t in truths]
+    extra += [("/analysis/qon", q.timestamp_ns, q) for q in windows]
+    merged = [
+        (r.topic, r.time_ns, r.msg) for r in records if not TOPICS[r.topic].derived_from
+    ] + extra
+    merged.sort(key=lambda x: x[1])
+    start_ns = merged[0][1] if merged else 0
+    rates = measured_rates_hz(
+        [(r.topic, r.time_ns) for r in records] + [(name, t) for name, t, _ in extra]
+    )
     # Same clock offset as the raw log, so every time stays exactly what it was.
-    w = FlightLogWriter(path, metadata=meta, monotonic_ns=0, unix_ns=offset)
+    w = FlightLogWriter(path, metadata=meta, monotonic_ns=0, unix_ns=offset, rates_hz=rates)
     try:
         for name, record in reader.metadata.items():
-            if name != FLIGHT_METADATA:  # e.g. the onboard app's statistics
+            if name not in (FLIGHT_METADATA, SUMMARY_METADATA):  # e.g. the app's statistics
                 w.add_metadata(name, record)
+        w.add_metadata(SUMMARY_METADATA, verdict)
         for name, data in reader.attachments.items():
             media = "application/json" if name.endswith(".json") else "application/octet-stream"
-            w.attach(name, media, data)
-        extra: list[tuple[str, int, Message]] = [
-            ("/analysis/truth", t.timestamp_ns, t) for t in truths
-        ]
-        extra += [("/analysis/qon", q.timestamp_ns, q) for q in windows]
-        merged = [(r.topic, r.time_ns, r.msg) for r in records] + extra
-        merged.sort(key=lambda x: x[1])
+            # At the flight's start: the scene derived from the map must not stretch the
+            # log's time range back to the clock's origin.
+            w.attach(name, media, data, start_ns)
         for topic_name, t, m in merged:
             w.write(topic_name, m, t)
     finally:
