@@ -98,6 +98,7 @@ def route_map_json(route: Route) -> dict[str, object]:
             {
                 "name": f"{o.kind}-{i}",
                 "color": [220, 80, 60],
+                "height_m": o.height_m,
                 "points_ne_m": [
                     [o.north_m + r * math.cos(a), o.east_m + r * math.sin(a)] for a in ang
                 ],
