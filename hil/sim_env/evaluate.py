@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -122,15 +122,24 @@ def evaluate(
     sim: SimConfig,
     episode_s: float = 100.0,
     edge_cores: float = DEFAULT_EVAL_CORES,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[tuple[str, str], list[EpisodeRecord]]]:
-    """Rows (policy-major, then trace) and the episode records behind them."""
+    """Rows (policy-major, then trace) and the episode records behind them;
+    ``progress(done, total)`` after each episode."""
     rows: list[dict[str, Any]] = []
     records: dict[tuple[str, str], list[EpisodeRecord]] = {}
     scen = {t.name: scenarios_for_trace(table, t, sim, episode_s, edge_cores) for t in traces}
+    total = len(policies) * sum(len(v) for v in scen.values())
+    done = 0
     for pname, pol in policies.items():
         drone = drone_for(table, sim, pol)
         for t in traces:
-            recs = [run_episode(drone, s, pol, pname) for s in scen[t.name]]
+            recs = []
+            for s in scen[t.name]:
+                recs.append(run_episode(drone, s, pol, pname))
+                done += 1
+                if progress is not None:
+                    progress(done, total)
             records[(pname, t.name)] = recs
             rows.append(summarize(recs))
     return rows, records
