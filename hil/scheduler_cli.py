@@ -92,6 +92,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         action="store_true",
         help="also copy the numpy policy into the package (a3d/scheduler/data/)",
     )
+    tr.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _sim_options(tr)
     tr.set_defaults(func=_train)
 
@@ -124,6 +125,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     ev.add_argument("--edge-cores", type=float, default=4.0, help="default: %(default)s")
     ev.add_argument("--episode-s", type=float, default=100.0, help="default: %(default)s")
     ev.add_argument("--json", action="store_true", help="print a JSON list of result rows")
+    ev.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _sim_options(ev)
     ev.set_defaults(func=_eval)
 
@@ -186,6 +188,7 @@ def _sim(ns: argparse.Namespace) -> Any:
 def _train(ns: argparse.Namespace) -> int:
     import shutil
 
+    from a3d.progress import progress_bar
     from a3d.scheduler.mlp import SHIPPED_POLICIES, shipped_policy_path
     from hil.sim_env.defaults import load_table
     from hil.sim_env.training import VARIANTS, TrainConfig, train
@@ -202,15 +205,22 @@ def _train(ns: argparse.Namespace) -> int:
         cfg = TrainConfig(v, timesteps=ns.timesteps, n_envs=ns.envs, seed=ns.seed)
         out = ns.out / v
         print(f"training {v} for {cfg.timesteps} steps -> {out}", flush=True)
+        with progress_bar(cfg.timesteps, f"train {v}", unit="step", quiet=ns.quiet) as bar:
 
-        def show(row: dict[str, Any], v: str = v) -> None:
-            print(
-                f"  {v} {row['timesteps']:>8d} steps {row['wall_s']:>7.1f} s  "
-                f"train QoN {row['train_qon']:.3f}  validation QoN {row['val_qon']:.3f}",
-                flush=True,
-            )
+            def steps(n: int, bar: Any = bar, total: int = cfg.timesteps) -> None:
+                bar.update(min(n, total) - bar.n)
 
-        s = train(cfg, table, traces, out, sim, progress=show)
+            def show(row: dict[str, Any], v: str = v, bar: Any = bar) -> None:
+                # No training QoN before the first episode has ended.
+                tq = row["train_qon"]
+                train_qon = f"train QoN {tq:.3f}  " if math.isfinite(tq) else ""
+                bar.set_postfix_str(f"{train_qon}validation QoN {row['val_qon']:.3f}")
+                bar.write(
+                    f"  {v} {row['timesteps']:>8d} steps {row['wall_s']:>7.1f} s  "
+                    f"{train_qon}validation QoN {row['val_qon']:.3f}"
+                )
+
+            s = train(cfg, table, traces, out, sim, progress=show, on_steps=steps)
         print(
             f"{v}: {s['timesteps']} steps in {s['wall_s']:.0f} s, validation QoN "
             f"{s['final_val_qon']:.3f}"
@@ -251,6 +261,7 @@ def _fmt_ms(v: float) -> str:
 
 
 def _eval(ns: argparse.Namespace) -> int:
+    from a3d.progress import progress_bar
     from hil.sim_env.defaults import load_table
     from hil.sim_env.evaluate import evaluate
     from hil.traces import heldout_traces, load_model, load_trace_dir
@@ -265,7 +276,15 @@ def _eval(ns: argparse.Namespace) -> int:
     fitted = set(load_model().fitted_on)
     seen = [t.name for t in traces if t.name in fitted]
     policies = _load_policies(names, ns, table, sim)
-    rows, _ = evaluate(table, traces, policies, sim, ns.episode_s, ns.edge_cores)
+    with progress_bar(None, "eval", unit="episode", quiet=ns.quiet) as bar:
+
+        def episodes(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+        rows, _ = evaluate(
+            table, traces, policies, sim, ns.episode_s, ns.edge_cores, progress=episodes
+        )
     if seen:
         print(
             f"note: {len(seen)} of these traces were used to fit the synthetic generator the "

@@ -162,9 +162,11 @@ def train(
     out_dir: Path,
     sim: SimConfig | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    on_steps: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Train one variant; write ``model.zip``, ``policy.npz``, ``curve.csv`` and
-    ``summary.json`` into ``out_dir``; return the summary."""
+    ``summary.json`` into ``out_dir``; return the summary. ``progress`` gets each
+    validation row, ``on_steps`` the number of timesteps so far after every step."""
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.utils import set_random_seed
@@ -226,6 +228,8 @@ def train(
             self.next_eval = 0
 
         def _on_step(self) -> bool:
+            if on_steps is not None:
+                on_steps(self.num_timesteps)
             infos = self.locals["infos"]
             rewards = self.locals["rewards"]
             dones = self.locals["dones"]
