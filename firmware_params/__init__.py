@@ -6,16 +6,21 @@ tab-separated ``vehicle-id component-id name value type``, ``#`` starts a commen
     # Vehicle-Id Component-Id Name Value Type
     1	1	MPC_XY_VEL_MAX	5	9
 
-The type is a ``MAV_PARAM_TYPE``: 6 = INT32, 9 = REAL32 (PX4 uses only these two).
-Both the mock autopilot (``hil``) and the flight computer (``onboard``) read these files,
-so the format lives here, beside the files; it imports only the kernel's errors.
+The type is a ``MAV_PARAM_TYPE``: 6 = INT32, 9 = REAL32 (PX4 uses only these two). The
+vehicle id is the MAVLink system id of the vehicle the file is for: QGroundControl refuses
+to load a file whose id differs from the connected vehicle's, so a file for another drone
+of a fleet is the same parameters with another id (:func:`with_vehicle_id`); MAVSDK's
+``a3d params`` ignores the column. Both the mock autopilot (``hil``) and the flight
+computer (``onboard``) read these files, so the format lives here, beside the files; it
+imports only the kernel's errors.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import IntEnum
 from importlib import resources
 from pathlib import Path
@@ -27,6 +32,20 @@ PX4_VISION_A3D = "px4_vision_a3d.params"
 
 _HEADER = "# Vehicle-Id Component-Id Name Value Type"
 _MAX_NAME_LEN = 16  # MAVLink param_id is char[16]
+SYS_ID_PARAM = "MAV_SYS_ID"
+MAX_SYS_ID = 250  # PX4's MAV_SYS_ID range is 1..250
+
+# Parameters PX4 reads only at boot: ``reboot_required`` in their PX4 definitions. Serial
+# port assignments (``*_CONFIG``/``*_CFG``, PX4's serial port configuration) and baud
+# rates (``SER_*_BAUD``); the MAVLink instances' mode, rate, forwarding and link settings
+# (src/modules/mavlink/module.yaml); the system and component ids; the airframe
+# (SYS_AUTOSTART); the battery model (src/lib/battery/module.yaml).
+_REBOOT_REQUIRED = re.compile(
+    r"SYS_AUTOSTART|MAV_(SYS|COMP)_ID"
+    r"|MAV_\d_(MODE|RATE|FORWARD|RADIO_CTL|FLOW_CTRL|UDP_PRT|REMOTE_PRT|HL_FREQ)"
+    r"|SER_\w+_BAUD|\w+_(CONFIG|CFG)"
+    r"|BAT\d_(N_CELLS|V_EMPTY|V_CHARGED|V_LOAD_DROP|R_INTERNAL|CAPACITY|SOURCE)"
+)
 
 
 class ParamType(IntEnum):
@@ -57,6 +76,35 @@ class Param:
             return isinstance(other, int) and int(self.value) == other
         a, b = float32(float(self.value)), float32(float(other))
         return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def needs_reboot(name: str) -> bool:
+    """Whether PX4 applies a new value of ``name`` only after a reboot."""
+    return _REBOOT_REQUIRED.fullmatch(name) is not None
+
+
+def with_vehicle_id(params: list[Param], vehicle_id: int) -> list[Param]:
+    """The same parameters for vehicle ``vehicle_id`` (the file's first column)."""
+    check_sys_id(vehicle_id)
+    return [replace(p, vehicle_id=vehicle_id) for p in params]
+
+
+def check_sys_id(sys_id: int, what: str = "vehicle id") -> int:
+    if not 1 <= sys_id <= MAX_SYS_ID:
+        raise ConfigError(f"{what} {sys_id} must be within 1..{MAX_SYS_ID} (PX4's MAV_SYS_ID)")
+    return sys_id
+
+
+def sys_id_param(sys_id: int) -> Param:
+    """``MAV_SYS_ID`` = ``sys_id``: a drone's identity in a fleet, set per drone."""
+    check_sys_id(sys_id, "--sys-id")
+    return Param(
+        SYS_ID_PARAM,
+        sys_id,
+        ParamType.INT32,
+        vehicle_id=sys_id,
+        comment="The vehicle's MAVLink system id (per drone; reboot required).",
+    )
 
 
 def float32(x: float) -> float:
