@@ -42,7 +42,40 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         c.add_argument(
             "--timeout-s", type=float, default=60.0, help="connection and download timeout"
         )
+        c.add_argument(
+            "--sys-id",
+            type=int,
+            help="also this drone's MAVLink system id (MAV_SYS_ID, 1..250; reboot required)",
+        )
         c.set_defaults(func=_run, params_action=name)
+    ex = psub.add_parser(
+        "export",
+        help="write the .params file for QGroundControl, for the vehicle with system id N",
+        description="Write the parameters of --file (default: the shipped file) as a "
+        ".params file whose vehicle-id column is --vehicle-id: QGroundControl loads a file "
+        "only into the vehicle with that MAVLink system id.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    ex.add_argument("out", type=Path, help="the .params file to write")
+    ex.add_argument("--file", type=Path, help="the .params file (default: the shipped one)")
+    ex.add_argument("--vehicle-id", type=int, default=1, help="the vehicle's MAV_SYS_ID (1..250)")
+    ex.set_defaults(func=_export)
+
+
+def _export(ns: argparse.Namespace) -> int:
+    from firmware_params import format_params, load_params, shipped_path, with_vehicle_id
+
+    path = ns.file or shipped_path()
+    params = with_vehicle_id(load_params(path), ns.vehicle_id)
+    text = format_params(params, f"{path.name} for vehicle {ns.vehicle_id}")
+    try:
+        ns.out.write_text(text)
+    except OSError as exc:
+        from a3d.errors import ConfigError
+
+        raise ConfigError(f"cannot write {ns.out}: {exc.strerror}") from None
+    print(f"wrote {ns.out}: {len(params)} parameters for vehicle {ns.vehicle_id}")
+    return 0
 
 
 def _run(ns: argparse.Namespace) -> int:
@@ -52,12 +85,14 @@ def _run(ns: argparse.Namespace) -> int:
 
 
 async def _params(ns: argparse.Namespace) -> int:
-    from firmware_params import load_params, shipped_path
+    from firmware_params import load_params, needs_reboot, shipped_path, sys_id_param
     from onboard.flight import params
     from onboard.flight.mavsdk_vehicle import MavsdkVehicle
 
     path = ns.file or shipped_path()
     expected = load_params(path)  # a broken file is named before any connection is tried
+    if ns.sys_id is not None:
+        expected = [p for p in expected if p.name != "MAV_SYS_ID"] + [sys_id_param(ns.sys_id)]
     vehicle = MavsdkVehicle()
     try:
         await vehicle.connect(ns.connect, ns.timeout_s)
@@ -78,6 +113,10 @@ async def _params(ns: argparse.Namespace) -> int:
         for m in left:
             print(f"still differs: {m.describe()}")
         print(f"{len(written) - len(left)} written, {len(left)} still differ from {path}")
+        reboot = [m.param.name for m in written if m.param.name not in left_names]
+        reboot = [n for n in reboot if needs_reboot(n)]
+        if reboot:
+            print(f"reboot the autopilot for these to take effect: {', '.join(reboot)}")
         return 1 if left else 0
     except TimeoutError as exc:
         from a3d.errors import A3DError

@@ -50,6 +50,11 @@ def test_apply_writes_a_factory_vehicle_to_the_file() -> None:
         applied = a3d("params", "apply", "--connect", mock.url, "--timeout-s", "20")
         assert applied.returncode == 0, applied.stdout + applied.stderr
         assert "wrote COM_OBL_RC_ACT" in applied.stdout and "0 still differ" in applied.stdout
+        # The factory's companion link runs the Avoidance image's mode (9): A3D's Onboard
+        # mode takes effect after a reboot, and apply says so (COM_* take effect at once).
+        reboot = [ln for ln in applied.stdout.splitlines() if ln.startswith("reboot the autopilot")]
+        assert len(reboot) == 1 and "MAV_1_MODE" in reboot[0], applied.stdout
+        assert "COM_OBL_RC_ACT" not in reboot[0]
         after = a3d("params", "check", "--connect", mock.url, "--timeout-s", "20")
         assert after.returncode == 0, after.stdout + after.stderr
 
@@ -86,3 +91,43 @@ def test_the_file_format_round_trips_and_compares_as_float32() -> None:
         [Param("A", 1.0, ParamType.REAL32), Param("B", 0.5, ParamType.REAL32)], ints, floats
     )
     assert [m.param.name for m in mism] == ["A"]  # right value, wrong type
+
+
+def test_the_vehicle_id_is_set_per_drone() -> None:
+    with MockAutopilotProcess() as mock:  # instance 0: MAV_SYS_ID 1
+        other = a3d("params", "check", "--connect", mock.url, "--timeout-s", "20", "--sys-id", "7")
+        assert other.returncode == 1 and "MAV_SYS_ID: vehicle 1 (INT32), file 7" in other.stdout
+        applied = a3d(
+            "params", "apply", "--connect", mock.url, "--timeout-s", "20", "--sys-id", "7"
+        )
+        assert applied.returncode == 0, applied.stdout + applied.stderr
+        assert "reboot the autopilot for these to take effect: MAV_SYS_ID" in applied.stdout
+    bad = a3d("params", "check", "--sys-id", "0", "--connect", "udpin://127.0.0.1:1")
+    assert bad.returncode == 2 and "--sys-id 0 must be within 1..250" in bad.stderr
+
+
+def test_export_writes_the_file_for_another_vehicle(tmp_path: Path) -> None:
+    out = tmp_path / "for3.params"
+    r = a3d("params", "export", str(out), "--vehicle-id", "3")
+    assert r.returncode == 0, r.stderr
+    shipped, exported = load_params(shipped_path()), load_params(out)
+    assert {p.vehicle_id for p in exported} == {3}  # what QGroundControl checks on load
+    assert [(p.name, p.value, p.comment) for p in exported] == [
+        (p.name, p.value, p.comment) for p in shipped
+    ]
+    bad = a3d("params", "export", str(out), "--vehicle-id", "300")
+    assert bad.returncode == 2 and "vehicle id 300 must be within 1..250" in bad.stderr
+
+
+def test_which_parameters_need_a_reboot() -> None:
+    from firmware_params import needs_reboot
+
+    for name in ("SYS_AUTOSTART", "MAV_1_CONFIG", "MAV_1_MODE", "MAV_1_RATE", "SER_TEL2_BAUD"):
+        assert needs_reboot(name), name
+    for name in ("MAV_SYS_ID", "BAT1_N_CELLS", "GPS_1_CONFIG"):
+        assert needs_reboot(name), name
+    for name in ("COM_OF_LOSS_T", "MPC_XY_VEL_MAX", "NAV_RCL_ACT", "SYS_AUTOCONFIG", "BAT_LOW_THR"):
+        assert not needs_reboot(name), name
+    # every line of the shipped file whose comment says so is one PX4 reboots for
+    for p in load_params(shipped_path()):
+        assert needs_reboot(p.name) == ("Reboot required" in p.comment), p.name
