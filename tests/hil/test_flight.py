@@ -21,6 +21,7 @@ from a3d import msgs
 from a3d.flight_log import FlightLogReader
 from hil.scenario.runner import run_flight
 from hil.scenario.spec import FlightSpec, FlightSummary
+from tests.a3d.test_flight_log import FOXGLOVE_ONLY
 
 pytestmark = pytest.mark.hil
 
@@ -122,6 +123,16 @@ def test_local_flight(route_file: Path, tmp_path: Path) -> None:
     # ... and fails loudly on a changed command law
     res = _replay(s.log_path, "--yaw-gain", "1.3")
     assert res.returncode == 1 and json.loads(res.stdout)["setpoint_max_diff"] > 1e-3
+
+    # Foxglove finds the poses, the scene and the image with its own schemas alone
+    res = subprocess.run(
+        [sys.executable, "-c", FOXGLOVE_ONLY, s.log_path], capture_output=True, text=True
+    )
+    assert res.returncode == 0, res.stderr
+    fox = json.loads(res.stdout)
+    assert fox["frames"] == [["body", "camera"], ["world", "body"]] and fox["poses"] > 100
+    assert fox["images"] >= len(ds) > 0 and fox["fixes"] > 10  # the mock's home is geodetic
+    assert {e[0] for e in fox["entities"]} >= {"road/centreline", "road/left_edge"}
 
     # and the review recording is one Rerun accepts
     rrd = tmp_path / "local.rrd"
