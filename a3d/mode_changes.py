@@ -1,12 +1,12 @@
-"""Which flight-mode changes are alerts: the one rule the flight controller's log and
-``a3d review`` share.
+"""Which flight-mode changes are alerts, read from the logged message, for ``a3d review``.
 
-The flight controller (``onboard/flight/controller.py``) gives every
-:class:`~a3d.msgs.FlightModeChange` a reason; :data:`COMMANDED` marks the changes it
-asked for itself (take-off, offboard, landing). Everything else that leaves OFFBOARD
-(a pilot takeover, a failsafe, a ground station), or that puts the vehicle into Return
-or Land without being asked, is an alert; the rest (modes the autopilot passes through
-on the ground) are routine.
+The flight controller gives every :class:`~a3d.msgs.FlightModeChange` a reason
+(``onboard.flight.supervisor.mode_change_reason``): :data:`COMMANDED` for the changes it
+asked for itself (take-off, offboard, landing), a reason naming the cause for anything
+that took the drone from it (a pilot takeover, a failsafe, a stalled loop, a ground
+station), and none for the modes the autopilot passes through on its own. The alerts are
+the ones with a cause, the same rule as the controller's log level
+(``onboard.flight.supervisor.is_alarm``), which the kernel cannot import.
 """
 
 from __future__ import annotations
@@ -15,13 +15,7 @@ from a3d import msgs
 
 COMMANDED = "commanded by the flight controller"
 
-_FAILSAFE_MODES = (msgs.FlightMode.FLIGHT_MODE_RTL, msgs.FlightMode.FLIGHT_MODE_LAND)
-
 
 def is_alert(change: msgs.FlightModeChange) -> bool:
-    """A takeover or failsafe (WARN), not a mode change the app asked for (INFO)."""
-    if change.reason == COMMANDED:
-        return False
-    return (
-        change.previous == msgs.FlightMode.FLIGHT_MODE_OFFBOARD or change.current in _FAILSAFE_MODES
-    )
+    """A takeover or failsafe (WARN), not a change the app asked for or a routine one."""
+    return bool(change.reason) and change.reason != COMMANDED

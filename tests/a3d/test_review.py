@@ -167,16 +167,26 @@ def test_the_summary_shows_the_verdict(tmp_path: Path) -> None:
 
 
 def test_mode_changes_are_alerts_only_when_the_app_did_not_ask() -> None:
+    from onboard.flight.supervisor import is_alarm, mode_change_reason
+
     def change(prev: int, cur: int, reason: str) -> msgs.FlightModeChange:
         return msgs.FlightModeChange(previous=prev, current=cur, reason=reason)  # type: ignore[arg-type]
 
     m = msgs.FlightMode
     assert is_alert(change(OFFBOARD, m.FLIGHT_MODE_POSCTL, "pilot takeover"))
     assert is_alert(change(OFFBOARD, m.FLIGHT_MODE_HOLD, "event loop stalled: hold"))
-    assert is_alert(change(m.FLIGHT_MODE_HOLD, m.FLIGHT_MODE_RTL, ""))  # low battery, say
+    assert is_alert(change(OFFBOARD, m.FLIGHT_MODE_RTL, "left offboard: autopilot failsafe"))
     assert not is_alert(change(m.FLIGHT_MODE_HOLD, OFFBOARD, COMMANDED))
     assert not is_alert(change(OFFBOARD, m.FLIGHT_MODE_LAND, COMMANDED))
     assert not is_alert(change(m.FLIGHT_MODE_TAKEOFF, m.FLIGHT_MODE_HOLD, ""))
+    # the same verdict as the flight controller's log level, on the reasons it gives
+    modes = list(msgs.FlightMode.values())
+    for prev in modes:
+        for cur in modes:
+            for expected in (set(), {cur}):
+                for guard in ("", "event loop stalled: hold"):
+                    why = mode_change_reason(prev, cur, expected, guard)  # type: ignore[arg-type]
+                    assert is_alert(change(prev, cur, why)) == is_alarm(why), (prev, cur, why)
 
 
 @given(st.floats(1.0, 1e5))
