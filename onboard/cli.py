@@ -54,11 +54,15 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         description="Write the parameters of --file (default: the shipped file) as a "
         ".params file whose vehicle-id column is --vehicle-id: QGroundControl loads a file "
         "only into the vehicle with that MAVLink system id.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     ex.add_argument("out", type=Path, help="the .params file to write")
     ex.add_argument("--file", type=Path, help="the .params file (default: the shipped one)")
-    ex.add_argument("--vehicle-id", type=int, default=1, help="the vehicle's MAV_SYS_ID (1..250)")
+    ex.add_argument(
+        "--vehicle-id",
+        type=int,
+        default=1,
+        help="the vehicle's MAV_SYS_ID, 1..250 (default: %(default)s)",
+    )
     ex.set_defaults(func=_export)
 
 
