@@ -31,6 +31,7 @@ import numpy as np
 
 from a3d import msgs
 from a3d.flight_log import FlightLogWriter
+from a3d.mode_changes import COMMANDED
 from a3d.nav.edge_view import TRUTH_RESOLUTION_PX, edge_view, truth_view
 from a3d.nav.engines import NavEngine
 from a3d.qon import EPSILON_RAD
@@ -143,9 +144,7 @@ class VirtualDrone:
     def start(self, t_ns: int) -> None:
         """Offboard begins (the app's start_offboard): the stream, the loop, the camera."""
         self.supervisor.start(t_ns, self.altitude_m)
-        self._mode(
-            t_ns, FM.FLIGHT_MODE_HOLD, FM.FLIGHT_MODE_OFFBOARD, "commanded by the flight controller"
-        )
+        self._mode(t_ns, FM.FLIGHT_MODE_HOLD, FM.FLIGHT_MODE_OFFBOARD, COMMANDED)
         self.next_keeper_ns = t_ns
         self.next_frame_ns = t_ns
         self.loop_free_ns = t_ns

@@ -22,7 +22,7 @@ import numpy as np
 
 from a3d import msgs
 from a3d.device_profile import load_edge_profile, load_onboard_profile
-from a3d.flight_log import FlightLogWriter
+from a3d.flight_log import SUMMARY_METADATA, FlightLogWriter
 from a3d.qon import EPSILON_RAD, windowed_qon
 from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import LatencyModel
@@ -32,6 +32,7 @@ from groundstation.allocator import AllocatorKind
 from groundstation.regression import load_regression
 from groundstation.state_sync import AllocationPolicy, plan_round
 from hil.link.trace_spec import resolve_trace
+from hil.scenario.analysis import summary_metadata_of
 from hil.scenario.monitor import FlightMonitor
 from hil.scenario.runner import route_map_json
 from hil.scenario.spec import (
@@ -183,6 +184,7 @@ def run_virtual_flight(spec: FlightSpec) -> FlightSummary:
         log = FlightLogWriter(
             path,
             monotonic_ns=0,
+            rates_hz={"/sim/vehicle_pose": POSE_HZ, "/sim/pose": POSE_HZ},
             metadata={
                 "drone_id": name,
                 "route": spec.route,
@@ -265,8 +267,7 @@ def _finish(d: VirtualDrone, spec: FlightSpec) -> DroneSummary:
     lat = np.array([(x.applied_time_ns - x.capture_time_ns) / 1e6 for x in applied])
     n = len(applied)
     duration = (m.end_ns - m.airborne_ns) / NS if m.end_ns else 0.0
-    d.log.close()
-    return DroneSummary(
+    summary = DroneSummary(
         exit_code=exit_code_for(m.reason),
         drone_id=d.name,
         route=spec.route,
@@ -287,3 +288,7 @@ def _finish(d: VirtualDrone, spec: FlightSpec) -> DroneSummary:
         fallbacks=sum(x.fallback != msgs.NavDecision.Fallback.FALLBACK_NONE for x in applied),
         log_path=str(d.log.path),
     )
+    # the verdict in the log itself, as the real-time runner's analysis writes it
+    d.log.add_metadata(SUMMARY_METADATA, summary_metadata_of(summary))
+    d.log.close()
+    return summary

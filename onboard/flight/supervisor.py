@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass
 
 from a3d import msgs
+from a3d.mode_changes import COMMANDED, is_alarm
 from onboard.exit_codes import LINK_LOST
 from onboard.flight.command_law import BodySetpoint, CommandLaw, Decision
 from onboard.flight.config import FlightConfig
@@ -68,7 +69,7 @@ def mode_change_reason(
     if guard_reason and previous == OFFBOARD:
         return guard_reason
     if current in expected:
-        return "commanded by the flight controller"
+        return COMMANDED
     if previous == OFFBOARD and current in PILOT_MODES:
         return "pilot takeover"
     if previous == OFFBOARD:
@@ -76,9 +77,7 @@ def mode_change_reason(
     return ""
 
 
-def is_alarm(change_reason: str) -> bool:
-    """Mode changes worth a warning: anything that took the drone from us."""
-    return bool(change_reason) and change_reason != "commanded by the flight controller"
+__all__ = ["COMMANDED", "OffboardSupervisor", "Telemetry", "Tick", "is_alarm", "mode_change_reason"]
 
 
 class OffboardSupervisor:
