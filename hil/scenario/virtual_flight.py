@@ -23,6 +23,7 @@ import numpy as np
 from a3d import msgs
 from a3d.device_profile import load_edge_profile, load_onboard_profile
 from a3d.flight_log import SUMMARY_METADATA, FlightLogWriter
+from a3d.nav.engines import NavEngine
 from a3d.qon import EPSILON_RAD, windowed_qon
 from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import LatencyModel
@@ -161,7 +162,9 @@ def _drone_step(d: VirtualDrone, t: int) -> None:
         d.on_camera_timeout(t)
 
 
-def run_virtual_flight(spec: FlightSpec) -> FlightSummary:
+def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> FlightSummary:
+    """``engine``: a navigation model loaded with ``spec.weights`` that the flight borrows
+    and leaves open (a study's worker keeps one per process); default: its own."""
     route = load_route(spec.route)
     latency = LatencyModel(
         load_onboard_profile(spec.device_profile), load_edge_profile(spec.edge_profile)
@@ -169,7 +172,7 @@ def run_virtual_flight(spec: FlightSpec) -> FlightSummary:
     final = spec.log_path()
     limit = spec.time_limit(route.length_m)
     drones: list[VirtualDrone] = []
-    renderer, appearance, engine = ground_truth_world(route, spec)
+    renderer, appearance, model = ground_truth_world(route, spec, engine)
     t_wall = time.monotonic()
     flight = FlightConfig(
         law=CommandLawConfig(v_max_m_s=spec.v_max_m_s, yaw_gain_per_s=spec.yaw_gain_per_s),
@@ -210,7 +213,7 @@ def run_virtual_flight(spec: FlightSpec) -> FlightSummary:
                 route,
                 renderer,
                 appearance,
-                engine,
+                model,
                 latency,
                 policy,
                 flight,
@@ -229,7 +232,8 @@ def run_virtual_flight(spec: FlightSpec) -> FlightSummary:
         t_end = fly(drones, spec)
     finally:
         summaries = [_finish(d, spec) for d in drones]
-        engine.close()
+        if engine is None:
+            model.close()
     wall = time.monotonic() - t_wall
     summary = FlightSummary.of(spec, summaries)
     summary.spec["virtual_time_s"] = round(t_end, 2)

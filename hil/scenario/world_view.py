@@ -15,10 +15,13 @@ from hil.world.renderer import Renderer
 from hil.world.route import Route
 
 
-def ground_truth_world(route: Route, spec: FlightSpec) -> tuple[Renderer, Appearance, NavEngine]:
+def ground_truth_world(
+    route: Route, spec: FlightSpec, engine: NavEngine | None = None
+) -> tuple[Renderer, Appearance, NavEngine]:
+    """``engine``: a model already loaded with ``spec.weights`` (else loaded here)."""
     renderer = Renderer(route, CameraConfig(), texture_seed=spec.seed, noise_seed=spec.seed)
     return (
         renderer,
         named_appearance(spec.appearance, spec.seed),
-        load_engine("fastest", 1, weights_dir=spec.weights),
+        engine if engine is not None else load_engine("fastest", 1, weights_dir=spec.weights),
     )
