@@ -19,12 +19,18 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $@
 
+# The test set-up adds Ray (the `ray` extra), so the suite runs `a3d study --engine ray`
+# against a local head node; `make demo` and the default install do without it.
+$(VENV)/.installed-ray: $(VENV)/.installed
+	$(BIN)/pip install --quiet -e '.[dev,ray]'
+	touch $@
+
 ## demo: install, then fly the main job on the embedded defaults: a HIL flight of campus
 demo: $(VENV)/.installed
 	$(BIN)/a3d hil run
 
 ## test: install, lint, type-check and run the fast test suite
-test: $(VENV)/.installed lint
+test: $(VENV)/.installed-ray lint
 	@# pytest exits 5 when it collected nothing: a suite that ran no test has not passed.
 	@$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; fi; exit $$rc

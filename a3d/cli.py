@@ -25,6 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "hil.cli",
     "hil.model_cli",
     "hil.scheduler_cli",
+    "hil.study.cli",
     "onboard.cli",
 )
 
