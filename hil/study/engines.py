@@ -105,10 +105,14 @@ class LocalEngine:
     def run(self, tasks: Sequence[FlightTask]) -> Generator[EngineEvent, None, None]:
         queue = deque(tasks)
         pool = [self._spawn() for _ in range(min(self.workers, len(queue)))]
+        dead: list[int] = []
         try:
             while True:
-                for w in pool:
+                for i, w in enumerate(pool):
                     if w.task is None and queue:
+                        if not w.process.is_alive():  # died idle (killed from outside)
+                            w.conn.close()
+                            pool[i] = w = self._spawn()
                         w.task, w.handed_s = queue.popleft(), time.monotonic()
                         w.conn.send_bytes(w.task.to_json().encode())
                         yield Started(w.task.key, f"pid {w.process.pid}")
@@ -137,7 +141,14 @@ class LocalEngine:
                     why = f"the worker process died (exit code {w.process.exitcode})"
                     yield Finished(task.key, died_result(task, why), time.monotonic() - handed)
                     w.conn.close()
-                    pool[i] = self._spawn()
+                    w.task = None
+                    dead.append(i)
+                for i in reversed(dead):  # a new worker while flights are left
+                    if queue:
+                        pool[i] = self._spawn()
+                    else:
+                        del pool[i]
+                dead.clear()
         finally:
             for w in pool:
                 if w.task is None and w.process.is_alive():

@@ -40,12 +40,18 @@ PORT_OPTIONS = (
 OBJECT_STORE_BYTES = 100_000_000  # results are a few kB of JSON: the minimum will do
 # Ray turns 127.0.0.1 into the machine's network address unless it is told that this is
 # no multi-machine cluster (its switch for macOS and Windows): then it stays on loopback.
-LOOPBACK_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+LOOPBACK_VAR = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+LOOPBACK_ENV = {LOOPBACK_VAR: "0"}
 
 
 @contextmanager
 def local_ray_head(cpus: int = 2, timeout_s: float = 120.0) -> Iterator[str]:
     """Start a head node with ``cpus`` CPUs; yields its address ``127.0.0.1:PORT``."""
+    if "ray" in sys.modules and os.environ.get(LOOPBACK_VAR) != "0":
+        raise ConfigError(
+            f"local_ray_head must start before this process imports ray (Ray reads "
+            f"{LOOPBACK_VAR} when it is imported)"
+        )
     ray_bin = Path(sys.executable).with_name("ray")
     if not ray_bin.exists():
         raise ConfigError(f"no {ray_bin}: install the ray extra (pip install -e '.[ray]')")

@@ -107,7 +107,10 @@ def _read_logs(what: str, fn: Any, *args: Any) -> Any:
     try:
         return fn(*args)
     except OSError as exc:
-        raise InputError(f"{what}: cannot read a flight's log ({exc})") from None
+        raise InputError(
+            f"{what}: cannot read a flight's log ({exc}); on a Ray cluster of several "
+            "machines --out must be on a filesystem every node shares"
+        ) from None
 
 
 STUDY_NOTES = {
@@ -181,17 +184,25 @@ def run_study(
 def _multi_drone_cdfs(
     trials: list[Trial], rows: dict[str, dict[str, Any]]
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Per allocator, every drone's decisions at the grid's first (most crowded) x."""
-    xs = sorted({t.x for t in trials if t.x is not None})
-    if not xs:
+    """Per allocator, every drone's decisions in the grid's most crowded cell (the fewest
+    cores, or the most drones)."""
+
+    def crowding(t: Trial) -> float:
+        x = t.x or 0.0
+        return x if t.x_name.startswith("drones") else -x
+
+    first = max((t for t in trials if t.x is not None), key=crowding, default=None)
+    if first is None:
         return {}
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for label in dict.fromkeys(t.policy for t in trials):
         sel = [
             rows[t.key]["summary"]
             for t in trials
-            if t.policy == label and t.x == xs[0] and rows.get(t.key, {}).get("status") == "ok"
+            if (t.policy, t.x_name, t.x) == (label, first.x_name, first.x)
+            and rows.get(t.key, {}).get("status") == "ok"
         ]
-        name = next(t.x_name for t in trials).partition("@")[0]
-        out[f"{label} ({name}={xs[0]:g})"] = _read_logs(label, pooled_decisions, sel)
+        name, _, fixed = first.x_name.partition("@")
+        where = f"{name}={first.x:g}" + (f", {fixed}" if fixed else "")
+        out[f"{label} ({where})"] = _read_logs(label, pooled_decisions, sel)
     return out

@@ -86,6 +86,7 @@ def worker_engine(weights: str | None) -> NavEngine:
 
 def fly_task(task_json: str) -> str:
     """Fly one task; returns the result row's worker part as JSON."""
+    t_enter = time.monotonic()
     limit_threads()
     from hil.scenario.virtual_flight import run_virtual_flight
 
@@ -109,7 +110,9 @@ def fly_task(task_json: str) -> str:
         }
     result.update(
         key=task.key,
-        engine_load_s=round(t_flight - t0, 3),  # 0 once this process has the model
+        # One-off costs of a worker process, 0 from its second flight on:
+        import_s=round(t0 - t_enter, 3),  # importing the flight (torch, OpenCV ...)
+        engine_load_s=round(t_flight - t0, 3),  # loading and timing the model
         flight_wall_s=round(time.monotonic() - t_flight, 3),
         host=socket.gethostname(),
         pid=os.getpid(),

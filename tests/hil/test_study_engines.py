@@ -8,6 +8,7 @@ cut at a few seconds), so each flight takes seconds.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import os
 import shutil
@@ -148,7 +149,8 @@ def test_a_worker_that_dies_fails_only_its_flight(route_file: Path, tmp_path: Pa
 def test_ray_engine_on_a_local_head_gives_the_same_rows(
     local: tuple[Path, Any], route_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    pytest.importorskip("ray", reason="the ray extra (make test installs it)")
+    if importlib.util.find_spec("ray") is None:  # not imported: the head comes first
+        pytest.skip("needs the ray extra (make test installs it)")
     from hil.study.local_ray import local_ray_head
 
     src, _ = local

@@ -6,6 +6,8 @@ import dataclasses
 import json
 import math
 import statistics
+import subprocess
+import sys
 from typing import Any
 
 import pytest
@@ -250,3 +252,13 @@ def test_report_and_csv_name_every_cell_and_failure() -> None:
     csv_text = summary_csv(cells)
     assert csv_text.splitlines()[0].startswith("study,route,policy,x_name,x,n,")
     assert len(csv_text.splitlines()) == 3
+
+
+def test_the_cli_needs_neither_ray_nor_the_flight_to_start() -> None:
+    code = (
+        "import sys; from a3d.cli import build_parser; build_parser(); "
+        "heavy = [m for m in ('ray', 'torch', 'matplotlib', 'hil.scenario.virtual_flight') "
+        "if m in sys.modules]; print(heavy); sys.exit(1 if heavy else 0)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr
