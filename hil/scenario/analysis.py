@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -133,6 +133,54 @@ def truth_at(
     return engine.infer(truth_view(img), TRUTH_RESOLUTION_PX).steering_rad
 
 
+def qon_windows(
+    truths: Sequence[msgs.DecisionTruth],
+    end_ns: int,
+    window_s: float = WINDOW_S,
+    epsilon_rad: float = EPSILON_RAD,
+) -> list[msgs.QonWindow]:
+    """A flight's QoN windows (Eq. 2): tau-long windows from its first applied decision
+    to the flight's end, each over the decisions applied inside it (the same definition
+    for the real-time analysis, the virtual flight and the studies' re-computation)."""
+    if not truths:
+        return []
+    start = min(t.timestamp_ns for t in truths)
+    stop = max(end_ns, max(t.timestamp_ns for t in truths) + 1)
+    qons = windowed_qon(
+        [(t.timestamp_ns - start) / NS for t in truths],
+        [t.steering_rad for t in truths],
+        [t.truth_steering_rad for t in truths],
+        0.0,
+        (stop - start) / NS,
+        window_s,
+        epsilon_rad,
+    )
+    out = []
+    for k, q in enumerate(qons):
+        w0 = start + round(k * window_s * NS)
+        w1 = start + round((k + 1) * window_s * NS)
+        inside = [t for t in truths if w0 <= t.timestamp_ns < w1]
+        out.append(
+            msgs.QonWindow(
+                timestamp_ns=w1,
+                window_start_ns=w0,
+                qon=float(q),
+                decisions=len(inside),
+                successes=sum(
+                    abs(t.steering_rad - t.truth_steering_rad) <= epsilon_rad + 1e-12
+                    for t in inside
+                ),
+                epsilon_rad=epsilon_rad,
+            )
+        )
+    return out
+
+
+def flight_qon(windows: Sequence[msgs.QonWindow]) -> float:
+    """A flight's QoN: the mean over its windows (0 when it applied nothing)."""
+    return float(np.mean([w.qon for w in windows])) if windows else 0.0
+
+
 def analyse_flight(
     raw_log: Path,
     final_log: Path,
@@ -173,42 +221,13 @@ def analyse_flight(
                 success=err <= epsilon_rad + 1e-12,
             )
         )
-    windows: list[msgs.QonWindow] = []
-    qons: list[float] = []
-    if truths:
-        start = min(t.timestamp_ns for t in truths)
-        stop = max(end_ns or 0, max(t.timestamp_ns for t in truths) + 1)
-        qons = list(
-            windowed_qon(
-                [(t.timestamp_ns - start) / NS for t in truths],
-                [t.steering_rad for t in truths],
-                [t.truth_steering_rad for t in truths],
-                0.0,
-                (stop - start) / NS,
-                window_s,
-                epsilon_rad,
-            )
-        )
-        for k, q in enumerate(qons):
-            w0 = start + round(k * window_s * NS)
-            w1 = start + round((k + 1) * window_s * NS)
-            inside = [t for t in truths if w0 <= t.timestamp_ns < w1]
-            windows.append(
-                msgs.QonWindow(
-                    timestamp_ns=w1,
-                    window_start_ns=w0,
-                    qon=q,
-                    decisions=len(inside),
-                    successes=sum(t.success for t in inside),
-                    epsilon_rad=epsilon_rad,
-                )
-            )
+    windows = qon_windows(truths, end_ns or 0, window_s, epsilon_rad)
     lat = np.array([(d.applied_time_ns - d.capture_time_ns) / 1e6 for d in applied])
     n = len(applied)
     result = FlightAnalysis(
         decisions=n,
-        qon=float(np.mean(qons)) if qons else 0.0,
-        qon_windows=qons,
+        qon=flight_qon(windows),
+        qon_windows=[w.qon for w in windows],
         latency_ms_p50=float(np.percentile(lat, 50)) if n else math.nan,
         latency_ms_p95=float(np.percentile(lat, 95)) if n else math.nan,
         offload_ratio=(

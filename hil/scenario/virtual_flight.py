@@ -24,7 +24,7 @@ from a3d import msgs
 from a3d.device_profile import load_edge_profile, load_onboard_profile
 from a3d.flight_log import SUMMARY_METADATA, FlightLogWriter
 from a3d.nav.engines import NavEngine
-from a3d.qon import EPSILON_RAD, windowed_qon
+from a3d.qon import EPSILON_RAD
 from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import LatencyModel
 from a3d.scheduler.policies import make_policy, profile_mismatch
@@ -33,7 +33,7 @@ from groundstation.allocator import AllocatorKind
 from groundstation.regression import load_regression
 from groundstation.state_sync import AllocationPolicy, plan_round
 from hil.link.trace_spec import resolve_trace
-from hil.scenario.analysis import summary_metadata_of
+from hil.scenario.analysis import flight_qon, qon_windows, summary_metadata_of
 from hil.scenario.monitor import FlightMonitor
 from hil.scenario.runner import route_map_json
 from hil.scenario.spec import (
@@ -245,29 +245,9 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
 def _finish(d: VirtualDrone, spec: FlightSpec) -> DroneSummary:
     m = d.monitor
     applied = d.applied
-    qons: list[float] = []
-    if d.truths:
-        t0 = d.truths[0].timestamp_ns
-        end = max(m.end_ns, d.truths[-1].timestamp_ns + 1)
-        qons = list(
-            windowed_qon(
-                [(t.timestamp_ns - t0) / NS for t in d.truths],
-                [t.steering_rad for t in d.truths],
-                [t.truth_steering_rad for t in d.truths],
-                0.0,
-                (end - t0) / NS,
-            )
-        )
-        for k, q in enumerate(qons):
-            d.log.write(
-                "/analysis/qon",
-                msgs.QonWindow(
-                    timestamp_ns=t0 + _ns(5.0 * (k + 1)),
-                    window_start_ns=t0 + _ns(5.0 * k),
-                    qon=q,
-                    epsilon_rad=EPSILON_RAD,
-                ),
-            )
+    windows = qon_windows(d.truths, m.end_ns, TAU_S, EPSILON_RAD)
+    for w in windows:
+        d.log.write("/analysis/qon", w)
     lat = np.array([(x.applied_time_ns - x.capture_time_ns) / 1e6 for x in applied])
     n = len(applied)
     duration = (m.end_ns - m.airborne_ns) / NS if m.end_ns else 0.0
@@ -283,7 +263,7 @@ def _finish(d: VirtualDrone, spec: FlightSpec) -> DroneSummary:
         distance_m=m.distance_m,
         duration_s=duration,
         decisions=n,
-        qon=float(np.mean(qons)) if qons else 0.0,
+        qon=flight_qon(windows),
         latency_ms_p50=float(np.percentile(lat, 50)) if n else math.nan,
         latency_ms_p95=float(np.percentile(lat, 95)) if n else math.nan,
         offload_ratio=(

@@ -14,6 +14,11 @@ from hil.world.camera import CameraConfig
 from hil.world.renderer import Renderer
 from hil.world.route import Route
 
+# One runtime, always: "fastest" picks ONNX Runtime or TorchScript per resolution by
+# timing them at load, so a loaded machine could pick another one (they differ by ~1e-7)
+# and a chaotic closed-loop flight would then end elsewhere. Flights must repeat.
+FLIGHT_ENGINE = "onnx"
+
 
 def ground_truth_world(
     route: Route, spec: FlightSpec, engine: NavEngine | None = None
@@ -23,5 +28,5 @@ def ground_truth_world(
     return (
         renderer,
         named_appearance(spec.appearance, spec.seed),
-        engine if engine is not None else load_engine("fastest", 1, weights_dir=spec.weights),
+        engine if engine is not None else load_engine(FLIGHT_ENGINE, 1, weights_dir=spec.weights),
     )

@@ -21,6 +21,7 @@ import numpy as np
 from a3d import msgs
 from a3d.flight_log import FlightLogReader
 from a3d.qon import WINDOW_S, windowed_qon
+from hil.scenario.analysis import flight_qon as mean_over_windows
 
 NS = 1_000_000_000
 
@@ -71,7 +72,8 @@ def flight_qon(d: LoggedDecisions, epsilon_rad: float) -> float:
     q = windowed_qon(
         d.applied_s, d.steering_rad, d.truth_rad, 0.0, d.span_s, d.window_s, epsilon_rad
     )
-    return float(np.mean(q)) if q.size else 0.0
+    # the flight's QoN as its analysis takes it: the mean over its windows
+    return mean_over_windows([msgs.QonWindow(qon=float(x)) for x in q])
 
 
 def drone_logs(summary: Mapping[str, Any]) -> list[str]:

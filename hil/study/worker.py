@@ -79,8 +79,9 @@ def worker_engine(weights: str | None) -> NavEngine:
     """This process's model of the weight set ``weights`` (None: the shipped one)."""
     if weights not in _ENGINES:
         from a3d.nav.engines import load_engine
+        from hil.scenario.world_view import FLIGHT_ENGINE
 
-        _ENGINES[weights] = load_engine("fastest", 1, weights_dir=weights)
+        _ENGINES[weights] = load_engine(FLIGHT_ENGINE, 1, weights_dir=weights)
     return _ENGINES[weights]
 
 
