@@ -15,6 +15,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from a3d import __version__
+from a3d.cli_types import A3DArgumentParser
 from a3d.errors import A3DError
 
 # Modules with a ``register(subparsers)`` function, in the order their commands are listed.
@@ -33,12 +34,14 @@ Handler = Callable[[argparse.Namespace], int]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = A3DArgumentParser(
         prog="a3d",
         description="A3D flight stack: edge-assisted autonomous drone navigation.",
     )
     parser.add_argument("--version", action="version", version=f"a3d {__version__}")
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
+    parser.add_argument(
+        "-v", "--verbose", action="count", default=0, help="more logging (-vv: debug, tracebacks)"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
@@ -47,22 +50,38 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    ns = parser.parse_args(argv)
+    try:
+        ns = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version or a usage error (printed already)
+        return exc.code if isinstance(exc.code, int) else 2
     level = logging.WARNING - 10 * min(ns.verbose, 2)
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     handler: Handler = ns.func
     try:
         return handler(ns)
     except A3DError as exc:
-        print(f"a3d: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("a3d: interrupted", file=sys.stderr)
-        return 130
+        return _fail(str(exc))
+    except ValueError as exc:
+        # A core's own check (e.g. a bound no option type covers): still the user's value.
+        if ns.verbose >= 2:
+            raise
+        return _fail(f"invalid value: {exc}")
     except BrokenPipeError:
         # The reader went away (``a3d ... | head``): not an error of ours.
         sys.stderr.close()
         return 0
+    except OSError as exc:
+        if exc.filename is None or ns.verbose >= 2:
+            raise
+        return _fail(f"{exc.filename}: {exc.strerror}")
+    except KeyboardInterrupt:
+        print("a3d: interrupted", file=sys.stderr)
+        return 130
+
+
+def _fail(message: str) -> int:
+    print(f"a3d: error: {' '.join(message.split())}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":
