@@ -1,22 +1,34 @@
 """CURVE key pairs for the drone-edge link, in ZeroMQ's certificate file format.
 
-``a3d keys gen NAME --dir DIR`` writes ``DIR/NAME.key`` (the public key: hand it to the
+``a3d keys gen NAME --out DIR`` writes ``DIR/NAME.key`` (the public key: hand it to the
 other side) and ``DIR/NAME.key_secret`` (public + secret key, mode 0600: keep it on the
 machine it names). These are the files ``zmq.auth`` reads, so ZeroMQ's own tools work on
 them. The edge server's allowlist is a directory of drones' public ``.key`` files; a
 drone's id is the name its key is filed under.
+
+A secret key file that other users may read is refused, as OpenSSH refuses such a
+private key: anyone who can read it can pose as that drone or that edge, and a warning
+scrolls past unread on a drone that starts at boot. ``A3D_ALLOW_READABLE_KEYS=1``
+overrides it (the key is then used with a warning); it is an environment variable
+because every command that loads a key (``edge serve``, ``onboard fly``, the processes
+``hil run`` starts) goes through this one loader.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import re
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
 from a3d.errors import ConfigError
 
+log = logging.getLogger(__name__)
+
 NAME_RE = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+ALLOW_READABLE_ENV = "A3D_ALLOW_READABLE_KEYS"
 
 
 @dataclass(frozen=True)
@@ -31,7 +43,7 @@ class KeyFiles:
     secret: Path
 
 
-def _check_name(name: str) -> None:
+def check_key_name(name: str) -> None:
     if not NAME_RE.fullmatch(name):
         raise ConfigError(f"key name {name!r} must be 1-64 of [A-Za-z0-9_.-] (it is the id)")
 
@@ -40,7 +52,7 @@ def generate_keypair(directory: str | Path, name: str, *, overwrite: bool = Fals
     """Make a new key pair ``directory/name.key`` + ``name.key_secret``."""
     import zmq.auth
 
-    _check_name(name)
+    check_key_name(name)
     d = Path(directory)
     files = KeyFiles(d / f"{name}.key", d / f"{name}.key_secret")
     if not overwrite and (files.public.exists() or files.secret.exists()):
@@ -77,11 +89,31 @@ def load_public_key(path: str | Path) -> bytes:
     return _load(Path(path))[0]
 
 
+def check_secret_mode(path: Path, mode: int, allow_readable: bool) -> str | None:
+    """Why a secret key file with permission bits ``mode`` must not be used (None: it
+    may). With ``allow_readable`` the same reason is a warning, returned too."""
+    if os.name != "posix" or not mode & (stat.S_IRWXG | stat.S_IRWXO):
+        return None
+    why = (
+        f"secret key {path} is readable by other users (mode {stat.S_IMODE(mode):04o}); "
+        f"run: chmod 600 {path}"
+    )
+    if not allow_readable:
+        raise ConfigError(f"{why} (or set {ALLOW_READABLE_ENV}=1 to use it anyway)")
+    return why
+
+
 def load_keypair(path: str | Path) -> KeyPair:
-    """A ``.key_secret`` file's public and secret key."""
-    public, secret = _load(Path(path))
+    """A ``.key_secret`` file's public and secret key (refused when other users may read
+    it, unless ``A3D_ALLOW_READABLE_KEYS=1``)."""
+    p = Path(path)
+    public, secret = _load(p)
     if secret is None or len(secret) != 40:
         raise ConfigError(f"{path}: has no secret key (use the .key_secret file)")
+    allow = os.environ.get(ALLOW_READABLE_ENV, "") not in ("", "0")
+    warning = check_secret_mode(p, p.stat().st_mode, allow)
+    if warning is not None:
+        log.warning("%s; used because %s is set", warning, ALLOW_READABLE_ENV)
     return KeyPair(public, secret)
 
 
@@ -93,7 +125,7 @@ def load_allowlist(directory: str | Path) -> dict[bytes, str]:
     keys: dict[bytes, str] = {}
     for path in sorted(d.glob("*.key")):
         name = path.stem
-        _check_name(name)
+        check_key_name(name)
         public = load_public_key(path)
         if public in keys:
             raise ConfigError(f"{path}: same public key as {keys[public]}.key")

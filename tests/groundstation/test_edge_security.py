@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import asyncio
+import logging
 import shutil
 from pathlib import Path
 
 import pytest
 
-from a3d.curve_keys import generate_keypair, load_allowlist, load_keypair, load_public_key
+from a3d.curve_keys import (
+    ALLOW_READABLE_ENV,
+    generate_keypair,
+    load_allowlist,
+    load_keypair,
+    load_public_key,
+)
 from a3d.errors import ConfigError
 from a3d.msgs import OffloadReply
 from onboard.offload_client import OffloadClientConfig, OffloadStatus
@@ -42,6 +49,23 @@ def test_key_files(keys: Path, tmp_path: Path) -> None:
         load_allowlist(tmp_path)
     with pytest.raises(ConfigError, match="must be 1-64"):
         generate_keypair(tmp_path, "../evil")
+
+
+def test_a_secret_key_others_can_read_is_refused_unless_allowed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    files = generate_keypair(tmp_path, "d1")
+    files.secret.chmod(0o644)
+    monkeypatch.delenv(ALLOW_READABLE_ENV, raising=False)
+    with pytest.raises(ConfigError, match=r"readable by other users \(mode 0644\).*chmod 600"):
+        load_keypair(files.secret)
+    monkeypatch.setenv(ALLOW_READABLE_ENV, "1")
+    with caplog.at_level(logging.WARNING, logger="a3d.curve_keys"):
+        pair = load_keypair(files.secret)
+    assert len(pair.secret) == 40 and "readable by other users" in caplog.text
+    monkeypatch.delenv(ALLOW_READABLE_ENV)
+    files.secret.chmod(0o600)
+    assert load_keypair(files.secret) == pair
 
 
 def test_only_allowlisted_keys_are_served(keys: Path) -> None:
