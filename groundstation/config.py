@@ -2,15 +2,31 @@
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from a3d.cli_config import check_fields, option
+from a3d.cli_types import (
+    BIND_ENDPOINT,
+    CORES,
+    COUNT,
+    HERTZ,
+    MBIT_S,
+    POSITIVE_S,
+    count,
+    input_dir,
+    input_file,
+    name_or_text_file,
+    non_empty,
+    output_file,
+)
 from a3d.errors import ConfigError
+from a3d.nav.engines import ENGINE_KINDS
 from a3d.timing import TAU_S
 from groundstation.allocator import AllocatorKind
 from groundstation.defaults import (
+    ALLOCATOR_NAMES,
     DEFAULT_BIND,
     DEFAULT_LOWER_BOUND_CORES,
     DEFAULT_PUB_BIND,
@@ -20,7 +36,7 @@ from groundstation.defaults import (
 )
 from groundstation.protocol import DRONE_ID_RE, Limits
 
-ENGINE_NAMES: tuple[str, ...] = ("fastest", "onnx", "torchscript")  # a3d.nav.engines
+CONTAINER_KINDS: tuple[str, ...] = ("auto", "cgroup", "threads")
 
 
 def host_cores() -> float:
@@ -31,78 +47,251 @@ def host_cores() -> float:
         return float(os.cpu_count() or 1)
 
 
+NET, ALLOC, CONTAINERS, ROBUST, LIFE = (
+    "network and security",
+    "resource allocation",
+    "serving containers",
+    "robustness",
+    "life cycle and observability",
+)
+MAX_JPEG_BYTES = count(1024)
+
+
+def _limits(max_jpeg_bytes: int) -> Limits:
+    return Limits(max_jpeg_bytes=max_jpeg_bytes)
+
+
 @dataclass(frozen=True)
 class EdgeServerConfig:
-    bind: str = DEFAULT_BIND
-    pub_bind: str = DEFAULT_PUB_BIND
+    """The edge server's settings; each field marked :func:`option` is an option of
+    ``a3d edge serve`` (and a key of its ``--config`` file). Checked by :meth:`validate`."""
+
+    bind: str = field(
+        default=DEFAULT_BIND,
+        metadata=option("offload ROUTER endpoint", type=BIND_ENDPOINT, group=NET),
+    )
+    pub_bind: str = field(
+        default=DEFAULT_PUB_BIND,
+        metadata=option(
+            "state-sync PUB endpoint: allocations and stats", type=BIND_ENDPOINT, group=NET
+        ),
+    )
     # Security: CURVE unless insecure.
-    insecure: bool = False
-    server_key: Path | None = None  # the server's .key_secret
-    allow_keys: Path | None = None  # directory of drones' public .key files
-    allowed_drones: frozenset[str] | None = None  # insecure allowlist (None: any)
-    max_drones: int = 32
+    insecure: bool = field(
+        default=False,
+        metadata=option("plain TCP, no encryption or authentication", group=NET),
+    )
+    server_key: Path | None = field(
+        default=None,
+        metadata=option(
+            "the edge's CURVE .key_secret file",
+            type=input_file("server key", text=True),
+            group=NET,
+        ),
+    )
+    allow_keys: Path | None = field(
+        default=None,
+        metadata=option(
+            "folder of the allowed drones' public .key files",
+            type=input_dir("allowlist folder"),
+            group=NET,
+        ),
+    )
+    # The insecure allowlist (None: any id).
+    allowed_drones: frozenset[str] | None = field(
+        default=None,
+        metadata=option(
+            "with --insecure: a drone id to serve; repeatable (default: any id)",
+            flag="--allow-drone",
+            repeat=True,
+            metavar="ID",
+            to_field=frozenset,
+            group=NET,
+        ),
+    )
+    max_drones: int = field(
+        default=32, metadata=option("drones served at once", type=COUNT, group=NET)
+    )
     # Allocation.
-    allocator: AllocatorKind = AllocatorKind.A3D
-    total_cores: float | None = None  # lambda; None: this machine's cores
-    upper_bound: float = DEFAULT_UPPER_BOUND_CORES
-    lower_bound: float = DEFAULT_LOWER_BOUND_CORES
-    step_cores: float = DEFAULT_STEP_CORES
-    tau_s: float = TAU_S
-    regression: Path | None = None  # None: the shipped fit
-    unknown_bandwidth_mbit_s: float = DEFAULT_UNKNOWN_BANDWIDTH_MBIT_S
+    allocator: AllocatorKind = field(
+        default=AllocatorKind.A3D,
+        metadata=option(
+            "a3d = Algorithm 1; even; agnostic (told lambda, split evenly); nobounds (Eq. 5 only)",
+            choices=ALLOCATOR_NAMES,
+            to_field=AllocatorKind,
+            group=ALLOC,
+        ),
+    )
+    # lambda; None: this machine's cores
+    total_cores: float | None = field(
+        default=None,
+        metadata=option(
+            "lambda, the cores the allocator divides (default: this machine's); more than "
+            "the machine has scales the kernel quotas down in proportion (use with "
+            "--edge-profile)",
+            flag="--edge-cores",
+            aliases=("--cores",),
+            type=CORES,
+            group=ALLOC,
+        ),
+    )
+    upper_bound: float = field(
+        default=DEFAULT_UPPER_BOUND_CORES,
+        metadata=option("h, a drone's largest share [cores]", type=CORES, group=ALLOC),
+    )
+    lower_bound: float = field(
+        default=DEFAULT_LOWER_BOUND_CORES,
+        metadata=option("l, a drone's smallest share [cores]", type=CORES, group=ALLOC),
+    )
+    step_cores: float = field(
+        default=DEFAULT_STEP_CORES,
+        metadata=option(
+            "share granularity in cores, as Docker --cpus", flag="--step", type=CORES, group=ALLOC
+        ),
+    )
+    tau_s: float = field(
+        default=TAU_S,
+        metadata=option(
+            "time between allocation rounds", aliases=("--tau",), type=POSITIVE_S, group=ALLOC
+        ),
+    )
+    # None: the shipped fit
+    regression: Path | None = field(
+        default=None,
+        metadata=option(
+            "R(b) JSON from scripts/fit_offload_regression.py (default: the shipped fit)",
+            type=input_file("regression file", text=True),
+            group=ALLOC,
+        ),
+    )
+    unknown_bandwidth_mbit_s: float = field(
+        default=DEFAULT_UNKNOWN_BANDWIDTH_MBIT_S,
+        metadata=option(
+            "Mbit/s assumed for a drone that reported none",
+            flag="--unknown-bandwidth",
+            type=MBIT_S,
+            group=ALLOC,
+        ),
+    )
     # Serving containers.
-    containers: str = "auto"  # auto, cgroup, threads
-    engine: str = "fastest"
-    device_profile: str | None = None
-    idle_timeout_s: float = 30.0
-    start_timeout_s: float = 60.0
-    job_timeout_s: float = 10.0
+    containers: str = field(
+        default="auto",
+        metadata=option(
+            "cgroup: kernel CPU quotas (error if impossible); threads: thread limits only; "
+            "auto: cgroup, else threads with a warning",
+            choices=CONTAINER_KINDS,
+            group=CONTAINERS,
+        ),
+    )
+    engine: str = field(
+        default="fastest",
+        metadata=option("inference engine of the workers", choices=ENGINE_KINDS, group=CONTAINERS),
+    )
+    # The edge profile to pad inference to.
+    device_profile: str | None = field(
+        default=None,
+        metadata=option(
+            "edge device profile (name or .json): pad each inference up to its latency at "
+            "the container's share (a desk standing in for the paper's workstation)",
+            flag="--edge-profile",
+            aliases=("--device-profile",),
+            type=name_or_text_file("edge profile"),
+            group=CONTAINERS,
+        ),
+    )
+    idle_timeout_s: float = field(
+        default=30.0,
+        metadata=option(
+            "release a drone's container after this long without a request",
+            aliases=("--idle-timeout",),
+            type=POSITIVE_S,
+            group=CONTAINERS,
+        ),
+    )
+    start_timeout_s: float = field(
+        default=60.0,
+        metadata=option(
+            "how long a worker may take to load the model",
+            aliases=("--start-timeout",),
+            type=POSITIVE_S,
+            group=CONTAINERS,
+        ),
+    )
+    job_timeout_s: float = field(
+        default=10.0,
+        metadata=option(
+            "a worker silent this long on one request is killed and restarted",
+            aliases=("--job-timeout",),
+            type=POSITIVE_S,
+            group=CONTAINERS,
+        ),
+    )
     # Robustness.
-    limits: Limits = field(default_factory=Limits)
-    max_rate_hz: float = 100.0
-    burst: int = 20
+    limits: Limits = field(
+        default_factory=Limits,
+        metadata=option(
+            "larger JPEGs get ERROR_TOO_LARGE",
+            flag="--max-jpeg-bytes",
+            type=MAX_JPEG_BYTES,
+            to_field=_limits,
+            from_field=lambda lim: lim.max_jpeg_bytes,
+            group=ROBUST,
+        ),
+    )
+    max_rate_hz: float = field(
+        default=100.0,
+        metadata=option(
+            "requests/s per drone: beyond it ERROR_OVERLOADED, beyond twice it dropped "
+            "without reply; counted",
+            aliases=("--max-rate",),
+            type=HERTZ,
+            group=ROBUST,
+        ),
+    )
+    burst: int = field(default=20, metadata=option("rate-limit burst", type=COUNT, group=ROBUST))
     # Life cycle and observability.
-    shutdown_timeout_s: float = 2.0
-    stats_interval_s: float = 10.0
-    ready_file: Path | None = None
-    stats_json: Path | None = None
+    shutdown_timeout_s: float = field(
+        default=2.0,
+        metadata=option(
+            "on SIGINT/SIGTERM, how long in-flight requests may take to finish",
+            aliases=("--shutdown-timeout",),
+            type=POSITIVE_S,
+            group=LIFE,
+        ),
+    )
+    stats_interval_s: float = field(
+        default=10.0,
+        metadata=option(
+            "time between stats lines and EdgeStats messages",
+            aliases=("--stats-interval",),
+            type=POSITIVE_S,
+            group=LIFE,
+        ),
+    )
+    ready_file: Path | None = field(
+        default=None,
+        metadata=option(
+            "write {offload, pub, pid, ...} endpoints here once serving (for scripts)",
+            type=output_file("ready file"),
+            group=LIFE,
+        ),
+    )
+    stats_json: Path | None = field(
+        default=None,
+        metadata=option(
+            "keep the latest EdgeStats in this file", type=output_file("stats file"), group=LIFE
+        ),
+    )
 
     def lambda_cores(self) -> float:
         return host_cores() if self.total_cores is None else self.total_cores
 
     def validate(self) -> None:
-        def positive(name: str, v: float) -> None:
-            if not (math.isfinite(v) and v > 0):
-                raise ConfigError(f"--{name.replace('_', '-')} must be > 0, got {v}")
-
-        for name in (
-            "tau_s",
-            "idle_timeout_s",
-            "start_timeout_s",
-            "job_timeout_s",
-            "max_rate_hz",
-            "shutdown_timeout_s",
-            "stats_interval_s",
-            "step_cores",
-            "upper_bound",
-            "lower_bound",
-            "unknown_bandwidth_mbit_s",
-        ):
-            positive(name, float(getattr(self, name)))
-        if self.total_cores is not None:
-            positive("cores", self.total_cores)
+        check_fields(self)
         if self.lower_bound > self.upper_bound:
             raise ConfigError(
                 f"--lower-bound {self.lower_bound} > --upper-bound {self.upper_bound}"
             )
-        if self.engine not in ENGINE_NAMES:
-            raise ConfigError(f"--engine {self.engine!r}: use one of {', '.join(ENGINE_NAMES)}")
-        if self.containers not in ("auto", "cgroup", "threads"):
-            raise ConfigError(f"--containers {self.containers!r}: use auto, cgroup or threads")
-        if self.burst < 1 or self.max_drones < 1:
-            raise ConfigError("--burst and --max-drones must be at least 1")
-        if self.limits.max_jpeg_bytes < 1024:
-            raise ConfigError(f"--max-jpeg-bytes {self.limits.max_jpeg_bytes} < 1024")
         if self.insecure:
             if self.server_key or self.allow_keys:
                 raise ConfigError("--insecure takes no --server-key / --allow-keys")
@@ -120,3 +309,45 @@ class EdgeServerConfig:
         for d in self.allowed_drones or ():
             if not DRONE_ID_RE.fullmatch(d):
                 raise ConfigError(f"--allow-drone {d!r}: ids are 1-64 of [A-Za-z0-9_.-]")
+
+
+@dataclass(frozen=True)
+class ProfileSettings:
+    """``a3d edge profile``'s settings (its options, declared here once)."""
+
+    name: str = field(
+        default="this_edge", metadata=option("profile name", type=non_empty("profile name"))
+    )
+    engine: str = field(
+        default="fastest", metadata=option("inference engine", choices=ENGINE_KINDS)
+    )
+    cores_min: float = field(default=0.5, metadata=option("fewest cores measured", type=CORES))
+    # None: this machine's cores
+    cores_max: float | None = field(
+        default=None,
+        metadata=option("most cores measured (default: this machine's cores)", type=CORES),
+    )
+    step: float = field(default=0.1, metadata=option("core-count step (with cgroups)", type=CORES))
+    seconds_per_point: float = field(
+        default=1.0,
+        metadata=option(
+            "back-to-back stream length per core count and resolution",
+            flag="--per-point-s",
+            aliases=("--seconds-per-point",),
+            type=POSITIVE_S,
+        ),
+    )
+    min_runs: int = 10
+    jpeg_quality: int = 95
+    containers: str = field(
+        default="auto",
+        metadata=option(
+            "cgroup: kernel CPU quotas; threads: thread limits only; auto: cgroup if possible",
+            choices=CONTAINER_KINDS,
+        ),
+    )
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+        if self.cores_max is not None and self.cores_max < self.cores_min:
+            raise ConfigError(f"--cores-max {self.cores_max} < --cores-min {self.cores_min}")

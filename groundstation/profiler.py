@@ -19,7 +19,6 @@ import os
 import shutil
 import tempfile
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +29,7 @@ from a3d.errors import A3DError
 from a3d.msgs import OffloadRequest
 from a3d.nav.edge_view import encode_gray_jpeg
 from a3d.wire import PROTOCOL_VERSION
-from groundstation.config import host_cores
+from groundstation.config import ProfileSettings, host_cores
 from groundstation.container import (
     ServingContainer,
     Share,
@@ -42,19 +41,6 @@ from groundstation.container import (
 from groundstation.controller import make_controller
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class ProfileSettings:
-    name: str = "this_edge"
-    engine: str = "fastest"
-    cores_min: float = 0.5
-    cores_max: float | None = None  # None: this machine's cores
-    step: float = 0.1
-    seconds_per_point: float = 1.0
-    min_runs: int = 10
-    jpeg_quality: int = 95
-    containers: str = "auto"
 
 
 def core_grid(cores_min: float, cores_max: float, step: float, fractional: bool) -> list[float]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 from dataclasses import asdict, dataclass, field
@@ -9,8 +10,33 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from a3d.cli_config import check_fields, option
+from a3d.cli_types import (
+    CORES,
+    NON_NEGATIVE_S,
+    POSITIVE_S,
+    SEED,
+    count,
+    input_dir,
+    name_or_text_file,
+    output_path,
+    parsed_by,
+    seconds,
+)
 from a3d.errors import ConfigError
+from a3d.scheduler.actions import Action
+from a3d.scheduler.policies import POLICY_NAMES
+from groundstation.defaults import ALLOCATOR_NAMES
 from hil.link.trace_spec import DEFAULT_TRACE
+from onboard.app_config import (
+    ALTITUDE,
+    DEFAULT_ALTITUDE_M,
+    DEFAULT_V_MAX_M_S,
+    DEFAULT_YAW_GAIN_PER_S,
+    LINK_DELAY_MS,
+    V_MAX,
+    YAW_GAIN,
+)
 
 # Drones after the first get the other synthetic held-out levels, as the paper's four
 # drones flew the traces B1..B4.
@@ -22,6 +48,13 @@ MULTI_DRONE_TRACES = (
 )
 START_SPACING_M = 12.0  # drones start this far apart along the route
 FORCED_LATENCY_ACTION = "448/onboard"
+
+
+ROUTE_FILE = name_or_text_file("route file")
+ONBOARD_PROFILE = name_or_text_file("onboard profile")
+EDGE_PROFILE = name_or_text_file("edge profile")
+ACTION = parsed_by(Action.parse, "action")
+MAX_DRONES = 15
 # What --kill may name: the edge (shared), or one drone's part as dN-PART (PART alone is
 # the first drone's).
 DRONE_PARTS: tuple[str, ...] = ("link", "camera", "autopilot", "onboard")
@@ -44,65 +77,218 @@ def kill_target(part: str, drones: int) -> tuple[int | None, str]:
     return int(index), kind
 
 
+def kill_spec(text: str) -> tuple[str, float]:
+    """``PART@SECONDS``: a part of the flight to SIGKILL that long after take-off (the
+    part is checked against the flight's drones by :func:`kill_target` in the spec)."""
+    part, sep, after = text.partition("@")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected PART@SECONDS, got {text!r}")
+    try:
+        kill_target(part.strip(), MAX_DRONES)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(f"expected PART@SECONDS: {exc}") from None
+    return part.strip(), float(NON_NEGATIVE_S(after))
+
+
+def _kill_tuple(items: list[tuple[str, float]]) -> tuple[tuple[str, float], ...]:
+    return tuple((p, float(t)) for p, t in items)
+
+
+SCHEDULING, EDGE_LINK, RUN, FAULTS = (
+    "scheduler and model",
+    "edge and link",
+    "run",
+    "fault injection",
+)
+
+
 @dataclass(frozen=True)
 class FlightSpec:
-    route: str = "campus"
-    policy: str = "a3d"
-    action: str | None = None  # for policy "fixed"
-    traces: tuple[str, ...] = (DEFAULT_TRACE,)
-    v_max_m_s: float = 3.0
-    yaw_gain_per_s: float = 1.0
-    altitude_m: float = 2.5
-    device_profile: str = "up_core"
-    edge_profile: str = "paper_workstation"
-    edge_cores: float = 4.0
-    allocator: str = "a3d"
-    seed: int = 0
-    log: Path | None = None
-    drones: int = 1
-    clock: str = "real"  # real | virtual
-    netem: bool = False
-    time_limit_s: float | None = None  # default: from the route length and v_max
-    delay_ms: float = 10.0
-    appearance: str = "default"
+    """A HIL flight's settings; each field marked :func:`option` is an option of
+    ``a3d hil run`` (and a key of its ``--config`` file)."""
+
+    route: str = field(
+        default="campus", metadata=option("shipped route name or route file", type=ROUTE_FILE)
+    )
+    policy: str = field(
+        default="a3d",
+        metadata=option("scheduler policy", choices=POLICY_NAMES, group=SCHEDULING),
+    )
+    action: str | None = field(
+        default=None,
+        metadata=option(
+            "the action of --policy fixed, e.g. 224/edge-q60 or 448/onboard",
+            type=ACTION,
+            group=SCHEDULING,
+        ),
+    )
+    traces: tuple[str, ...] = field(
+        default=(DEFAULT_TRACE,),
+        metadata=option(
+            "bandwidth trace (file, synthetic:NAME|SEED[xSCALE], const:MBIT); repeat for "
+            "several drones (more drones than traces get the held-out levels B1..B4)",
+            flag="--trace",
+            repeat=True,
+            type=name_or_text_file("trace file"),
+            to_field=tuple,
+            group=EDGE_LINK,
+        ),
+    )
+    v_max_m_s: float = field(default=DEFAULT_V_MAX_M_S, metadata=V_MAX)
+    yaw_gain_per_s: float = field(default=DEFAULT_YAW_GAIN_PER_S, metadata=YAW_GAIN)
+    altitude_m: float = field(default=DEFAULT_ALTITUDE_M, metadata=ALTITUDE)
+    device_profile: str = field(
+        default="up_core",
+        metadata=option(
+            "onboard device profile (name or .json) the drone's computer is padded to",
+            flag="--onboard-profile",
+            aliases=("--device-profile",),
+            type=ONBOARD_PROFILE,
+            group=SCHEDULING,
+        ),
+    )
+    edge_profile: str = field(
+        default="paper_workstation",
+        metadata=option(
+            "edge device profile (name or .json) the edge's inference is padded to",
+            type=EDGE_PROFILE,
+            group=EDGE_LINK,
+        ),
+    )
+    edge_cores: float = field(
+        default=4.0,
+        metadata=option(
+            "lambda: the cores the edge's allocator divides among the drones",
+            type=CORES,
+            group=EDGE_LINK,
+        ),
+    )
+    allocator: str = field(
+        default="a3d",
+        metadata=option("the edge's allocator", choices=ALLOCATOR_NAMES, group=EDGE_LINK),
+    )
+    seed: int = field(
+        default=0, metadata=option("seed of the world, the link and the noise", type=SEED)
+    )
+    log: Path | None = field(
+        default=None,
+        metadata=option(
+            "flight log (default: logs/<date>-<time>-<route>-<policy>.mcap)",
+            type=output_path("flight log"),
+            group=RUN,
+        ),
+    )
+    drones: int = field(
+        default=1, metadata=option("drones flying at once", type=count(1, 15), group=RUN)
+    )
+    clock: str = field(
+        default="real",
+        metadata=option(
+            "virtual: one process, latencies from the profiles and the trace, far faster "
+            "than real time",
+            choices=("real", "virtual"),
+            group=RUN,
+        ),
+    )
+    netem: bool = field(
+        default=False,
+        metadata=option(
+            "shape the link in the kernel (network namespaces + tc; root only)", group=EDGE_LINK
+        ),
+    )
+    time_limit_s: float | None = field(
+        default=None,
+        metadata=option(
+            "seconds after take-off (default: 3x the route at v_max + 60)",
+            aliases=("--time-limit",),
+            type=POSITIVE_S,
+            group=RUN,
+        ),
+    )
+    delay_ms: float = field(
+        default=10.0,
+        metadata=option("one-way link delay", type=LINK_DELAY_MS, group=EDGE_LINK),
+    )
+    appearance: str = field(
+        default="default",
+        metadata=option(
+            "the camera's look: a clear day, no haze/noise at all, or random from --seed",
+            choices=("default", "plain", "random"),
+        ),
+    )
     # Fault injection: (part, seconds after take-off) to SIGKILL, e.g. ("edge", 6.0),
     # ("camera", 6.0) for the first drone's camera, ("d1-link", 8.0).
-    kills: tuple[tuple[str, float], ...] = ()
-    insecure: bool = False
+    kills: tuple[tuple[str, float], ...] = field(
+        default=(),
+        metadata=option(
+            "SIGKILL a part S seconds after take-off: edge, camera, link, autopilot, "
+            "onboard (the first drone's) or dN-camera ...; repeatable",
+            flag="--kill",
+            repeat=True,
+            type=kill_spec,
+            metavar="PART@S",
+            to_field=_kill_tuple,
+            group=FAULTS,
+        ),
+    )
+    insecure: bool = field(
+        default=False,
+        metadata=option("plain TCP to the edge (no CURVE)", group=EDGE_LINK),
+    )
     extra_onboard_args: tuple[str, ...] = ()
     # Every decision at 448 px on board, applied exactly this long after its capture (the
     # paper's Fig. 3 / 13a): sets policy, action and onboard profile accordingly.
-    forced_latency_s: float | None = None
+    forced_latency_s: float | None = field(
+        default=None,
+        metadata=option(
+            "every decision at 448 px on board, applied this long after its capture "
+            "(sets --policy fixed --action 448/onboard --onboard-profile const:L)",
+            type=seconds(hi=10.0),
+            group=SCHEDULING,
+        ),
+    )
     # The navigation model's weight set (a folder with manifest.json); None: the shipped one.
-    weights: str | None = None
+    weights: str | None = field(
+        default=None,
+        metadata=option(
+            "the navigation model's weight set, a folder with manifest.json "
+            "(default: the shipped model)",
+            type=input_dir("weight set"),
+            to_field=str,
+            group=SCHEDULING,
+        ),
+    )
+
     # Camera frames in the log: png (exact replay), jpeg, none; None: png in real time,
     # none in virtual time (rendering them again is what costs; replay needs them).
-    log_frames: str | None = None
+    log_frames: str | None = field(
+        default=None,
+        metadata=option(
+            "how camera frames are logged: png (exact replay), jpeg or none (default: png in "
+            "real time, none in virtual time)",
+            choices=("png", "jpeg", "none"),
+            group=RUN,
+        ),
+    )
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if self.forced_latency_s is not None:
             L = self.forced_latency_s
-            if not (math.isfinite(L) and 0 < L <= 10):
-                raise ConfigError(f"--forced-latency-s must be within (0, 10] s, got {L}")
             object.__setattr__(self, "policy", "fixed")
             object.__setattr__(self, "action", FORCED_LATENCY_ACTION)
             object.__setattr__(self, "device_profile", f"const:{L:g}")
-        if self.drones < 1 or self.drones > 15:
-            raise ConfigError(f"--drones must be 1..15, got {self.drones}")
-        if not 0 < self.v_max_m_s <= 10:
-            raise ConfigError(f"--v-max must be within (0, 10] m/s, got {self.v_max_m_s}")
-        if self.clock not in ("real", "virtual"):
-            raise ConfigError(f"--clock must be real or virtual, got {self.clock!r}")
-        if not self.edge_cores > 0:
-            raise ConfigError(f"--edge-cores must be > 0, got {self.edge_cores}")
+        if self.policy == "fixed" and self.action is None:
+            raise ConfigError("--policy fixed needs --action, e.g. --action 224/edge-q60")
         if not self.traces:
             raise ConfigError("at least one trace")
         for part, after_s in self.kills:
             kill_target(part, self.drones)
-            if not (math.isfinite(after_s) and after_s >= 0):
-                raise ConfigError(f"--kill {part}@{after_s}: the time must be >= 0 s")
-        if self.log_frames not in (None, "png", "jpeg", "none"):
-            raise ConfigError(f"--log-frames must be png, jpeg or none, not {self.log_frames!r}")
+            NON_NEGATIVE_S.require(after_s, f"--kill {part}@{after_s}")
+
+    @property
+    def onboard_profile(self) -> str:
+        return self.device_profile
 
     def trace_for(self, drone: int) -> tuple[str, float]:
         """(trace spec, start offset in s) of drone ``drone``."""

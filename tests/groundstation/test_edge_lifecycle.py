@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -186,13 +187,15 @@ def test_serve_help_documents_every_option() -> None:
     serve = next(a for a in edge._actions if a.dest == "edge_command").choices["serve"]  # type: ignore[index]
     text = serve.format_help()
     for action in serve._actions:
+        hidden = getattr(action, "hidden_aliases", ())  # old spellings, still accepted
         for opt in action.option_strings:
-            assert opt in text
+            shown = re.search(rf"{re.escape(opt)}(?![\w-])", text) is not None
+            assert shown != (opt in hidden), opt
         assert action.help, f"{action.option_strings} has no help"
     out = subprocess.run(
         [*A3D, "edge", "serve", "--help"], cwd=REPO, capture_output=True, text=True, check=True
     ).stdout
-    for word in ("--allocator", "--cores", "--upper-bound", "--insecure", "--device-profile"):
+    for word in ("--allocator", "--edge-cores", "--upper-bound", "--insecure", "--edge-profile"):
         assert word in out
 
 
