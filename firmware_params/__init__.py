@@ -17,6 +17,8 @@ imports only the kernel's errors.
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 import re
 import struct
@@ -29,6 +31,8 @@ from a3d.errors import ConfigError
 
 #: The A3D settings for a Holybro PX4 Vision kit (see the comment above each line).
 PX4_VISION_A3D = "px4_vision_a3d.params"
+#: PX4's documented [min, max] of the parameters the mock models, with their sources.
+PX4_RANGES = "px4_ranges.json"
 
 _HEADER = "# Vehicle-Id Component-Id Name Value Type"
 _MAX_NAME_LEN = 16  # MAVLink param_id is char[16]
@@ -138,6 +142,42 @@ def parse_value(text: str, ptype: ParamType, where: str = "") -> int | float:
         raise ConfigError(f"{at}{text!r} is not a valid {ptype.name} value") from None
 
 
+@dataclass(frozen=True)
+class ParamRange:
+    """A parameter's documented bounds in PX4's parameter reference (None: unbounded)."""
+
+    min: float | None
+    max: float | None
+    source: str
+
+    def contains(self, value: float) -> bool:
+        return (self.min is None or value >= self.min) and (self.max is None or value <= self.max)
+
+    def describe(self) -> str:
+        lo = "-inf" if self.min is None else f"{self.min:g}"
+        hi = "inf" if self.max is None else f"{self.max:g}"
+        return f"[{lo}, {hi}]"
+
+
+@functools.cache
+def px4_ranges() -> dict[str, ParamRange]:
+    """The shipped table of PX4's documented parameter ranges (``px4_ranges.json``)."""
+    data = json.loads(resources.files(__name__).joinpath(PX4_RANGES).read_text("utf-8"))
+    return {
+        name: ParamRange(r.get("min"), r.get("max"), r["source"])
+        for name, r in data["params"].items()
+    }
+
+
+def out_of_range(name: str, value: int | float) -> str | None:
+    """Why ``value`` is outside PX4's documented range for ``name`` (None: it is not, or
+    PX4 documents none)."""
+    r = px4_ranges().get(name)
+    if r is None or (math.isfinite(float(value)) and r.contains(float(value))):
+        return None
+    return f"{name} = {value:g} is outside PX4's range {r.describe()} ({r.source})"
+
+
 def parse_params(text: str, source: str = "<params>") -> list[Param]:
     """Parse a ``.params`` file's text; errors name ``source`` and the line."""
     params: list[Param] = []
@@ -179,6 +219,9 @@ def parse_params(text: str, source: str = "<params>") -> list[Param]:
             raise ConfigError(f"{where}: {name} is already set on line {seen[name]}")
         seen[name] = lineno
         value = parse_value(value_s, ptype, where)
+        why = out_of_range(name, value)
+        if why is not None:
+            raise ConfigError(f"{where}: {why}")
         params.append(Param(name, value, ptype, vid, cid, " ".join(comment)))
         comment = []
     return params
@@ -193,7 +236,11 @@ def load_params(path: str | Path) -> list[Param]:
         raise ConfigError(f"parameter file {p} does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"cannot read parameter file {p}: {exc}") from None
-    return parse_params(text, str(p))
+    params = parse_params(text, str(p))
+    if not params:
+        # A check against nothing passes on nothing: an empty file is a mistake.
+        raise ConfigError(f"parameter file {p} holds no parameters (only comments or blank)")
+    return params
 
 
 def format_value(value: int | float, ptype: ParamType) -> str:

@@ -7,10 +7,18 @@ Ground stations decide by the autopilot type, so the mock must do as PX4 does.
 
 Like PX4, the table is indexed in name order: ``param_index`` is a parameter's position
 in the sorted list, the same on every request.
+
+Ranges: PX4's parameter reference documents a [min, max] for most parameters
+(``firmware_params/px4_ranges.json``), but the firmware does not enforce it on PARAM_SET
+(``mavlink_parameters.cpp`` checks the name and the type, then ``param_set`` stores any
+value); QGroundControl refuses out-of-range values in its editor. So does this table
+where a user configures it (a ``.params`` file, ``--param``), while a PARAM_SET over
+MAVLink is stored as PX4 stores it, with a warning in the mock's log.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import struct
 from collections.abc import Iterable, Iterator
@@ -18,7 +26,17 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from a3d.errors import ConfigError
-from firmware_params import Param, ParamType, float32, load_params, parse_value, validate_name
+from firmware_params import (
+    Param,
+    ParamType,
+    float32,
+    load_params,
+    out_of_range,
+    parse_value,
+    validate_name,
+)
+
+log = logging.getLogger(__name__)
 
 FACTORY_TABLE = Path(__file__).with_name("px4_vision_factory.params")
 
@@ -42,6 +60,7 @@ class SetResult:
     ok: bool
     param: Param
     reason: str = ""
+    warning: str = ""  # stored, but outside PX4's documented range
 
 
 class ParamTable:
@@ -76,6 +95,9 @@ class ParamTable:
                     f"--param {text!r}: no parameter {name}; give its type with a file instead"
                 )
             v = parse_value(value.strip(), existing.type, f"--param {name}")
+            why = out_of_range(name, v)
+            if why is not None:
+                raise ConfigError(f"--param {text!r}: {why}")
             table._put(replace(existing, value=v))
         return table
 
@@ -116,7 +138,9 @@ class ParamTable:
         return int(self.value(name))
 
     def set(self, name: str, value: int | float, ptype: ParamType | None = None) -> SetResult:
-        """Set an existing parameter, as PX4 does: the type must match, floats finite."""
+        """Set an existing parameter, as PX4 does: the type must match, floats finite; a
+        value outside PX4's documented range is stored too (PX4 does not check it) and
+        logged as a warning."""
         p = self._params.get(name)
         if p is None:
             raise KeyError(name)
@@ -130,4 +154,9 @@ class ParamTable:
             v = int(value)
         new = replace(p, value=v)
         self._params[name] = new
-        return SetResult(True, new)
+        warning = out_of_range(name, v) or ""
+        if warning:
+            log.warning(
+                "PARAM_SET stored %s; PX4 stores it too, QGroundControl refuses it", warning
+            )
+        return SetResult(True, new, warning=warning)
