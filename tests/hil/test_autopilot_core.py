@@ -3,8 +3,10 @@ parameter encoding, setpoint decoding, streams and the command protocol."""
 
 from __future__ import annotations
 
+import logging
 import math
 import struct
+from pathlib import Path
 
 import pytest
 from hypothesis import given
@@ -12,7 +14,7 @@ from hypothesis import strategies as st
 
 from a3d.errors import ConfigError
 from a3d.msgs.vehicle_pb2 import AutopilotFault
-from firmware_params import ParamType, shipped_path
+from firmware_params import ParamType, out_of_range, shipped_path
 from hil.autopilot.commander import Commander
 from hil.autopilot.events import LandedState, MavResult
 from hil.autopilot.faults import FaultSchedule, parse_fault_spec
@@ -127,6 +129,25 @@ def test_param_table_loads_overrides_and_refuses_bad_sets() -> None:
         ParamTable.load(overrides=["NOPE=1"])
     with pytest.raises(ConfigError, match="not a valid INT32"):
         ParamTable.load(overrides=["COM_OBL_RC_ACT=1.5"])
+
+
+def test_out_of_range_values_refused_where_configured_stored_over_mavlink_as_px4(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    with pytest.raises(ConfigError, match=r"MPC_XY_VEL_MAX = -50 is outside PX4's range \[0, 20\]"):
+        ParamTable.load(overrides=["MPC_XY_VEL_MAX=-50"])
+    f = tmp_path / "fast.params"
+    f.write_text("1\t1\tMPC_XY_VEL_MAX\t25\t9\n")
+    with pytest.raises(ConfigError, match=rf"{f}:1: .*outside PX4's range"):
+        ParamTable.load(f)
+    t = ParamTable.load(shipped_path())
+    with caplog.at_level(logging.WARNING, logger="hil.autopilot.params"):
+        r = t.set("MPC_XY_VEL_MAX", -50.0)
+    assert r.ok and t.real("MPC_XY_VEL_MAX") == -50.0  # PX4's firmware stores it too
+    assert "outside PX4's range [0, 20]" in r.warning and "QGroundControl" in caplog.text
+    assert t.set("MPC_XY_VEL_MAX", 12.0).warning == ""
+    for p in t:  # the factory table and the shipped file are within PX4's ranges
+        assert out_of_range(p.name, p.value) is None, p.name
 
 
 # --- setpoints -------------------------------------------------------------------------------

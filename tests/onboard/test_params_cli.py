@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from a3d.errors import ConfigError
 from firmware_params import Param, ParamType, format_params, load_params, parse_params, shipped_path
 from hil.autopilot.process import MockAutopilotProcess
 from onboard.flight.params import compare
@@ -25,7 +26,7 @@ def test_check_passes_on_the_shipped_file_and_fails_on_a_changed_one(tmp_path: P
     with MockAutopilotProcess() as mock:
         ok = a3d("params", "check", "--connect", mock.url, "--timeout-s", "20")
         assert ok.returncode == 0, ok.stdout + ok.stderr
-        assert "all parameters match" in ok.stdout
+        assert "parameters match" in ok.stdout
         changed = tmp_path / "changed.params"
         text = shipped_path().read_text()
         text = text.replace("MPC_XY_VEL_MAX\t5\t9", "MPC_XY_VEL_MAX\t6.5\t9")
@@ -131,3 +132,12 @@ def test_which_parameters_need_a_reboot() -> None:
     # every line of the shipped file whose comment says so is one PX4 reboots for
     for p in load_params(shipped_path()):
         assert needs_reboot(p.name) == ("Reboot required" in p.comment), p.name
+
+
+def test_a_file_with_no_parameters_is_refused(tmp_path: Path) -> None:
+    for text in ("", "# Vehicle-Id Component-Id Name Value Type\n\n# only comments\n"):
+        f = tmp_path / "nothing.params"
+        f.write_text(text)
+        with pytest.raises(ConfigError, match="holds no parameters"):
+            load_params(f)
+    assert parse_params("", "text") == []  # the text parser itself has no opinion
