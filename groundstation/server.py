@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import ipaddress
 import json
 import logging
 import math
@@ -146,6 +147,14 @@ class EdgeServer:
             cfg.tau_s,
             self.controller.backend,
         )
+        if cfg.insecure:
+            for ep in (self.endpoint, self.pub_endpoint):
+                if not is_loopback(ep):
+                    log.warning(
+                        "INSECURE: plain TCP on %s, which is not loopback: anyone on that "
+                        "network can read the frames and pose as a drone (use CURVE keys)",
+                        ep,
+                    )
         if cfg.ready_file is not None:
             self._write_json(
                 cfg.ready_file,
@@ -470,6 +479,17 @@ class EdgeServer:
             self._write_json(self.config.stats_json, stats_to_dict(snap))
         except OSError as exc:
             log.error("cannot write %s: %s", self.config.stats_json, exc.strerror)
+
+
+def is_loopback(endpoint: str) -> bool:
+    """Whether a bound ZeroMQ endpoint is reachable from this machine only."""
+    if endpoint.startswith(("ipc://", "inproc://")):
+        return True
+    host = endpoint.removeprefix("tcp://").rpartition(":")[0].strip("[]")
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
 
 
 def sweep_stale_ipc_dirs(tmp: Path) -> list[Path]:

@@ -18,6 +18,7 @@ from a3d.curve_keys import (
 )
 from a3d.errors import ConfigError
 from a3d.msgs import OffloadReply
+from groundstation.server import is_loopback
 from onboard.offload_client import OffloadClientConfig, OffloadStatus
 from tests.groundstation.edge_harness import client, jpeg, offload, running_server, wait_for
 
@@ -123,3 +124,23 @@ def test_curve_config_errors(keys: Path) -> None:
         EdgeServerConfig(insecure=True, server_key=keys / "edge.key_secret").validate()
     with pytest.raises(ConfigError, match=r"both the edge's \.key"):
         OffloadClientConfig.from_key_files("tcp://x:1", "d1", keys / "edge.key", None)
+
+
+def test_is_loopback() -> None:
+    for ep in ("tcp://127.0.0.1:5570", "tcp://127.3.0.1:1", "tcp://[::1]:5570", "ipc:///tmp/x"):
+        assert is_loopback(ep), ep
+    for ep in ("tcp://0.0.0.0:5570", "tcp://192.168.1.4:5570", "tcp://[::]:5570"):
+        assert not is_loopback(ep), ep
+
+
+def test_insecure_on_a_non_loopback_address_is_a_warning_naming_it(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    async def run() -> str:
+        async with running_server(bind="tcp://0.0.0.0:*") as server:
+            return server.endpoint
+
+    with caplog.at_level(logging.INFO, logger="groundstation.server"):
+        endpoint = asyncio.run(run())
+    warned = [r for r in caplog.records if r.levelno == logging.WARNING and "INSECURE" in r.msg]
+    assert [r.getMessage().split(" on ")[1].split(",")[0] for r in warned] == [endpoint]
