@@ -13,6 +13,11 @@ The engine's thread count follows the share (ceil); a change of thread count rel
 engine. With a device profile the inference is padded (by sleeping, which costs no CPU
 quota) up to the profile's latency at the container's share. The process dies with the
 server (``PR_SET_PDEATHSIG``) so no worker outlives a crashed front end.
+
+A corrupt JPEG that still decodes (libjpeg fills the missing part with grey and prints
+"Corrupt JPEG data: ..." on fd 2, its only channel) is answered ERROR_BAD_IMAGE: it is
+not the frame the drone saw. Every one is counted through its reply; the log gets at
+most one line per :data:`CORRUPT_LOG_INTERVAL_S` saying how many there were since.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable
+from typing import TypeVar
 
 import cv2
 
@@ -44,8 +50,10 @@ KIND_JOB = b"J"
 KIND_STATUS = b"S"
 KIND_RESULT = b"R"
 _PR_SET_PDEATHSIG = 1
+CORRUPT_LOG_INTERVAL_S = 10.0
 
 EngineLoader = Callable[[str, int], NavEngine]
+T = TypeVar("T")
 
 
 def resolved_kind(engine: NavEngine) -> str:
@@ -54,6 +62,60 @@ def resolved_kind(engine: NavEngine) -> str:
         kinds = {e.kind for e in engine.choice.values()}
         return kinds.pop() if len(kinds) == 1 else "fastest"
     return engine.kind
+
+
+class LogThrottle:
+    """At most one log line per ``interval_s`` for a repeating event; pure (the time is
+    an argument). ``admit`` answers how many events the admitted line stands for."""
+
+    def __init__(self, interval_s: float) -> None:
+        self.interval_s = interval_s
+        self._last_s = -math.inf
+        self._held = 0
+
+    def admit(self, now_s: float) -> int | None:
+        """None: stay quiet; else the number of events (this one included) to report."""
+        self._held += 1
+        if now_s - self._last_s < self.interval_s:
+            return None
+        n, self._held, self._last_s = self._held, 0, now_s
+        return n
+
+
+class DecoderMessages:
+    """What a C decoder prints on fd 2 while it runs, caught for that one call.
+
+    libjpeg reports a corrupt but decodable image only by printing to stderr; fd 2 is
+    pointed at a pipe for the call and back at once, so nothing else is caught (a write
+    by another thread in that window that does not look like the decoder's is passed on).
+    """
+
+    def __init__(self) -> None:
+        self._read, self._write = os.pipe()
+        os.set_blocking(self._read, False)
+        self._stderr = os.dup(2)
+
+    def call(self, fn: Callable[[], T]) -> tuple[T, str]:
+        sys.stderr.flush()
+        os.dup2(self._write, 2)
+        try:
+            result = fn()
+        finally:
+            os.dup2(self._stderr, 2)
+        chunks = []
+        while True:
+            try:
+                chunk = os.read(self._read, 65536)
+            except BlockingIOError:
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+        text = b"".join(chunks).decode(errors="replace")
+        if text and "jpeg" not in text.lower():
+            os.write(self._stderr, text.encode())  # not the decoder's: pass it on
+            text = ""
+        return result, " ".join(text.split())
 
 
 class WorkerCore:
@@ -69,6 +131,8 @@ class WorkerCore:
         self.threads = 0
         self.enforced_cores = math.nan
         self.profile_cores = math.nan
+        self._decoder: DecoderMessages | None = None
+        self._corrupt_log = LogThrottle(CORRUPT_LOG_INTERVAL_S)
         cv2.setNumThreads(1)
 
     def configure(self, cfg: EdgeWorkerConfig) -> EdgeWorkerStatus:
@@ -105,10 +169,25 @@ class WorkerCore:
             return reply
         cpu0 = time.process_time_ns()
         t0 = time.perf_counter_ns()
-        image = decode_gray_jpeg(jpeg)
+        if self._decoder is None:
+            self._decoder = DecoderMessages()
+        image, complaint = self._decoder.call(lambda: decode_gray_jpeg(jpeg))
         t1 = time.perf_counter_ns()
         reply.decode_time_ns = t1 - t0
         r = header.resolution_px
+        if complaint:
+            reply.inference_cpu_time_ns = time.process_time_ns() - cpu0
+            reply.error = OffloadReply.ERROR_BAD_IMAGE
+            reply.error_detail = f"corrupt JPEG: {complaint}"[:200]
+            n = self._corrupt_log.admit(time.monotonic())
+            if n is not None:
+                log.warning(
+                    "%d corrupt JPEG(s) from %s since the last such line (latest: %s)",
+                    n,
+                    header.drone_id,
+                    complaint,
+                )
+            return reply
         if image is None or image.shape != (r, r):
             reply.inference_cpu_time_ns = time.process_time_ns() - cpu0
             reply.error = OffloadReply.ERROR_BAD_IMAGE

@@ -2,17 +2,26 @@
 
 from __future__ import annotations
 
+import asyncio
+import itertools
+import logging
 import math
+import os
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from a3d.device_profile import EdgeProfile
 from a3d.msgs import OffloadReply, OffloadRequest
 from a3d.msgs.edge_pb2 import EdgeWorkerConfig
 from a3d.nav.edge_view import decode_gray_jpeg
 from a3d.nav.engines import load_engine
-from groundstation.worker import WorkerCore, resolved_kind
+from groundstation.container import ServingContainer, Share, WorkerOptions
+from groundstation.worker import LogThrottle, WorkerCore, resolved_kind
 from tests.groundstation.edge_harness import jpeg
 
 
@@ -79,3 +88,68 @@ def test_thread_change_reloads_and_fastest_resolves_once() -> None:
     assert loads == [("fastest", 1), ("onnx", 2)]
     assert resolved_kind(load_engine("onnx", 1)) == "onnx"
     assert np.isfinite(c.serve(req(112), jpeg(112)).steering_rad)
+
+
+def _corrupt(data: bytes) -> bytes:
+    """Keep the headers, wreck a stretch of entropy-coded data: libjpeg still decodes it
+    (grey where data is missing) and complains on stderr."""
+    bad = bytearray(data)
+    mid = len(bad) // 2
+    bad[mid : mid + 50] = b"\xff" * 50
+    return bytes(bad)
+
+
+def test_a_corrupt_jpeg_is_refused_and_logged_once_per_interval(
+    caplog: pytest.LogCaptureFixture, capfd: pytest.CaptureFixture[str]
+) -> None:
+    c = WorkerCore("onnx", None)
+    c.configure(EdgeWorkerConfig(threads=1, enforced_cores=1.0, profile_cores=math.nan))
+    bad = _corrupt(jpeg(224))
+    with caplog.at_level(logging.WARNING, logger="groundstation.worker"):
+        replies = [c.serve(req(224), bad) for _ in range(6)]
+    for r in replies:  # every one refused (and so counted by the front end)
+        assert r.error == OffloadReply.ERROR_BAD_IMAGE
+        assert r.error_detail.startswith("corrupt JPEG: ")
+    lines = [r.getMessage() for r in caplog.records if "corrupt JPEG" in r.getMessage()]
+    assert len(lines) == 1 and lines[0].startswith("1 corrupt JPEG(s) from d1")
+    assert "Corrupt JPEG" not in capfd.readouterr().err  # libjpeg's own lines caught
+    good = c.serve(req(224), jpeg(224))
+    assert good.error == OffloadReply.ERROR_NONE, good.error_detail
+    os.write(2, b"after\n")  # fd 2 is the real stderr again
+    assert "after" in capfd.readouterr().err
+
+
+@given(st.lists(st.floats(0.0, 100.0, allow_nan=False), max_size=60))
+def test_log_throttle_admits_a_line_per_interval_and_counts_every_event(
+    times: list[float],
+) -> None:
+    throttle = LogThrottle(10.0)
+    admitted: list[tuple[int, float, int]] = []  # (event index, time, events it reports)
+    for i, t in enumerate(sorted(times)):
+        n = throttle.admit(t)
+        if n is not None:
+            admitted.append((i, t, n))
+    assert all(b[1] - a[1] >= 10.0 for a, b in itertools.pairwise(admitted))
+    if times:  # the first event is reported at once; each line counts what it stands for
+        assert admitted[0][:3:2] == (0, 1)
+        for a, b in itertools.pairwise(admitted):
+            assert b[2] == b[0] - a[0]
+        held_after_last_line = len(times) - 1 - admitted[-1][0]
+        assert sum(n for *_, n in admitted) + held_after_last_line == len(times)
+
+
+def test_a_share_of_zero_keeps_the_worker_threads() -> None:
+    c = ServingContainer(
+        "d1",
+        None,  # type: ignore[arg-type]  (no container is running: no controller call)
+        None,  # type: ignore[arg-type]
+        Path("/nonexistent"),
+        WorkerOptions(),
+        Share(2.0, 2.0, 2, math.nan),
+        os.getpid(),
+        time.monotonic_ns,
+    )
+    asyncio.run(c.set_share(Share(0.0, 0.01, 1, math.nan)))
+    assert (c.share.enforced_cores, c.share.host_cores, c.share.threads) == (0.0, 0.01, 2)
+    asyncio.run(c.set_share(Share(1.0, 1.0, 1, math.nan)))
+    assert c.share.threads == 1  # a real share sets the threads again
