@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import logging
 import math
 import sys
@@ -228,7 +229,15 @@ class ServingContainer:
         return status
 
     async def set_share(self, share: Share) -> None:
-        """Apply a new share: the kernel quota at once, threads/padding at the next gap."""
+        """Apply a new share: the kernel quota at once, threads/padding at the next gap.
+
+        A share of 0 (the allocator gave the drone nothing: it is sent no work) keeps the
+        worker's thread count: a reload to one thread would only cost memory and, under
+        the idle quota, minutes of CPU (a FastestEngine times both engines again) for a
+        worker that serves nothing until its share comes back.
+        """
+        if not share.enforced_cores > 0:
+            share = dataclasses.replace(share, threads=self.share.threads)
         old, self.share = self.share, share
         if self._container is not None and self._container.process.returncode is None:
             self._controller.set_cpu(self._container, share.host_cores)
