@@ -14,6 +14,17 @@ import time
 from pathlib import Path
 from typing import Any
 
+from a3d.cli_types import (
+    COUNT,
+    COUNT_OR_ZERO,
+    SEED,
+    add_aliased,
+    count,
+    input_dir,
+    input_file,
+    name_or_text_file,
+    output_path,
+)
 from a3d.errors import ConfigError
 
 DEFAULT_DATASET_DIR = Path("artifacts/nav_dataset")
@@ -31,9 +42,13 @@ DEFAULT_EVAL_FRAMES = 1000
 EVAL_SEED = 1_000_003
 VAL_SEED_OFFSET = 500_000
 FRAMES_PER_ROUTE = 300  # per route and round of the rendered training stream
+WEIGHTS = input_dir("weight set")
+ROUTE_FILE = name_or_text_file("route file")
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:
+    from a3d.nav.engines import ENGINE_KINDS
+
     p = sub.add_parser(
         "model",
         help="the navigation model: make data, train, export, evaluate",
@@ -41,8 +56,14 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     msub = p.add_subparsers(dest="model_command", metavar="MODEL_COMMAND", required=True)
 
-    info = msub.add_parser("info", help="describe a weight set (default: the shipped one)")
-    info.add_argument("--weights", type=Path, help="weight-set folder (default: shipped)")
+    info = msub.add_parser(
+        "info",
+        help="describe a weight set and verify its files (default: the shipped one)",
+        description="Describe a weight set and check every file against its manifest "
+        "(SHA-256, size): exit 2 when one is missing, truncated or edited.",
+    )
+    info.add_argument("--weights", type=WEIGHTS, help="weight-set folder (default: shipped)")
+    info.add_argument("--json", action="store_true", help="print the description as JSON")
     info.set_defaults(func=_info)
 
     ds = msub.add_parser(
@@ -51,10 +72,17 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         description="Render .npz shards (448 px grayscale frames + labels) from seeded "
         "generated routes. Validation uses other seeds; the shipped routes stay held out.",
     )
-    ds.add_argument("--out", type=Path, default=DEFAULT_DATASET_DIR, help="output folder")
+    ds.add_argument(
+        "--out",
+        type=output_path("dataset folder", folder=True),
+        default=DEFAULT_DATASET_DIR,
+        help="output folder",
+    )
     _route_args(ds)
-    ds.add_argument("--train-frames", type=int, default=8000)
-    ds.add_argument("--val-frames", type=int, default=DEFAULT_VAL_FRAMES)
+    ds.add_argument("--train-frames", type=COUNT, default=8000, help="training frames to render")
+    ds.add_argument(
+        "--val-frames", type=COUNT, default=DEFAULT_VAL_FRAMES, help="validation frames to render"
+    )
     ds.set_defaults(func=_dataset)
 
     tr = msub.add_parser(
@@ -67,23 +95,35 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     tr.add_argument(
         "--data",
-        type=Path,
+        type=input_dir("dataset folder"),
         default=None,
         help="train on the shards of this dataset folder (train/, val/) instead",
     )
-    tr.add_argument("--out", type=Path, default=DEFAULT_TRAIN_DIR, help="output folder")
+    tr.add_argument(
+        "--out",
+        type=output_path("model folder", folder=True),
+        default=DEFAULT_TRAIN_DIR,
+        help="output folder",
+    )
     _route_args(tr)
-    tr.add_argument("--epochs", type=int, default=None)
-    tr.add_argument("--steps-per-epoch", type=int, default=None)
-    tr.add_argument("--batch-size", type=int, default=None)
-    tr.add_argument("--pool-size", type=int, default=None, help="rendered frames held in memory")
+    tr.add_argument("--epochs", type=COUNT, default=None, help="epochs (default: the recipe's)")
     tr.add_argument(
-        "--pool-refresh", type=int, default=None, help="rendered frames replaced per step"
+        "--steps-per-epoch",
+        type=COUNT,
+        default=None,
+        help="steps per epoch (default: the recipe's)",
     )
     tr.add_argument(
-        "--val-frames", type=int, default=DEFAULT_VAL_FRAMES, help="rendered validation frames"
+        "--batch-size", type=COUNT, default=None, help="frames per step (default: the recipe's)"
     )
-    tr.add_argument("--threads", type=int, default=2)
+    tr.add_argument("--pool-size", type=COUNT, default=None, help="rendered frames held in memory")
+    tr.add_argument(
+        "--pool-refresh", type=COUNT_OR_ZERO, default=None, help="rendered frames replaced per step"
+    )
+    tr.add_argument(
+        "--val-frames", type=COUNT, default=DEFAULT_VAL_FRAMES, help="rendered validation frames"
+    )
+    tr.add_argument("--threads", type=COUNT, default=2, help="torch threads")
     tr.set_defaults(func=_train)
 
     ex = msub.add_parser(
@@ -91,8 +131,13 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         help="re-export TorchScript/ONNX from a weight set's state dict",
         description="Re-export a weight set (e.g. after a runtime upgrade) from its state dict.",
     )
-    ex.add_argument("--weights", type=Path, help="source weight set (default: shipped)")
-    ex.add_argument("--out", type=Path, required=True, help="destination folder")
+    ex.add_argument("--weights", type=WEIGHTS, help="source weight set (default: shipped)")
+    ex.add_argument(
+        "--out",
+        type=output_path("weight-set folder", folder=True),
+        required=True,
+        help="destination folder",
+    )
     ex.set_defaults(func=_export)
 
     ev = msub.add_parser(
@@ -105,16 +150,27 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     ev.add_argument(
         "--route",
         action="append",
-        help="route name or file to evaluate on (repeatable; default: campus, coastline "
+        type=ROUTE_FILE,
+        help="route name or file to evaluate on; repeatable (default: campus, coastline "
         "and two generated routes from held-out seeds)",
     )
-    ev.add_argument("--data", type=Path, nargs="+", help="evaluate on these .npz shards instead")
     ev.add_argument(
-        "--frames", type=int, default=DEFAULT_EVAL_FRAMES, help="frames in all (spread by length)"
+        "--data",
+        type=input_file("shard"),
+        nargs="+",
+        action="extend",
+        metavar="SHARD",
+        help="evaluate on these .npz shards instead (repeatable)",
     )
-    ev.add_argument("--engine", default="onnx", choices=("onnx", "torchscript", "fastest"))
-    ev.add_argument("--threads", type=int, default=1)
-    ev.add_argument("--weights", type=Path, help="weight-set folder (default: shipped)")
+    ev.add_argument(
+        "--frames",
+        type=count(2),
+        default=DEFAULT_EVAL_FRAMES,
+        help="frames in all (spread by length)",
+    )
+    ev.add_argument("--engine", default="onnx", choices=ENGINE_KINDS, help="inference engine")
+    ev.add_argument("--threads", type=COUNT, default=1, help="inference threads")
+    ev.add_argument("--weights", type=WEIGHTS, help="weight-set folder (default: shipped)")
     ev.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
     ev.set_defaults(func=_eval)
 
@@ -126,27 +182,33 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         "captured: RMSE by |label| and the mean prediction/label ratio (below 1: the "
         "model under-steers), and with --trace the whole flight decision by decision.",
     )
-    fc.add_argument("log", type=Path, help="flight log (.mcap) of a3d hil run")
-    fc.add_argument("--route", help="route name or file (default: the one in the log)")
-    fc.add_argument("--trace", action="store_true", help="print every decision")
+    fc.add_argument("log", type=input_file("flight log"), help="flight log (.mcap) of a3d hil run")
+    fc.add_argument(
+        "--route", type=ROUTE_FILE, help="route name or file (default: the one in the log)"
+    )
+    add_aliased(
+        fc, "--each-decision", ("--trace",), action="store_true", help="print every decision"
+    )
     fc.set_defaults(func=_flight_check)
 
 
 def _route_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--train-routes", type=int, default=DEFAULT_TRAIN_ROUTES, help="generated roads")
+    p.add_argument(
+        "--train-routes", type=COUNT_OR_ZERO, default=DEFAULT_TRAIN_ROUTES, help="generated roads"
+    )
     p.add_argument(
         "--curvy-routes",
-        type=int,
+        type=COUNT_OR_ZERO,
         default=DEFAULT_CURVY_ROUTES,
         help="generated curvy paths (tight, sharp bends)",
     )
     p.add_argument(
         "--val-routes",
-        type=int,
+        type=COUNT,
         default=DEFAULT_VAL_ROUTES,
         help="validation routes of each family",
     )
-    p.add_argument("--seed", type=int, default=0, help="first route seed; training seed")
+    p.add_argument("--seed", type=SEED, default=0, help="first route seed; training seed")
 
 
 def _flight_check(ns: argparse.Namespace) -> int:
@@ -200,7 +262,7 @@ def _flight_check(ns: argparse.Namespace) -> int:
         if n:
             r = "-" if math.isnan(ratio) else f"{ratio:.2f}"
             print(f"| {name} | {n} | {err:.3f} | {r} |")
-    if ns.trace:
+    if ns.each_decision:
         print("\n    s_m  lateral_m   label    pred")
         for s, lab_v, pred, lat in rows:
             print(f"{s:7.1f}  {lat:+9.2f}  {lab_v:+6.2f}  {pred:+6.2f}")
@@ -211,7 +273,25 @@ def _info(ns: argparse.Namespace) -> int:
     from a3d.nav.artifacts import load_weight_set
 
     ws = load_weight_set(ns.weights)
+    checked = ws.verify()  # every file against its manifest entry: a ConfigError, exit 2
     m = ws.manifest
+    if ns.json:
+        print(
+            json.dumps(
+                {
+                    "weights": str(ws.root),
+                    "trained": ws.trained,
+                    "model": m.get("model"),
+                    "parameters": m.get("parameters"),
+                    "macs": m.get("macs", {}),
+                    "info": m.get("info", {}),
+                    "files": {name: m["files"][name] for name in checked},
+                    "verified": True,
+                },
+                indent=2,
+            )
+        )
+        return 0
     print(f"weight set: {ws.describe()}")
     print(f"model: {m.get('model')}; {m.get('parameters')} parameters")
     for r, macs in m.get("macs", {}).items():
@@ -219,8 +299,9 @@ def _info(ns: argparse.Namespace) -> int:
     info = m.get("info", {})
     if "train_minutes" in info:
         print(f"trained {info['train_minutes']} min on {info['train_frames']} frames")
-    for name, f in m["files"].items():
-        print(f"  {name}: {f['bytes']} bytes, sha256 {f['sha256'][:16]}...")
+    for name in checked:
+        f = m["files"][name]
+        print(f"  {name}: {f['bytes']} bytes, sha256 {f['sha256'][:16]}... verified")
     return 0
 
 

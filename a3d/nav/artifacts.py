@@ -73,6 +73,19 @@ class WeightSet:
             )
         return data
 
+    def verify(self) -> list[str]:
+        """Read every file the manifest lists through the load-time check (size and
+        SHA-256); their names, in manifest order. A ConfigError names the first bad one."""
+        files: dict[str, Any] = self.manifest["files"]
+        for name, entry in files.items():
+            size = entry.get("bytes") if isinstance(entry, dict) else None
+            data = self._read(name)
+            if size is not None and len(data) != int(size):  # only a forged sha gets here
+                raise ConfigError(
+                    f"model file {self.root / name} has {len(data)} bytes, manifest says {size}"
+                )
+        return list(files)
+
     def path_of(self, name: str) -> str:
         return str(self.root / name)
 
