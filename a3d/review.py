@@ -102,10 +102,12 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         "changes). Without --web or --save it opens the native viewer, which needs a "
         "display.",
     )
-    p.add_argument("log", type=Path, help="the flight's .mcap file")
+    from a3d.cli_types import input_file, output_file
+
+    p.add_argument("log", type=input_file("flight log"), help="the flight's .mcap file")
     p.add_argument(
         "--save",
-        type=Path,
+        type=output_file("recording"),
         metavar="OUT.rrd",
         help="write the Rerun recording here (alone: instead of opening a viewer)",
     )
