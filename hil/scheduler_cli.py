@@ -14,6 +14,23 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from a3d.cli_types import (
+    CORES,
+    COUNT,
+    NON_NEGATIVE_S,
+    POSITIVE,
+    POSITIVE_S,
+    SEED,
+    add_aliased,
+    count,
+    input_dir,
+    input_file,
+    name_or_text_file,
+    non_empty,
+    output_file,
+    output_path,
+    parsed_by,
+)
 from a3d.errors import ConfigError
 
 DEFAULT_OUT = Path("artifacts/scheduler")
@@ -24,30 +41,52 @@ def _sim_options(p: argparse.ArgumentParser) -> None:
     from a3d.scheduler.latency import DEFAULT_EDGE_PROFILE, DEFAULT_ONBOARD_PROFILE, DEFAULT_RTT_S
 
     g = p.add_argument_group("simulated hardware")
-    g.add_argument("--table", type=Path, help="prediction table .npz (default: the shipped one)")
+    g.add_argument(
+        "--table",
+        type=input_file("prediction table"),
+        help="prediction table .npz (default: the shipped one)",
+    )
     g.add_argument(
         "--onboard-profile",
         default=DEFAULT_ONBOARD_PROFILE,
-        help="onboard device profile, name or file (default: %(default)s)",
+        type=name_or_text_file("onboard profile"),
+        help="onboard device profile, name or file (the same default as a3d hil run's "
+        "--onboard-profile: the computer the shipped policies were trained for)",
     )
     g.add_argument(
         "--edge-profile",
         default=DEFAULT_EDGE_PROFILE,
-        help="edge device profile, name or file (default: %(default)s)",
+        type=name_or_text_file("edge profile"),
+        help="edge device profile, name or file",
     )
     g.add_argument(
         "--rtt-s",
-        type=float,
+        type=NON_NEGATIVE_S,
         default=DEFAULT_RTT_S,
-        help="drone-edge round trip besides the image transfer (default: %(default)s s)",
+        help="drone-edge round trip besides the image transfer",
     )
-    g.add_argument(
-        "--deadline-s",
-        type=float,
+    add_aliased(
+        g,
+        "--offload-deadline-s",
+        ("--deadline-s",),
+        type=POSITIVE_S,
         default=None,
         help="an offload later than this falls back to onboard (default: the onboard "
         "latency at the action's resolution, as the onboard executor)",
     )
+
+
+def _policy_list(text: str) -> list[str]:
+    """The old ``--policies a,b,c`` (a comma list): each name checked."""
+    return [_eval_policy(n.strip()) for n in text.split(",") if n.strip()]
+
+
+def _eval_policy(name: str) -> str:
+    if name not in (*EVAL_POLICIES, "fixed"):
+        raise argparse.ArgumentTypeError(
+            f"unknown policy {name!r}; known: {', '.join(EVAL_POLICIES)}, fixed"
+        )
+    return name
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:
@@ -69,24 +108,32 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     tr.add_argument(
         "--variant",
-        default="a3d",
-        help="a3d, a3d-noeie, a3d-lat, dqn, dqn-noeie, or 'all' (default: %(default)s)",
+        action="append",
+        type=non_empty("variant"),
+        help="a3d, a3d-noeie, a3d-lat, dqn, dqn-noeie, or 'all'; repeatable (default: a3d)",
     )
-    tr.add_argument("--timesteps", type=int, default=300_000, help="default: %(default)s")
-    tr.add_argument("--envs", type=int, default=8, help="vectorised envs (default: %(default)s)")
-    tr.add_argument("--seed", type=int, default=0, help="default: %(default)s")
+    tr.add_argument("--timesteps", type=COUNT, default=300_000, help="environment steps")
+    tr.add_argument("--envs", type=COUNT, default=8, help="vectorised environments")
+    tr.add_argument("--seed", type=SEED, default=0, help="training seed")
     tr.add_argument(
         "--train-traces",
-        type=int,
+        type=COUNT,
         default=64,
-        help="number of synthetic training traces (default: %(default)s)",
+        help="number of synthetic training traces",
     )
-    tr.add_argument(
-        "--traces",
-        type=Path,
+    add_aliased(
+        tr,
+        "--trace-dir",
+        ("--traces",),
+        type=input_dir("trace folder"),
         help="train on the traces in this folder instead of synthetic ones",
     )
-    tr.add_argument("--out", type=Path, default=DEFAULT_OUT, help="default: %(default)s")
+    tr.add_argument(
+        "--out",
+        type=output_path("output folder", folder=True),
+        default=DEFAULT_OUT,
+        help="output folder",
+    )
     tr.add_argument(
         "--install",
         action="store_true",
@@ -105,43 +152,68 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
             "and policy the QoN, mean and p95 end-to-end latency and offloading ratio."
         ),
     )
-    ev.add_argument(
-        "--traces",
-        type=Path,
+    add_aliased(
+        ev,
+        "--trace-dir",
+        ("--traces",),
+        type=input_dir("trace folder"),
         help="folder of trace files (default: the shipped synthetic held-out set)",
     )
     ev.add_argument(
-        "--policies",
-        default=",".join(EVAL_POLICIES),
-        help="comma-separated (default: %(default)s)",
+        "--policy",
+        action="append",
+        type=_eval_policy,
+        help=f"a policy to evaluate; repeatable (default: all of {', '.join(EVAL_POLICIES)})",
+    )
+    ev.add_argument(
+        "--policies", dest="policy", action="extend", type=_policy_list, help=argparse.SUPPRESS
     )
     ev.add_argument(
         "--policy-dir",
-        type=Path,
+        type=input_dir("policy folder"),
         help="take trained policies from DIR/NAME/policy.npz (a train --out) instead of "
         "the shipped ones",
     )
-    ev.add_argument("--action", help="the action of the 'fixed' policy, e.g. 448/edge-q60 or 0..11")
-    ev.add_argument("--edge-cores", type=float, default=4.0, help="default: %(default)s")
-    ev.add_argument("--episode-s", type=float, default=100.0, help="default: %(default)s")
+    ev.add_argument(
+        "--action",
+        type=parsed_by(_parse_action, "action"),
+        help="the action of the 'fixed' policy, e.g. 448/edge-q60 or 0..11",
+    )
+    ev.add_argument(
+        "--edge-cores", type=CORES, default=4.0, help="lambda: the edge's cores for the drone"
+    )
+    ev.add_argument("--episode-s", type=POSITIVE_S, default=100.0, help="length of an episode")
     ev.add_argument("--json", action="store_true", help="print a JSON list of result rows")
     ev.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _sim_options(ev)
     ev.set_defaults(func=_eval)
 
-    tc = ssub.add_parser("traces", help="write synthetic traces or fit the trace generator")
+    tc = ssub.add_parser(
+        "traces",
+        help="write synthetic traces or fit the trace generator",
+        description="Synthetic bandwidth traces: write them, or fit their generator.",
+    )
     tsub = tc.add_subparsers(dest="traces_command", metavar="COMMAND", required=True)
     sy = tsub.add_parser(
         "synth",
         help="write seeded synthetic traces (two-column format)",
         description="Write synthetic traces from the shipped HSDPA fit (or --model).",
     )
-    sy.add_argument("--out", type=Path, required=True, help="folder to write into")
-    sy.add_argument("-n", type=int, default=1, help="how many (default: %(default)s)")
-    sy.add_argument("--seed", type=int, default=0, help="first seed (default: %(default)s)")
-    sy.add_argument("--scale", type=float, default=1.0, help="throughput factor")
-    sy.add_argument("--duration-s", type=float, default=300.0, help="default: %(default)s")
-    sy.add_argument("--model", type=Path, help="a fitted model JSON (default: the shipped)")
+    sy.add_argument(
+        "--out",
+        type=output_path("trace folder", folder=True),
+        required=True,
+        help="folder to write into",
+    )
+    add_aliased(sy, "--count", ("-n",), type=COUNT, default=1, help="how many traces")
+    sy.add_argument("--seed", type=SEED, default=0, help="first seed")
+    sy.add_argument("--scale", type=POSITIVE, default=1.0, help="throughput factor")
+    sy.add_argument("--duration-s", type=POSITIVE_S, default=300.0, help="length of each trace")
+    sy.add_argument(
+        "--model",
+        type=input_file("trace model", text=True),
+        help="a fitted model JSON (default: the shipped)",
+    )
     sy.add_argument(
         "--heldout",
         action="store_true",
@@ -153,9 +225,11 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         help="fit the Markov-modulated generator to a folder of traces",
         description="Fit the generator to the traces in a folder (both formats).",
     )
-    fi.add_argument("folder", type=Path)
-    fi.add_argument("--out", type=Path, required=True, help="model JSON to write")
-    fi.add_argument("--states", type=int, default=8, help="default: %(default)s")
+    fi.add_argument("folder", type=input_dir("trace folder"), help="folder of trace files")
+    fi.add_argument(
+        "--out", type=output_file("model file"), required=True, help="model JSON to write"
+    )
+    fi.add_argument("--states", type=count(2), default=8, help="bandwidth states of the chain")
     fi.add_argument(
         "--hsdpa-split",
         action="store_true",
@@ -171,18 +245,32 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
             "write an onboard device profile (the edge server's is `a3d edge profile`)."
         ),
     )
-    pr.add_argument("--out", type=Path, required=True, help="profile JSON to write")
-    pr.add_argument("--name", default="this_machine", help="profile name")
-    pr.add_argument("--engine", default="fastest", help="onnx, torchscript or fastest")
-    pr.add_argument("--threads", type=int, default=1, help="default: %(default)s")
-    pr.add_argument("--runs", type=int, default=50, help="timed runs each (default: %(default)s)")
+    pr.add_argument(
+        "--out", type=output_file("profile"), required=True, help="profile JSON to write"
+    )
+    pr.add_argument("--name", default="this_machine", type=non_empty("name"), help="profile name")
+    pr.add_argument("--engine", default="fastest", choices=_engines(), help="inference engine")
+    pr.add_argument("--threads", type=COUNT, default=1, help="inference threads")
+    pr.add_argument("--runs", type=count(3), default=50, help="timed runs each")
     pr.set_defaults(func=_profile)
+
+
+def _engines() -> tuple[str, ...]:
+    from a3d.nav.engines import ENGINE_KINDS
+
+    return ENGINE_KINDS
+
+
+def _parse_action(text: str) -> Any:
+    from a3d.scheduler.actions import Action
+
+    return Action.parse(text)
 
 
 def _sim(ns: argparse.Namespace) -> Any:
     from hil.sim_env.defaults import sim_config
 
-    return sim_config(ns.onboard_profile, ns.edge_profile, ns.rtt_s, ns.deadline_s)
+    return sim_config(ns.onboard_profile, ns.edge_profile, ns.rtt_s, ns.offload_deadline_s)
 
 
 def _train(ns: argparse.Namespace) -> int:
@@ -194,12 +282,13 @@ def _train(ns: argparse.Namespace) -> int:
     from hil.sim_env.training import VARIANTS, TrainConfig, train
     from hil.traces import load_trace_dir, training_traces
 
-    variants = list(VARIANTS) if ns.variant == "all" else [ns.variant]
+    asked = ns.variant or ["a3d"]
+    variants = list(VARIANTS) if "all" in asked else list(dict.fromkeys(asked))
     for v in variants:
         if v not in VARIANTS:
             raise ConfigError(f"unknown variant {v!r}; known: {', '.join(VARIANTS)}, all")
     table = load_table(ns.table)
-    traces = load_trace_dir(ns.traces) if ns.traces else training_traces(ns.train_traces)
+    traces = load_trace_dir(ns.trace_dir) if ns.trace_dir else training_traces(ns.train_traces)
     sim = _sim(ns)
     for v in variants:
         cfg = TrainConfig(v, timesteps=ns.timesteps, n_envs=ns.envs, seed=ns.seed)
@@ -266,13 +355,10 @@ def _eval(ns: argparse.Namespace) -> int:
     from hil.sim_env.evaluate import evaluate
     from hil.traces import heldout_traces, load_model, load_trace_dir
 
-    names = [n.strip() for n in ns.policies.split(",") if n.strip()]
-    bad = [n for n in names if n not in EVAL_POLICIES and n != "fixed"]
-    if bad:
-        raise ConfigError(f"unknown policy {bad[0]!r}; known: {', '.join(EVAL_POLICIES)}")
+    names = list(dict.fromkeys(ns.policy or EVAL_POLICIES))
     table = load_table(ns.table)
     sim = _sim(ns)
-    traces = load_trace_dir(ns.traces) if ns.traces else heldout_traces()
+    traces = load_trace_dir(ns.trace_dir) if ns.trace_dir else heldout_traces()
     fitted = set(load_model().fitted_on)
     seen = [t.name for t in traces if t.name in fitted]
     policies = _load_policies(names, ns, table, sim)
@@ -320,11 +406,9 @@ def _synth(ns: argparse.Namespace) -> int:
     if ns.heldout:
         traces = heldout_traces(model)
     else:
-        if ns.n < 1:
-            raise ConfigError(f"-n must be >= 1, got {ns.n}")
         traces = [
             model.generate(ns.seed + i, ns.duration_s, ns.scale, name=f"synthetic_{ns.seed + i}")
-            for i in range(ns.n)
+            for i in range(ns.count)
         ]
     for t in traces:
         save_trace(t, ns.out / t.name)
@@ -358,8 +442,6 @@ def _profile(ns: argparse.Namespace) -> int:
     from a3d.device_profile import OnboardProfile, profile_to_json
     from a3d.nav import load_engine
 
-    if ns.runs < 3:
-        raise ConfigError(f"--runs must be >= 3, got {ns.runs}")
     rng = np.random.default_rng(0)
     frame = rng.integers(0, 256, size=(448, 448, 3), dtype=np.uint8)
     lat: dict[int, float] = {}

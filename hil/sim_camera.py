@@ -25,6 +25,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from a3d import msgs
+from a3d.cli_types import (
+    BIND_ENDPOINT,
+    CONNECT_ENDPOINT,
+    NON_NEGATIVE,
+    SEED,
+    Number,
+    count,
+    name_or_text_file,
+    non_empty,
+)
 from a3d.errors import ConfigError
 
 log = logging.getLogger("a3d.hil.camera")
@@ -36,6 +46,8 @@ DEFAULT_FRAME_ENDPOINT = "tcp://127.0.0.1:5681"
 MIN_CAMERA_ALTITUDE_M = 0.2
 STALE_POSE_S = 0.5
 DEFAULT_RATE_HZ = 30.0  # frames per second, as a typical UVC camera
+FRAME_RATE_HZ = Number(lo=0.1, hi=240.0, unit="Hz")
+HAZE_M = Number(lo=0.0, unit="m", allow_inf=True)
 
 
 @dataclass
@@ -239,27 +251,44 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
             "autopilot publishes it), renders the route from it at a fixed rate and "
             "publishes grayscale frames on /camera/frame. Runs until Ctrl-C / SIGTERM."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--route", default="campus", help="shipped route name or route file")
+    p.add_argument(
+        "--route",
+        default="campus",
+        type=name_or_text_file("route file"),
+        help="shipped route name or route file",
+    )
     p.add_argument(
         "--pose-endpoint",
         default=DEFAULT_POSE_ENDPOINT,
+        type=CONNECT_ENDPOINT,
         help="where /sim/vehicle_pose is published (connects)",
     )
     p.add_argument(
         "--frame-endpoint",
         default=DEFAULT_FRAME_ENDPOINT,
+        type=BIND_ENDPOINT,
         help="where to publish /camera/frame (binds; port * = any free port)",
     )
-    p.add_argument("--rate-hz", type=float, default=30.0, help="frame rate")
-    p.add_argument("--resolution", type=int, default=448, help="square image size in px")
-    p.add_argument("--fov-deg", type=float, default=90.0, help="horizontal field of view")
-    p.add_argument("--tilt-deg", type=float, default=10.0, help="camera down-tilt")
-    p.add_argument("--camera-id", default="sim0")
+    p.add_argument("--rate-hz", type=FRAME_RATE_HZ, default=DEFAULT_RATE_HZ, help="frame rate")
+    p.add_argument(
+        "--resolution", type=count(16, 4096), default=448, help="square image size in px"
+    )
+    p.add_argument(
+        "--fov-deg",
+        type=Number(lo=1, hi=179, unit="deg"),
+        default=90.0,
+        help="horizontal field of view",
+    )
+    p.add_argument(
+        "--tilt-deg", type=Number(lo=-90, hi=90, unit="deg"), default=10.0, help="camera down-tilt"
+    )
+    p.add_argument(
+        "--camera-id", default="sim0", type=non_empty("camera id"), help="the frames' camera id"
+    )
     p.add_argument(
         "--seed",
-        type=int,
+        type=SEED,
         default=0,
         help="ground texture, noise and (with --appearance random) look",
     )
@@ -270,10 +299,12 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
         default="default",
         help="a clear day, no haze/noise at all, or a random look from --seed",
     )
-    look.add_argument("--haze-m", type=float, help="haze distance (overrides the look)")
-    look.add_argument("--noise", type=float, help="sensor noise sigma in grey levels")
-    look.add_argument("--blur-px", type=float, help="blur sigma at 448 px")
-    look.add_argument("--gain", type=float, help="illumination gain")
+    look.add_argument(
+        "--haze-m", type=HAZE_M, help="haze distance (overrides the look; inf: no haze)"
+    )
+    look.add_argument("--noise", type=NON_NEGATIVE, help="sensor noise sigma in grey levels")
+    look.add_argument("--blur-px", type=NON_NEGATIVE, help="blur sigma at 448 px")
+    look.add_argument("--gain", type=NON_NEGATIVE, help="illumination gain")
     p.set_defaults(func=_run)
 
 
@@ -285,8 +316,6 @@ def _run(ns: argparse.Namespace) -> int:
     from hil.world.renderer import Renderer
     from hil.world.route_io import load_route
 
-    if not 0.1 <= ns.rate_hz <= 240.0:
-        raise ConfigError(f"--rate-hz: expected 0.1..240, got {ns.rate_hz:g}")
     route = load_route(ns.route)
     cam = CameraConfig(
         width_px=ns.resolution,
@@ -305,9 +334,6 @@ def _run(ns: argparse.Namespace) -> int:
         )
         if getattr(ns, a) is not None
     }
-    for k, v in overrides.items():
-        if math.isnan(v) or v < 0 or (math.isinf(v) and k != "haze_m"):
-            raise ConfigError(f"--{k.replace('_', '-')}: expected a number >= 0, got {v}")
     look = dataclasses.replace(look, **overrides)
     renderer = Renderer(route, cam, texture_seed=ns.seed, noise_seed=ns.seed)
     core = SimCamera(renderer, look, ns.camera_id)

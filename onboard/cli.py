@@ -6,10 +6,13 @@ Heavy imports (MAVSDK) happen inside the handlers, so ``a3d --help`` stays fast.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+import json
 from typing import Any
 
+from a3d.cli_types import POSITIVE_S, input_file, mavsdk_url, output_file
+
 DEFAULT_CONNECT = "udpin://0.0.0.0:14540"
+PARAMS_FILE = input_file("parameter file", text=True)
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:
@@ -19,7 +22,8 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         description=(
             "Compare the autopilot's parameters with a QGroundControl .params file "
             "(default: the shipped firmware_params/px4_vision_a3d.params), or write them. "
-            "Works through MAVSDK against the mock and a real Pixhawk alike."
+            "Works through MAVSDK against the mock and a real Pixhawk alike. A file with no "
+            "parameters, or with a value outside PX4's documented range, is refused."
         ),
     )
     psub = p.add_subparsers(dest="params_command", metavar="PARAMS_COMMAND", required=True)
@@ -28,25 +32,26 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         ("apply", "write the parameters that differ, then check again"),
     ):
         c = psub.add_parser(
-            name,
-            help=help_text,
-            description=help_text[0].upper() + help_text[1:] + ".",
-            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+            name, help=help_text, description=help_text[0].upper() + help_text[1:] + "."
         )
         c.add_argument(
             "--connect",
             default=DEFAULT_CONNECT,
+            type=mavsdk_url,
             help="MAVSDK connection URL, e.g. serial:///dev/ttyACM0:921600 for a Pixhawk on USB",
         )
-        c.add_argument("--file", type=Path, help="the .params file (default: the shipped one)")
         c.add_argument(
-            "--timeout-s", type=float, default=60.0, help="connection and download timeout"
+            "--file", type=PARAMS_FILE, help="the .params file (default: the shipped one)"
+        )
+        c.add_argument(
+            "--timeout-s", type=POSITIVE_S, default=60.0, help="connection and download timeout"
         )
         c.add_argument(
             "--sys-id",
             type=int,
             help="also this drone's MAVLink system id (MAV_SYS_ID, 1..250; reboot required)",
         )
+        c.add_argument("--json", action="store_true", help="print the result as one JSON object")
         c.set_defaults(func=_run, params_action=name)
     ex = psub.add_parser(
         "export",
@@ -55,14 +60,9 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         ".params file whose vehicle-id column is --vehicle-id: QGroundControl loads a file "
         "only into the vehicle with that MAVLink system id.",
     )
-    ex.add_argument("out", type=Path, help="the .params file to write")
-    ex.add_argument("--file", type=Path, help="the .params file (default: the shipped one)")
-    ex.add_argument(
-        "--vehicle-id",
-        type=int,
-        default=1,
-        help="the vehicle's MAV_SYS_ID, 1..250 (default: %(default)s)",
-    )
+    ex.add_argument("out", type=output_file("parameter file"), help="the .params file to write")
+    ex.add_argument("--file", type=PARAMS_FILE, help="the .params file (default: the shipped one)")
+    ex.add_argument("--vehicle-id", type=int, default=1, help="the vehicle's MAV_SYS_ID, 1..250")
     ex.set_defaults(func=_export)
 
 
@@ -82,6 +82,17 @@ def _export(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _mismatch_json(m: Any) -> dict[str, Any]:
+    return {
+        "name": m.param.name,
+        "file": m.param.value,
+        "file_type": m.param.type.name,
+        "vehicle": m.actual,
+        "vehicle_type": m.actual_type.name if m.actual_type is not None else None,
+        "text": m.describe(),
+    }
+
+
 def _run(ns: argparse.Namespace) -> int:
     import asyncio
 
@@ -94,7 +105,7 @@ async def _params(ns: argparse.Namespace) -> int:
     from onboard.flight.mavsdk_vehicle import MavsdkVehicle
 
     path = ns.file or shipped_path()
-    expected = load_params(path)  # a broken file is named before any connection is tried
+    expected = load_params(path)  # a broken or empty file is named before connecting
     if ns.sys_id is not None:
         expected = [p for p in expected if p.name != "MAV_SYS_ID"] + [sys_id_param(ns.sys_id)]
     vehicle = MavsdkVehicle()
@@ -102,23 +113,49 @@ async def _params(ns: argparse.Namespace) -> int:
         await vehicle.connect(ns.connect, ns.timeout_s)
         if ns.params_action == "check":
             mismatches = await params.check(vehicle, expected, ns.timeout_s)
+            if ns.json:
+                print(
+                    json.dumps(
+                        {
+                            "file": str(path),
+                            "checked": len(expected),
+                            "differ": [_mismatch_json(m) for m in mismatches],
+                            "ok": not mismatches,
+                        },
+                        indent=2,
+                    )
+                )
+                return 1 if mismatches else 0
             for m in mismatches:
                 print(m.describe())
             if mismatches:
                 print(f"{len(mismatches)} parameter(s) differ from {path}")
                 return 1
-            print(f"all parameters match {path}")
+            print(f"all {len(expected)} parameters match {path}")
             return 0
         written, left = await params.apply(vehicle, expected, ns.timeout_s)
         left_names = {m.param.name for m in left}
-        for m in written:
-            if m.param.name not in left_names:
-                print(f"wrote {m.param.name} (was: {m.describe()})")
+        stuck = [m for m in written if m.param.name not in left_names]
+        reboot = [m.param.name for m in stuck if needs_reboot(m.param.name)]
+        if ns.json:
+            print(
+                json.dumps(
+                    {
+                        "file": str(path),
+                        "written": [_mismatch_json(m) for m in stuck],
+                        "still_differ": [_mismatch_json(m) for m in left],
+                        "reboot_required": reboot,
+                        "ok": not left,
+                    },
+                    indent=2,
+                )
+            )
+            return 1 if left else 0
+        for m in stuck:
+            print(f"wrote {m.param.name} (was: {m.describe()})")
         for m in left:
             print(f"still differs: {m.describe()}")
         print(f"{len(written) - len(left)} written, {len(left)} still differ from {path}")
-        reboot = [m.param.name for m in written if m.param.name not in left_names]
-        reboot = [n for n in reboot if needs_reboot(n)]
         if reboot:
             print(f"reboot the autopilot for these to take effect: {', '.join(reboot)}")
         return 1 if left else 0

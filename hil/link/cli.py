@@ -9,15 +9,24 @@ import signal
 import time
 from typing import Any
 
+from a3d.cli_types import (
+    COUNT_OR_ZERO,
+    FRACTION,
+    NON_NEGATIVE_S,
+    SEED,
+    host_port,
+    name_or_text_file,
+)
+from onboard.app_config import LINK_DELAY_MS
+
 log = logging.getLogger(__name__)
 
 
-def _hostport(text: str) -> tuple[str, int]:
-    host, _, port = text.rpartition(":")
-    try:
-        return host or "127.0.0.1", int(port)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}") from None
+def _upstream(text: str) -> tuple[str, int]:
+    host, port = host_port(text)
+    if port == 0:
+        raise argparse.ArgumentTypeError(f"the upstream port of {text!r} must be 1-65535")
+    return host, port
 
 
 def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
@@ -31,14 +40,14 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
     )
     p.add_argument(
         "--listen",
-        type=_hostport,
+        type=host_port,
         default=("127.0.0.1", 0),
         metavar="HOST:PORT",
-        help="where the drone connects (default: a free port, printed)",
+        help="where the drone connects (default: a free port on 127.0.0.1, printed)",
     )
     p.add_argument(
         "--upstream",
-        type=_hostport,
+        type=_upstream,
         required=True,
         metavar="HOST:PORT",
         help="the edge server's address",
@@ -46,21 +55,22 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
     p.add_argument(
         "--trace",
         default=DEFAULT_TRACE,
-        help=f"trace file, synthetic:NAME|SEED[xSCALE] or const:MBIT (default {DEFAULT_TRACE})",
+        type=name_or_text_file("trace file"),
+        help="trace file, synthetic:NAME|SEED[xSCALE] or const:MBIT",
     )
     p.add_argument(
-        "--trace-offset-s", type=float, default=0.0, help="start this far into the trace"
+        "--trace-offset-s", type=NON_NEGATIVE_S, default=0.0, help="start this far into the trace"
     )
     p.add_argument(
         "--t0-ns",
-        type=int,
+        type=COUNT_OR_ZERO,
         default=None,
         help="monotonic time that is trace time 0 (default: now), so several "
         "processes agree on the trace position",
     )
-    p.add_argument("--delay-ms", type=float, default=10.0, help="one-way delay (default 10)")
-    p.add_argument("--loss", type=float, default=0.0, help="loss fraction 0..1 (default 0)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the loss process")
+    p.add_argument("--delay-ms", type=LINK_DELAY_MS, default=10.0, help="one-way delay")
+    p.add_argument("--loss", type=FRACTION, default=0.0, help="loss fraction 0..1")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the loss process")
     p.set_defaults(func=_cmd_link)
 
 

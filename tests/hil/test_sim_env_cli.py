@@ -73,7 +73,7 @@ def test_user_errors_are_messages(
     table_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert main(["scheduler", "eval", "--table", str(tmp_path / "none.npz")]) == 2
-    assert "no prediction table" in capsys.readouterr().err
+    assert "prediction table" in capsys.readouterr().err
     assert main(["scheduler", "eval", "--table", str(table_path), "--policies", "best"]) == 2
     assert "unknown policy 'best'" in capsys.readouterr().err
     bad = tmp_path / "traces"
