@@ -41,7 +41,8 @@ class Option:
     group: str = ""
     aliases: tuple[str, ...] = ()  # old spellings: accepted, hidden from --help
     repeat: bool = False  # a list: the flag is given once per item
-    # The field's value from the parsed one (e.g. tuple(...), an enum) and back.
+    # The field's value from the parsed one (e.g. tuple(...), an enum), and back to what
+    # the option takes (for the default shown in --help and for a summary's spec).
     to_field: Callable[[Any], Any] | None = None
     from_field: Callable[[Any], Any] | None = None
 
@@ -228,18 +229,9 @@ def spec_values(cls: type, path: Path, drop: Iterable[str] = ()) -> dict[str, An
         name = b.field.name
         if name in dropped or name not in spec or spec[name] is None:
             continue
-        value = spec[name]
-        if b.opt.repeat:
-            value = [_spec_item(v) for v in value] if isinstance(value, list) else value
+        value = b.opt.from_field(spec[name]) if b.opt.from_field else spec[name]
         out[b.dest] = _convert(b, value, f"{path}: spec.{name}")
     return out
-
-
-def _spec_item(v: Any) -> Any:
-    # A JSON list item of a tuple field, e.g. a kill ["edge", 20.0] -> "edge@20.0".
-    if isinstance(v, list) and len(v) == 2:
-        return f"{v[0]}@{v[1]}"
-    return v
 
 
 def build(

@@ -94,6 +94,11 @@ def _kill_tuple(items: list[tuple[str, float]]) -> tuple[tuple[str, float], ...]
     return tuple((p, float(t)) for p, t in items)
 
 
+def _kill_texts(kills: Any) -> list[str]:
+    """``--kill`` texts of a kills field (tuples, or a JSON summary's lists)."""
+    return [f"{part}@{after}" for part, after in kills]
+
+
 SCHEDULING, EDGE_LINK, RUN, FAULTS = (
     "scheduler and model",
     "edge and link",
@@ -228,6 +233,7 @@ class FlightSpec:
             type=kill_spec,
             metavar="PART@S",
             to_field=_kill_tuple,
+            from_field=_kill_texts,
             group=FAULTS,
         ),
     )
