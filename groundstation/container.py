@@ -231,16 +231,27 @@ class ServingContainer:
     async def set_share(self, share: Share) -> None:
         """Apply a new share: the kernel quota at once, threads/padding at the next gap.
 
-        A share of 0 (the allocator gave the drone nothing: it is sent no work) keeps the
-        worker's thread count: a reload to one thread would only cost memory and, under
-        the idle quota, minutes of CPU (a FastestEngine times both engines again) for a
-        worker that serves nothing until its share comes back.
+        A share of 0 (the allocator gave the drone nothing: it is sent no work from now
+        on) is applied differently, because under its idle quota (a hundredth of a core)
+        everything the worker does takes a hundred times longer:
+
+        * the worker keeps its thread count: a reload to one thread costs memory and
+          CPU (a FastestEngine times both engines again) for a worker that serves
+          nothing until its share comes back;
+        * a request still running finishes under the share it started with: the idle
+          quota would stretch it past the job timeout, and the worker, killed as hung,
+          would be restarted and load its model under that quota until its release.
         """
-        if not share.enforced_cores > 0:
+        idle = not share.enforced_cores > 0
+        if idle:
             share = dataclasses.replace(share, threads=self.share.threads)
         old, self.share = self.share, share
-        if self._container is not None and self._container.process.returncode is None:
-            self._controller.set_cpu(self._container, share.host_cores)
+        if idle:
+            async with self._lock:  # after the running request, if any
+                if self.share is share:  # no newer share came meanwhile
+                    self._apply_cpu(share)
+            return
+        self._apply_cpu(share)
         if not self.ready or (old.threads, old.profile_cores) == (
             share.threads,
             share.profile_cores,
@@ -249,6 +260,10 @@ class ServingContainer:
         async with self._lock:
             with contextlib.suppress(WorkerCrashed):
                 await self._configure(self._options.start_timeout_s)
+
+    def _apply_cpu(self, share: Share) -> None:
+        if self._container is not None and self._container.process.returncode is None:
+            self._controller.set_cpu(self._container, share.host_cores)
 
     async def run(
         self, header: OffloadRequest, jpeg: bytes, ready_timeout_s: float, job_timeout_s: float

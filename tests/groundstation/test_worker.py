@@ -9,6 +9,7 @@ import math
 import os
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -138,18 +139,42 @@ def test_log_throttle_admits_a_line_per_interval_and_counts_every_event(
         assert sum(n for *_, n in admitted) + held_after_last_line == len(times)
 
 
-def test_a_share_of_zero_keeps_the_worker_threads() -> None:
-    c = ServingContainer(
-        "d1",
-        None,  # type: ignore[arg-type]  (no container is running: no controller call)
-        None,  # type: ignore[arg-type]
-        Path("/nonexistent"),
-        WorkerOptions(),
-        Share(2.0, 2.0, 2, math.nan),
-        os.getpid(),
-        time.monotonic_ns,
-    )
-    asyncio.run(c.set_share(Share(0.0, 0.01, 1, math.nan)))
-    assert (c.share.enforced_cores, c.share.host_cores, c.share.threads) == (0.0, 0.01, 2)
-    asyncio.run(c.set_share(Share(1.0, 1.0, 1, math.nan)))
-    assert c.share.threads == 1  # a real share sets the threads again
+class _CpuRecorder:
+    """A container controller that records the quotas it is told to apply."""
+
+    def __init__(self) -> None:
+        self.cores: list[float] = []
+
+    def set_cpu(self, container: object, cores: float) -> None:
+        self.cores.append(cores)
+
+
+def test_a_share_of_zero_keeps_the_threads_and_waits_for_the_running_request() -> None:
+    async def scenario() -> None:
+        rec = _CpuRecorder()
+        c = ServingContainer(
+            "d1",
+            rec,  # type: ignore[arg-type]
+            None,  # type: ignore[arg-type]
+            Path("/nonexistent"),
+            WorkerOptions(),
+            Share(2.0, 2.0, 2, math.nan),
+            os.getpid(),
+            time.monotonic_ns,
+        )
+        c._container = SimpleNamespace(process=SimpleNamespace(returncode=None))  # type: ignore[assignment]
+        async with c._lock:  # a request is running
+            drop = asyncio.create_task(c.set_share(Share(0.0, 0.01, 1, math.nan)))
+            await asyncio.sleep(0.05)
+            assert rec.cores == []  # it finishes under the share it started with
+            assert (c.share.enforced_cores, c.share.threads) == (0.0, 2)  # threads kept
+        await drop
+        assert rec.cores == [0.01]  # then the idle quota
+        async with c._lock:
+            drop = asyncio.create_task(c.set_share(Share(0.0, 0.01, 1, math.nan)))
+            await asyncio.sleep(0)
+            await c.set_share(Share(1.0, 1.0, 1, math.nan))  # the share came back
+        await drop
+        assert rec.cores == [0.01, 1.0] and c.share.threads == 1  # the newer share stands
+
+    asyncio.run(scenario())
