@@ -9,6 +9,7 @@ stays fast: heavy imports (torch, MAVSDK) happen inside the handlers.
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import logging
 import sys
@@ -33,7 +34,9 @@ COMMAND_MODULES: tuple[str, ...] = (
 Handler = Callable[[argparse.Namespace], int]
 
 
+@functools.cache
 def build_parser() -> argparse.ArgumentParser:
+    """The whole ``a3d`` parser (built once per process; parsing does not change it)."""
     parser = A3DArgumentParser(
         prog="a3d",
         description="A3D flight stack: edge-assisted autonomous drone navigation.",
