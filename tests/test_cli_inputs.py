@@ -92,7 +92,7 @@ BAD: list[tuple[str, str]] = [
     ("hil run --edge-profile {bin}", "not a UTF-8 text file"),
     ("hil run --kill bogus@5", "PART@SECONDS"),
     ("hil run --kill edge@-1", "--kill"),
-    ("hil run --kill d3-camera@5", "no drone 3"),
+    ("hil run --kill d3-camera@5", "no drone 'd3'"),
     ("hil run --policy fixed", "--action"),
     ("hil run --action 999/onboard --policy fixed", "--action"),
     ("hil run --from-spec {bin}", "summary"),

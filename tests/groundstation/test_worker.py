@@ -13,7 +13,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from a3d.device_profile import EdgeProfile
@@ -120,6 +120,7 @@ def test_a_corrupt_jpeg_is_refused_and_logged_once_per_interval(
     assert "after" in capfd.readouterr().err
 
 
+@settings(deadline=None, suppress_health_check=[HealthCheck.too_slow])  # a loaded CI machine
 @given(st.lists(st.floats(0.0, 100.0, allow_nan=False), max_size=60))
 def test_log_throttle_admits_a_line_per_interval_and_counts_every_event(
     times: list[float],
