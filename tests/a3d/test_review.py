@@ -201,7 +201,7 @@ def test_review_of_a_missing_log_is_a_clear_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert main(["review", str(tmp_path / "nope.mcap"), "--save", str(tmp_path / "x.rrd")]) == 2
-    assert "cannot read flight log" in capsys.readouterr().err
+    assert "flight log" in (err := capsys.readouterr().err) and "does not exist" in err
 
 
 def _a3d(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:

@@ -171,4 +171,5 @@ def test_camera_process_names_a_bad_endpoint_and_exits() -> None:
         timeout=60,
     )
     assert done.returncode == 2
-    assert "--frame-endpoint bogus://x" in done.stderr and "Traceback" not in done.stderr
+    assert "--frame-endpoint" in done.stderr and "'bogus://x'" in done.stderr
+    assert "Traceback" not in done.stderr
