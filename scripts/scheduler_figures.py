@@ -287,7 +287,7 @@ def fly_vmax(
                 cmd = [
                     str(ROOT / ".venv" / "bin" / "a3d"), "hil", "run", "--clock", "virtual",
                     "--json", "--route", route, "--policy", p, "--v-max", f"{v:g}",
-                    "--device-profile", "jetson_nano", "--trace", trace, "--log", str(log),
+                    "--onboard-profile", "jetson_nano", "--trace", trace, "--log", str(log),
                 ]  # fmt: skip
                 done = subprocess.run(cmd, capture_output=True, text=True, check=False)
                 if done.returncode != 0:
