@@ -21,8 +21,8 @@ from a3d.cli_types import (
     non_empty,
     output_file,
 )
+from a3d.engine_kinds import ENGINE_KINDS
 from a3d.errors import ConfigError
-from a3d.nav.engines import ENGINE_KINDS
 from a3d.timing import TAU_S
 from groundstation.allocator import AllocatorKind
 from groundstation.defaults import (

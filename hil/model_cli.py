@@ -47,7 +47,7 @@ ROUTE_FILE = name_or_text_file("route file")
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:
-    from a3d.nav.engines import ENGINE_KINDS
+    from a3d.engine_kinds import ENGINE_KINDS
 
     p = sub.add_parser(
         "model",

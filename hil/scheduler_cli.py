@@ -256,7 +256,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 
 
 def _engines() -> tuple[str, ...]:
-    from a3d.nav.engines import ENGINE_KINDS
+    from a3d.engine_kinds import ENGINE_KINDS
 
     return ENGINE_KINDS
 

@@ -23,8 +23,8 @@ from a3d.cli_types import (
     output_path,
     parsed_by,
 )
+from a3d.engine_kinds import ENGINE_KINDS
 from a3d.errors import ConfigError
-from a3d.nav.engines import ENGINE_KINDS
 from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import DEFAULT_EDGE_PROFILE
 from a3d.scheduler.policies import POLICY_NAMES

@@ -25,6 +25,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from a3d.engine_kinds import ENGINE_KINDS as ENGINE_KINDS  # re-exported
 from a3d.errors import ConfigError, InputError
 from a3d.nav.artifacts import TORCHSCRIPT_NAME, WeightSet, load_weight_set, onnx_name
 from a3d.nav.preprocess import (
@@ -36,7 +37,6 @@ from a3d.nav.preprocess import (
 )
 
 EngineKind = Literal["onnx", "torchscript", "fastest"]
-ENGINE_KINDS: tuple[str, ...] = ("onnx", "torchscript", "fastest")
 
 
 @dataclass(frozen=True, slots=True)

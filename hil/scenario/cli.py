@@ -7,7 +7,7 @@ from typing import Any
 
 from a3d.cli_config import add_config_options, add_options, build
 from a3d.cli_types import NON_NEGATIVE, input_file
-from a3d.nav.engines import ENGINE_KINDS
+from a3d.engine_kinds import ENGINE_KINDS
 from onboard.app_config import SPEED_M_S, YAW_GAIN_PER_S
 
 
