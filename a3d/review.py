@@ -102,7 +102,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         "changes). Without --web or --save it opens the native viewer, which needs a "
         "display.",
     )
-    from a3d.cli_types import input_file, output_file
+    from a3d.cli_types import Number, input_file, non_empty, output_file
 
     p.add_argument("log", type=input_file("flight log"), help="the flight's .mcap file")
     p.add_argument(
@@ -119,15 +119,14 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p.add_argument(
         "--bind",
         default=DEFAULT_BIND,
-        help="with --web: the address to listen on (default: %(default)s; 0.0.0.0 for every "
-        "interface)",
+        type=non_empty("address"),
+        help="with --web: the address to listen on (0.0.0.0 for every interface)",
     )
     p.add_argument(
         "--port",
-        type=int,
+        type=Number(lo=1, hi=65534, integer=True),  # the recording takes the next port
         default=DEFAULT_PORT,
-        help="with --web: the web viewer's port; the recording is served on the next one "
-        "(default: %(default)s)",
+        help="with --web: the web viewer's port; the recording is served on the next one",
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_review)

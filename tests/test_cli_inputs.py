@@ -54,6 +54,7 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 BAD: list[tuple[str, str]] = [
     ("review /no/such.mcap", "does not exist"),
     ("review {log} --save /missing_dir/x.rrd", "/missing_dir"),
+    ("review {log} --web --port 70000", "--port"),
     ("onboard fly --policy offload --edge nonsense", "--edge"),
     ("onboard fly --tau 0", "--tau"),
     ("onboard fly --tau-s -1", "--tau-s"),
@@ -142,6 +143,8 @@ BAD: list[tuple[str, str]] = [
     ("params apply --file {bin}", "not a UTF-8 text file"),
     ("params check --connect nonsense", "MAVSDK URL"),
     ("params check --timeout-s -1", "--timeout-s"),
+    ("params export /missing_dir/x.params", "/missing_dir"),
+    ("params export {dir}/x.params --file {empty}", "holds no parameters"),
     ("hil run --no-such-option", "unrecognized arguments"),
 ]
 
