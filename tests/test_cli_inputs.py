@@ -145,6 +145,14 @@ BAD: list[tuple[str, str]] = [
     ("params check --timeout-s -1", "--timeout-s"),
     ("params export /missing_dir/x.params", "/missing_dir"),
     ("params export {dir}/x.params --file {empty}", "holds no parameters"),
+    ("study latency --latency-s -1", "--latency-s"),
+    ("study vmax --route {bin}", "not a UTF-8 text file"),
+    ("study multi-drone --drones 0", "--drones"),
+    ("study policies --policy bogus", "unknown policy 'bogus'"),
+    ("study policies --policies a3d,bogus", "unknown policy 'bogus'"),
+    ("study latency --out {file}", "is a file"),
+    ("study vmax --workers 0", "--workers"),
+    ("study epsilon --time-limit -5", "--time-limit"),
     ("hil run --no-such-option", "unrecognized arguments"),
 ]
 

@@ -9,52 +9,72 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import shlex
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from a3d.cli_types import (
+    CORES,
+    COUNT,
+    POSITIVE,
+    POSITIVE_S,
+    add_aliased,
+    count,
+    input_dir,
+    name_or_text_file,
+    non_empty,
+    output_path,
+    parsed_by,
+)
 from hil.study.grid import ALLOCATORS, STUDIES, StudyDef, StudyOptions
+from onboard.app_config import SPEED_M_S
 
 
-def _list_of(kind: Callable[[str], Any], what: str) -> Callable[[str], tuple[Any, ...]]:
-    def parse(text: str) -> tuple[Any, ...]:
-        try:
-            values = tuple(kind(v.strip()) for v in text.split(",") if v.strip())
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a comma-separated list of {what}") from None
+def _comma_list(kind: Callable[[str], Any]) -> Callable[[str], list[Any]]:
+    """One value, or the last release's comma list of them, each checked by ``kind``."""
+
+    def parse(text: str) -> list[Any]:
+        values = [kind(v.strip()) for v in text.split(",") if v.strip()]
         if not values:
-            raise argparse.ArgumentTypeError(f"expected at least one {what}")
+            raise argparse.ArgumentTypeError(f"expected a value, got {text!r}")
         return values
 
+    parse.__name__ = getattr(kind, "__name__", "value")
     return parse
 
 
-def _positive(text: str) -> float:
-    v = float(text)
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(text)
-    return v
+ROUTE = name_or_text_file("route file")
+_routes, _names = _comma_list(ROUTE), _comma_list(non_empty("name"))
+_positives, _counts = _comma_list(POSITIVE), _comma_list(count(1, 15))
 
-
-def _names(text: str) -> str:
-    return text
-
-
-_floats = _list_of(_positive, "positive numbers")
-_ints = _list_of(int, "integers")
-_strs = _list_of(_names, "names")
-
-# study -> (option, dest, help) of its swept values
+# study -> (option, help) of its swept values
 SWEPT_OPTION = {
     "latency": ("--latency-s", "forced end-to-end latencies L [s]"),
     "vmax": ("--v-max", "v_max values [m/s]"),
-    "bandwidth": ("--bandwidth-mbit", "constant link rates [Mbit/s] (default the levels B1..B4)"),
+    "bandwidth": ("--bandwidth-mbit", "constant link rates [Mbit/s]"),
     "epsilon": ("--epsilon", "epsilons [rad] the QoN is recomputed at"),
     "multi-drone": ("--edge-cores", "lambda: the edge cores the allocator divides"),
 }
+
+
+def _add_list(
+    p: argparse.ArgumentParser,
+    flag: str,
+    old: str | None,
+    dest: str,
+    kind: Callable[[str], list[Any]],
+    help_text: str,
+    shown: tuple[Any, ...] | None,
+) -> None:
+    """A list option: the flag repeated (a value may also be a comma list, as the last
+    release's plural option, still accepted hidden)."""
+    action = add_aliased(
+        p, flag, (old,) if old else (), dest=dest, action="extend", type=kind, default=None,
+        metavar=flag.lstrip("-").upper().replace("-", "_"), help=help_text + "; repeatable",
+    )  # fmt: skip
+    action.shown_default = shown  # type: ignore[attr-defined]
 
 
 def _add_study(sub: argparse._SubParsersAction[Any], s: StudyDef) -> None:
@@ -68,64 +88,122 @@ def _add_study(sub: argparse._SubParsersAction[Any], s: StudyDef) -> None:
         "so a rerun flies only what is missing and a killed study resumes.",
     )
     add = p.add_argument
-    add("--routes", type=_strs, default="campus", help="routes, names or files (%(default)s)")
+    _add_list(p, "--route", "--routes", "routes", _routes, "a route, name or file", ("campus",))
     if s.name != "latency":
-        add(
+        _add_list(
+            p,
+            "--policy",
             "--policies",
-            type=_strs,
-            default=",".join(s.default_policies),
-            help=f"scheduler policies, of {', '.join(POLICY_NAMES)} (%(default)s)"
-            + ("; the drones' policy" if s.name == "multi-drone" else ""),
+            "policies",
+            _comma_list(_policy(POLICY_NAMES)),
+            "a scheduler policy" + (", the drones'" if s.name == "multi-drone" else ""),
+            s.default_policies,
         )
-    add("--seeds", type=int, default=10, help="seeds 0..N-1 per cell (%(default)s)")
+    add("--seeds", type=COUNT, default=10, help="seeds 0..N-1 per cell")
     if s.name in SWEPT_OPTION:
         opt, what = SWEPT_OPTION[s.name]
-        values = ",".join(f"{v:g}" for v in s.default_values)
-        add(opt, dest="values", type=_floats, default=values, help=f"{what} (%(default)s)")
+        _add_list(p, opt, None, "values", _positives, what, s.default_values)
     if s.name == "multi-drone":
-        add("--drones", type=_ints, default="4", help="N: drones flying at once (%(default)s)")
-        add(
+        _add_list(p, "--drones", None, "drones", _counts, "N: drones flying at once", (4,))
+        _add_list(
+            p,
+            "--allocator",
             "--allocators",
-            type=_strs,
-            default=",".join(ALLOCATORS),
-            help="the edge's allocators (%(default)s)",
+            "allocators",
+            _comma_list(_choice(ALLOCATORS, "allocator")),
+            "an edge allocator",
+            ALLOCATORS,
         )
     else:
-        add("--edge-cores", type=_positive, default=4.0, help="lambda, the edge's cores (4)")
+        add("--edge-cores", type=CORES, default=4.0, help="lambda, the edge's cores")
     if s.sweeps_traces:
-        add(
+        _add_list(
+            p,
+            "--trace",
             "--traces",
-            type=_strs,
-            default=None,
-            help="bandwidth traces (file, synthetic:NAME, const:MBIT), several pooled into "
-            "each cell (default: the flight's, synthetic:synth_b1_0)",
+            "traces",
+            _comma_list(name_or_text_file("trace file")),
+            "a bandwidth trace (file, synthetic:NAME, const:MBIT), several pooled into each "
+            "cell (default: the flight's, synthetic:synth_b1_0)",
+            None,
         )
     if s.name != "vmax":
-        add("--v-max", type=_positive, default=3.0, help="v_max [m/s] (3)")
+        add("--v-max", type=SPEED_M_S, default=3.0, help="v_max [m/s]")
     if s.name not in ("latency", "multi-drone"):
-        add("--action", default=None, help="the action of policy fixed, e.g. 448/edge-q60")
+        add(
+            "--action",
+            default=None,
+            type=parsed_by(_parse_action, "action"),
+            help="the action of policy fixed, e.g. 448/edge-q60",
+        )
     if s.name != "latency":
-        add("--device-profile", default="up_core", help="onboard device profile (%(default)s)")
-    add("--edge-profile", default="paper_workstation", help="edge device profile (%(default)s)")
+        add_aliased(
+            p,
+            "--onboard-profile",
+            ("--device-profile",),
+            dest="device_profile",
+            metavar="PROFILE",
+            default="up_core",
+            type=name_or_text_file("onboard profile"),
+            help="onboard device profile, name or file",
+        )
     add(
-        "--time-limit",
-        type=_positive,
-        default=None,
-        help="seconds of flight at most (default: 3x the route at v_max + 60)",
+        "--edge-profile",
+        default="paper_workstation",
+        type=name_or_text_file("edge profile"),
+        help="edge device profile, name or file",
     )
-    add("--weights", default=None, help="the navigation model's weight set folder")
-    add("--out", type=Path, default=None, help=f"results directory (default studies/{s.name})")
+    add_aliased(
+        p,
+        "--time-limit-s",
+        ("--time-limit",),
+        dest="time_limit",
+        metavar="S",
+        type=POSITIVE_S,
+        default=None,
+        help="flight time at most (default: 3x the route at v_max + 60)",
+    )
+    add("--weights", default=None, type=input_dir("weight set"), help="the weight set folder")
     add(
-        "--engine",
+        "--out",
+        type=output_path("results folder", folder=True),
+        default=None,
+        help=f"results folder (default: studies/{s.name})",
+    )
+    add_aliased(
+        p,
+        "--executor",
+        ("--engine",),
+        dest="engine",
         choices=("local", "ray"),
         default="local",
-        help="local worker processes, or tasks on a Ray cluster (%(default)s)",
+        help="where the flights run: local worker processes, or tasks on a Ray cluster",
     )
-    add("--workers", type=int, default=None, help="local worker processes (default: the cores)")
-    add("--ray-address", default=None, help="HOST:PORT of a running Ray cluster")
+    add("--workers", type=COUNT, default=None, help="local worker processes (default: the cores)")
+    add("--ray-address", default=None, type=non_empty("address"), help="HOST:PORT of a Ray cluster")
     add("--json", action="store_true", help="print the summary rows as JSON")
     add("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_study, study=s.name)
+
+
+def _policy(names: tuple[str, ...]) -> Callable[[str], str]:
+    return _choice(names, "policy")
+
+
+def _choice(names: tuple[str, ...], what: str) -> Callable[[str], str]:
+    def check(text: str) -> str:
+        if text not in names:
+            raise argparse.ArgumentTypeError(f"unknown {what} {text!r}; known: {', '.join(names)}")
+        return text
+
+    check.__name__ = what
+    return check
+
+
+def _parse_action(text: str) -> Any:
+    from a3d.scheduler.actions import Action
+
+    return Action.parse(text)
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:
@@ -154,15 +232,17 @@ def _options(ns: argparse.Namespace) -> StudyOptions:
         **{"device_profile": ns.device_profile} if study.name != "latency" else {},
         **{"action": ns.action} if getattr(ns, "action", None) else {},
     )
-    values = ns.values if study.name in SWEPT_OPTION else ()
+    values = tuple(ns.values or study.default_values) if study.name in SWEPT_OPTION else ()
     return StudyOptions(
-        routes=ns.routes,
-        policies=getattr(ns, "policies", ()) if study.name != "latency" else (),
+        routes=tuple(ns.routes or ("campus",)),
+        policies=tuple(ns.policies or study.default_policies) if study.name != "latency" else (),
         seeds=ns.seeds,
         values=() if study.name == "epsilon" else values,
-        traces=getattr(ns, "traces", None) or (),
-        allocators=getattr(ns, "allocators", ()),
-        drones=getattr(ns, "drones", ()),
+        traces=tuple(getattr(ns, "traces", None) or ()),
+        allocators=tuple(getattr(ns, "allocators", None) or ALLOCATORS)
+        if study.name == "multi-drone"
+        else (),
+        drones=tuple(getattr(ns, "drones", None) or (4,)) if study.name == "multi-drone" else (),
         base=base,
     )
 
@@ -179,9 +259,9 @@ def check_grid(opts: StudyOptions) -> None:
         load_route(route)
     for p in opts.policies:
         if p not in POLICY_NAMES:
-            raise ConfigError(f"--policies: unknown policy {p!r}; known: {', '.join(POLICY_NAMES)}")
+            raise ConfigError(f"--policy: unknown policy {p!r}; known: {', '.join(POLICY_NAMES)}")
         if p == "fixed" and not opts.base.action:
-            raise ConfigError("--policies fixed needs --action (e.g. 448/edge-q60)")
+            raise ConfigError("--policy fixed needs --action (e.g. 448/edge-q60)")
     for trace in opts.traces:
         resolve_trace(trace)
 
@@ -201,7 +281,7 @@ def _cmd_study(ns: argparse.Namespace) -> int:
         opts,
         out,
         engine,
-        epsilons=ns.values if study.name == "epsilon" else (),
+        epsilons=tuple(ns.values or study.default_values) if study.name == "epsilon" else (),
         command="a3d " + shlex.join(sys.argv[1:]),
         quiet=ns.quiet,
     )
