@@ -223,7 +223,8 @@ def _options(ns: argparse.Namespace) -> StudyOptions:
     from hil.scenario.spec import FlightSpec
 
     study = STUDIES[ns.study]
-    base = FlightSpec(clock="virtual", time_limit_s=ns.time_limit, weights=ns.weights)
+    weights = str(ns.weights) if ns.weights is not None else None
+    base = FlightSpec(clock="virtual", time_limit_s=ns.time_limit, weights=weights)
     base = dataclasses.replace(
         base,
         edge_profile=ns.edge_profile,
