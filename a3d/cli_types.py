@@ -18,6 +18,7 @@ import enum
 import math
 import os
 import re
+import stat
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -251,6 +252,22 @@ def input_file(what: str = "file", *, text: bool = False) -> Callable[[str], Pat
         if text:
             _check_text(path, what)
         return path
+
+    parse.__name__ = what
+    return parse
+
+
+def secret_file(what: str) -> Callable[[str], Path]:
+    """A secret key: a readable text file, or a pipe (``/dev/fd/N``) that is not read
+    here, since its one reader is the key loader."""
+    check = input_file(what, text=True)
+
+    def parse(value: str) -> Path:
+        path = Path(value).expanduser()
+        _readable(path, what)
+        if stat.S_ISFIFO(path.stat().st_mode):
+            return path
+        return check(value)
 
     parse.__name__ = what
     return parse

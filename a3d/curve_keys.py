@@ -12,6 +12,10 @@ scrolls past unread on a drone that starts at boot. ``A3D_ALLOW_READABLE_KEYS=1`
 overrides it (the key is then used with a warning); it is an environment variable
 because every command that loads a key (``edge serve``, ``onboard fly``, the processes
 ``hil run`` starts) goes through this one loader.
+
+A secret key may also come through a pipe (``--drone-secret /dev/fd/N``): ``hil run``
+makes each flight's keys in memory and hands every process its secret that way
+(:func:`secret_pipe`), so a killed runner leaves no secret on disk.
 """
 
 from __future__ import annotations
@@ -71,10 +75,60 @@ def generate_keypair(directory: str | Path, name: str, *, overwrite: bool = Fals
     return files
 
 
+def new_keypair() -> KeyPair:
+    """A fresh CURVE key pair, in memory only."""
+    import zmq
+
+    public, secret = zmq.curve_keypair()
+    return KeyPair(public, secret)
+
+
+def certificate_text(public: bytes, secret: bytes | None = None) -> bytes:
+    """A ZeroMQ certificate (the format ``zmq.auth`` writes and reads)."""
+    lines = [b"metadata", b"curve", b'    public-key = "' + public + b'"']
+    if secret is not None:
+        lines.append(b'    secret-key = "' + secret + b'"')
+    return b"\n".join(lines) + b"\n"
+
+
+def write_public_key(directory: str | Path, name: str, public: bytes) -> Path:
+    """``directory/name.key``: a public key to hand to the other side (or an allowlist)."""
+    check_key_name(name)
+    path = Path(directory) / f"{name}.key"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(certificate_text(public))
+    except OSError as exc:
+        raise ConfigError(f"cannot write {path}: {exc.strerror}") from None
+    return path
+
+
+def secret_pipe(pair: KeyPair) -> int:
+    """The read end of a pipe that holds ``pair`` as a certificate and nothing else.
+
+    Pass it to one child (``pass_fds``) as ``/dev/fd/N``; the child reads it once. The
+    text (about 150 bytes) fits the pipe's buffer, so the write does not block, and the
+    write end is closed here: the secret never touches a file system.
+    """
+    read_fd, write_fd = os.pipe()
+    try:
+        os.write(write_fd, certificate_text(pair.public, pair.secret))
+    finally:
+        os.close(write_fd)
+    return read_fd
+
+
+def is_pipe(path: Path) -> bool:
+    try:
+        return stat.S_ISFIFO(path.stat().st_mode)
+    except OSError:
+        return False
+
+
 def _load(path: Path) -> tuple[bytes, bytes | None]:
     import zmq.auth
 
-    if not path.is_file():
+    if not (path.is_file() or is_pipe(path)):
         raise ConfigError(f"no key file {path}")
     try:
         public, secret = zmq.auth.load_certificate(str(path))

@@ -20,6 +20,7 @@ from a3d.cli_types import (
     name_or_text_file,
     non_empty,
     output_file,
+    secret_file,
 )
 from a3d.engine_kinds import ENGINE_KINDS
 from a3d.errors import ConfigError
@@ -84,8 +85,8 @@ class EdgeServerConfig:
     server_key: Path | None = field(
         default=None,
         metadata=option(
-            "the edge's CURVE .key_secret file",
-            type=input_file("server key", text=True),
+            "the edge's CURVE .key_secret file (or a pipe, /dev/fd/N)",
+            type=secret_file("server key"),
             group=NET,
         ),
     )

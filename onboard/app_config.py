@@ -22,6 +22,7 @@ from a3d.cli_types import (
     non_empty,
     output_path,
     parsed_by,
+    secret_file,
 )
 from a3d.engine_kinds import ENGINE_KINDS
 from a3d.errors import ConfigError
@@ -110,9 +111,9 @@ class OnboardConfig:
     client_secret: Path | None = field(
         default=None,
         metadata=option(
-            "this drone's .key_secret (with --edge-key: CURVE)",
+            "this drone's .key_secret, or a pipe /dev/fd/N (with --edge-key: CURVE)",
             flag="--drone-secret",
-            type=input_file("drone secret key", text=True),
+            type=secret_file("drone secret key"),
             group=EDGE,
         ),
     )

@@ -89,10 +89,13 @@ class ProcessGroup:
         *,
         critical: bool = True,
         env: dict[str, str] | None = None,
+        give_fds: Sequence[int] = (),
     ) -> Child:
         """Start ``argv``; its output goes to ``<log_dir>/<name>.log``.
 
         A ``critical`` child ending early fails the flight (see :meth:`check`).
+        ``give_fds`` are inherited by the child and closed here (they are its own:
+        the read ends of its secret pipes).
         """
         log_path = None
         out: IO[bytes] | int = subprocess.DEVNULL
@@ -110,7 +113,10 @@ class ProcessGroup:
             env={**self.env, **(env or {})},
             preexec_fn=_die_with_parent,
             start_new_session=True,  # Ctrl-C in the terminal reaches the runner only
+            pass_fds=tuple(give_fds),
         )
+        for fd in give_fds:
+            os.close(fd)
         child = Child(name, list(argv), proc, log_path, critical)
         self.children.append(child)
         log.info("started %s (pid %d): %s", name, proc.pid, " ".join(argv))

@@ -29,7 +29,7 @@ import zmq
 
 from a3d import msgs
 from a3d.bus import Subscriber
-from a3d.curve_keys import generate_keypair
+from a3d.curve_keys import KeyPair, new_keypair, secret_pipe, write_public_key
 from a3d.errors import A3DError, ConfigError
 from a3d.topics import topic
 from hil.link.netns_link import NetnsLink
@@ -151,17 +151,29 @@ class HilFlight:
         self._replay_stops: list[Callable[[], None]] = []
         self._replay_threads: list[threading.Thread] = []
         self._zctx = zmq.Context()
+        self._secrets: dict[str, KeyPair] = {}
 
     # -- set-up ------------------------------------------------------------------------
     def _keys(self) -> tuple[Path, Path]:
+        """The flight's key pairs, made in memory: the public keys go to ``keys/`` and
+        the edge's allowlist, each secret only to its process, through a pipe
+        (:meth:`_secret_arg`), so a SIGKILLed runner leaves no secret on disk."""
         keys = self.work / "keys"
         allow = self.work / "allow"
-        allow.mkdir(parents=True)
-        generate_keypair(keys, "edge")
-        for i in range(self.spec.drones):
-            files = generate_keypair(keys, f"d{i}")
-            shutil.copy(files.public, allow / files.public.name)
+        for name in ["edge", *(f"d{i}" for i in range(self.spec.drones))]:
+            pair = new_keypair()
+            self._secrets[name] = pair
+            write_public_key(keys, name, pair.public)
+            if name != "edge":
+                write_public_key(allow, name, pair.public)
         return keys, allow
+
+    def _secret_arg(self, name: str, fds: list[int]) -> str:
+        """``/dev/fd/N`` of a new pipe holding ``name``'s secret; N joins ``fds``, the
+        descriptors the process about to start inherits."""
+        fd = secret_pipe(self._secrets[name])
+        fds.append(fd)
+        return f"/dev/fd/{fd}"
 
     def _start_edge(self, keys: Path, allow: Path) -> tuple[str, str]:
         s = self.spec
@@ -181,11 +193,12 @@ class HilFlight:
                 stats_interval=30,
             ),
         ]
+        fds: list[int] = []
         if s.insecure:
             args.append("--insecure")
         else:
-            args += _opts(server_key=keys / "edge.key_secret", allow_keys=allow)
-        self.edge = self.group.start("edge", a3d_command(*args))
+            args += _opts(server_key=self._secret_arg("edge", fds), allow_keys=allow)
+        self.edge = self.group.start("edge", a3d_command(*args), give_fds=fds)
         wait_until(ready.exists, READY_TIMEOUT_S, "the edge server to be ready", self.group)
         info = json.loads(ready.read_text())
         return info["offload"], info["pub"]
@@ -369,11 +382,12 @@ class HilFlight:
             args += _opts(weights=s.weights)
         if s.log_frames:
             args += _opts(log_frames=s.log_frames)
+        fds: list[int] = []
         if not s.insecure:
             args += _opts(
-                edge_key=keys / "edge.key", drone_secret=keys / f"{d.drone_id}.key_secret"
+                edge_key=keys / "edge.key", drone_secret=self._secret_arg(d.drone_id, fds)
             )
-        d.onboard = g.start(f"{d.drone_id}-onboard", net.prefix + a3d_command(*args))
+        d.onboard = g.start(f"{d.drone_id}-onboard", net.prefix + a3d_command(*args), give_fds=fds)
 
     # -- the flight --------------------------------------------------------------------
     def _watch(self) -> None:
