@@ -119,8 +119,8 @@ class OnboardApp:
             loop.add_signal_handler(sig, self.stop, f"signal {signal.Signals(sig).name}")
         code = 0
         try:
-            await self._start()
-            await self._main()
+            if await self._start_unless_stopped():
+                await self._main()
         except A3DError as exc:
             log.error("%s", exc)
             self.stats.exit_reason = self.stats.exit_reason or str(exc)
@@ -128,6 +128,25 @@ class OnboardApp:
         finally:
             await self._shutdown()
         return code or exit_code_for(self.stats.exit_reason)
+
+    async def _start_unless_stopped(self) -> bool:
+        """Run the start-up (links, edge warm-up, bring-up) unless a stop comes first: a
+        SIGTERM before take-off is answered at once, not after the warm-up's deadline
+        and the parameter retries (the shutdown then lands whatever got airborne)."""
+        start = asyncio.ensure_future(self._start())
+        stopped = asyncio.ensure_future(self._stop.wait())
+        try:
+            await asyncio.wait([start, stopped], return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            stopped.cancel()
+        if not start.done():
+            start.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await start
+            log.warning("stopped during start-up (%s)", self.stats.exit_reason)
+            return False
+        start.result()  # its error, if any
+        return not self._stop.is_set()
 
     async def _start(self) -> None:
         cfg = self.cfg

@@ -4,17 +4,22 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
 import shutil
 from pathlib import Path
 
 import pytest
 
+from a3d.cli_types import secret_file
 from a3d.curve_keys import (
     ALLOW_READABLE_ENV,
     generate_keypair,
     load_allowlist,
     load_keypair,
     load_public_key,
+    new_keypair,
+    secret_pipe,
+    write_public_key,
 )
 from a3d.errors import ConfigError
 from a3d.msgs import OffloadReply
@@ -35,6 +40,20 @@ def keys(tmp_path_factory: pytest.TempPathFactory) -> Path:
     for name in ("d1", "d2"):
         shutil.copy(d / f"{name}.key", allow / f"{name}.key")
     return d
+
+
+def test_a_secret_key_through_a_pipe_never_touches_a_file(tmp_path: Path) -> None:
+    pair = new_keypair()
+    public = write_public_key(tmp_path, "d7", pair.public)
+    assert load_public_key(public) == pair.public
+    fd = secret_pipe(pair)
+    try:
+        path = secret_file("drone secret key")(f"/dev/fd/{fd}")  # the option does not read it
+        assert load_keypair(path) == pair
+    finally:
+        os.close(fd)
+    assert list(tmp_path.iterdir()) == [public]
+    assert b"secret" not in public.read_bytes()
 
 
 def test_key_files(keys: Path, tmp_path: Path) -> None:

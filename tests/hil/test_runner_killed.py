@@ -43,6 +43,20 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _decisions(log: Path) -> int:
+    try:
+        return FlightLogReader(log).count("/nav/decision") if log.exists() else 0
+    except Exception:  # a chunk half-written at this instant
+        return 0
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()[:200]
+    except OSError:
+        return "?"
+
+
 def _files_holding(root: Path, needle: bytes) -> list[Path]:
     found = []
     for path in root.rglob("*"):
@@ -63,18 +77,17 @@ def test_a_sigkilled_runner_leaves_no_process_no_secret_and_a_readable_log(
     work = tmp_path / "tmp"  # the runner's temporary folders land here (TMPDIR)
     work.mkdir()
     runner = subprocess.Popen(
-        [sys.executable, "-m", "a3d.cli", "hil", "run", "--route", str(route)]
-        + ["--log", str(log), "--time-limit-s", "120", "--json"],
+        [
+            *(sys.executable, "-m", "a3d.cli", "hil", "run", "--route", str(route)),
+            *("--log", str(log), "--time-limit-s", "120", "--json"),
+        ],
         env={**os.environ, "TMPDIR": str(work)},
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
     try:
-        # Decisions in the log: the edge, the link, the autopilot, the camera and the
-        # onboard app are all up, and CURVE keys are in use.
-        wait_until(
-            lambda: log.exists() and log.stat().st_size > 20_000, 120, "the flight to log"
-        )
+        # Decisions in the log (read as it is written): every part is up, CURVE in use.
+        wait_until(lambda: _decisions(log) > 0, 120, "the flight's first decisions")
         children = _children(runner.pid)
         assert len(children) >= 4, children
         runner.send_signal(signal.SIGKILL)
@@ -82,11 +95,11 @@ def test_a_sigkilled_runner_leaves_no_process_no_secret_and_a_readable_log(
         deadline = time.monotonic() + 10
         while any(_alive(c) for c in children) and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert not [c for c in children if _alive(c)], "parts outlived the killed runner"
+        left = {c: _cmdline(c) for c in children if _alive(c)}
+        assert not left, f"parts outlived the killed runner: {left}"
     finally:
         if runner.poll() is None:
             runner.kill()
     assert not _files_holding(work, b"secret-key"), "a CURVE secret was left on disk"
     assert not _files_holding(tmp_path, b"secret-key")
-    reader = FlightLogReader(log)
-    assert reader.count("/nav/decision") > 0
+    assert _decisions(log) > 0  # the log up to the kill
