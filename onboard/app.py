@@ -383,9 +383,7 @@ class OnboardApp:
             last_offload_ns=self.executor.last_offload_ns,
             tau_ns=self.scheduler.tau_ns,
         )
-        if plan.complexity and plan.complexity_blocks:
-            await self._complexity(frame)
-        elif plan.complexity:
+        if plan.complexity:
             self._spawn(self._complexity(frame), "complexity probe")
         if plan.bandwidth:
             self._spawn(self._bandwidth_probe(frame), "bandwidth probe")

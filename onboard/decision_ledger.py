@@ -10,9 +10,11 @@ The real-time app (``onboard/app.py``) and the virtual-time flight drive the sam
   (end-to-end latency = applied - capture). Older decisions still waiting at that moment
   were superseded before any setpoint flew on them: logged unapplied;
 * once per scheduler window the loop probes (:func:`plan_probes`): the complexity c of
-  EIE (one frame at 448 and at 112 px on board) when the policy observes it, and, while
-  the window computes on board, one background offload when no transfer has refreshed
-  the bandwidth estimate for tau.
+  EIE (one frame at 448 and at 112 px on board) when the policy observes it and the
+  window offloads, so that the onboard computer idles (c is measured "at idle times":
+  a window computed on board has none, and keeps the last c); and, while the window
+  computes on board, one background offload when no transfer has refreshed the
+  bandwidth estimate for tau.
 """
 
 from __future__ import annotations
@@ -34,8 +36,7 @@ BANDWIDTH_PROBE_DEADLINE_S = 5.0
 
 @dataclass(frozen=True)
 class ProbePlan:
-    complexity: bool  # run the complexity probe on this frame
-    complexity_blocks: bool  # ... before the decision (on board: the model is busy)
+    complexity: bool  # run the complexity probe on this frame, alongside the decision
     bandwidth: bool  # send one background offload to measure the link
 
 
@@ -51,11 +52,11 @@ def plan_probes(
     """What to probe at the first frame of a window (see the module docstring).
 
     While offloading, the onboard computer idles waiting for the edge: the complexity
-    probe runs alongside. On board it has to run before the window's first decision.
+    probe runs alongside. On board it would have to run before the window's first
+    decision (0.67 s of the UP Core's 5 s window), so it does not run there.
     """
     return ProbePlan(
-        complexity=observes_complexity,
-        complexity_blocks=observes_complexity and not action.offload,
+        complexity=observes_complexity and action.offload,
         bandwidth=(not action.offload) and has_edge and now_ns - last_offload_ns > tau_ns,
     )
 

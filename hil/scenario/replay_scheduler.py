@@ -23,7 +23,7 @@ from a3d.errors import ConfigError
 from a3d.nav.engines import NavEngine
 from a3d.scheduler.actions import Action
 from a3d.scheduler.policies import Policy, make_policy, observes_complexity
-from onboard.decision_ledger import PROBE_HIGH_PX, PROBE_LOW_PX
+from onboard.decision_ledger import PROBE_HIGH_PX, PROBE_LOW_PX, plan_probes
 from onboard.edge_fallback import OffloadStatus
 from onboard.profiler import complexity_from_probe
 from onboard.scheduler_runtime import SchedulerRuntime
@@ -110,7 +110,15 @@ def replay_scheduler(
         else:
             assert isinstance(payload, int)
             _step(out, rt, t, states[payload], actions[payload])
-            if probes:  # the window's probe runs on its first decision's frame
+            plan = plan_probes(
+                Action.from_proto(actions[payload]),
+                observes_complexity=probes,
+                has_edge=True,
+                now_ns=t,
+                last_offload_ns=t,
+                tau_ns=rt.tau_ns,
+            )
+            if plan.complexity:  # the window's probe runs on its first decision's frame
                 i = np.searchsorted(starts, t)
                 first = by_start.get(starts[i]) if i < len(starts) else None
                 img = frame_at(first.capture_time_ns) if first is not None else None

@@ -224,7 +224,7 @@ class VirtualDrone:
             self.end(t_ns, f"camera: no frame for {CAMERA_TIMEOUT_S:g} s")
 
     def _probes(self, t_ns: int, image: np.ndarray, capture_ns: int, action: Action) -> int:
-        """The window's probes; returns when the decision can start."""
+        """The window's probes (none delays the decision); returns when it can start."""
         plan = plan_probes(
             action,
             observes_complexity=observes_complexity(self.policy),
@@ -242,9 +242,6 @@ class VirtualDrone:
                     (hi.steering_rad, hi.collision_prob), (lo.steering_rad, lo.collision_prob)
                 )
             )
-            if plan.complexity_blocks:
-                probe_s = self.latency.local_s(PROBE_HIGH_PX) + self.latency.local_s(PROBE_LOW_PX)
-                start = t_ns + round(probe_s * NS)
         if plan.bandwidth:
             # In the background; in a window computed on board nothing reads its outcome
             # before it is known, so it is accounted now, stamped when it is known.

@@ -17,9 +17,10 @@ back, as on board:
   offload: see :mod:`hil.virtual_offload` (upload through the trace, round trip, edge
   inference at the allocated cores; late, refused, expired or backing off: on board);
 * the window's probes: with ``probe_complexity`` (the policy observes EIE's c), a window
-  computed on board first runs the complexity probe (the frame at 448 and at 112 px on
-  board: the first decision waits for it); while on board with no transfer for tau, one
-  448 px / JPEG 95 background offload refreshes the bandwidth estimate;
+  that offloads runs the complexity probe on its first frame while the onboard computer
+  waits for the edge (a window computed on board has no idle time: it keeps the last c);
+  while on board with no transfer for tau, one 448 px / JPEG 95 background offload
+  refreshes the bandwidth estimate;
 * the decision is applied when it is ready; its error is its steering minus the ground
   truth (448 px / JPEG 95, zero latency) at the frame nearest to the apply time, and the
   next decision starts then.
@@ -53,8 +54,6 @@ from hil.virtual_offload import TraceEdge, offload
 from onboard.decision_ledger import (
     BANDWIDTH_PROBE_ACTION,
     BANDWIDTH_PROBE_DEADLINE_S,
-    PROBE_HIGH_PX,
-    PROBE_LOW_PX,
     plan_probes,
 )
 from onboard.edge_fallback import EdgeFallback, FallbackConfig, OffloadStatus
@@ -75,11 +74,6 @@ class SimConfig:
     def __post_init__(self) -> None:
         if not self.window_s > 0:
             raise ConfigError(f"window must be > 0 s, got {self.window_s}")
-
-    @property
-    def probe_s(self) -> float:
-        """What the complexity probe costs on board (two inferences)."""
-        return self.latency.local_s(PROBE_HIGH_PX) + self.latency.local_s(PROBE_LOW_PX)
 
     @classmethod
     def default(cls) -> SimConfig:
@@ -263,8 +257,6 @@ class DroneSim:
         fallbacks = 0
         inv = 1.0 / fps
         t = t0_s
-        # The window's first decision waits for a complexity probe on board.
-        probe_wait = cfg.probe_s if plan.complexity_blocks else 0.0
         last_k = k0 - 1
         while True:
             k = math.floor(t * fps + 1e-9)
@@ -284,8 +276,7 @@ class DroneSim:
                     s, p = pred[i], coll[i]
             else:
                 fell_back = False
-                done, s, p = t + probe_wait + local, pred[i], coll[i]
-                probe_wait = 0.0
+                done, s, p = t + local, pred[i], coll[i]
             if done >= end - 1e-9:  # lands on or after the boundary: dropped
                 break
             fallbacks += fell_back

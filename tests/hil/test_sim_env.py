@@ -302,16 +302,15 @@ def test_shipped_table_serves_training_and_evaluation() -> None:
     assert not {t.flight_route[f] for f in t.flights("train")} & {"campus", "coastline"}
 
 
-def test_the_drone_pays_its_probes_and_measures_its_own_bandwidth() -> None:
+def test_the_drone_probes_when_idle_and_measures_its_own_bandwidth() -> None:
     table = _ramp_table()
     cfg = SimConfig(_round_latencies(), fallback=FallbackConfig(offload_deadline_s=1.0))
     sim = DroneSim(table, cfg)
     sim.reset(50, BandwidthTrace("1M", [0.0], [1.0]), 0.0, warmup=False)
     assert math.isnan(sim.observation(1.0).bandwidth_mbit_s)  # nothing measured yet
     r = sim.step(LOCAL_448.index, 1.0)
-    # on board, the first decision waits for the complexity probe (448 + 112 px on board)
-    assert r.latencies_s[0] == pytest.approx(cfg.probe_s + 0.5) and cfg.probe_s == 0.6
-    assert r.latencies_s[1:] == pytest.approx([0.5] * (r.n_decisions - 1))
+    # on board there is no idle time for the complexity probe: no decision waits for it
+    assert r.latencies_s == pytest.approx([0.5] * r.n_decisions)
     # ... and the background link probe gave the estimator a sample of the 1 Mbit/s link
     # (upload time over the round trip minus the edge's time: below the true rate)
     b = sim.observation(1.0).bandwidth_mbit_s
