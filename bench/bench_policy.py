@@ -2,8 +2,8 @@
 
     .venv/bin/python bench/bench_policy.py [--policy a3d] [--calls 20000] [--rounds 5]
 
-Target: < 0.1 ms per decision (the paper measured 4.35-6.35 ms on a Jetson Nano with
-SB3). A decision = encode the observation + MLP forward + argmax. Timed side by side in
+Target: <= 50 us per decision (issue 15; the paper measured 4.35-6.35 ms on a Jetson
+Nano with SB3). A decision = encode the observation + MLP forward + argmax. Timed side by side in
 each round: the numpy runtime on one observation (``MLPPolicy.act``), and SB3's
 ``model.predict(obs, deterministic=True)`` with a torch copy of the same network.
 Medians of per-round means are reported, with the load average.
@@ -26,7 +26,7 @@ from stable_baselines3 import A2C
 
 from a3d.errors import ConfigError
 from a3d.scheduler.mlp import MLPPolicy, load_shipped_policy
-from a3d.scheduler.observation import SchedulerObservation, encode
+from a3d.scheduler.observation import OBS_DIM, SchedulerObservation, encode
 from hil.sim_env.env import SchedulerEnv
 from hil.sim_env.synthetic_table import make_synthetic_table
 from hil.traces import training_traces
@@ -34,7 +34,7 @@ from hil.traces import training_traces
 
 def _random_policy() -> MLPPolicy:
     rng = np.random.default_rng(0)
-    dims = [4, 128, 128, 12]
+    dims = [OBS_DIM, 128, 128, 12]
     layers = [
         (rng.normal(size=(a, b)).astype(np.float32), rng.normal(size=b).astype(np.float32))
         for a, b in itertools.pairwise(dims)
@@ -69,7 +69,9 @@ def main() -> None:
         what = "RANDOM network of the shipped shape (no shipped policy yet)"
     torch.set_num_threads(1)
     net = _torch_copy(pol)
-    obs = SchedulerObservation(0.08, 0.03, 1.3, 2.0, 0.1, 0.2)
+    obs = SchedulerObservation(
+        0.08, 0.03, 1.3, 2.0, 0.1, 0.2, (1.1, 0.9), 0.4, 2, 12, 11
+    )  # a full v3 state: history, link age, the last window's outcome
 
     def numpy_call() -> None:
         pol.act(obs)
@@ -110,7 +112,7 @@ def main() -> None:
     for name, v in per_call.items():
         med = statistics.median(v)
         print(f"  {name:<22} median {med * 1e6:>8.1f} us/decision  ({med / base:.1f}x numpy)")
-    print(f"target < 100 us: {'met' if base < 1e-4 else 'NOT met'} ({base * 1e6:.1f} us)")
+    print(f"target <= 50 us: {'met' if base <= 5e-5 else 'NOT met'} ({base * 1e6:.1f} us)")
 
 
 if __name__ == "__main__":

@@ -34,7 +34,17 @@ from a3d.cli_types import (
 from a3d.errors import ConfigError
 
 DEFAULT_OUT = Path("artifacts/scheduler")
-EVAL_POLICIES = ("a3d", "a3d-noeie", "a3d-lat", "dqn", "local", "offload", "dynamic", "oracle")
+EVAL_POLICIES = (
+    "a3d",
+    "a3d-noeie",
+    "a3d-lat",
+    "a3d-a2c",
+    "dqn",
+    "local",
+    "offload",
+    "dynamic",
+    "oracle",
+)
 
 
 def _sim_options(p: argparse.ArgumentParser) -> None:
@@ -99,34 +109,60 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 
     tr = ssub.add_parser(
         "train",
-        help="train a scheduler policy (SB3 A2C/DQN) in the numerical environment",
+        help="train a scheduler policy in the numerical environment",
         description=(
-            "Train one variant (a3d: A2C with EIE and the QoN reward; a3d-noeie; a3d-lat: "
-            "latency reward; dqn; dqn-noeie) on synthetic training traces. Writes the SB3 "
-            "model, the numpy policy, the training curve and a summary to OUT/VARIANT/."
+            "Train one variant (a3d: the oracle's labels, EIE, the QoN reward; a3d-noeie; "
+            "a3d-lat: latency reward; a3d-a2c: the paper's A2C; dqn; dqn-noeie) on the "
+            "training trace mixture. Writes the numpy policy, the training curve and a "
+            "summary (and SB3's model) to OUT/VARIANT/."
         ),
     )
     tr.add_argument(
         "--variant",
         action="append",
         type=non_empty("variant"),
-        help="a3d, a3d-noeie, a3d-lat, dqn, dqn-noeie, or 'all'; repeatable (default: a3d)",
+        help="a3d, a3d-noeie, a3d-lat, a3d-a2c, dqn, dqn-noeie, or 'all'; repeatable "
+        "(default: a3d)",
     )
-    tr.add_argument("--timesteps", type=COUNT, default=300_000, help="environment steps")
+    tr.add_argument("--timesteps", type=COUNT, default=300_000, help="A2C/DQN steps")
     tr.add_argument("--envs", type=COUNT, default=8, help="vectorised environments")
     tr.add_argument("--seed", type=SEED, default=0, help="training seed")
+    tr.add_argument(
+        "--label-episodes",
+        type=COUNT,
+        help="oracle variants: labelled episodes before the first fit (default: TrainConfig's)",
+    )
+    tr.add_argument(
+        "--dagger-rounds",
+        type=COUNT,
+        help="oracle variants: refits on the windows the policy reaches (default: TrainConfig's)",
+    )
+    tr.add_argument(
+        "--dagger-episodes",
+        type=COUNT,
+        help="oracle variants: labelled episodes per DAgger round (default: TrainConfig's)",
+    )
+    tr.add_argument(
+        "--workers", type=COUNT, default=2, help="label collection processes"
+    )
     tr.add_argument(
         "--train-traces",
         type=COUNT,
         default=64,
         help="number of synthetic training traces",
     )
+    tr.add_argument(
+        "--real-traces",
+        type=input_dir("real trace folder"),
+        help="add the fit side of these real traces (every third in name order is held "
+        "out and never used) at link scales 0.5, 1 and 2 to the synthetic ones",
+    )
     add_aliased(
         tr,
         "--trace-dir",
         ("--traces",),
         type=input_dir("trace folder"),
-        help="train on the traces in this folder instead of synthetic ones",
+        help="train on the traces in this folder instead of the mixture",
     )
     tr.add_argument(
         "--out",
@@ -280,7 +316,7 @@ def _train(ns: argparse.Namespace) -> int:
     from a3d.scheduler.mlp import SHIPPED_POLICIES, shipped_policy_path
     from hil.sim_env.defaults import load_table
     from hil.sim_env.training import VARIANTS, TrainConfig, train
-    from hil.traces import load_trace_dir, training_traces
+    from hil.traces import load_trace_dir, training_mixture
 
     asked = ns.variant or ["a3d"]
     variants = list(VARIANTS) if "all" in asked else list(dict.fromkeys(asked))
@@ -288,20 +324,32 @@ def _train(ns: argparse.Namespace) -> int:
         if v not in VARIANTS:
             raise ConfigError(f"unknown variant {v!r}; known: {', '.join(VARIANTS)}, all")
     table = load_table(ns.table)
-    traces = load_trace_dir(ns.trace_dir) if ns.trace_dir else training_traces(ns.train_traces)
+    if ns.trace_dir:
+        traces = load_trace_dir(ns.trace_dir)
+    else:
+        real = load_trace_dir(ns.real_traces) if ns.real_traces else []
+        traces = training_mixture(ns.train_traces, real)
     sim = _sim(ns)
     for v in variants:
-        cfg = TrainConfig(v, timesteps=ns.timesteps, n_envs=ns.envs, seed=ns.seed)
+        recipe = {
+            k: getattr(ns, k)
+            for k in ("label_episodes", "dagger_rounds", "dagger_episodes")
+            if getattr(ns, k) is not None
+        }
+        cfg = TrainConfig(
+            v, timesteps=ns.timesteps, n_envs=ns.envs, seed=ns.seed, workers=ns.workers, **recipe
+        )
         out = ns.out / v
-        print(f"training {v} for {cfg.timesteps} steps -> {out}", flush=True)
-        with progress_bar(cfg.timesteps, f"train {v}", unit="step", quiet=ns.quiet) as bar:
+        total = cfg.progress_total
+        print(f"training {v} on {len(traces)} traces -> {out}", flush=True)
+        with progress_bar(total, f"train {v}", unit="step", quiet=ns.quiet) as bar:
 
-            def steps(n: int, bar: Any = bar, total: int = cfg.timesteps) -> None:
+            def steps(n: int, bar: Any = bar, total: int = total) -> None:
                 bar.update(min(n, total) - bar.n)
 
             def show(row: dict[str, Any], v: str = v, bar: Any = bar) -> None:
                 # No training QoN before the first episode has ended.
-                tq = row["train_qon"]
+                tq = row.get("train_qon", math.nan)  # the oracle recipe has none
                 train_qon = f"train QoN {tq:.3f}  " if math.isfinite(tq) else ""
                 bar.set_postfix_str(f"{train_qon}validation QoN {row['val_qon']:.3f}")
                 bar.write(
@@ -311,8 +359,8 @@ def _train(ns: argparse.Namespace) -> int:
 
             s = train(cfg, table, traces, out, sim, progress=show, on_steps=steps)
         print(
-            f"{v}: {s['timesteps']} steps in {s['wall_s']:.0f} s, validation QoN "
-            f"{s['final_val_qon']:.3f}"
+            f"{v}: {s['timesteps']} steps in {s['wall_s']:.0f} s ({s['cpu_s']:.0f} s CPU), "
+            f"validation QoN {s['final_val_qon']:.3f}"
         )
         if ns.install:
             if v not in SHIPPED_POLICIES:

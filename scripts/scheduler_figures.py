@@ -15,6 +15,11 @@ Writes into ``--out`` (default ``docs/figures``):
   for the four allocators;
 * ``offload_ratio.png`` and ``data/offload_ratio_a3d.csv``: the trained policy's
   offloading ratio against bandwidth (the allocator's regression is fitted on it);
+* ``data/versus_fixed.json``: ``a3d`` and ``a3d-a2c`` against all 12 fixed actions and
+  the oracle at 1, 2, 4 and 8 edge cores, synthetic and HSDPA held-out (the fixed rows
+  and the oracle are cached in ``data/fixed_rows.json`` and recomputed when the table,
+  the hardware or the traces change); the action shares per bandwidth level; the
+  per-window diagnostics against the oracle (``data/diagnostics.json``);
 * ``data/*.json``: every number behind the plots.
 
 Flight distance against v_max needs closed-loop flights (the HIL virtual-time mode):
@@ -28,6 +33,7 @@ import csv
 import json
 import sys
 from collections.abc import Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -40,17 +46,38 @@ import numpy as np
 from a3d.scheduler.mlp import MLPPolicy
 from a3d.scheduler.policies import Policy, make_policy
 from groundstation.regression import OffloadRegression, fit_log_regression, load_regression
+from hil.sim_env.compare import (
+    action_shares,
+    versus_fixed_markdown,
+    versus_fixed_sets,
+    window_diagnostics,
+)
 from hil.sim_env.defaults import load_table, sim_config
 from hil.sim_env.evaluate import EpisodeRecord, evaluate
-from hil.sim_env.offload_ratio import offload_ratio_rows, write_offload_csv
+from hil.sim_env.offload_ratio import (
+    BANDWIDTH_GRID_MBIT_S,
+    offload_ratio_rows,
+    write_offload_csv,
+)
 from hil.sim_env.sim import SimConfig
 from hil.sim_env.table import PredictionTable
 from hil.traces import BandwidthTrace, heldout_traces, hsdpa_split, load_trace_dir
 
 ROOT = Path(__file__).resolve().parents[1]
-POLICIES = ("a3d", "a3d-noeie", "a3d-lat", "dqn", "local", "offload", "dynamic", "oracle")
+POLICIES = (
+    "a3d",
+    "a3d-noeie",
+    "a3d-lat",
+    "a3d-a2c",
+    "dqn",
+    "local",
+    "offload",
+    "dynamic",
+    "oracle",
+)
 COLORS = {
     "a3d": "#d62728",
+    "a3d-a2c": "#e377c2",
     "a3d-noeie": "#ff9896",
     "a3d-lat": "#9467bd",
     "dqn": "#8c564b",
@@ -168,8 +195,7 @@ def training_figure(data: Path, path: Path) -> dict[str, dict[str, float]]:
     fig, ax = plt.subplots(figsize=(5.5, 3.4))
     summary: dict[str, dict[str, float]] = {}
     styles = {
-        "a3d": ("A2C + EIE", "#d62728", "-"),
-        "a3d-noeie": ("A2C w/o EIE", "#d62728", "--"),
+        "a3d-a2c": ("A2C + EIE", "#d62728", "-"),
         "dqn": ("DQN + EIE", "#1f77b4", "-"),
         "dqn-noeie": ("DQN w/o EIE", "#1f77b4", "--"),
     }
@@ -202,6 +228,7 @@ def multi_drone(
     episodes: int,
     out: Path,
     reg: OffloadRegression,
+    pool: Executor,
 ) -> dict[str, Any]:
     from hil.sim_env.multi_drone import ALLOCATORS, fleet_study
 
@@ -210,20 +237,23 @@ def multi_drone(
     res: dict[str, Any] = {"regression": reg.to_json(), "lambda": {}, "drones": {}}
     lambdas = [4, 6, 8, 10, 12]
     counts = [1, 2, 4, 6, 8, 10, 12, 15]
+    jobs = {
+        (a, "lambda", c): pool.submit(fleet_study, table, sim, policy, four, 4, c, a, reg, episodes)
+        for a in ALLOCATORS
+        for c in lambdas
+    } | {
+        (a, "drones", n): pool.submit(
+            fleet_study, table, sim, policy, traces, n, 12.0, a, reg, episodes
+        )
+        for a in ALLOCATORS
+        for n in counts
+    }
     for a in ALLOCATORS:
         res["lambda"][a] = [
-            {
-                "cores": c,
-                **_fleet_row(fleet_study(table, sim, policy, four, 4, c, a, reg, episodes)),
-            }
-            for c in lambdas
+            {"cores": c, **_fleet_row(jobs[(a, "lambda", c)].result())} for c in lambdas
         ]
         res["drones"][a] = [
-            {
-                "drones": n,
-                **_fleet_row(fleet_study(table, sim, policy, traces, n, 12.0, a, reg, episodes)),
-            }
-            for n in counts
+            {"drones": n, **_fleet_row(jobs[(a, "drones", n)].result())} for n in counts
         ]
         print(f"  multi-drone {a}: done", flush=True)
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
@@ -264,8 +294,12 @@ def offload_figure(rows: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
+VERSUS_CORES = (1.0, 2.0, 4.0, 8.0)
+VERSUS_POLICIES = ("a3d", "a3d-a2c")
+
+
 V_MAX_M_S = (1.5, 3.0, 4.5, 6.0)
-FLIGHT_POLICIES = ("a3d", "a3d-noeie", "a3d-lat", "dqn", "local", "offload", "dynamic")
+FLIGHT_POLICIES = ("a3d", "a3d-noeie", "a3d-lat", "a3d-a2c", "dqn", "local", "offload", "dynamic")
 
 
 def fly_vmax(
@@ -274,7 +308,7 @@ def fly_vmax(
     """Closed-loop flights in the HIL virtual-time mode: every policy at every v_max.
 
     Runs ``a3d hil run --clock virtual --json`` (the HIL issue's flight, with the
-    Jetson Nano profile the policies were trained with) and keeps its summaries.
+    ``up_core`` profile the policies were trained with) and keeps its summaries.
     """
     import subprocess
 
@@ -287,7 +321,7 @@ def fly_vmax(
                 cmd = [
                     str(ROOT / ".venv" / "bin" / "a3d"), "hil", "run", "--clock", "virtual",
                     "--json", "--route", route, "--policy", p, "--v-max", f"{v:g}",
-                    "--onboard-profile", "jetson_nano", "--trace", trace, "--log", str(log),
+                    "--onboard-profile", "up_core", "--trace", trace, "--log", str(log),
                 ]  # fmt: skip
                 done = subprocess.run(cmd, capture_output=True, text=True, check=False)
                 if done.returncode != 0:
@@ -356,6 +390,7 @@ def main() -> int:
         "or groundstation's shipped one",
     )
     ap.add_argument("--episodes", type=int, default=3, help="multi-drone episodes per point")
+    ap.add_argument("--workers", type=int, default=2, help="evaluation processes")
     ap.add_argument("--fly-vmax", metavar="ROUTE", help="fly the v_max study on ROUTE (slow)")
     ap.add_argument(
         "--fly-traces", default="synthetic:synth_b2_0", help="comma-separated --trace specs"
@@ -369,13 +404,18 @@ def main() -> int:
     policies = load_policies(POLICIES, ns.policy_dir, table, sim)
     synth = heldout_traces()
     print("evaluating on the synthetic held-out set", flush=True)
-    rows, records = evaluate(table, synth, policies, sim)
+    pool = ProcessPoolExecutor(ns.workers)
+    rows, records = evaluate(table, synth, policies, sim, workers=ns.workers)
     hsdpa_rows: list[dict[str, Any]] = []
+    real: list[BandwidthTrace] = []
+    held: list[str] = []
     if ns.hsdpa is not None:
         real = load_trace_dir(ns.hsdpa)
         _, held = hsdpa_split([t.name for t in real])
         print(f"evaluating on {len(held)} held-out HSDPA traces", flush=True)
-        hsdpa_rows, _ = evaluate(table, [t for t in real if t.name in held], policies, sim)
+        hsdpa_rows, _ = evaluate(
+            table, [t for t in real if t.name in held], policies, sim, workers=ns.workers
+        )
     (data / "eval_synthetic.json").write_text(json.dumps(rows, indent=1) + "\n")
     (data / "eval_hsdpa.json").write_text(json.dumps(hsdpa_rows, indent=1) + "\n")
     results: dict[str, Any] = {
@@ -397,11 +437,46 @@ def main() -> int:
             for p in POLICIES
         },
         "training": training_figure(data, out / "training_curves.png"),
+        "action_shares": {
+            p: action_shares(records, p, _level) for p in ("a3d", "a3d-a2c", "a3d-noeie")
+        },
     }
+    print("against every fixed action, and the oracle's windows", flush=True)
+    sets = {"synthetic": synth}
+    if ns.hsdpa is not None:
+        sets["hsdpa"] = [t for t in real if t.name in held]
+    vs = versus_fixed_sets(
+        table,
+        sets,
+        policies,
+        sim,
+        data / "fixed_rows.json",
+        VERSUS_CORES,
+        VERSUS_POLICIES,
+        ns.workers,
+    )
+    (data / "versus_fixed.json").write_text(json.dumps(vs, indent=1) + "\n")
+    results["versus_fixed"] = vs
+    print(versus_fixed_markdown(vs, ["a3d", "a3d-a2c"]), flush=True)
+    a3d_pol = policies["a3d"]
+    assert a3d_pol is not None
+    diag_jobs = {
+        f"{c:g}": pool.submit(window_diagnostics, table, synth, a3d_pol, sim, c, _level)
+        for c in (1.0, 4.0)
+    }
+    diag = {c: j.result() for c, j in diag_jobs.items()}
+    (data / "diagnostics.json").write_text(json.dumps(diag, indent=1) + "\n")
     a3d = policies["a3d"]
     assert a3d is not None
     print("offloading ratio against bandwidth", flush=True)
-    orows = offload_ratio_rows(table, sim, a3d, synth)
+    orows = [
+        r
+        for j in [
+            pool.submit(offload_ratio_rows, table, sim, a3d, synth, bandwidths=(b,))
+            for b in BANDWIDTH_GRID_MBIT_S
+        ]
+        for r in j.result()
+    ]
     write_offload_csv(
         orows,
         data / "offload_ratio_a3d.csv",
@@ -429,10 +504,10 @@ def main() -> int:
         regs = {"policy": fitted, "shipped": load_regression()}
         other = "shipped" if ns.regression == "policy" else "policy"
         results[f"multi_drone_{other}_regression"] = multi_drone(
-            table, sim, a3d, synth, ns.episodes, out, regs[other]
+            table, sim, a3d, synth, ns.episodes, out, regs[other], pool
         )
         results["multi_drone"] = multi_drone(
-            table, sim, a3d, synth, ns.episodes, out, regs[ns.regression]
+            table, sim, a3d, synth, ns.episodes, out, regs[ns.regression], pool
         )
     flights = data / "flights_vmax.json"
     if ns.fly_vmax:
@@ -440,6 +515,7 @@ def main() -> int:
         fly_vmax(ns.fly_vmax, ns.fly_traces.split(","), flights, ROOT / "artifacts" / "vmax_logs")
     if flights.is_file():
         results["flight_distance"] = flight_distance_figure(flights, out / "flight_distance.png")
+    pool.shutdown()
     (data / "results.json").write_text(json.dumps(results, indent=1) + "\n")
     print(f"wrote figures and data into {out}")
     return 0

@@ -36,7 +36,7 @@ from a3d.scheduler.observation import (
 )
 
 Activation = Literal["tanh", "relu"]
-SHIPPED_POLICIES: tuple[str, ...] = ("a3d", "a3d-noeie", "a3d-lat", "dqn")
+SHIPPED_POLICIES: tuple[str, ...] = ("a3d", "a3d-noeie", "a3d-lat", "a3d-a2c", "dqn")
 Layer = tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]
 
 
@@ -158,7 +158,8 @@ def shipped_policy_path(name: str) -> Path:
 
 
 def load_shipped_policy(name: str) -> MLPPolicy:
-    """A trained policy shipped in the package (``a3d``, ``a3d-noeie``, ``a3d-lat``, ``dqn``)."""
+    """A trained policy shipped in the package (``a3d``, ``a3d-noeie``, ``a3d-lat``,
+    ``a3d-a2c``, ``dqn``)."""
     p = shipped_policy_path(name)
     if not p.is_file():
         raise ConfigError(

@@ -8,7 +8,8 @@ Every tau the scheduler runtime (on board, in HIL, in the numerical environment)
 * ``dynamic``: 448 px, JPEG 95, at the location with the lower expected latency from the
   device profiles, the measured bandwidth and the allocated edge cores (Dynamic Offload);
 * ``fixed``: any one given action;
-* ``a3d``, ``a3d-noeie``, ``a3d-lat``, ``dqn``: trained policies shipped as numpy files.
+* ``a3d``, ``a3d-noeie``, ``a3d-lat``, ``a3d-a2c`` (the paper's A2C configuration), ``dqn``:
+  trained policies shipped as numpy files.
 """
 
 from __future__ import annotations

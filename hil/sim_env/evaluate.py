@@ -115,6 +115,17 @@ def summarize(records: Sequence[EpisodeRecord]) -> dict[str, Any]:
     }
 
 
+def _fly_trace(
+    table: PredictionTable,
+    sim: SimConfig,
+    pol: Policy | None,
+    pname: str,
+    scenarios: Sequence[Scenario],
+) -> list[EpisodeRecord]:
+    drone = drone_for(table, sim, pol)
+    return [run_episode(drone, s, pol, pname) for s in scenarios]
+
+
 def evaluate(
     table: PredictionTable,
     traces: Sequence[BandwidthTrace],
@@ -123,23 +134,35 @@ def evaluate(
     episode_s: float = 100.0,
     edge_cores: float = DEFAULT_EVAL_CORES,
     progress: Callable[[int, int], None] | None = None,
+    workers: int = 1,
 ) -> tuple[list[dict[str, Any]], dict[tuple[str, str], list[EpisodeRecord]]]:
     """Rows (policy-major, then trace) and the episode records behind them;
-    ``progress(done, total)`` after each episode."""
+    ``progress(done, total)`` as episodes end; with ``workers`` > 1 the (policy, trace)
+    pairs fly in that many processes (the same rows)."""
+    scen = {t.name: scenarios_for_trace(table, t, sim, episode_s, edge_cores) for t in traces}
+    jobs = [
+        (table, sim, pol, pname, scen[t.name]) for pname, pol in policies.items() for t in traces
+    ]
+    total = sum(len(j[4]) for j in jobs)
+    done = 0
     rows: list[dict[str, Any]] = []
     records: dict[tuple[str, str], list[EpisodeRecord]] = {}
-    scen = {t.name: scenarios_for_trace(table, t, sim, episode_s, edge_cores) for t in traces}
-    total = len(policies) * sum(len(v) for v in scen.values())
-    done = 0
-    for pname, pol in policies.items():
-        drone = drone_for(table, sim, pol)
-        for t in traces:
-            recs = []
-            for s in scen[t.name]:
-                recs.append(run_episode(drone, s, pol, pname))
-                done += 1
-                if progress is not None:
-                    progress(done, total)
-            records[(pname, t.name)] = recs
-            rows.append(summarize(recs))
+
+    def account(job: tuple[Any, ...], recs: list[EpisodeRecord]) -> None:
+        nonlocal done
+        records[(job[3], job[4][0].trace.name)] = recs
+        rows.append(summarize(recs))
+        done += len(recs)
+        if progress is not None:
+            progress(done, total)
+
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers) as pool:
+            for job, recs in zip(jobs, pool.map(_fly_trace, *zip(*jobs, strict=True)), strict=True):
+                account(job, recs)
+    else:
+        for job in jobs:
+            account(job, _fly_trace(*job))
     return rows, records

@@ -19,8 +19,9 @@ back, as on board:
 * the window's probes: with ``probe_complexity`` (the policy observes EIE's c), a window
   that offloads runs the complexity probe on its first frame while the onboard computer
   waits for the edge (a window computed on board has no idle time: it keeps the last c);
-  while on board with no transfer for tau, one 448 px / JPEG 95 background offload
-  refreshes the bandwidth estimate;
+  its c is the one the next state holds (on board the probe runs after the step, so a
+  state's c is at least one window old); while on board with no transfer for tau, one
+  448 px / JPEG 95 background offload refreshes the bandwidth estimate;
 * the decision is applied when it is ready; its error is its steering minus the ground
   truth (448 px / JPEG 95, zero latency) at the frame nearest to the apply time, and the
   next decision starts then.
@@ -30,8 +31,10 @@ is self-contained in its decisions: its action takes effect at the window's star
 a fresh decision and a fresh :class:`EdgeFallback` (the back-off does not carry over),
 and a decision still in flight when the window ends is dropped. What carries over is
 what the drone knows: the bandwidth estimate (fed by the window's transfers, as the
-drone's own), the last decision, the dynamics, and when it last offloaded. So the best
-action per step in hindsight (the oracle) is the optimum given that knowledge.
+drone's own), the scheduler's memory of the windows before (the onboard runtime's own
+:class:`~onboard.scheduler_runtime.WindowMemory`), the last decision, the dynamics, and
+when it last offloaded. So the best action per step in hindsight (the oracle) is the
+optimum given that knowledge.
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ from onboard.decision_ledger import (
 )
 from onboard.edge_fallback import EdgeFallback, FallbackConfig, OffloadStatus
 from onboard.profiler import BandwidthEstimator
+from onboard.scheduler_runtime import WindowMemory
 
 NS = 1_000_000_000
 
@@ -92,6 +96,7 @@ class WindowResult:
     steering_rad: list[float] = field(default_factory=list)  # the applied decisions
     collision_prob: list[float] = field(default_factory=list)
     fallbacks: int = 0  # offload decisions that ran on board (late, refused, backed off)
+    probed_complexity: bool = False  # the window's first frame had the complexity probe
     # What the drone knows after the window (committed by DroneSim.advance).
     bandwidth: BandwidthEstimator = field(default_factory=BandwidthEstimator)
     last_offload_s: float = -math.inf
@@ -129,9 +134,11 @@ class DroneSim:
         # What the drone knows of its latest decisions and of the link; an empty window
         # keeps the last values, as the onboard scheduler runtime does.
         self._dynamics = math.nan
+        self._complexity = math.nan  # EIE's c from the last window's probe
         self._steering = math.nan
         self._collision = math.nan
         self._bandwidth = BandwidthEstimator()
+        self._memory = WindowMemory()
         self._last_offload_s = -math.inf
 
     def reset(
@@ -154,10 +161,12 @@ class DroneSim:
         self.t_s = 0.0
         self.last = None
         self._dynamics = self._steering = self._collision = math.nan
+        self._complexity = math.nan
         self._bandwidth = BandwidthEstimator()
+        self._memory = WindowMemory()
         self._last_offload_s = -math.inf
         if warmup and start_frame - self._lo >= math.ceil(w * self._fps) + 1:
-            self._remember(self.simulate(-w, LOCAL_448.index, 0.0))
+            self._remember(self.simulate(-w, LOCAL_448.index, 0.0), -w)
 
     def frames_left_s(self) -> float:
         return (self._hi - self._f0) / self._fps - self.t_s
@@ -165,18 +174,24 @@ class DroneSim:
     def observation(self, edge_cores: float) -> SchedulerObservation:
         """What the drone knows at the current step boundary (``edge_cores``: s, pushed)."""
         assert self._trace is not None, "reset() first"
-        k = self._f0 + math.floor(self.t_s * self._fps + 1e-9)
-        k = min(max(k, self._lo), self._hi - 1)
-        return SchedulerObservation(
-            complexity=float(self.table.complexity[k]),
+        return self._memory.observe(
+            self._bandwidth,
+            round(self.t_s * NS),
+            complexity=self._complexity,
             dynamics=self._dynamics,
-            bandwidth_mbit_s=self._bandwidth.value(round(self.t_s * NS)),
             edge_cores=edge_cores,
             steering_rad=self._steering,
             collision_prob=self._collision,
         )
 
-    def _remember(self, r: WindowResult) -> None:
+    def _remember(self, r: WindowResult, t0_s: float) -> None:
+        """Commit the window that started at ``t0_s`` to what the drone knows."""
+        self._memory.start_window(self._bandwidth, round(t0_s * NS))
+        self._memory.end_window(r.action, r.n_decisions, r.bandwidth)
+        if r.probed_complexity:
+            # the window's probe ran on its first frame: c as the next state holds it
+            k = self._f0 + math.floor(t0_s * self._fps + 1e-9)
+            self._complexity = float(self.table.complexity[k])
         self.last = r
         self._bandwidth = r.bandwidth
         self._last_offload_s = r.last_offload_s
@@ -190,8 +205,9 @@ class DroneSim:
 
     def advance(self, result: WindowResult) -> WindowResult:
         """Commit a window simulated at the current time (as :meth:`best_action` returns)."""
+        t0 = self.t_s
         self.t_s += self.config.window_s
-        self._remember(result)
+        self._remember(result, t0)
         return result
 
     def simulate(self, t0_s: float, action: int, edge_cores: float) -> WindowResult:
@@ -226,6 +242,7 @@ class DroneSim:
             last_offload_ns=round(last_off * NS) if math.isfinite(last_off) else -(2**62),
             tau_ns=round(cfg.window_s * NS),
         )
+        res.probed_complexity = plan.complexity
         if plan.bandwidth:
             probe = BANDWIDTH_PROBE_ACTION
             nbytes = int(self.table.jpeg_bytes[a0, probe.index])

@@ -1,22 +1,29 @@
-"""Train the scheduler with SB3 in the numerical environment (paper Sec. V-C, VIII-A).
+"""Train the scheduler in the numerical environment (paper Sec. V-C, VIII-A).
 
-Variants (the paper's policy and its comparisons):
+Variants (the shipped policy, the paper's configuration and the comparisons); the state
+is encoder v3's (:mod:`a3d.scheduler.observation`: c, d or theta, p, then b with its
+history, s and the last window's outcome):
 
-========== ===== ======== ========= =================================================
-name       algo  state    reward    what for
-========== ===== ======== ========= =================================================
-a3d        A2C   c,d,b,s  QoN       the A3D scheduler
-a3d-noeie  A2C   th,p,b,s QoN       ablation without EIE
-a3d-lat    A2C   c,d,b,s  -latency  "A3D w/ Lat." (latency as the reward)
-dqn        DQN   c,d,b,s  QoN       A2C vs DQN
-dqn-noeie  DQN   th,p,b,s QoN       training curve of DQN without EIE
-========== ===== ======== ========= =================================================
+========== ====== ===== ========= ==================================================
+name       method state reward    what for
+========== ====== ===== ========= ==================================================
+a3d        oracle c,d   QoN       the A3D scheduler (shipped)
+a3d-noeie  oracle th,p  QoN       ablation without EIE
+a3d-lat    oracle c,d   -latency  "A3D w/ Lat." (latency as the reward)
+a3d-a2c    A2C    c,d   QoN       the paper's configuration (Table II's A2C)
+dqn        DQN    c,d   QoN       A2C vs DQN
+dqn-noeie  DQN    th,p  QoN       training curve of DQN without EIE
+========== ====== ===== ========= ==================================================
 
-A2C is the paper's best row of Table II: RMSprop, learning rate 7e-4, gamma 0.99, actor
-[128, 128], critic [64, 64]. Training runs on synthetic training traces and the table's
-training flights; every ``eval_every`` steps the deterministic policy is scored on a
-validation set (other synthetic seeds, the table's eval flights) - never on the
-held-out traces of ``a3d scheduler eval``.
+``oracle``: a warm start from the oracle's full-information labels (every window flown
+under all 12 actions from the drone's state, :mod:`hil.sim_env.labels`), a regression of
+each action's reward on the causal state, then DAgger rounds on the windows the fitted
+policy reaches (:mod:`hil.sim_env.warm_start`). A2C is the paper's best row of Table II:
+RMSprop, learning rate 7e-4, gamma 0.99, actor [128, 128], critic [64, 64]. Training runs
+on the training trace mixture and the table's training flights; the policy is scored on a
+validation set (other synthetic seeds, the table's eval flights) every ``eval_every``
+steps, or after every DAgger round - never on the held-out traces of ``a3d scheduler
+eval``.
 """
 
 from __future__ import annotations
@@ -35,6 +42,8 @@ from typing import Any, Literal
 import numpy as np
 
 from a3d.errors import ConfigError
+from a3d.qon import WINDOW_S
+from a3d.scheduler.mlp import MLPPolicy
 from a3d.scheduler.observation import Encoding
 from hil.sim_env.env import EpisodeConfig, Reward, SchedulerEnv
 from hil.sim_env.evaluate import Scenario, run_episode, scenarios_for_trace
@@ -45,7 +54,7 @@ from hil.traces.trace import BandwidthTrace
 
 log = logging.getLogger(__name__)
 
-Algo = Literal["a2c", "dqn"]
+Algo = Literal["a2c", "dqn", "oracle"]
 VALIDATION_SEED_BASE = 500_000
 
 
@@ -57,9 +66,10 @@ class Variant:
 
 
 VARIANTS: dict[str, Variant] = {
-    "a3d": Variant("a2c", "eie", "qon"),
-    "a3d-noeie": Variant("a2c", "raw", "qon"),
-    "a3d-lat": Variant("a2c", "eie", "latency"),
+    "a3d": Variant("oracle", "eie", "qon"),
+    "a3d-noeie": Variant("oracle", "raw", "qon"),
+    "a3d-lat": Variant("oracle", "eie", "latency"),
+    "a3d-a2c": Variant("a2c", "eie", "qon"),
     "dqn": Variant("dqn", "eie", "qon"),
     "dqn-noeie": Variant("dqn", "raw", "qon"),
 }
@@ -80,12 +90,28 @@ class TrainConfig:
     dqn_buffer_size: int = 100_000
     dqn_learning_starts: int = 2_000
     dqn_exploration_fraction: float = 0.2
+    # the oracle warm start: labelled episodes of the first round and of each DAgger round
+    label_episodes: int = 400
+    dagger_rounds: int = 1
+    dagger_episodes: int = 200
+    workers: int = 2  # label collection processes; A2C/DQN: environment processes if > 1
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ConfigError(f"unknown variant {self.variant!r}; known: {', '.join(VARIANTS)}")
         if self.timesteps < 1 or self.n_envs < 1 or self.eval_every < 1:
             raise ConfigError("timesteps, n_envs and eval_every must be >= 1")
+        if self.label_episodes < 1 or self.dagger_rounds < 0 or self.workers < 1:
+            raise ConfigError("label episodes and workers must be >= 1, DAgger rounds >= 0")
+
+    @property
+    def progress_total(self) -> int:
+        """What ``train``'s ``on_steps`` counts up to: the A2C/DQN timesteps, or the
+        windows the oracle recipe labels."""
+        if VARIANTS[self.variant].algo != "oracle":
+            return self.timesteps
+        episodes = self.label_episodes + self.dagger_rounds * self.dagger_episodes
+        return episodes * round(EpisodeConfig().episode_s / WINDOW_S)
 
 
 def validation_traces(n: int = 8, duration_s: float = 300.0) -> list[BandwidthTrace]:
@@ -164,36 +190,17 @@ def train(
     progress: Callable[[dict[str, Any]], None] | None = None,
     on_steps: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
-    """Train one variant; write ``model.zip``, ``policy.npz``, ``curve.csv`` and
-    ``summary.json`` into ``out_dir``; return the summary. ``progress`` gets each
-    validation row, ``on_steps`` the number of timesteps so far after every step."""
+    """Train one variant; write ``policy.npz``, ``curve.csv`` and ``summary.json`` (and
+    SB3's ``model.zip``) into ``out_dir``; return the summary. ``progress`` gets each
+    validation row, ``on_steps`` the number of timesteps (A2C/DQN) or labelled windows
+    (the oracle recipe) so far."""
     import torch
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from hil.sim_env.export import export_policy
 
     torch.set_num_threads(1)
-    set_random_seed(cfg.seed)
     v = VARIANTS[cfg.variant]
     # Train as the drone flies: it probes EIE's complexity only for a policy that uses it.
     sim_cfg = dataclasses.replace(sim or SimConfig.default(), probe_complexity=v.encoding == "eie")
     out_dir.mkdir(parents=True, exist_ok=True)
-
-    def make(i: int) -> Callable[[], SchedulerEnv]:
-        def f() -> SchedulerEnv:
-            env = SchedulerEnv(
-                table, traces, sim_cfg, EpisodeConfig(), encoding=v.encoding, reward=v.reward
-            )
-            env.reset(seed=cfg.seed * 1000 + i)
-            return env
-
-        return f
-
-    vec = DummyVecEnv([make(i) for i in range(cfg.n_envs)])
-    vec.seed(cfg.seed)
-    model = _make_model(cfg, vec)
     val_sim = DroneSim(table, sim_cfg)
     val_scen = validation_scenarios(table, validation_traces(), sim_cfg)
     meta_base = {
@@ -210,12 +217,99 @@ def train(
         "edge_profile": sim_cfg.latency.edge.name,
     }
 
-    def validate() -> float:
-        pol = export_policy(model, cfg.variant, v.encoding, meta_base)
+    def validate(pol: MLPPolicy) -> float:
         return float(np.mean([run_episode(val_sim, s, pol, cfg.variant).qon for s in val_scen]))
 
+    t_wall, t_cpu = time.monotonic(), cpu_seconds()
+    if v.algo == "oracle":
+        from hil.sim_env.warm_start import train_from_oracle
+
+        pol, rows, extra = train_from_oracle(
+            cfg,
+            v.encoding,
+            v.reward,
+            table,
+            traces,
+            sim_cfg,
+            meta_base,
+            validate,
+            progress,
+            on_steps=on_steps,
+        )
+    else:
+        pol, rows, extra = _train_sb3(
+            cfg, v, table, traces, sim_cfg, meta_base, validate, out_dir, progress, on_steps
+        )
+    wall, cpu = time.monotonic() - t_wall, cpu_seconds() - t_cpu
+    final_val = validate(pol)
+    with (out_dir / "curve.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    summary = dict(
+        meta_base,
+        **extra,
+        wall_s=round(wall, 1),
+        cpu_s=round(cpu, 1),
+        final_val_qon=final_val,
+        config=asdict(cfg),
+    )
+    pol = MLPPolicy(cfg.variant, pol.layers, pol.activation, pol.encoding, summary)
+    pol.save(out_dir / "policy.npz")
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    log.info("%s: %.0f s (%.0f s CPU), validation QoN %.3f", cfg.variant, wall, cpu, final_val)
+    return summary
+
+
+def cpu_seconds() -> float:
+    """CPU seconds of this process and its finished children (the label workers)."""
+    import resource
+
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _train_sb3(
+    cfg: TrainConfig,
+    v: Variant,
+    table: PredictionTable,
+    traces: Sequence[BandwidthTrace],
+    sim_cfg: SimConfig,
+    meta_base: dict[str, Any],
+    validate: Callable[[MLPPolicy], float],
+    out_dir: Path,
+    progress: Callable[[dict[str, Any]], None] | None,
+    on_steps: Callable[[int], None] | None,
+) -> tuple[MLPPolicy, list[dict[str, Any]], dict[str, Any]]:
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    from hil.sim_env.export import export_policy
+
+    set_random_seed(cfg.seed)
+
+    def make(i: int) -> Callable[[], SchedulerEnv]:
+        def f() -> SchedulerEnv:
+            env = SchedulerEnv(
+                table, traces, sim_cfg, EpisodeConfig(), encoding=v.encoding, reward=v.reward
+            )
+            env.reset(seed=cfg.seed * 1000 + i)
+            return env
+
+        return f
+
+    # with workers, the environments step in their own processes (all cores)
+    fns = [make(i) for i in range(cfg.n_envs)]
+    vec = SubprocVecEnv(fns, start_method="fork") if cfg.workers > 1 else DummyVecEnv(fns)
+    vec.seed(cfg.seed)
+    model = _make_model(cfg, vec)
     rows: list[dict[str, Any]] = []
     t_start = time.monotonic()
+
+    def current() -> MLPPolicy:
+        return export_policy(model, cfg.variant, v.encoding, meta_base)
 
     class Curve(BaseCallback):
         def __init__(self) -> None:
@@ -249,7 +343,7 @@ def train(
                     "episodes": len(self.ep_qon),
                     "train_qon": float(np.mean(self.ep_qon[-100:])) if self.ep_qon else math.nan,
                     "train_return": float(np.mean(self.ep_ret[-100:])) if self.ep_ret else math.nan,
-                    "val_qon": validate(),
+                    "val_qon": validate(current()),
                 }
                 rows.append(row)
                 if progress:
@@ -257,38 +351,17 @@ def train(
             return True
 
     model.learn(total_timesteps=cfg.timesteps, callback=Curve())
-    wall = time.monotonic() - t_start
-    final_val = validate()
+    pol = current()
     rows.append(
         {
             "timesteps": model.num_timesteps,
-            "wall_s": round(wall, 2),
+            "wall_s": round(time.monotonic() - t_start, 2),
             "episodes": rows[-1]["episodes"] if rows else 0,
             "train_qon": rows[-1]["train_qon"] if rows else math.nan,
             "train_return": rows[-1]["train_return"] if rows else math.nan,
-            "val_qon": final_val,
+            "val_qon": validate(pol),
         }
     )
-    with (out_dir / "curve.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
     model.save(out_dir / "model.zip")
-    summary = dict(
-        meta_base,
-        timesteps=int(model.num_timesteps),
-        wall_s=round(wall, 1),
-        final_val_qon=final_val,
-        config=asdict(cfg),
-    )
-    pol = export_policy(model, cfg.variant, v.encoding, summary)
-    pol.save(out_dir / "policy.npz")
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    log.info(
-        "%s: %d steps in %.0f s, validation QoN %.3f",
-        cfg.variant,
-        model.num_timesteps,
-        wall,
-        final_val,
-    )
-    return summary
+    vec.close()
+    return pol, rows, {"timesteps": int(model.num_timesteps)}

@@ -6,7 +6,10 @@ Training and evaluation never share a trace:
   remaining third is the real held-out set;
 * training draws synthetic traces from seeds ``0 .. n-1`` at random link scales, the
   synthetic held-out set uses seeds from :data:`HELDOUT_SEED_BASE` up, at four fixed
-  bandwidth levels (B1 richest .. B4 poorest, as the paper's four evaluation traces).
+  bandwidth levels (B1 richest .. B4 poorest, as the paper's four evaluation traces);
+* the training mixture (:func:`training_mixture`) adds real traces of the fit side of
+  the split, each at a few link scales: the generator's chain is a fit, the real links
+  also have what it smooths away (long fades, plateaus, sudden recoveries).
 """
 
 from __future__ import annotations
@@ -64,4 +67,26 @@ def heldout_traces(model: MarkovTraceModel | None = None) -> list[BandwidthTrace
         for j in range(HELDOUT_PER_LEVEL):
             seed = HELDOUT_SEED_BASE + 100 * li + j
             out.append(m.generate(seed, HELDOUT_DURATION_S, scale, name=f"synth_{level}_{j}"))
+    return out
+
+
+# Each real training trace at these link scales: a poorer, the same and a richer link
+REAL_TRAIN_SCALES: tuple[float, ...] = (0.5, 1.0, 2.0)
+
+
+def training_mixture(
+    n_synthetic: int,
+    real: Sequence[BandwidthTrace] = (),
+    real_scales: Sequence[float] = REAL_TRAIN_SCALES,
+    model: MarkovTraceModel | None = None,
+) -> list[BandwidthTrace]:
+    """The training traces: ``n_synthetic`` synthetic ones, then every real trace of the
+    fit side of :func:`hsdpa_split` at each of ``real_scales`` (the held-out third of
+    ``real`` is never used, whatever is passed)."""
+    out = training_traces(n_synthetic, model) if n_synthetic > 0 else []
+    fit, _ = hsdpa_split([t.name for t in real])
+    keep = set(fit)
+    for t in sorted((t for t in real if t.name in keep), key=lambda t: t.name):
+        for k in real_scales:
+            out.append(t if k == 1.0 else t.scaled(k, name=f"{t.name}_x{k:g}"))
     return out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from pathlib import Path
@@ -28,7 +29,12 @@ from a3d.scheduler import (
     one_hot,
 )
 from a3d.scheduler.jpeg_sizes import jpeg_sizes_to_json, parse_jpeg_sizes
-from a3d.scheduler.observation import ENCODER_VERSION, observation_bounds
+from a3d.scheduler.observation import (
+    ENCODER_VERSION,
+    HISTORY_DEPTH,
+    OBS_DIM,
+    observation_bounds,
+)
 
 
 def test_twelve_actions_in_a_fixed_order() -> None:
@@ -66,21 +72,57 @@ def test_encodings() -> None:
     obs = SchedulerObservation(0.1, 0.05, 2.0, 4.0, -0.25, 0.3)
     eie = encode(obs, "eie")
     raw = encode(obs, "raw")
-    assert eie.dtype == np.float32 and eie.shape == (4,)
+    assert eie.dtype == np.float32 and eie.shape == (OBS_DIM,)
     assert eie[:2].tolist() == pytest.approx([0.5, 0.25])
     assert raw[:2].tolist() == pytest.approx([-0.5, 0.3])
     assert eie[2] == raw[2] == pytest.approx(math.log(2.0) / 2.0)
-    assert eie[3] == pytest.approx(math.log(5.0) / math.log(9.0))  # 4 cores
+    s_at = 3 + HISTORY_DEPTH
+    assert eie[s_at] == pytest.approx(math.log(5.0) / math.log(9.0))  # 4 cores
+    assert (eie[2:] == raw[2:]).all()  # both share everything after f0, f1
     lo, hi = observation_bounds()
-    # unknown values: safe defaults, inside the bounds
+    # unknown values: safe defaults, inside the bounds (a stale link, no window before)
     fresh = encode(SchedulerObservation(), "eie")
-    assert fresh.tolist() == pytest.approx([0.0, 0.0, math.log(0.01) / 2.0, 0.0])
+    floor = math.log(0.01) / 2.0
+    assert fresh.tolist() == pytest.approx(
+        [0.0, 0.0, floor, *[floor] * HISTORY_DEPTH, 0.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    )
     huge = encode(SchedulerObservation(100.0, 100.0, 1e9, 1e9, 9.0, 9.0), "raw")
     for v in (fresh, huge):
         assert (v >= lo).all() and (v <= hi).all()
     with pytest.raises(InputError, match="unknown observation encoding"):
         encode(obs, "pixels")  # type: ignore[arg-type]
-    assert SchedulerObservation.from_proto(obs.to_proto(7)) == obs
+    known = dataclasses.replace(obs, link_age_s=1.0)  # NaN is never equal to itself
+    assert SchedulerObservation.from_proto(known.to_proto(7)) == known
+
+
+def test_the_memory_of_the_windows_before_is_encoded() -> None:
+    """v3: the history, the estimate's age and the last window's outcome."""
+    last = Action(224, True, 60)
+    obs = SchedulerObservation(
+        0.1,
+        0.05,
+        2.0,
+        4.0,
+        0.0,
+        0.0,
+        bandwidth_history_mbit_s=(1.0, math.e**2),
+        link_age_s=2.5,
+        last_action=last.index,
+        last_decisions=64,
+        last_transfers=0,
+    )
+    x = encode(obs, "eie")
+    h = 3 + HISTORY_DEPTH
+    assert x[3:h].tolist() == pytest.approx([0.0, 1.0])  # 1 and e^2 Mbit/s
+    assert x[h + 1] == pytest.approx(0.5)  # half a tau old
+    assert x[h + 2 : h + 5].tolist() == pytest.approx([1.0, 0.5, 0.6])  # edge, 224 px, q60
+    assert x[h + 5 :].tolist() == pytest.approx([1.0, 0.0])
+    # a longer history than the encoder reads is cut; a shorter one is unknown
+    longer = encode(dataclasses.replace(obs, bandwidth_history_mbit_s=(1.0, 1.0, 9.0)), "eie")
+    assert longer[3:h].tolist() == pytest.approx([0.0, 0.0])
+    shorter = encode(dataclasses.replace(obs, bandwidth_history_mbit_s=(1.0,)), "eie")
+    assert shorter[4] == pytest.approx(math.log(0.01) / 2.0)
+    assert SchedulerObservation.from_proto(obs.to_proto(3)) == obs
 
 
 def test_latency_model() -> None:
@@ -140,7 +182,7 @@ def test_jpeg_size_table_format() -> None:
 
 def _random_policy(encoding: str, activation: str, seed: int = 0) -> MLPPolicy:
     rng = np.random.default_rng(seed)
-    dims = [4, 128, 128, 12]
+    dims = [OBS_DIM, 128, 128, 12]
     layers = [
         (
             rng.normal(size=(a, b)).astype(np.float32) / math.sqrt(a),
@@ -157,7 +199,7 @@ def test_mlp_policy_file_round_trip(tmp_path: Path) -> None:
     back = MLPPolicy.load(tmp_path / "p.npz")
     assert back.name == "p" and back.encoding == "raw" and back.activation == "relu"
     assert back.meta == {"note": "random"}
-    x = np.random.default_rng(1).uniform(-3, 3, size=(200, 4)).astype(np.float32)
+    x = np.random.default_rng(1).uniform(-3, 3, size=(200, OBS_DIM)).astype(np.float32)
     assert np.array_equal(back.act_batch(x), pol.act_batch(x))
     assert np.array_equal(back.outputs(x), pol.outputs(x))
     # single observations go through the same encoder as the environment's
@@ -167,9 +209,11 @@ def test_mlp_policy_file_round_trip(tmp_path: Path) -> None:
 
 def test_mlp_policy_rejects_bad_files(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="layer 0 has shape"):
-        MLPPolicy("x", [(np.zeros((5, 12), np.float32), np.zeros(12, np.float32))], "tanh", "eie")
+        MLPPolicy("x", [(np.zeros((3, 12), np.float32), np.zeros(12, np.float32))], "tanh", "eie")
     with pytest.raises(ConfigError, match="6 outputs"):
-        MLPPolicy("x", [(np.zeros((4, 6), np.float32), np.zeros(6, np.float32))], "tanh", "eie")
+        MLPPolicy(
+            "x", [(np.zeros((OBS_DIM, 6), np.float32), np.zeros(6, np.float32))], "tanh", "eie"
+        )
     (tmp_path / "bad.npz").write_bytes(b"junk")
     with pytest.raises(ConfigError, match="cannot read policy file"):
         MLPPolicy.load(tmp_path / "bad.npz")

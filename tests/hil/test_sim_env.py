@@ -243,8 +243,8 @@ def test_eval_rows_have_the_cli_keys(table: PredictionTable, traces: list[Bandwi
         "offload_ratio",
     }
     assert row["offload_ratio"] == 0.0
-    # the UP Core's 448 px latency plus the age of the newest frame (< 1/fps)
-    assert 588.0 <= row["latency_ms_mean"] <= 588.0 + 1000 / table.fps
+    # the Jetson Nano's 448 px latency plus the age of the newest frame (< 1/fps)
+    assert 709.0 <= row["latency_ms_mean"] <= 709.0 + 1000 / table.fps
 
 
 def test_latency_reward_is_minus_mean_latency(
@@ -309,8 +309,9 @@ def test_the_drone_probes_when_idle_and_measures_its_own_bandwidth() -> None:
     sim.reset(50, BandwidthTrace("1M", [0.0], [1.0]), 0.0, warmup=False)
     assert math.isnan(sim.observation(1.0).bandwidth_mbit_s)  # nothing measured yet
     r = sim.step(LOCAL_448.index, 1.0)
-    # on board there is no idle time for the complexity probe: no decision waits for it
-    assert r.latencies_s == pytest.approx([0.5] * r.n_decisions)
+    # on board there is no idle time for the complexity probe: no decision waits, c unknown
+    assert r.latencies_s == pytest.approx([0.5] * r.n_decisions) and not r.probed_complexity
+    assert math.isnan(sim.observation(1.0).complexity)
     # ... and the background link probe gave the estimator a sample of the 1 Mbit/s link
     # (upload time over the round trip minus the edge's time: below the true rate)
     b = sim.observation(1.0).bandwidth_mbit_s
@@ -319,3 +320,65 @@ def test_the_drone_probes_when_idle_and_measures_its_own_bandwidth() -> None:
     sim.step(Action(448, True, 95).index, 1.0)
     assert sim.observation(1.0).bandwidth_mbit_s == pytest.approx(b, rel=0.05)
     assert sim.last is not None and sim.last.bandwidth.samples > 10
+    # ... and while it waits for the edge the drone probes c on the window's first frame
+    assert sim.last.probed_complexity
+    first = 50 + round(5.0 * table.fps)
+    assert sim.observation(1.0).complexity == pytest.approx(table.complexity[first])
+
+
+def test_the_drone_remembers_the_windows_before_as_the_runtime() -> None:
+    """The sim keeps the onboard runtime's WindowMemory: the estimate at the window
+    starts, the last window's action, decisions and returned transfers."""
+    table = _ramp_table()
+    cfg = SimConfig(_round_latencies(), fallback=FallbackConfig(offload_deadline_s=1.0))
+    sim = DroneSim(table, cfg)
+    sim.reset(50, BandwidthTrace("1M", [0.0], [1.0]), 0.0, warmup=False)
+    first = sim.observation(1.0)
+    assert first.last_action == -1 and first.bandwidth_history_mbit_s == ()
+    r = sim.step(LOCAL_448.index, 1.0)
+    obs = sim.observation(1.0)
+    assert (obs.last_action, obs.last_decisions, obs.last_transfers) == (0, r.n_decisions, 1)
+    assert math.isnan(obs.bandwidth_history_mbit_s[0])  # nothing was known at 0 s
+    b = obs.bandwidth_mbit_s
+    edge = Action(448, True, 95)
+    r2 = sim.step(edge.index, 1.0)
+    obs2 = sim.observation(1.0)
+    assert obs2.bandwidth_history_mbit_s[0] == pytest.approx(b)
+    assert obs2.last_action == edge.index and obs2.last_transfers == r2.bandwidth.samples - 1
+    assert abs(obs2.link_age_s) < 1.0  # its last transfer came back around the boundary
+
+
+def test_labels_are_every_action_from_the_same_state(
+    table: PredictionTable, traces: list[BandwidthTrace]
+) -> None:
+    from hil.sim_env.labels import Behaviour, collect, collect_parallel
+
+    sim = SimConfig.default()
+    lab = collect(table, traces, sim, 2, 0, Behaviour(oracle=1.0, random=0.0))
+    assert lab.n == 2 * 20 and lab.qon.shape == lab.latency_s.shape == (40, N_ACTIONS)
+    assert (lab.qon[np.arange(lab.n), lab.oracle] == lab.qon.max(axis=1)).all()
+    assert (lab.obs_eie[:, 2:] == lab.obs_raw[:, 2:]).all()  # one state, two encodings
+    assert ((lab.qon >= 0) & (lab.qon <= 1)).all() and (lab.latency_s > 0).all()
+    # seeded jobs: the same rows whatever the number of processes
+    beh = Behaviour(0.5, 0.3)
+    one = collect_parallel(table, traces, sim, 2, 1, beh, workers=1, chunks=2)
+    two = collect_parallel(table, traces, sim, 2, 1, beh, workers=2, chunks=2)
+    assert np.array_equal(one.qon, two.qon) and np.array_equal(one.obs_eie, two.obs_eie)
+
+
+def test_diagnostics_against_the_oracle_from_the_same_state(
+    table: PredictionTable, traces: list[BandwidthTrace]
+) -> None:
+    from hil.sim_env.compare import best_fixed, versus_fixed_markdown, window_diagnostics
+
+    sim = SimConfig.default()
+    local = window_diagnostics(table, traces[:1], LocalPolicy(), sim, 4.0, lambda n: "all")
+    assert local["windows"] > 0 and 0.0 <= local["differ_share"] <= 1.0
+    # the oracle is the best action from the drone's state: no window costs less than 0
+    assert local["cost_per_window"] >= 0.0
+    assert all(p["mean_cost"] >= 0.0 and p["policy"] == "448/onboard" for p in local["pairs"])
+    assert local["levels"]["all"]["windows"] == local["windows"]
+    res = {"fixed:448/onboard": 0.9, "fixed:448/edge-q60": 0.95, "a3d": 0.96, "oracle": 0.99}
+    assert best_fixed(res) == ("fixed:448/edge-q60", 0.95)
+    md = versus_fixed_markdown({"synthetic": {"4": res}}, ["a3d"])
+    assert "| synthetic | 4 | 0.960 (+1.0) | 0.950 `448/edge-q60` | 0.990 |" in md

@@ -45,6 +45,7 @@ def test_train_then_eval_a_trained_policy(
         [
             *("scheduler", "train", "--table", str(table_path), "--timesteps", "300"),
             *("--envs", "2", "--train-traces", "2", "--out", str(out)),
+            *("--label-episodes", "2", "--dagger-rounds", "0", "--workers", "1"),
         ]
     )
     assert rc == 0

@@ -10,7 +10,7 @@ import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from a3d.scheduler.mlp import MLPPolicy
-from a3d.scheduler.observation import observation_bounds
+from a3d.scheduler.observation import OBS_DIM, observation_bounds
 from hil.sim_env.env import SchedulerEnv
 from hil.sim_env.export import export_policy
 from hil.sim_env.synthetic_table import make_synthetic_table
@@ -35,11 +35,11 @@ def _states(env: SchedulerEnv, n: int) -> np.ndarray:
         if trunc:
             obs, _ = env.reset()
     lo, hi = observation_bounds()
-    box = rng.uniform(lo, hi, size=(n, 4)).astype(np.float32)
+    box = rng.uniform(lo, hi, size=(n, OBS_DIM)).astype(np.float32)
     return np.concatenate([np.stack(seen), box])
 
 
-@pytest.mark.parametrize("variant", ["a3d", "a3d-noeie", "dqn"])
+@pytest.mark.parametrize("variant", ["a3d-a2c", "dqn-noeie", "dqn"])
 def test_numpy_policy_matches_sb3(table: PredictionTable, variant: str, tmp_path: Path) -> None:
     v = VARIANTS[variant]
     traces = training_traces(2)
@@ -65,12 +65,28 @@ def test_numpy_policy_matches_sb3(table: PredictionTable, variant: str, tmp_path
 
 
 def test_train_writes_curve_policy_and_summary(table: PredictionTable, tmp_path: Path) -> None:
-    cfg = TrainConfig("a3d", timesteps=400, n_envs=2, eval_every=200, seed=1)
+    cfg = TrainConfig("a3d-a2c", timesteps=400, n_envs=2, eval_every=200, seed=1)
     summary = train(cfg, table, training_traces(2), tmp_path)
     lines = (tmp_path / "curve.csv").read_text().splitlines()
     assert lines[0] == "timesteps,wall_s,episodes,train_qon,train_return,val_qon"
     assert len(lines) >= 3
     pol = MLPPolicy.load(tmp_path / "policy.npz")
-    assert pol.meta["variant"] == "a3d" and pol.meta["timesteps"] == summary["timesteps"]
+    assert pol.meta["variant"] == "a3d-a2c" and pol.meta["timesteps"] == summary["timesteps"]
     assert json.loads((tmp_path / "summary.json").read_text())["algorithm"] == "A2C"
     assert (tmp_path / "model.zip").is_file()
+    assert summary["cpu_s"] > 0 and summary["onboard_profile"] == "up_core"
+
+
+def test_oracle_recipe_learns_from_labels_and_dagger(
+    table: PredictionTable, tmp_path: Path
+) -> None:
+    """The shipped recipe, small: labelled episodes, a fit, one DAgger round."""
+    cfg = TrainConfig("a3d", label_episodes=3, dagger_rounds=1, dagger_episodes=2, workers=1)
+    summary = train(cfg, table, training_traces(2), tmp_path)
+    lines = (tmp_path / "curve.csv").read_text().splitlines()
+    assert lines[0] == "round,timesteps,wall_s,val_regret,val_qon" and len(lines) == 3
+    steps = round(100.0 / 5.0)
+    assert summary["timesteps"] == (3 + 2) * steps  # every labelled window is one row
+    pol = MLPPolicy.load(tmp_path / "policy.npz")
+    assert pol.meta["algorithm"] == "ORACLE" and pol.encoding == "eie"
+    assert [w.shape[1] for w, _ in pol.layers] == [128, 128, 12]

@@ -69,3 +69,35 @@ def test_state_is_built_from_what_was_measured() -> None:
 def test_bad_tau() -> None:
     with pytest.raises(ValueError, match="tau"):
         SchedulerRuntime(make_policy("local"), tau_s=0)
+
+
+def test_memory_of_the_windows_before() -> None:
+    """Encoder v3's history: the estimate at the previous window starts, the age of its
+    newest sample, and the last window's action, decisions and returned transfers."""
+    pol = Recorder()
+    rt = SchedulerRuntime(pol, tau_s=5.0)
+    rt.step(0)
+    first = pol.seen[-1]
+    assert first.bandwidth_history_mbit_s == ()  # no window before the first
+    assert (first.last_action, first.last_decisions, first.last_transfers) == (-1, -1, -1)
+    for _ in range(3):
+        rt.on_decision(0.1, 0.0)
+    rt.bandwidth.on_transfer(125_000, 0.5, 0.0, 3 * S)  # 2 Mbit/s, known at 3 s
+    rt.step(5 * S)
+    obs = pol.seen[-1]
+    assert math.isnan(obs.bandwidth_history_mbit_s[0])  # nothing was known at 0 s
+    assert obs.link_age_s == pytest.approx(2.0)
+    assert (obs.last_action, obs.last_decisions, obs.last_transfers) == (LOCAL_448.index, 3, 1)
+    rt.step(10 * S)  # an empty window: the estimate of 5 s ago is history now
+    obs = pol.seen[-1]
+    assert obs.bandwidth_history_mbit_s[0] == pytest.approx(2.0)
+    assert len(obs.bandwidth_history_mbit_s) == 2
+    assert (obs.last_action, obs.last_decisions, obs.last_transfers) == (
+        OFFLOAD_448_Q95.index,
+        0,
+        0,
+    )
+    assert obs.link_age_s == pytest.approx(7.0)
+    for t in (15, 20):
+        rt.step(t * S)
+    assert len(pol.seen[-1].bandwidth_history_mbit_s) == 2  # HISTORY_DEPTH
