@@ -39,6 +39,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+import gymnasium as gym
 import numpy as np
 
 from a3d.errors import ConfigError
@@ -301,7 +302,7 @@ def _train_sb3(
         return f
 
     # with workers, the environments step in their own processes (all cores)
-    fns = [make(i) for i in range(cfg.n_envs)]
+    fns: list[Callable[[], gym.Env[Any, Any]]] = [make(i) for i in range(cfg.n_envs)]
     vec = SubprocVecEnv(fns, start_method="fork") if cfg.workers > 1 else DummyVecEnv(fns)
     vec.seed(cfg.seed)
     model = _make_model(cfg, vec)

@@ -113,7 +113,7 @@ def fit(
         for i in range(0, order.numel(), cfg.batch):
             opt.zero_grad()
             loss = loss_of(order[i : i + cfg.batch])
-            loss.backward()
+            loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
         net.eval()
         # the epoch whose greedy policy loses least on the held-out rows
