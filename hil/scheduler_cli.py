@@ -142,9 +142,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         type=COUNT,
         help="oracle variants: labelled episodes per DAgger round (default: TrainConfig's)",
     )
-    tr.add_argument(
-        "--workers", type=COUNT, default=2, help="label collection processes"
-    )
+    tr.add_argument("--workers", type=COUNT, default=2, help="label collection processes")
     tr.add_argument(
         "--train-traces",
         type=COUNT,
