@@ -17,6 +17,7 @@ from typing import Any
 from a3d.cli_types import (
     CORES,
     COUNT,
+    COUNT_OR_ZERO,
     NON_NEGATIVE_S,
     POSITIVE,
     POSITIVE_S,
@@ -134,7 +135,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     tr.add_argument(
         "--dagger-rounds",
-        type=COUNT,
+        type=COUNT_OR_ZERO,
         help="oracle variants: refits on the windows the policy reaches (default: TrainConfig's)",
     )
     tr.add_argument(

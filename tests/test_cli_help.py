@@ -13,7 +13,7 @@ from a3d.cli import build_parser, main
 
 DURATION_WORDS = re.compile(
     r"timeout|interval|delay|duration|time-limit|tau|warmup|deadline|latency|period|"
-    r"episode|rtt|per-point|endurance|-time\b"
+    r"episode\b|rtt|per-point|endurance|-time\b"
 )
 UNIT_SUFFIX = re.compile(r"-(s|ms|ns)$")
 

@@ -14,7 +14,7 @@ from a3d.errors import ConfigError, InputError
 from a3d.qon import windowed_qon
 from a3d.scheduler.actions import ACTIONS, LOCAL_448, N_ACTIONS, Action
 from a3d.scheduler.latency import LatencyModel
-from a3d.scheduler.observation import Encoding, SchedulerObservation
+from a3d.scheduler.observation import OBS_DIM, Encoding, SchedulerObservation
 from a3d.scheduler.policies import (
     DynamicPolicy,
     FixedPolicy,
@@ -54,7 +54,7 @@ def test_episode_is_100_s_of_5_s_steps(
 ) -> None:
     env = SchedulerEnv(table, traces)
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (4,) and obs.dtype == np.float32
+    assert obs.shape == (OBS_DIM,) and obs.dtype == np.float32
     flags = []
     for _ in range(20):
         obs, r, term, trunc, info = env.step(1)
@@ -243,8 +243,9 @@ def test_eval_rows_have_the_cli_keys(table: PredictionTable, traces: list[Bandwi
         "offload_ratio",
     }
     assert row["offload_ratio"] == 0.0
-    # the Jetson Nano's 448 px latency plus the age of the newest frame (< 1/fps)
-    assert 709.0 <= row["latency_ms_mean"] <= 709.0 + 1000 / table.fps
+    # the onboard profile's 448 px latency plus the age of the newest frame (< 1/fps)
+    local_ms = cfg.latency.local_s(448) * 1000
+    assert local_ms <= row["latency_ms_mean"] <= local_ms + 1000 / table.fps
 
 
 def test_latency_reward_is_minus_mean_latency(
