@@ -41,7 +41,6 @@ DEFAULT_EVAL_GENERATED = 2  # plus this many routes of each family from held-out
 DEFAULT_EVAL_FRAMES = 1000
 EVAL_SEED = 1_000_003
 VAL_SEED_OFFSET = 500_000
-FRAMES_PER_ROUTE = 300  # per route and round of the rendered training stream
 WEIGHTS = input_dir("weight set")
 ROUTE_FILE = name_or_text_file("route file")
 
@@ -87,11 +86,13 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 
     tr = msub.add_parser(
         "train",
-        help="train from shards, write curves and a weight set",
-        description="Train DroNet+SPP with DroNet's hard-mined loss and beta schedule, "
-        "random resolution per batch and JPEG augmentation; export the weight set. "
-        "Without --data the training frames are rendered as training goes (a pool "
-        "refreshed from the simulated world; nothing stored), as the shipped model was.",
+        help="train (the shipped recipe, or on shards), write curves and a weight set",
+        description="Train DroNet+SPP (DroNet's loss and beta schedule, label-balanced "
+        "batches, a random resolution per batch, JPEG augmentation) and export the weight "
+        "set. Without --data this is the shipped recipe (hil.model_recipe): frames "
+        "rendered as training goes over random looks, then DAgger rounds that fly the "
+        "candidate in virtual time and train on where it went; checkpoints after every "
+        "epoch, --resume goes on after an interruption.",
     )
     tr.add_argument(
         "--data",
@@ -124,6 +125,17 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         "--val-frames", type=COUNT, default=DEFAULT_VAL_FRAMES, help="rendered validation frames"
     )
     tr.add_argument("--threads", type=COUNT, default=2, help="torch threads")
+    tr.add_argument(
+        "--preset",
+        default="shipped",
+        choices=("shipped", "short"),
+        help="recipe: the shipped one (about 2 h on 2 cores) or a minutes-long one (tests)",
+    )
+    tr.add_argument(
+        "--rounds", type=COUNT_OR_ZERO, default=None, help="DAgger rounds after round 0"
+    )
+    tr.add_argument("--resume", action="store_true", help="go on from the checkpoints in --out")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.set_defaults(func=_train)
 
     ex = msub.add_parser(
@@ -172,6 +184,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     ev.add_argument("--threads", type=COUNT, default=1, help="inference threads")
     ev.add_argument("--weights", type=WEIGHTS, help="weight-set folder (default: shipped)")
     ev.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
+    ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_eval)
 
     fc = msub.add_parser(
@@ -218,7 +231,7 @@ def _flight_check(ns: argparse.Namespace) -> int:
 
     from a3d.flight_log import FlightLogReader
     from a3d.nav.metrics import rmse_by_angle
-    from hil.world.camera import DronePose
+    from hil.model_rollouts import pose_from_state
     from hil.world.labels import labels_for
     from hil.world.route_io import load_route
 
@@ -241,12 +254,7 @@ def _flight_check(ns: argparse.Namespace) -> int:
         i = int(np.clip(np.searchsorted(stamps, d.capture_time_ns), 0, len(poses) - 1))
         if i > 0 and abs(stamps[i - 1] - d.capture_time_ns) < abs(stamps[i] - d.capture_time_ns):
             i -= 1
-        m = poses[i]
-        pose = DronePose(
-            m.position_ned_m.x, m.position_ned_m.y, m.position_ned_m.z, m.yaw_rad,
-            m.pitch_rad, m.roll_rad,
-        )  # fmt: skip
-        lab = labels_for(route, pose, s_hint_m=s_hint)
+        lab = labels_for(route, pose_from_state(poses[i]), s_hint_m=s_hint)
         s_hint = lab.s_m
         rows.append((lab.s_m, lab.steering_rad, d.steering_rad, lab.lateral_offset_m))
     a = np.array(rows)
@@ -306,9 +314,10 @@ def _info(ns: argparse.Namespace) -> int:
 
 
 def sample_config() -> Any:
-    """How the model's training and evaluation frames are placed (the world's
+    """How the model's validation and evaluation frames are placed (the world's
     :class:`~hil.world.dataset.SampleConfig` defaults: a third before obstacles, a
-    quarter on lagging flights, a fifth in bends, nose-down cruise trim)."""
+    quarter on lagging flights, a fifth in bends, nose-down cruise trim; the routes' own
+    looks). Training frames add random looks (``hil.model_recipe.TRAIN_SAMPLE``)."""
     from hil.world.dataset import SampleConfig
 
     return SampleConfig()
@@ -326,52 +335,20 @@ def route_sets(n_road: int, n_curvy: int, n_val: int, seed: int) -> tuple[list[A
     return train, val
 
 
-class RenderedFrames:
-    """A :class:`~a3d.nav.stream.FrameSource`: the world's endless frame stream."""
-
-    def __init__(self, routes: list[Any], seed: int, frames_per_route: int = FRAMES_PER_ROUTE):
-        from hil.world.dataset import stream_frames
-
-        self._frames = stream_frames(routes, seed, frames_per_route, sample_config())
-        self._desc = (
-            f"frames rendered on the fly from {len(routes)} routes "
-            f"({frames_per_route} per route and round, seed {seed})"
-        )
-
-    def take(self, n: int) -> Any:
-        import itertools
-
-        return frames_to_dataset(list(itertools.islice(self._frames, n)), self._desc)
-
-    def describe(self) -> str:
-        return self._desc
-
-
-def frames_to_dataset(frames: list[Any], where: str) -> Any:
-    import numpy as np
-
-    from a3d.nav.data import check_arrays
-
-    return check_arrays(
-        np.stack([f.image for f in frames]),
-        np.array([f.labels.steering_rad for f in frames], np.float32),
-        np.array([f.labels.collision for f in frames], np.uint8),
-        where,
-    )
-
-
 def _dataset(ns: argparse.Namespace) -> int:
     from hil.world.shards import write_dataset
 
     out: Path = ns.out
     t0 = time.monotonic()
     train, val = route_sets(ns.train_routes, ns.curvy_routes, ns.val_routes, ns.seed)
+    from hil.model_recipe import TRAIN_SAMPLE
+
     splits = [
-        ("train", train, ns.train_frames, ns.seed),
-        ("val", val, ns.val_frames, ns.seed + 1),
+        ("train", train, ns.train_frames, ns.seed, TRAIN_SAMPLE),
+        ("val", val, ns.val_frames, ns.seed + 1, sample_config()),
     ]
-    for split, routes, frames, seed in splits:
-        paths = write_dataset(out / split, routes, frames, seed, config=sample_config())
+    for split, routes, frames, seed, config in splits:
+        paths = write_dataset(out / split, routes, frames, seed, config=config)
         print(
             f"{out / split}: {frames} frames from {len(routes)} routes in {len(paths)} shards "
             f"({time.monotonic() - t0:.0f} s)"
@@ -402,23 +379,32 @@ def eval_routes(routes: list[str] | None) -> list[Any]:
     )
 
 
-def eval_frames(routes: list[str] | None, frames: int, seed: int = EVAL_SEED) -> tuple[Any, str]:
+def eval_frames(
+    routes: list[str] | None, frames: int, seed: int = EVAL_SEED, quiet: bool = True
+) -> tuple[Any, str]:
     """Held-out frames rendered on the fly (as a NavDataset) and a description of them."""
+    from a3d.progress import progress_bar
+    from hil.model_recipe import frames_to_dataset
     from hil.world.dataset import sample_frames
 
     chosen = eval_routes(routes)
-    fr = list(sample_frames(chosen, frames, seed, sample_config()))
+    fr = []
+    with progress_bar(frames, "render", unit="frame", quiet=quiet) as bar:
+        for f in sample_frames(chosen, frames, seed, sample_config()):
+            fr.append(f)
+            bar.update(1)
     data = frames_to_dataset(fr, "rendered evaluation frames")
     names = ", ".join(r.name for r in chosen)
     return data, f"{frames} frames rendered from {names} (seed {seed})"
 
 
 def train_config(ns: argparse.Namespace) -> Any:
+    """Round 0's training configuration of the chosen recipe, with the given overrides."""
     from dataclasses import replace
 
-    from a3d.nav.training import TrainConfig
+    from hil.model_recipe import PRESETS
 
-    cfg = TrainConfig(threads=ns.threads, seed=ns.seed)
+    cfg = replace(PRESETS[ns.preset].first, threads=ns.threads, seed=ns.seed)
     for field in ("epochs", "steps_per_epoch", "batch_size", "pool_size", "pool_refresh"):
         value = getattr(ns, field, None)
         if value is not None:
@@ -426,8 +412,23 @@ def train_config(ns: argparse.Namespace) -> Any:
     return cfg
 
 
-def train_rendered(cfg: Any, ns: argparse.Namespace, out: Path) -> dict[str, Any]:
-    """Train on frames rendered as training goes; validation frames rendered once."""
+def recipe_of(ns: argparse.Namespace) -> Any:
+    """The chosen recipe with the command line's overrides (round 0 and --rounds)."""
+    from dataclasses import replace
+
+    from hil.model_recipe import PRESETS
+
+    recipe = replace(PRESETS[ns.preset], first=train_config(ns))
+    if ns.rounds is not None:
+        if ns.rounds < 0:
+            raise ConfigError(f"--rounds must be >= 0, got {ns.rounds}")
+        recipe = replace(recipe, rounds=ns.rounds)
+    return recipe
+
+
+def train_rendered(ns: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """The recipe on frames rendered as training goes; validation frames rendered once."""
+    from hil.model_recipe import frames_to_dataset, run_recipe
     from hil.world.dataset import sample_frames
 
     train, val = route_sets(ns.train_routes, ns.curvy_routes, ns.val_routes, ns.seed)
@@ -437,19 +438,40 @@ def train_rendered(cfg: Any, ns: argparse.Namespace, out: Path) -> dict[str, Any
         "rendered validation frames",
     )
     print(f"{len(val_data)} validation frames rendered in {time.monotonic() - t0:.0f} s")
-    from a3d.nav.pipeline import train_and_export
-
-    return train_and_export(cfg, RenderedFrames(train, ns.seed), val_data, out)
+    return run_recipe(
+        recipe_of(ns),
+        out,
+        train,
+        val_data,
+        seed=ns.seed,
+        threads=ns.threads,
+        resume=ns.resume,
+        quiet=ns.quiet,
+    )
 
 
 def _train(ns: argparse.Namespace) -> int:
     from a3d.nav.pipeline import train_and_export
 
-    cfg = train_config(ns)
     if ns.data is None:
-        train_rendered(cfg, ns, ns.out)
+        train_rendered(ns, ns.out)
         return 0
-    train_and_export(cfg, _shards(ns.data, "train"), _shards(ns.data, "val"), ns.out)
+    cfg = train_config(ns)
+    resume = None
+    extra: dict[str, Any] = {}
+    if ns.resume:
+        from a3d.nav.checkpoint import load_checkpoint
+
+        resume, extra = load_checkpoint(ns.out)
+    train_and_export(
+        cfg,
+        _shards(ns.data, "train"),
+        _shards(ns.data, "val"),
+        ns.out,
+        resume=resume,
+        checkpoint_extra=extra,
+        quiet=ns.quiet,
+    )
     return 0
 
 
@@ -477,9 +499,9 @@ def _eval(ns: argparse.Namespace) -> int:
         data = load_shards(ns.data)
         source = ", ".join(str(p) for p in ns.data)
     else:
-        data, source = eval_frames(ns.route, ns.frames)
+        data, source = eval_frames(ns.route, ns.frames, quiet=ns.quiet)
     with load_engine(ns.engine, threads=ns.threads, weights_dir=ns.weights) as engine:
-        rows = evaluate_grid(engine, data)
+        rows = evaluate_grid(engine, data, quiet=ns.quiet)
         desc = engine.describe()
     if ns.json:
         json.dump([m.as_json() for m in rows], sys.stdout, indent=2)

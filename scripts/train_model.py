@@ -1,13 +1,12 @@
-"""Reproduce the shipped navigation model: render -> train -> export -> install.
+"""Reproduce the shipped navigation model: the recipe -> weight set -> install.
 
     .venv/bin/python scripts/train_model.py [--install] [--out artifacts/nav_model]
-        [--data artifacts/nav_dataset] [--epochs N --steps-per-epoch N]
+        [--resume] [--preset shipped|short] [any other `a3d model train` option]
 
-1. Trains with the default :class:`a3d.nav.training.TrainConfig` (seed 0, 2 threads) at
-   a lowered CPU priority, since the machine may be shared: on frames rendered as
-   training goes from the default training routes (``a3d model train`` without
-   ``--data``; nothing is stored), or on the shards of ``--data`` (made with
-   ``a3d model dataset``).
+1. Runs ``a3d model train`` (the recipe of :mod:`hil.model_recipe`: round 0 on frames
+   rendered as training goes over random looks, then DAgger rounds) at a lowered CPU
+   priority, since the machine may be shared. It checkpoints after every epoch; after
+   an interruption the same command with ``--resume`` goes on.
 2. Writes curves and the weight set to ``--out``.
 3. With ``--install``, copies the weight set into ``a3d/nav/weights/`` (what the package
    ships) and the training curve to ``docs/model_training_curve.png``.
@@ -19,21 +18,12 @@ import argparse
 import os
 import shutil
 import sys
-from dataclasses import replace
 from pathlib import Path
 
+from a3d.cli import main as a3d_main
 from a3d.nav.artifacts import MANIFEST_NAME, load_weight_set
 from a3d.nav.curves import CURVE_PNG
-from a3d.nav.pipeline import train_and_export
-from hil.model_cli import (
-    DEFAULT_CURVY_ROUTES,
-    DEFAULT_TRAIN_DIR,
-    DEFAULT_TRAIN_ROUTES,
-    DEFAULT_VAL_FRAMES,
-    DEFAULT_VAL_ROUTES,
-    train_config,
-    train_rendered,
-)
+from hil.model_cli import DEFAULT_TRAIN_DIR
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE_WEIGHTS = REPO / "a3d" / "nav" / "weights"
@@ -42,50 +32,20 @@ DOCS_CURVE = REPO / "docs" / "model_training_curve.png"
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--data", type=Path, help="train on these shards instead of rendering")
     ap.add_argument("--out", type=Path, default=DEFAULT_TRAIN_DIR)
     ap.add_argument("--install", action="store_true", help="copy into the package and docs")
-    ap.add_argument("--epochs", type=int)
-    ap.add_argument("--steps-per-epoch", type=int)
-    ap.add_argument("--batch-size", type=int)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--train-routes", type=int, default=DEFAULT_TRAIN_ROUTES)
-    ap.add_argument("--curvy-routes", type=int, default=DEFAULT_CURVY_ROUTES)
-    ap.add_argument("--val-routes", type=int, default=DEFAULT_VAL_ROUTES)
-    ap.add_argument("--val-frames", type=int, default=DEFAULT_VAL_FRAMES)
-    ap.add_argument("--pool-size", type=int)
-    ap.add_argument("--pool-refresh", type=int)
-    ap.add_argument(
-        "--resolution-weights",
-        type=float,
-        nargs=3,
-        metavar=("W112", "W224", "W448"),
-        help="share of batches drawn at 112/224/448 px",
-    )
     ap.add_argument(
         "--install-only", action="store_true", help="install the weight set in --out as it is"
     )
     ap.add_argument("--nice", type=int, default=10, help="CPU niceness increment (default 10)")
-    args = ap.parse_args(argv)
+    args, train_args = ap.parse_known_args(argv)
     if args.nice:
         os.nice(args.nice)
-    if args.install_only:
-        install(args.out)
-        return 0
-    cfg = train_config(args)
-    if args.resolution_weights:
-        cfg = replace(cfg, resolution_weights=tuple(args.resolution_weights))
-    if args.data is None:
-        train_rendered(cfg, args, args.out)
-    else:
-        train_and_export(
-            cfg,
-            sorted((args.data / "train").glob("*.npz")),
-            sorted((args.data / "val").glob("*.npz")),
-            args.out,
-        )
-    if args.install:
+    if not args.install_only:
+        rc = a3d_main(["model", "train", "--out", str(args.out), *train_args])
+        if rc != 0:
+            return rc
+    if args.install or args.install_only:
         install(args.out)
     return 0
 

@@ -130,7 +130,19 @@ class NavMetrics:
                 k: {"rmse": clean(e), "ratio": clean(r), "samples": n}
                 for k, (e, r, n) in self.by_angle.items()
             }
+            out["ratio_by_label_bin"] = [
+                {"lo_rad": lo, "hi_rad": hi, "ratio": clean(r), "n": n}
+                for lo, hi, r, n in self.ratio_by_label_bin()
+            ]
         return out
+
+    def ratio_by_label_bin(self) -> list[tuple[float, float, float, int]]:
+        """(lo, hi, mean prediction / label, samples) per bin of |label| (rad); the ratio
+        is NaN for the bin that starts at 0 and for empty bins."""
+        bins = itertools.pairwise(ANGLE_BIN_EDGES_RAD)
+        return [
+            (lo, hi, r, n) for (lo, hi), (_, r, n) in zip(bins, self.by_angle.values(), strict=True)
+        ]
 
 
 def nav_metrics(

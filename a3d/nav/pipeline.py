@@ -15,7 +15,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from torch import Tensor
 
+from a3d.nav.checkpoint import save_checkpoint
 from a3d.nav.curves import CURVE_PNG, plot, write_csv
 from a3d.nav.data import NavDataset, downscale, jpeg_roundtrip, load_shards
 from a3d.nav.engines import NavEngine
@@ -23,7 +25,8 @@ from a3d.nav.export import export_weight_set
 from a3d.nav.metrics import NavMetrics, nav_metrics
 from a3d.nav.preprocess import RESOLUTIONS_PX
 from a3d.nav.stream import FrameSource
-from a3d.nav.training import EpochRecord, TrainConfig, train
+from a3d.nav.training import EpochRecord, StepRecord, TrainConfig, TrainState, train
+from a3d.progress import progress_bar
 
 EVAL_QUALITIES: tuple[int, ...] = (0, 95, 60, 10)  # 0 = raw
 
@@ -34,9 +37,20 @@ def train_and_export(
     val_data: Sequence[str | Path] | NavDataset | None,
     out_dir: str | Path,
     log: Callable[[str], None] = print,
+    *,
+    resume: TrainState | None = None,
+    init_state: dict[str, Tensor] | None = None,
+    checkpoint_extra: dict[str, Any] | None = None,
+    quiet: bool = False,
 ) -> dict[str, Any]:
     """Train (from shards, a dataset or a frame source), write curves (CSV, PNG) and the
-    weight set into ``out_dir``."""
+    weight set into ``out_dir``.
+
+    A checkpoint goes to ``out_dir`` after every epoch (with ``checkpoint_extra``);
+    ``resume`` (from :func:`a3d.nav.checkpoint.load_checkpoint`) goes on from one.
+    ``init_state`` starts from trained weights. A progress bar (loss, ETA) runs on a
+    terminal unless ``quiet``; each epoch is logged with its ETA either way.
+    """
     out = Path(out_dir)
     t_load = time.monotonic()
     train_shards: list[str] = []
@@ -69,20 +83,57 @@ def train_and_export(
     t0 = time.monotonic()
     cpu0 = time.process_time()
     load1 = _load_average()
+    total = cfg.epochs * cfg.steps_per_epoch
+    first = resume.step if resume is not None else 0
+    before = dict(checkpoint_extra or {})
+    if resume is not None:
+        log(f"resuming at step {first} of {total}")
+    spent_before = (
+        float(before.pop("train_minutes", 0.0)),
+        float(before.pop("train_cpu_minutes", 0.0)),
+    )
+
+    def minutes_so_far() -> tuple[float, float]:
+        return (
+            spent_before[0] + (time.monotonic() - t0) / 60,
+            spent_before[1] + (time.process_time() - cpu0) / 60,
+        )
 
     def on_epoch(e: EpochRecord) -> None:
         vals = "  ".join(
             f"{m.resolution}px rmse {m.rmse:.3f} f1 {m.collision_f1:.2f}" for m in e.val
         )
+        done = (e.epoch + 1) * cfg.steps_per_epoch
+        elapsed = time.monotonic() - t0
+        eta = elapsed / max(done - first, 1) * (total - done)
         log(
             f"epoch {e.epoch + 1}/{cfg.epochs}: train {e.train_loss:.4f} "
-            f"val {e.val_loss:.4f}  {vals}  ({time.monotonic() - t0:.0f} s, "
+            f"val {e.val_loss:.4f}  {vals}  ({elapsed:.0f} s, ETA {eta / 60:.1f} min, "
             f"load average {_load_average():.1f})"
         )
 
-    model, history = train(cfg, data, val, on_epoch)
-    minutes = (time.monotonic() - t0) / 60
-    cpu_minutes = (time.process_time() - cpu0) / 60
+    def on_checkpoint(state: TrainState) -> None:
+        wall, cpu = minutes_so_far()
+        save_checkpoint(state, out, {**before, "train_minutes": wall, "train_cpu_minutes": cpu})
+
+    with progress_bar(total, "train", unit="step", quiet=quiet, initial=first) as bar:
+
+        def on_step(rec: StepRecord) -> None:
+            bar.update(1)
+            if rec.step % 10 == 0:
+                bar.set_postfix(loss=f"{rec.loss:.4f}", px=rec.resolution_px, refresh=False)
+
+        model, history = train(
+            cfg,
+            data,
+            val,
+            on_epoch,
+            on_step=on_step,
+            on_checkpoint=on_checkpoint,
+            resume=resume,
+            init_state=init_state,
+        )
+    minutes, cpu_minutes = minutes_so_far()
     write_csv(history, out)
     plot(history, out / CURVE_PNG)
     info = {
@@ -120,6 +171,7 @@ def evaluate_grid(
     data: NavDataset,
     resolutions: Sequence[int] = RESOLUTIONS_PX,
     qualities: Sequence[int] = EVAL_QUALITIES,
+    quiet: bool = False,
 ) -> list[NavMetrics]:
     """Metrics for every resolution x JPEG quality, through the given engine.
 
@@ -127,15 +179,18 @@ def evaluate_grid(
     (0 = raw) and run through ``engine.infer_resized``, i.e. the deployed path.
     """
     rows: list[NavMetrics] = []
-    for r in resolutions:
-        small = [downscale(im, r) for im in data.images]
-        for q in qualities:
-            steer = np.empty(len(data), np.float64)
-            prob = np.empty(len(data), np.float64)
-            for i, im in enumerate(small):
-                out = engine.infer_resized(jpeg_roundtrip(im, q))
-                steer[i], prob[i] = out.steering_rad, out.collision_prob
-            rows.append(nav_metrics(r, q, steer, data.steering_rad, prob, data.collision))
+    cells = len(resolutions) * len(qualities) * len(data)
+    with progress_bar(cells, "eval", unit="frame", quiet=quiet) as bar:
+        for r in resolutions:
+            small = [downscale(im, r) for im in data.images]
+            for q in qualities:
+                steer = np.empty(len(data), np.float64)
+                prob = np.empty(len(data), np.float64)
+                for i, im in enumerate(small):
+                    out = engine.infer_resized(jpeg_roundtrip(im, q))
+                    steer[i], prob[i] = out.steering_rad, out.collision_prob
+                bar.update(len(data))
+                rows.append(nav_metrics(r, q, steer, data.steering_rad, prob, data.collision))
     return rows
 
 

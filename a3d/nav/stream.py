@@ -14,6 +14,7 @@ source's frames from its own seed, so a run repeats exactly.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
@@ -39,8 +40,15 @@ class FramePool:
     """``size`` frames drawn from ``source``, ``refresh`` of them replaced per batch."""
 
     def __init__(
-        self, source: FrameSource, size: int, refresh: int, rng: np.random.Generator
+        self,
+        source: FrameSource,
+        size: int,
+        refresh: int,
+        rng: np.random.Generator,
+        initial: NavDataset | None = None,
     ) -> None:
+        """``initial``: the frames the pool held when a run stopped (it resumes with
+        them instead of taking ``size`` new ones)."""
         if size < 1 or refresh < 0 or refresh > size:
             raise ConfigError(
                 f"frame pool: need 1 <= size and 0 <= refresh <= size, got {size}, {refresh}"
@@ -48,7 +56,7 @@ class FramePool:
         self.source = source
         self.refresh = refresh
         self.rng = rng
-        self.data = source.take(size)
+        self.data = source.take(size) if initial is None else initial
         if len(self.data) != size or self.data.images.shape[1:] != (
             SOURCE_RESOLUTION_PX,
             SOURCE_RESOLUTION_PX,
@@ -62,8 +70,13 @@ class FramePool:
     def __len__(self) -> int:
         return len(self.data)
 
-    def batch_index(self, batch_size: int) -> npt.NDArray[np.int64]:
-        """Refresh the pool, then choose a batch (without repeats) from it."""
+    def batch_index(
+        self,
+        batch_size: int,
+        weigh: Callable[[npt.NDArray[np.float32]], npt.NDArray[np.float64]] | None = None,
+    ) -> npt.NDArray[np.int64]:
+        """Refresh the pool, then choose a batch (without repeats) from it; ``weigh``
+        maps the pool's steering labels to the probabilities of drawing each frame."""
         if self.refresh:
             slots = self.rng.choice(len(self.data), size=self.refresh, replace=False)
             fresh = self.source.take(self.refresh)
@@ -71,4 +84,5 @@ class FramePool:
             self.data.steering_rad[slots] = fresh.steering_rad
             self.data.collision[slots] = fresh.collision
             self.frames_seen += self.refresh
-        return self.rng.choice(len(self.data), size=batch_size, replace=False).astype(np.int64)
+        p = None if weigh is None else weigh(self.data.steering_rad)
+        return self.rng.choice(len(self.data), size=batch_size, replace=False, p=p).astype(np.int64)

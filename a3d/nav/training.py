@@ -13,7 +13,17 @@ epochs (``e = 100 * step / total_steps``), so the phases keep their proportions.
 
 Each batch is drawn at one random resolution (448/224/112), downscaled from the
 448 px renders with the runtime's interpolation and JPEG-augmented (:mod:`a3d.nav.data`).
-No wall clock inside: a run is a fixed number of steps and repeats with its seed.
+
+Straights must not drown the bends: with ``label_balance`` > 0 the samples of a batch
+are drawn with probabilities ``(1 / frequency of their |steering| bin) ** label_balance``
+(capped at ``balance_cap`` times the mean), so at 1 every bin is drawn about equally
+often (:func:`balanced_probabilities`). ``hard_mining`` off replaces DroNet's k
+schedule by the plain mean over the batch.
+
+No wall clock inside: a run is a fixed number of steps and repeats with its seed. At
+the end of every epoch ``on_checkpoint`` gets a :class:`TrainState` (weights, optimiser,
+random generators, history, the frame pool); ``train(..., resume=state)`` goes on from
+it and gives the same run as if it had not stopped.
 """
 
 from __future__ import annotations
@@ -21,6 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
@@ -28,7 +39,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from a3d.nav.data import AugmentConfig, NavDataset, downscale, jpeg_roundtrip, make_batch
-from a3d.nav.metrics import NavMetrics, nav_metrics
+from a3d.nav.metrics import ANGLE_BIN_EDGES_RAD, NavMetrics, nav_metrics
 from a3d.nav.model import DroNetSPP, PreActResidualBlock
 from a3d.nav.preprocess import RESOLUTIONS_PX, to_unit_float
 from a3d.nav.stream import FramePool, FrameSource
@@ -83,6 +94,13 @@ class TrainConfig:
     resolution_weights: tuple[float, ...] = (1.0, 1.0, 1.0)
     k_mse_min: int = 10
     k_bce_min: int = 5
+    hard_mining: bool = True  # DroNet's k schedule; False: every sample of the batch counts
+    # DroNet epoch (of its 100) the run's schedule starts at: a fine-tuning round of a
+    # trained model starts at 100 (collision loss at full weight, k at its minimum).
+    dronet_epoch_start: float = 0.0
+    label_balance: float = 0.0  # 0: uniform batches; 1: every |steering| bin alike
+    balance_edges_rad: tuple[float, ...] = ANGLE_BIN_EDGES_RAD
+    balance_cap: float = 6.0  # no sample drawn more than this times the mean probability
     seed: int = 0
     threads: int = 2
     val_samples: int = 400
@@ -122,6 +140,40 @@ class TrainHistory:
     frames_seen: int = 0  # distinct training frames the run drew its batches from
 
 
+def balanced_probabilities(
+    steering_rad: np.ndarray, edges: tuple[float, ...], strength: float, cap: float
+) -> np.ndarray:
+    """Probabilities of drawing each sample: ``(1 / n_bin) ** strength`` by |steering|
+    bin (``edges``; beyond the last edge counts as the last bin), capped at ``cap`` times
+    the mean and normalised. ``strength`` 0 gives uniform probabilities."""
+    n = len(steering_rad)
+    if n == 0:
+        raise ValueError("no samples to draw from")
+    inner = np.asarray(edges[1:-1], dtype=np.float64)
+    bins = np.searchsorted(inner, np.abs(np.asarray(steering_rad, np.float64)), side="right")
+    counts = np.bincount(bins, minlength=len(edges) - 1).astype(np.float64)
+    w = counts[bins] ** -float(strength)
+    w /= w.mean()
+    w = np.minimum(w, cap)
+    return np.asarray(w / w.sum(), dtype=np.float64)
+
+
+@dataclass
+class TrainState:
+    """Everything a run needs to go on after ``step`` steps (see :func:`train`)."""
+
+    step: int
+    model: dict[str, Tensor]
+    optimizer: dict[str, Any]
+    numpy_rng: dict[str, Any]
+    torch_rng: Tensor
+    history: TrainHistory
+    order: np.ndarray  # the permutation a fixed dataset is walked in, and where
+    cursor: int
+    pool: NavDataset | None = None  # the frame pool's frames (training on a source)
+    pool_frames_seen: int = 0  # frames taken from the source so far
+
+
 def predict(
     model: DroNetSPP, gray: np.ndarray, batch_size: int = 64
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -155,18 +207,36 @@ def _l2_penalty(model: DroNetSPP) -> Tensor:
     return total
 
 
+def _lr(cfg: TrainConfig, step: int, total: int) -> float:
+    cosine = 0.5 * (1 + math.cos(math.pi * step / total))
+    return cfg.lr * (cfg.lr_final_fraction + (1 - cfg.lr_final_fraction) * cosine)
+
+
+def _dronet_epoch(cfg: TrainConfig, step: int, total: int) -> float:
+    e0 = cfg.dronet_epoch_start
+    return e0 + (DRONET_EPOCHS - e0) * step / total
+
+
 def train(
     cfg: TrainConfig,
     train_data: NavDataset | FrameSource,
     val_data: NavDataset | None = None,
     on_epoch: Callable[[EpochRecord], None] | None = None,
+    *,
+    on_step: Callable[[StepRecord], None] | None = None,
+    on_checkpoint: Callable[[TrainState], None] | None = None,
+    resume: TrainState | None = None,
+    init_state: dict[str, Tensor] | None = None,
 ) -> tuple[DroNetSPP, TrainHistory]:
-    """Train from scratch; returns the model (eval mode, contiguous) and its history.
+    """Train; returns the model (eval mode, contiguous) and its history.
 
     ``train_data`` is a fixed dataset (batches walk through seeded permutations of it)
     or a :class:`~a3d.nav.stream.FrameSource` (batches come from a
     :class:`~a3d.nav.stream.FramePool` of ``cfg.pool_size`` frames refreshed by
-    ``cfg.pool_refresh`` new ones per step).
+    ``cfg.pool_refresh`` new ones per step). ``init_state`` starts from trained weights
+    instead of DroNet's initialisation (a fine-tuning round). ``resume`` goes on from a
+    state ``on_checkpoint`` was given; a source must then continue where it stood
+    (its first ``state.pool_frames_seen`` frames already taken).
     """
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
@@ -174,6 +244,8 @@ def train(
     weights = np.asarray(cfg.resolution_weights, dtype=np.float64)
     weights /= weights.sum()
     model = DroNetSPP(dropout=cfg.dropout).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+    if init_state is not None:
+        model.load_state_dict(init_state)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     total = cfg.epochs * cfg.steps_per_epoch
     history = TrainHistory()
@@ -192,17 +264,39 @@ def train(
     else:
         if cfg.pool_size < cfg.batch_size:
             raise ValueError(f"pool_size {cfg.pool_size} is below the batch size")
-        pool = FramePool(train_data, cfg.pool_size, cfg.pool_refresh, rng)
+        initial = resume.pool if resume is not None else None
+        pool = FramePool(train_data, cfg.pool_size, cfg.pool_refresh, rng, initial=initial)
         data = pool.data
     order = rng.permutation(len(data))
     cursor = 0
-    for epoch in range(cfg.epochs):
+    first_epoch = 0
+    weigh: Callable[[np.ndarray], np.ndarray] | None = None
+    if cfg.label_balance > 0:
+
+        def weigh(steering: np.ndarray) -> np.ndarray:
+            edges, strength = cfg.balance_edges_rad, cfg.label_balance
+            return balanced_probabilities(steering, edges, strength, cfg.balance_cap)
+
+    if resume is not None:
+        model.load_state_dict(resume.model)
+        opt.load_state_dict(resume.optimizer)
+        rng.bit_generator.state = resume.numpy_rng
+        torch.set_rng_state(resume.torch_rng)
+        history = resume.history
+        order, cursor = resume.order, resume.cursor
+        if pool is not None:
+            pool.frames_seen = resume.pool_frames_seen
+        first_epoch = resume.step // cfg.steps_per_epoch
+    for epoch in range(first_epoch, cfg.epochs):
         model.train()
         losses = []
         for _ in range(cfg.steps_per_epoch):
             step = len(history.steps)
             if pool is not None:
-                index = pool.batch_index(cfg.batch_size)
+                index = pool.batch_index(cfg.batch_size, weigh)
+            elif weigh is not None:
+                p = weigh(data.steering_rad)
+                index = rng.choice(len(data), size=cfg.batch_size, replace=False, p=p)
             else:
                 if cursor + cfg.batch_size > len(order):
                     order, cursor = rng.permutation(len(data)), 0
@@ -210,14 +304,12 @@ def train(
                 cursor += cfg.batch_size
             r = int(rng.choice(cfg.resolutions_px, p=weights))
             x, s, c = make_batch(data, index, r, rng, cfg.augment)
-            e = DRONET_EPOCHS * step / total
+            e = _dronet_epoch(cfg, step, total)
             beta = dronet_beta(e)
-            k_mse = dronet_k(e, cfg.batch_size, cfg.k_mse_min)
-            k_bce = dronet_k(e, cfg.batch_size, cfg.k_bce_min)
-            lr = cfg.lr * (
-                cfg.lr_final_fraction
-                + (1 - cfg.lr_final_fraction) * 0.5 * (1 + math.cos(math.pi * step / total))
-            )
+            b = cfg.batch_size
+            k_mse = dronet_k(e, b, cfg.k_mse_min) if cfg.hard_mining else b
+            k_bce = dronet_k(e, b, cfg.k_bce_min) if cfg.hard_mining else b
+            lr = _lr(cfg, step, total)
             for group in opt.param_groups:
                 group["lr"] = lr
             xt = torch.from_numpy(x).contiguous(memory_format=torch.channels_last)
@@ -233,6 +325,8 @@ def train(
             )
             history.steps.append(rec)
             losses.append(rec.loss)
+            if on_step is not None:
+                on_step(rec)
         val_metrics: tuple[NavMetrics, ...] = ()
         val_loss = math.nan
         if val is not None:
@@ -246,6 +340,21 @@ def train(
             history.frames_seen = pool.frames_seen
         if on_epoch is not None:
             on_epoch(record)
+        if on_checkpoint is not None:
+            on_checkpoint(
+                TrainState(
+                    step=len(history.steps),
+                    model={k: v.detach().clone() for k, v in model.state_dict().items()},
+                    optimizer=opt.state_dict(),
+                    numpy_rng=dict(rng.bit_generator.state),
+                    torch_rng=torch.get_rng_state(),
+                    history=history,
+                    order=order,
+                    cursor=cursor,
+                    pool=pool.data if pool is not None else None,
+                    pool_frames_seen=pool.frames_seen if pool is not None else 0,
+                )
+            )
     model = model.eval().to(memory_format=torch.contiguous_format)
     return model, history
 

@@ -19,6 +19,8 @@ from numpy.typing import NDArray
 from a3d.errors import ConfigError
 from hil.world.route import Route, TextureSpec
 
+MAX_STRENGTH = 1.5
+
 
 @dataclass(frozen=True)
 class Appearance:
@@ -43,26 +45,37 @@ class Appearance:
 
     @staticmethod
     def sample(rng: np.random.Generator, strength: float = 1.0) -> Appearance:
-        """A random but plausible daylight look; ``strength`` 0 gives the default."""
-        k = float(np.clip(strength, 0.0, 1.0))
+        """A random but plausible daylight look; ``strength`` 0 gives the default.
 
-        def around(centre: float, spread: float) -> float:
-            return centre + k * float(rng.uniform(-spread, spread))
+        Up to 1 the spreads grow with ``strength`` (at 1: gain 0.65-1.35, haze 40-600 m,
+        blur 0-1.3 px, noise 0-6 grey levels, ...); above it, up to
+        :data:`MAX_STRENGTH`, they keep growing (at 1.5: gain 0.47-1.53, haze 20-1200 m,
+        blur 0-2 px, noise 0-9) for training frames that span more than the test looks.
+        The draws are the same for every strength, so a seed gives the same look shape.
+        """
+        k = float(np.clip(strength, 0.0, MAX_STRENGTH))
 
-        haze = float(np.exp(rng.uniform(np.log(40.0), np.log(600.0)))) if k > 0 else 150.0
+        def around(
+            centre: float, spread: float, lo: float = -math.inf, hi: float = math.inf
+        ) -> float:
+            return float(np.clip(centre + k * float(rng.uniform(-spread, spread)), lo, hi))
+
+        widen = math.log(4.0) * max(k - 1.0, 0.0)
+        log_haze = rng.uniform(np.log(40.0) - widen, np.log(600.0) + widen)
+        haze = float(np.exp(log_haze)) if k > 0 else 150.0
         return Appearance(
             gain=around(1.0, 0.35),
             contrast=around(1.0, 0.3),
             gamma=around(1.0, 0.25),
-            sky_horizon=around(0.82, 0.12),
-            sky_zenith=around(0.62, 0.2),
+            sky_horizon=around(0.82, 0.12, 0.0, 1.0),
+            sky_zenith=around(0.62, 0.2, 0.0, 1.0),
             haze_m=haze if k > 0 else 150.0,
             sun_azimuth_rad=float(rng.uniform(0.0, 2.0 * math.pi)) if k > 0 else 2.4,
-            sun_elevation_rad=around(0.8, 0.5),
-            ambient=around(0.55, 0.2),
+            sun_elevation_rad=around(0.8, 0.5, 0.05, 1.55),
+            ambient=around(0.55, 0.2, 0.0, 1.0),
             blur_px=k * float(rng.uniform(0.0, 1.3)),
             noise=k * float(rng.uniform(0.0, 6.0)),
-            auto_exposure=k * float(rng.uniform(0.0, 0.8)),
+            auto_exposure=min(k * float(rng.uniform(0.0, 0.8)), 1.0),
             exposure_target=around(0.45, 0.08),
         )
 

@@ -17,7 +17,7 @@ seeds (:func:`~hil.world.generator.evaluation_routes`) plus ``campus`` and ``coa
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,6 +29,7 @@ from hil.world.appearance import Appearance, vary_textures
 from hil.world.camera import DEFAULT_ALTITUDE_M, CameraConfig, DronePose
 from hil.world.geometry import wrap_angle
 from hil.world.labels import LabelConfig, Labels, labels_for, steering_label
+from hil.world.looks import random_look
 from hil.world.renderer import Renderer
 from hil.world.route import Route
 from hil.world.route_io import load_route
@@ -63,9 +64,18 @@ class SampleConfig:
     near_obstacle_frac: float = 0.35  # frames placed 1-10 m before an obstacle in reach
     flown_frac: float = 0.25  # frames on simulated lagging flights
     bend_frac: float = 0.2  # frames on an arc or up to the far look-ahead before it
-    appearance_strength: float = 1.0  # 0: the default look for every frame
+    appearance_strength: float = 1.0  # 0: the default look for every frame (max 1.5)
     texture_variants: int = 2  # looks of the ground per route (each re-rasterises the map)
     texture_strength: float = 1.0
+    # Share of the route variants whose look is drawn over the whole route schema
+    # (hil.world.looks.random_look) instead of the route's own look or a perturbation.
+    random_look_frac: float = 0.0
+    # Frames at poses a model's own flights visited (DAgger; ``visited`` of
+    # sample_frames), on the routes that have such poses; the other placements share
+    # the rest in their proportions. Jittered by these sigmas.
+    visited_frac: float = 0.0
+    visited_lateral_sigma_m: float = 0.15
+    visited_heading_sigma_rad: float = 0.05
 
     def __post_init__(self) -> None:
         shares = (self.near_obstacle_frac, self.flown_frac, self.bend_frac)
@@ -74,6 +84,15 @@ class SampleConfig:
                 "dataset: near_obstacle_frac, flown_frac and bend_frac must be >= 0 and sum "
                 f"to at most 1, got {shares}"
             )
+        for name in ("random_look_frac", "visited_frac"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(
+                    f"dataset: {name} must be within [0, 1], got {getattr(self, name)}"
+                )
+
+
+# How a frame was placed (Frame.placement), in SampleConfig's order.
+PLACEMENTS: tuple[str, ...] = ("obstacle", "flown", "bend", "anywhere", "visited")
 
 
 @dataclass(frozen=True)
@@ -84,6 +103,7 @@ class Frame:
     route: str
     texture_variant: int
     appearance: Appearance
+    placement: str = "anywhere"  # one of PLACEMENTS
 
 
 @dataclass
@@ -92,6 +112,7 @@ class _Job:
     variant: int
     seed: int
     n: int
+    visited: Sequence[DronePose] = ()
     renderer: Renderer | None = field(default=None, repr=False)
 
 
@@ -231,27 +252,52 @@ def _bend_s(route: Route, rng: np.random.Generator, before_m: float) -> float | 
     return a.s0_m - before_m + float(rng.uniform(0.0, a.length_m + before_m))
 
 
-def _plan(job: _Job, cfg: SampleConfig, labels: LabelConfig) -> list[tuple[DronePose, int]]:
-    """Poses for one (route, variant), sorted along the route (the map cache follows)."""
+def _visited_pose(
+    route: Route, poses: Sequence[DronePose], rng: np.random.Generator, cfg: SampleConfig
+) -> tuple[float, DronePose]:
+    """One of a flight's visited poses, moved sideways and turned a little."""
+    v = poses[int(rng.integers(len(poses)))]
+    s = route.project(v.north_m, v.east_m).s_m
+    rn, re = route.pose_at(s).right
+    lat = float(rng.normal(0.0, cfg.visited_lateral_sigma_m))
+    yaw = v.yaw_rad + float(rng.normal(0.0, cfg.visited_heading_sigma_rad))
+    pose = DronePose(
+        v.north_m + lat * rn,
+        v.east_m + lat * re,
+        v.down_m,
+        wrap_angle(yaw),
+        v.pitch_rad,
+        v.roll_rad,
+    )
+    return s, pose
+
+
+def _plan(job: _Job, cfg: SampleConfig, labels: LabelConfig) -> list[tuple[DronePose, int, int]]:
+    """(pose, frame seed, placement) for one (route, variant), sorted along the route (the
+    map cache follows)."""
     rng = np.random.default_rng([job.seed, 1])
     route = job.route
     hw = route.half_width_m
     tall = _reachable_obstacles(route, cfg.altitude_m, cfg.max_lateral_frac * hw)
-    kinds = rng.choice(
-        4,
-        size=job.n,
-        p=[
-            cfg.near_obstacle_frac if tall else 0.0,
-            cfg.flown_frac,
-            cfg.bend_frac,
-            1.0 - cfg.flown_frac - cfg.bend_frac - (cfg.near_obstacle_frac if tall else 0.0),
-        ],
-    )
+    shares = [
+        cfg.near_obstacle_frac if tall else 0.0,
+        cfg.flown_frac,
+        cfg.bend_frac,
+    ]
+    shares.append(1.0 - sum(shares))
+    visited = cfg.visited_frac if job.visited else 0.0
+    if visited > 0.0:  # only then a fifth kind: the default streams stay as they were
+        shares = [(1.0 - visited) * x for x in shares] + [visited]
+    kinds = rng.choice(len(shares), size=job.n, p=shares)
     flown = lagging_flight(
         route, np.random.default_rng([job.seed, 7]), int(np.sum(kinds == 1)), labels
     )
-    poses: list[tuple[float, DronePose]] = []
+    visit_rng = np.random.default_rng([job.seed, 11])
+    poses: list[tuple[float, DronePose, int]] = []
     for kind in kinds:
+        if kind == 4:
+            poses.append((*_visited_pose(route, job.visited, visit_rng, cfg), 4))
+            continue
         alt = cfg.altitude_m + float(rng.uniform(-1.0, 1.0)) * cfg.altitude_jitter_m
         if kind == 1:
             s, fp = flown.pop()
@@ -266,6 +312,7 @@ def _plan(job: _Job, cfg: SampleConfig, labels: LabelConfig) -> list[tuple[Drone
                         fp.pitch_rad + float(rng.normal(0.0, 0.5 * cfg.attitude_sigma_rad)),
                         fp.roll_rad + float(rng.normal(0.0, 0.5 * cfg.attitude_sigma_rad)),
                     ),
+                    1,
                 )
             )
             continue
@@ -300,9 +347,21 @@ def _plan(job: _Job, cfg: SampleConfig, labels: LabelConfig) -> list[tuple[Drone
             float(rng.normal(0.0, cfg.attitude_sigma_rad)) - trim,
             float(rng.normal(0.0, cfg.attitude_sigma_rad)),
         )
-        poses.append((s, pose))
+        poses.append((s, pose, int(kind)))
     poses.sort(key=lambda sp: sp[0])
-    return [(pose, int(rng.integers(0, 2**31 - 1))) for _, pose in poses]
+    return [(pose, int(rng.integers(0, 2**31 - 1)), kind) for _, pose, kind in poses]
+
+
+def _look(job: _Job, cfg: SampleConfig) -> Route:
+    """The route as variant ``job.variant`` looks: its own look (variant 0), perturbed
+    textures, or (a ``random_look_frac`` share of the variants) a random look."""
+    if cfg.random_look_frac > 0.0:
+        look_rng = np.random.default_rng([job.seed, 5])
+        if look_rng.random() < cfg.random_look_frac:
+            return random_look(job.route, look_rng)
+    if job.variant > 0:
+        return vary_textures(job.route, np.random.default_rng([job.seed, 3]), cfg.texture_strength)
+    return job.route
 
 
 def sample_frames(
@@ -312,21 +371,27 @@ def sample_frames(
     config: SampleConfig | None = None,
     camera: CameraConfig | None = None,
     labels: LabelConfig | None = None,
+    visited: Mapping[str, Sequence[DronePose]] | None = None,
+    skip: int = 0,
 ) -> Iterator[Frame]:
     """``n_frames`` labelled frames spread over ``routes`` by length (see module doc).
 
     Frames come grouped a few routes at a time, in increasing arc length within each
-    route (so the map cache is reused); shuffle before training.
+    route (so the map cache is reused); shuffle before training. ``visited`` (route
+    name -> poses a model's flights went through) adds ``config.visited_frac`` of frames
+    there. The first ``skip`` frames are planned but neither rendered nor yielded: the
+    sequence resumes where a run that took ``skip`` frames stopped.
     """
     if n_frames < 0:
         raise ConfigError(f"dataset: n_frames must be >= 0, got {n_frames}")
     cfg = config or SampleConfig()
     cam = camera or CameraConfig()
     rs = as_routes(routes)
+    seen = visited or {}
     variants = max(1, cfg.texture_variants)
     counts = _allocate(n_frames, [r.length_m for r in rs for _ in range(variants)])
     jobs = [
-        _Job(r, v, seed * 1_000_003 + i * 97 + v, counts[i * variants + v])
+        _Job(r, v, seed * 1_000_003 + i * 97 + v, counts[i * variants + v], seen.get(r.name, ()))
         for i, r in enumerate(rs)
         for v in range(variants)
     ]
@@ -334,29 +399,36 @@ def sample_frames(
     rng = np.random.default_rng([seed, 2])
     for g0 in range(0, len(jobs), _ACTIVE_ROUTES):
         group = jobs[g0 : g0 + _ACTIVE_ROUTES]
-        plans = []
-        for j in group:
-            look = j.route
-            if j.variant > 0:
-                look = vary_textures(
-                    j.route, np.random.default_rng([j.seed, 3]), cfg.texture_strength
-                )
-            j.renderer = Renderer(look, cam, texture_seed=j.seed % (2**31), noise_seed=j.seed)
-            plans.append(_plan(j, cfg, labels or LabelConfig()))
-        # Round-robin over the group's routes, each in its own arc-length order.
-        order = np.concatenate([np.full(len(p), k) for k, p in enumerate(plans)])
-        rng.shuffle(order)
+        size = sum(j.n for j in group)
+        order = np.concatenate([np.full(j.n, k) for k, j in enumerate(group)])
+        rng.shuffle(order)  # round-robin over the group's routes
+        if skip >= size:
+            skip -= size
+            continue
+        plans = [_plan(j, cfg, labels or LabelConfig()) for j in group]
         cursor = [0] * len(group)
         for k in order:
             j = group[int(k)]
-            pose, frame_seed = plans[int(k)][cursor[int(k)]]
+            pose, frame_seed, kind = plans[int(k)][cursor[int(k)]]
             cursor[int(k)] += 1
+            if skip > 0:
+                skip -= 1
+                continue
+            if j.renderer is None:
+                j.renderer = Renderer(
+                    _look(j, cfg), cam, texture_seed=j.seed % (2**31), noise_seed=j.seed
+                )
             look_rng = np.random.default_rng([frame_seed, 4])
             ap = Appearance.sample(look_rng, cfg.appearance_strength)
-            assert j.renderer is not None
             img = j.renderer.render(pose, ap, frame_seed)
             yield Frame(
-                img, labels_for(j.route, pose, config=labels), pose, j.route.name, j.variant, ap
+                img,
+                labels_for(j.route, pose, config=labels),
+                pose,
+                j.route.name,
+                j.variant,
+                ap,
+                PLACEMENTS[kind],
             )
         for j in group:
             j.renderer = None  # free the map caches before the next group
@@ -369,10 +441,13 @@ def stream_frames(
     config: SampleConfig | None = None,
     camera: CameraConfig | None = None,
     labels: LabelConfig | None = None,
+    visited: Mapping[str, Sequence[DronePose]] | None = None,
+    skip: int = 0,
 ) -> Iterator[Frame]:
     """An endless :func:`sample_frames`: round after round, every route in a seeded
     order, a few at a time, ``frames_per_route`` fresh frames each (new poses, looks and
-    texture variants every round). For training on frames nobody stored."""
+    texture variants every round). For training on frames nobody stored; ``skip``
+    resumes the stream after its first ``skip`` frames without rendering them."""
     rs = as_routes(routes)
     rng = np.random.default_rng([seed, 9])
     while True:
@@ -381,4 +456,10 @@ def stream_frames(
             group = [rs[int(i)] for i in order[g0 : g0 + _ACTIVE_ROUTES]]
             n = frames_per_route * len(group)
             group_seed = int(rng.integers(0, 2**31 - 1))
-            yield from sample_frames(group, n, group_seed, config, camera, labels)
+            if skip >= n:
+                skip -= n
+                continue
+            yield from sample_frames(
+                group, n, group_seed, config, camera, labels, visited, skip=skip
+            )
+            skip = 0

@@ -64,20 +64,33 @@ TEXTURE_DEFAULTS: dict[str, dict[str, float]] = {
 }
 
 
+# The range every texture parameter may take in a route file (inclusive bounds).
+TEXTURE_RANGES: dict[str, tuple[float, float]] = {
+    "brightness": (0.0, 1.0),
+    "variation": (0.0, 1.0),
+    "grain_m": (0.01, 5.0),
+    "patch_m": (0.5, 100.0),
+    "joint_spacing_m": (0.0, 20.0),
+    "joint_darkness": (0.0, 1.0),
+}
+LINE_STYLES: tuple[str, ...] = ("none", "solid", "dashed")
+# Line markings: the lower bounds, and the upper bound of the width (dash, gap and inset
+# are open above; an edge line's inset must stay below half the road width).
+LINE_WIDTH_RANGE_M = (0.02, 1.0)
+LINE_DASH_MIN_M = 0.1
+LINE_GAP_MIN_M = 0.1
+
+
 def _texture(origin: str, path: str, obj: Any) -> TextureSpec:
     known = {f.name for f in fields(TextureSpec)}
     f = Fields(origin, path, obj, known)
     kind = f.text("kind", choices=TEXTURE_KINDS)
     d = TEXTURE_DEFAULTS[kind]
-    return TextureSpec(
-        kind=kind,
-        brightness=f.num("brightness", d["brightness"], lo=0.0, hi=1.0),
-        variation=f.num("variation", d["variation"], lo=0.0, hi=1.0),
-        grain_m=f.num("grain_m", d["grain_m"], lo=0.01, hi=5.0),
-        patch_m=f.num("patch_m", d["patch_m"], lo=0.5, hi=100.0),
-        joint_spacing_m=f.num("joint_spacing_m", d.get("joint_spacing_m", 0.0), lo=0.0, hi=20.0),
-        joint_darkness=f.num("joint_darkness", d.get("joint_darkness", 0.3), lo=0.0, hi=1.0),
-    )
+    defaults = {"joint_spacing_m": 0.0, "joint_darkness": 0.3, **d}
+    values = {
+        key: f.num(key, defaults[key], lo=lo, hi=hi) for key, (lo, hi) in TEXTURE_RANGES.items()
+    }
+    return TextureSpec(kind=kind, **values)
 
 
 def _line(origin: str, path: str, obj: Any, default_style: str) -> LineMarking:
@@ -85,11 +98,11 @@ def _line(origin: str, path: str, obj: Any, default_style: str) -> LineMarking:
     f = Fields(origin, path, obj, known)
     d = LineMarking()
     return LineMarking(
-        style=f.text("style", default_style, choices=("none", "solid", "dashed")),
-        width_m=f.num("width_m", d.width_m, lo=0.02, hi=1.0),
+        style=f.text("style", default_style, choices=LINE_STYLES),
+        width_m=f.num("width_m", d.width_m, lo=LINE_WIDTH_RANGE_M[0], hi=LINE_WIDTH_RANGE_M[1]),
         brightness=f.num("brightness", d.brightness, lo=0.0, hi=1.0),
-        dash_m=f.num("dash_m", d.dash_m, lo=0.1, lo_open=False),
-        gap_m=f.num("gap_m", d.gap_m, lo=0.1),
+        dash_m=f.num("dash_m", d.dash_m, lo=LINE_DASH_MIN_M, lo_open=False),
+        gap_m=f.num("gap_m", d.gap_m, lo=LINE_GAP_MIN_M),
         inset_m=f.num("inset_m", d.inset_m, lo=0.0),
     )
 

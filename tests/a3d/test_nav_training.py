@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -170,6 +172,12 @@ def test_training_is_seeded_and_learns_a_visible_rule() -> None:
     assert h1.steps[0].k_mse == 16 and h1.steps[-1].k_mse < 16
 
 
+def tiny(**changes: Any) -> TrainConfig:
+    """A few steps of batch 8 at 112 px on one thread."""
+    base = TrainConfig(batch_size=8, resolutions_px=(112,), resolution_weights=(1.0,), threads=1)
+    return replace(base, **changes)
+
+
 class SyntheticSource:
     """A FrameSource of synthetic frames, the next ones each time (seeded)."""
 
@@ -186,16 +194,7 @@ class SyntheticSource:
 
 
 def test_training_on_a_frame_source_refreshes_a_pool_and_repeats() -> None:
-    cfg = TrainConfig(
-        epochs=2,
-        steps_per_epoch=10,
-        batch_size=8,
-        resolutions_px=(112,),
-        resolution_weights=(1.0,),
-        threads=1,
-        pool_size=24,
-        pool_refresh=3,
-    )
+    cfg = tiny(epochs=2, steps_per_epoch=10, pool_size=24, pool_refresh=3)
     val = synthetic(16, seed=99)
     _, h1 = train(cfg, SyntheticSource(1), val)
     _, h2 = train(cfg, SyntheticSource(1), val)
@@ -215,3 +214,90 @@ def test_frame_pool_replaces_frames_and_draws_batches_without_repeats() -> None:
     assert len(changed) == 4 and pool.frames_seen == 14
     with pytest.raises(ConfigError, match="refresh"):
         FramePool(src, 4, 5, np.random.default_rng(0))
+
+
+def test_balanced_probabilities_equalise_the_steering_bins() -> None:
+    from a3d.nav.training import balanced_probabilities
+
+    edges = (0.0, 0.1, 0.4, math.pi)
+    steer = np.array([0.0] * 8 + [0.2, -0.3] + [2.0, 5.0])  # 5.0: beyond the last edge
+    uniform = balanced_probabilities(steer, edges, 0.0, 10.0)
+    np.testing.assert_allclose(uniform, 1 / 12)
+    p = balanced_probabilities(steer, edges, 1.0, 10.0)
+    np.testing.assert_allclose([p[:8].sum(), p[8:10].sum(), p[10:].sum()], [1 / 3] * 3)
+    half = balanced_probabilities(steer, edges, 0.5, 10.0)
+    assert p[0] < half[0] < uniform[0] and half.sum() == pytest.approx(1.0)
+    capped = balanced_probabilities(np.array([0.0] * 99 + [1.0]), edges, 1.0, 3.0)
+    # Weights relative to their mean (0.02): 1/99/0.02 for a straight, 50 capped to 3.
+    assert capped[-1] / capped[0] == pytest.approx(3.0 / (1 / 99 / 0.02))
+
+
+def test_a_balanced_pool_draws_the_rare_bends_more_often() -> None:
+    from a3d.nav.training import balanced_probabilities
+
+    src = SyntheticSource(4)
+    pool = FramePool(src, 200, 0, np.random.default_rng(0))
+    pool.data.steering_rad[:] = 0.0
+    pool.data.steering_rad[:10] = 0.5  # 5 % bends
+    weigh = lambda s: balanced_probabilities(s, (0.0, 0.1, math.pi), 1.0, 100.0)  # noqa: E731
+    drawn = np.concatenate([pool.batch_index(20, weigh) for _ in range(50)])
+    assert 0.35 < np.mean(drawn < 10) < 0.65  # about half the draws, not 5 %
+
+
+def test_training_resumes_from_a_checkpoint_exactly(tmp_path: Path) -> None:
+    from a3d.nav.checkpoint import load_checkpoint, save_checkpoint
+
+    cfg = tiny(epochs=3, steps_per_epoch=4, pool_size=16, pool_refresh=2, label_balance=0.5)
+    val = synthetic(8, seed=99)
+    model_a, whole = train(cfg, SyntheticSource(1), val)
+
+    saved: list[int] = []
+
+    def stop_after_one(state: object) -> None:
+        from a3d.nav.training import TrainState
+
+        assert isinstance(state, TrainState)
+        if not saved:
+            save_checkpoint(state, tmp_path, {"note": "x"})
+            saved.append(state.step)
+
+    train(cfg, SyntheticSource(1), val, on_checkpoint=stop_after_one)
+    state, extra = load_checkpoint(tmp_path)
+    assert state.step == 4 and extra == {"note": "x"} and len(state.history.epochs) == 1
+    source = SyntheticSource(1)
+    source.taken = state.pool_frames_seen  # the source goes on where it stood
+    model_b, resumed = train(cfg, source, val, resume=state)
+    assert [s.loss for s in resumed.steps] == [s.loss for s in whole.steps]
+    assert resumed.frames_seen == whole.frames_seen
+    for a, b in zip(model_a.state_dict().values(), model_b.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    (tmp_path / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ConfigError, match="cannot be read"):
+        load_checkpoint(tmp_path)
+    with pytest.raises(ConfigError, match="no checkpoint"):
+        load_checkpoint(tmp_path / "missing")
+
+
+def test_without_hard_mining_every_sample_counts_and_a_round_can_start_late() -> None:
+    d = synthetic(32)
+    cfg = tiny(epochs=1, steps_per_epoch=3, hard_mining=False, dronet_epoch_start=100.0)
+    model, h = train(cfg, d)
+    assert all(s.k_mse == 8 and s.k_bce == 8 for s in h.steps)
+    assert h.steps[0].beta == pytest.approx(dronet_beta(100.0))
+    # A round that starts from trained weights (no step taken: they come back as given).
+    again, _ = train(replace(cfg, epochs=0), d, init_state=model.state_dict())
+    for a, b in zip(model.state_dict().values(), again.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+
+
+def test_eval_rows_carry_the_ratio_per_label_bin() -> None:
+    true = np.array([0.05, 0.15, -0.15, 0.3, 0.5, 0.7, 1.2])
+    pred = np.array([0.0, 0.3, -0.3, 0.3, 0.25, 0.7, 0.6])
+    m = nav_metrics(448, 0, pred, true, np.zeros(7), np.zeros(7, int))
+    bins = m.as_json()["ratio_by_label_bin"]
+    assert [(b["lo_rad"], b["hi_rad"]) for b in bins][:3] == [(0.0, 0.1), (0.1, 0.2), (0.2, 0.4)]
+    assert bins[-1]["hi_rad"] == pytest.approx(math.pi)
+    assert bins[0]["ratio"] is None  # no ratio around zero
+    assert bins[1] == {"lo_rad": 0.1, "hi_rad": 0.2, "ratio": pytest.approx(2.0), "n": 2}
+    assert bins[3]["ratio"] == pytest.approx(0.5) and bins[4]["ratio"] == pytest.approx(1.0)
+    assert sum(b["n"] for b in bins) == 7

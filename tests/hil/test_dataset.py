@@ -242,3 +242,63 @@ def test_the_frame_stream_is_endless_seeded_and_fresh() -> None:
     assert {f.route for f in a} == {"campus", "generated-3"}
     # Three rounds of 6 frames per route: no pose comes twice.
     assert len({(f.pose.north_m, f.pose.east_m) for f in a}) == 30
+
+
+def test_the_stream_resumes_after_skipped_frames_without_them() -> None:
+    routes = [generate_route(3, length_m=120.0), generate_route(4, length_m=120.0)]
+    cfg = SampleConfig(texture_variants=1)
+    whole = list(itertools.islice(stream_frames(routes, 5, 4, cfg, SMALL), 12))
+    for skip in (3, 9):  # inside the first round's group, in the next round
+        rest = list(itertools.islice(stream_frames(routes, 5, 4, cfg, SMALL, skip=skip), 12 - skip))
+        assert all(
+            np.array_equal(x.image, y.image) for x, y in zip(whole[skip:], rest, strict=True)
+        )
+        assert [f.labels for f in whole[skip:]] == [f.labels for f in rest]
+
+
+def test_frames_at_visited_poses_and_with_random_looks() -> None:
+    from hil.world.camera import DronePose
+
+    route = generate_route(3, length_m=200.0)
+    p = route.pose_at(50.0)
+    rn, re = p.right
+    # A flight that drifted 1.5 m right of the road at s = 50 m.
+    drift = DronePose(p.north_m + 1.5 * rn, p.east_m + 1.5 * re, -2.5, p.heading_rad + 0.3)
+    cfg = SampleConfig(visited_frac=0.5, random_look_frac=1.0, texture_variants=1)
+    frames = list(sample_frames([route], 40, 1, cfg, SMALL, visited={route.name: [drift]}))
+    at = [f for f in frames if f.placement == "visited"]
+    assert 10 <= len(at) <= 30
+    for f in at:
+        assert abs(f.labels.s_m - 50.0) < 1.0
+        assert abs(f.labels.lateral_offset_m - 1.5) < 0.8  # jittered by sigma 0.15 m
+        assert f.labels == labels_for(route, f.pose)  # labelled by geometry, own route
+    plain = list(sample_frames([route], 40, 1, SampleConfig(texture_variants=1), SMALL))
+    assert {f.placement for f in plain} <= {"obstacle", "flown", "bend", "anywhere"}
+    # The random look changes the pixels, not the poses of the other placements.
+    assert not np.array_equal(frames[0].image, plain[0].image)
+    with pytest.raises(ConfigError, match="random_look_frac"):
+        SampleConfig(random_look_frac=1.5)
+
+
+def test_random_looks_span_the_schema_and_keep_the_road_visible() -> None:
+    from hil.world.looks import MIN_EDGE_CONTRAST, random_look
+    from hil.world.route import TEXTURE_KINDS
+    from hil.world.route_io import TEXTURE_RANGES
+
+    route = load_route("coastline")
+    looks = [random_look(route, np.random.default_rng(i)) for i in range(60)]
+    kinds = {lk.surface.kind for lk in looks} | {lk.background.kind for lk in looks}
+    assert kinds == set(TEXTURE_KINDS)
+    for key, (lo, hi) in TEXTURE_RANGES.items():
+        values = [getattr(t, key) for lk in looks for t in (lk.surface, lk.background)]
+        assert lo <= min(values) and max(values) <= hi
+        if key != "joint_spacing_m":
+            assert max(values) - min(values) > 0.5 * (hi - lo) or key in ("grain_m", "patch_m")
+    grains = [lk.surface.grain_m for lk in looks]
+    assert min(grains) < 0.05 and max(grains) > 1.0  # log-uniform over 0.01-5 m
+    for lk in looks:
+        parse_route(route_to_json(lk))  # every look is a valid route file
+        assert lk.centreline == route.centreline and len(lk.obstacles) == len(route.obstacles)
+        border = lk.left[0].texture if lk.left else lk.background
+        edge_line = lk.markings.edges.style != "none"
+        assert abs(lk.surface.brightness - border.brightness) >= MIN_EDGE_CONTRAST or edge_line

@@ -67,6 +67,10 @@ def test_eval_renders_held_out_frames_on_the_fly(capsys: pytest.CaptureFixture[s
     assert main(argv) == 0
     rows = json.loads(capsys.readouterr().out)
     assert len(rows) == 12 and all(r["samples"] == 6 for r in rows)
+    for r in rows:
+        bins = r["ratio_by_label_bin"]
+        assert [set(b) for b in bins] == [{"lo_rad", "hi_rad", "ratio", "n"}] * len(bins)
+        assert sum(b["n"] for b in bins) == 6 and bins[0]["lo_rad"] == 0.0
 
 
 def test_train_on_frames_rendered_as_training_goes(tmp_path: Path) -> None:
@@ -74,12 +78,37 @@ def test_train_on_frames_rendered_as_training_goes(tmp_path: Path) -> None:
     argv = ["model", "train", "--out", str(out), "--train-routes", "1", "--curvy-routes", "1"]
     argv += ["--val-routes", "1", "--val-frames", "8", "--pool-size", "16"]
     argv += ["--pool-refresh", "2", "--epochs", "1", "--steps-per-epoch", "3"]
-    argv += ["--batch-size", "8", "--threads", "1"]
+    argv += ["--batch-size", "8", "--threads", "1", "--rounds", "0", "--quiet"]
     assert main(argv) == 0
     info = load_weight_set(out).manifest["info"]
     assert info["train_frames"] == 16 + 3 * 2  # the pool, then two fresh frames a step
     assert info["val_frames"] == 8
     assert "rendered on the fly from 2 routes" in info["train_source"]
+    assert (out / "round-0" / "checkpoint.pt").is_file()
+    assert [r["round"] for r in info["recipe"]["rounds"]] == [0]
+
+
+@pytest.mark.slow
+def test_the_short_recipe_flies_a_dagger_round_and_resumes(tmp_path: Path) -> None:
+    """Round 0, one virtual flight of its weights, a DAgger round on where it went."""
+    out = tmp_path / "model"
+    argv = ["model", "train", "--out", str(out), "--preset", "short", "--quiet"]
+    argv += ["--train-routes", "1", "--curvy-routes", "1", "--val-routes", "1"]
+    argv += ["--val-frames", "8", "--threads", "1"]
+    assert main(argv) == 0
+    info = load_weight_set(out).manifest["info"]
+    rounds = info["recipe"]["rounds"]
+    assert [r["round"] for r in rounds] == [0, 1]
+    assert rounds[1]["rollouts"]["flights"] == 1
+    assert "visited poses" in info["train_source"]
+    visited = np.load(out / "round-1" / "visited.npz")
+    assert len(visited["pose"]) > 10 and visited["pose"].shape[1] == 6
+    curve = (out / "train_steps.csv").read_text().count("\n")
+    assert curve == 1 + 3 + 2  # header, round 0's steps, round 1's
+    # Finished rounds are kept: resuming does no work and gives the same weights.
+    before = (out / "dronet_spp.state.pt").read_bytes()
+    assert main([*argv, "--resume"]) == 0
+    assert (out / "dronet_spp.state.pt").read_bytes() == before
 
 
 def test_flight_check_compares_decisions_with_labels_along_the_flight(

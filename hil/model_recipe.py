@@ -1,0 +1,289 @@
+"""How the shipped navigation model is trained (v3): the recipe and its rounds.
+
+1. **Round 0** trains from DroNet's initialisation on frames rendered as training goes
+   (:class:`RenderedFrames`) from the generated training routes, half of each round's
+   route variants with a random look over the whole route schema
+   (:func:`hil.world.looks.random_look`) and every frame with a random appearance wider
+   than the test looks (``appearance_strength`` 1.5: light, haze, blur, noise), batches
+   label-balanced over |steering| bins (:func:`a3d.nav.training.balanced_probabilities`).
+2. **DAgger rounds 1..n**: the previous round's weights fly virtual flights on training
+   routes (:func:`hil.model_rollouts.fly_rollouts`); the poses they visited, up to where
+   they left the road, join the pool of every earlier round, and a share
+   (``visited_frac``) of the next frames is rendered there (new looks, geometric labels).
+   The round fine-tunes the previous weights on that mix.
+
+Everything lands in ``out/round-K/`` (weight set, curves, checkpoint, visited poses and
+the rollouts' outcomes); a finished round is not redone, an interrupted one resumes from
+its checkpoint (``resume``), so the whole recipe survives being killed. The last round's
+weight set and the curve of all rounds are copied to ``out``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from a3d.nav.artifacts import MANIFEST_NAME, load_model, load_weight_set
+from a3d.nav.curves import CURVE_PNG, plot, read_csv, write_csv
+from a3d.nav.data import NavDataset
+from a3d.nav.training import EpochRecord, TrainConfig, TrainHistory, TrainState
+from hil.model_rollouts import (
+    VISITED_NAME,
+    RolloutPlan,
+    fly_rollouts,
+    load_visited,
+    rollout_stats,
+    save_visited,
+)
+from hil.world.camera import DronePose
+from hil.world.dataset import SampleConfig, stream_frames
+from hil.world.route import Route
+
+FRAMES_PER_ROUTE = 300  # per route and round of the rendered training stream
+TRAIN_SAMPLE = SampleConfig(random_look_frac=0.5, appearance_strength=1.5)
+
+
+@dataclass(frozen=True)
+class Recipe:
+    first: TrainConfig  # round 0, from scratch
+    finetune: TrainConfig  # each DAgger round, from the previous round's weights
+    rounds: int  # DAgger rounds after round 0
+    rollouts: RolloutPlan = field(default_factory=RolloutPlan)
+    visited_frac: float = 0.3  # share of a DAgger round's frames at visited poses
+    sample: SampleConfig = TRAIN_SAMPLE
+    frames_per_route: int = FRAMES_PER_ROUTE
+
+
+SHIPPED = Recipe(
+    first=TrainConfig(epochs=24, steps_per_epoch=250, label_balance=0.5, hard_mining=False),
+    finetune=TrainConfig(
+        epochs=4,
+        steps_per_epoch=250,
+        lr=3e-4,
+        label_balance=0.5,
+        hard_mining=False,
+        dronet_epoch_start=100.0,
+    ),
+    rounds=3,
+)
+# Minutes, for tests: a few steps of a few frames, one DAgger round of one short flight.
+_TINY = TrainConfig(
+    epochs=1,
+    steps_per_epoch=3,
+    batch_size=8,
+    pool_size=16,
+    pool_refresh=2,
+    val_samples=8,
+    threads=1,
+    label_balance=0.5,
+)
+SHORT = Recipe(
+    first=_TINY,
+    finetune=replace(_TINY, steps_per_epoch=2, dronet_epoch_start=100.0),
+    rounds=1,
+    rollouts=RolloutPlan(flights=1, latencies_s=(0.2,), time_limit_s=3.0),
+    frames_per_route=8,
+)
+PRESETS = {"shipped": SHIPPED, "short": SHORT}
+
+
+class RenderedFrames:
+    """A :class:`~a3d.nav.stream.FrameSource`: the world's endless frame stream
+    (:func:`hil.world.dataset.stream_frames`), resumable after ``skip`` frames."""
+
+    def __init__(
+        self,
+        routes: Sequence[Route],
+        seed: int,
+        frames_per_route: int = FRAMES_PER_ROUTE,
+        config: SampleConfig | None = None,
+        visited: dict[str, list[DronePose]] | None = None,
+        skip: int = 0,
+    ) -> None:
+        self._frames = stream_frames(
+            routes, seed, frames_per_route, config or SampleConfig(), visited=visited, skip=skip
+        )
+        poses = sum(len(v) for v in (visited or {}).values())
+        self._desc = (
+            f"frames rendered on the fly from {len(routes)} routes "
+            f"({frames_per_route} per route and round, seed {seed}"
+            + (f", {poses} visited poses" if poses else "")
+            + ")"
+        )
+
+    def take(self, n: int) -> NavDataset:
+        return frames_to_dataset(list(itertools.islice(self._frames, n)), self._desc)
+
+    def describe(self) -> str:
+        return self._desc
+
+
+def frames_to_dataset(frames: list[Any], where: str) -> NavDataset:
+    import numpy as np
+
+    from a3d.nav.data import check_arrays
+
+    return check_arrays(
+        np.stack([f.image for f in frames]),
+        np.array([f.labels.steering_rad for f in frames], np.float32),
+        np.array([f.labels.collision for f in frames], np.uint8),
+        where,
+    )
+
+
+def _round_config(recipe: Recipe, k: int, threads: int, seed: int) -> TrainConfig:
+    base = recipe.first if k == 0 else recipe.finetune
+    return replace(base, threads=threads, seed=seed + k)
+
+
+def train_round(
+    recipe: Recipe,
+    k: int,
+    out: Path,
+    routes: Sequence[Route],
+    val: NavDataset | None,
+    visited: dict[str, list[DronePose]],
+    *,
+    seed: int,
+    threads: int,
+    resume: bool,
+    log: Callable[[str], None],
+    quiet: bool,
+) -> dict[str, Any]:
+    """Round ``k``'s training into ``out`` (resumed from its checkpoint if asked)."""
+    from a3d.nav.checkpoint import CHECKPOINT_NAME, load_checkpoint
+    from a3d.nav.pipeline import train_and_export
+
+    cfg = _round_config(recipe, k, threads, seed)
+    state: TrainState | None = None
+    extra: dict[str, Any] = {}
+    if resume and (out / CHECKPOINT_NAME).is_file():
+        state, extra = load_checkpoint(out)
+    sample = replace(recipe.sample, visited_frac=recipe.visited_frac if visited else 0.0)
+    source = RenderedFrames(
+        routes,
+        seed + k,
+        recipe.frames_per_route,
+        sample,
+        visited,
+        skip=state.pool_frames_seen if state is not None else 0,
+    )
+    init = None
+    if k > 0 and state is None:
+        init = load_model(out.parent / f"round-{k - 1}").state_dict()
+    return train_and_export(
+        cfg,
+        source,
+        val,
+        out,
+        log,
+        resume=state,
+        init_state=init,
+        checkpoint_extra=extra,
+        quiet=quiet,
+    )
+
+
+def run_recipe(
+    recipe: Recipe,
+    out: Path,
+    routes: Sequence[Route],
+    val: NavDataset | None,
+    *,
+    seed: int = 0,
+    threads: int = 2,
+    resume: bool = False,
+    log: Callable[[str], None] = print,
+    quiet: bool = False,
+) -> dict[str, Any]:
+    """All rounds of ``recipe`` into ``out/round-K``; the last one's weight set and the
+    curve of all rounds into ``out``. Returns the final manifest's info."""
+    t0 = time.monotonic()
+    rounds_info: list[dict[str, Any]] = []
+    for k in range(recipe.rounds + 1):
+        rdir = out / f"round-{k}"
+        if k > 0 and not (rdir / VISITED_NAME).is_file():
+            plan = replace(recipe.rollouts, seed=seed * 1000 + k)
+            log(f"round {k}: {plan.flights} rollouts of round {k - 1}'s weights")
+            poses, flights = fly_rollouts(
+                out / f"round-{k - 1}",
+                routes,
+                plan,
+                rdir / "flights",
+                on_flight=lambda r: log(
+                    f"  {r.route} at {r.latency_s:g} s, {r.v_max_m_s:g} m/s: "
+                    f"{r.distance_m:.0f} m, {r.end_reason}"
+                ),
+            )
+            save_visited(rdir, poses, flights)
+        visited = load_visited([out / f"round-{j}" / VISITED_NAME for j in range(1, k + 1)])
+        if (rdir / MANIFEST_NAME).is_file():
+            log(f"round {k}: done before, kept")
+        else:
+            log(
+                f"round {k}: training"
+                + (f" with {sum(map(len, visited.values()))} visited poses" if visited else "")
+            )
+            train_round(
+                recipe, k, rdir, routes, val, visited,
+                seed=seed, threads=threads, resume=resume, log=log, quiet=quiet,
+            )  # fmt: skip
+        info = load_weight_set(rdir).manifest.get("info", {})
+        entry = {
+            "round": k,
+            "train_minutes": info.get("train_minutes"),
+            "train_cpu_minutes": info.get("train_cpu_minutes"),
+            "final_val": info.get("final_val"),
+        }
+        flights_file = rdir / "rollouts.json"
+        if flights_file.is_file():
+            from hil.model_rollouts import Rollout
+
+            flights = [Rollout(**f) for f in json.loads(flights_file.read_text("utf-8"))]
+            entry["rollouts"] = rollout_stats(flights)
+        rounds_info.append(entry)
+    return _finish(recipe, out, rounds_info, time.monotonic() - t0)
+
+
+def _finish(
+    recipe: Recipe, out: Path, rounds_info: list[dict[str, Any]], wall_s: float
+) -> dict[str, Any]:
+    from a3d.nav.export import export_weight_set
+
+    last = out / f"round-{recipe.rounds}"
+    ws = load_weight_set(last)
+    info = dict(ws.manifest.get("info", {}))
+    info["recipe"] = {
+        "rounds": rounds_info,
+        "first": asdict(recipe.first),
+        "finetune": asdict(recipe.finetune),
+        "rollouts": asdict(recipe.rollouts),
+        "visited_frac": recipe.visited_frac,
+        "sample": asdict(recipe.sample),
+        "frames_per_route": recipe.frames_per_route,
+    }
+    info["train_minutes"] = round(sum(r["train_minutes"] or 0 for r in rounds_info), 2)
+    info["train_cpu_minutes"] = round(sum(r["train_cpu_minutes"] or 0 for r in rounds_info), 2)
+    info["recipe_wall_minutes_this_session"] = round(wall_s / 60, 2)
+    export_weight_set(load_model(last), out, trained=True, info=info)
+    history = combined_history([out / f"round-{k}" for k in range(recipe.rounds + 1)])
+    write_csv(history, out)
+    plot(history, out / CURVE_PNG, title="DroNet-SPP v3: round 0 and DAgger rounds")
+    return info
+
+
+def combined_history(round_dirs: Sequence[Path]) -> TrainHistory:
+    """The rounds' histories one after the other (steps and epochs renumbered)."""
+    out = TrainHistory()
+    for d in round_dirs:
+        h = read_csv(d)
+        s0, e0 = len(out.steps), len(out.epochs)
+        out.steps += [replace(s, step=s.step + s0, epoch=s.epoch + e0) for s in h.steps]
+        out.epochs += [EpochRecord(e.epoch + e0, e.train_loss, e.val_loss, e.val) for e in h.epochs]
+        out.frames_seen += h.frames_seen
+    return out
