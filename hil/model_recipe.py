@@ -59,17 +59,20 @@ class Recipe:
     frames_per_route: int = FRAMES_PER_ROUTE
 
 
+# Steering: plain MSE on label-balanced batches (strength 0.5); collision: DroNet's hard
+# mining. Resolutions weighted a little towards 224 px (448 px steps cost ~4x more).
+_V3 = TrainConfig(
+    epochs=20,
+    steps_per_epoch=250,
+    label_balance=0.5,
+    hard_mining=False,
+    resolution_weights=(0.25, 0.4, 0.35),
+)
 SHIPPED = Recipe(
-    first=TrainConfig(epochs=24, steps_per_epoch=250, label_balance=0.5, hard_mining=False),
-    finetune=TrainConfig(
-        epochs=4,
-        steps_per_epoch=250,
-        lr=3e-4,
-        label_balance=0.5,
-        hard_mining=False,
-        dronet_epoch_start=100.0,
-    ),
-    rounds=3,
+    first=_V3,
+    finetune=replace(_V3, epochs=4, lr=3e-4, dronet_epoch_start=100.0),
+    rounds=2,
+    rollouts=RolloutPlan(flights=12, time_limit_s=45.0),
 )
 # Minutes, for tests: a few steps of a few frames, one DAgger round of one short flight.
 _TINY = TrainConfig(

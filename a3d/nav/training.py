@@ -17,8 +17,9 @@ Each batch is drawn at one random resolution (448/224/112), downscaled from the
 Straights must not drown the bends: with ``label_balance`` > 0 the samples of a batch
 are drawn with probabilities ``(1 / frequency of their |steering| bin) ** label_balance``
 (capped at ``balance_cap`` times the mean), so at 1 every bin is drawn about equally
-often (:func:`balanced_probabilities`). ``hard_mining`` off replaces DroNet's k
-schedule by the plain mean over the batch.
+often (:func:`balanced_probabilities`). ``hard_mining`` (steering) and
+``hard_mining_bce`` (collision) off replace DroNet's k schedule by the plain mean over
+the batch.
 
 No wall clock inside: a run is a fixed number of steps and repeats with its seed. At
 the end of every epoch ``on_checkpoint`` gets a :class:`TrainState` (weights, optimiser,
@@ -94,7 +95,10 @@ class TrainConfig:
     resolution_weights: tuple[float, ...] = (1.0, 1.0, 1.0)
     k_mse_min: int = 10
     k_bce_min: int = 5
-    hard_mining: bool = True  # DroNet's k schedule; False: every sample of the batch counts
+    # DroNet's k schedules for the steering and the collision loss; False: every sample
+    # of the batch counts.
+    hard_mining: bool = True
+    hard_mining_bce: bool = True
     # DroNet epoch (of its 100) the run's schedule starts at: a fine-tuning round of a
     # trained model starts at 100 (collision loss at full weight, k at its minimum).
     dronet_epoch_start: float = 0.0
@@ -308,7 +312,7 @@ def train(
             beta = dronet_beta(e)
             b = cfg.batch_size
             k_mse = dronet_k(e, b, cfg.k_mse_min) if cfg.hard_mining else b
-            k_bce = dronet_k(e, b, cfg.k_bce_min) if cfg.hard_mining else b
+            k_bce = dronet_k(e, b, cfg.k_bce_min) if cfg.hard_mining_bce else b
             lr = _lr(cfg, step, total)
             for group in opt.param_groups:
                 group["lr"] = lr

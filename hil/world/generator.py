@@ -490,3 +490,23 @@ def curvy_evaluation_routes(
         generate_route(EVAL_SEEDS[first_seed + i], min_radius_m=min_radius_m, curvy=True)
         for i in range(count)
     ]
+
+
+def other_look_routes(count: int, first_seed: int = 100) -> list[Route]:
+    """Held-out routes that look unlike the generator's: held-out seeds from
+    ``EVAL_SEEDS[first_seed]`` on (100 by default: other roads than
+    :func:`evaluation_routes`'), alternately road and curvy families, each with a random
+    look over the whole route schema (:func:`hil.world.looks.random_look`, its own
+    seed), named ``look-SEED``."""
+    import dataclasses
+
+    from hil.world.looks import random_look
+
+    out = []
+    for i in range(count):
+        seed = EVAL_SEEDS[first_seed + i]
+        curvy = i % 2 == 1
+        base = generate_route(seed, min_radius_m=4.0 if curvy else 8.0, curvy=curvy)
+        look = random_look(base, np.random.default_rng([seed, 20_240_602]))
+        out.append(dataclasses.replace(look, name=f"look-{seed}"))
+    return out

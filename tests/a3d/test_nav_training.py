@@ -282,7 +282,9 @@ def test_without_hard_mining_every_sample_counts_and_a_round_can_start_late() ->
     d = synthetic(32)
     cfg = tiny(epochs=1, steps_per_epoch=3, hard_mining=False, dronet_epoch_start=100.0)
     model, h = train(cfg, d)
-    assert all(s.k_mse == 8 and s.k_bce == 8 for s in h.steps)
+    assert all(s.k_mse == 8 and s.k_bce == dronet_k(100.0, 8, 5) for s in h.steps)
+    _, h_all = train(replace(cfg, hard_mining_bce=False), d)
+    assert all(s.k_bce == 8 for s in h_all.steps)
     assert h.steps[0].beta == pytest.approx(dronet_beta(100.0))
     # A round that starts from trained weights (no step taken: they come back as given).
     again, _ = train(replace(cfg, epochs=0), d, init_state=model.state_dict())
