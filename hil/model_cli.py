@@ -175,6 +175,13 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         help="evaluate on these .npz shards instead (repeatable)",
     )
     ev.add_argument(
+        "--other-looks",
+        type=COUNT,
+        metavar="N",
+        help="evaluate on N held-out generated routes with random looks instead "
+        "(hil.world.generator.other_look_routes)",
+    )
+    ev.add_argument(
         "--frames",
         type=count(2),
         default=DEFAULT_EVAL_FRAMES,
@@ -366,10 +373,12 @@ def _shards(folder: Path, split: str) -> list[Path]:
     return paths
 
 
-def eval_routes(routes: list[str] | None) -> list[Any]:
-    from hil.world.generator import curvy_evaluation_routes, evaluation_routes
+def eval_routes(routes: list[str] | None, other_looks: int = 0) -> list[Any]:
+    from hil.world.generator import curvy_evaluation_routes, evaluation_routes, other_look_routes
     from hil.world.route_io import load_route
 
+    if other_looks:
+        return other_look_routes(other_looks)
     if routes:
         return [load_route(r) for r in routes]
     return (
@@ -380,14 +389,18 @@ def eval_routes(routes: list[str] | None) -> list[Any]:
 
 
 def eval_frames(
-    routes: list[str] | None, frames: int, seed: int = EVAL_SEED, quiet: bool = True
+    routes: list[str] | None,
+    frames: int,
+    seed: int = EVAL_SEED,
+    quiet: bool = True,
+    other_looks: int = 0,
 ) -> tuple[Any, str]:
     """Held-out frames rendered on the fly (as a NavDataset) and a description of them."""
     from a3d.progress import progress_bar
     from hil.model_recipe import frames_to_dataset
     from hil.world.dataset import sample_frames
 
-    chosen = eval_routes(routes)
+    chosen = eval_routes(routes, other_looks)
     fr = []
     with progress_bar(frames, "render", unit="frame", quiet=quiet) as bar:
         for f in sample_frames(chosen, frames, seed, sample_config()):
@@ -499,7 +512,9 @@ def _eval(ns: argparse.Namespace) -> int:
         data = load_shards(ns.data)
         source = ", ".join(str(p) for p in ns.data)
     else:
-        data, source = eval_frames(ns.route, ns.frames, quiet=ns.quiet)
+        data, source = eval_frames(
+            ns.route, ns.frames, quiet=ns.quiet, other_looks=ns.other_looks or 0
+        )
     with load_engine(ns.engine, threads=ns.threads, weights_dir=ns.weights) as engine:
         rows = evaluate_grid(engine, data, quiet=ns.quiet)
         desc = engine.describe()
