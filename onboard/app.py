@@ -35,6 +35,7 @@ from a3d.scheduler.latency import DEFAULT_ONBOARD_PROFILE, LatencyModel
 from a3d.scheduler.policies import make_policy, observes_complexity, profile_mismatch
 from onboard.app_config import OnboardConfig
 from onboard.camera import CameraError, CameraFrame, open_camera
+from onboard.camera_faults import CameraFaults
 from onboard.decision_ledger import DecisionLedger, plan_probes
 from onboard.edge_fallback import FallbackConfig
 from onboard.executor import Executor
@@ -333,7 +334,7 @@ class OnboardApp:
         assert self.scheduler and self.executor and self.fc and self.log
         sched, ex, fc, ledger = self.scheduler, self.executor, self.fc, self.stats.ledger
         seq = -1
-        faults = 0
+        faults = CameraFaults()
         while not self._stop.is_set():
             if not fc.commanding:
                 self.stop(f"released: {fc.release_reason or 'flight mode left OFFBOARD'}")
@@ -350,13 +351,12 @@ class OnboardApp:
             except CameraError as exc:
                 # No frame: no decision; the controller's watchdog hovers the drone, and a
                 # camera that stays dead ends the flight (landing) instead of hovering on.
-                faults += 1
                 self.stats.camera_faults += 1
                 log.warning("%s", exc)
-                if faults >= 3:
+                if faults.on_timeout():
                     raise
                 continue
-            faults = 0
+            faults.on_frame()
             waited = time.perf_counter() - t_wait
             seq = frame.sequence
             assert sched.current is not None

@@ -30,6 +30,7 @@ from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import DEFAULT_EDGE_PROFILE
 from a3d.scheduler.policies import POLICY_NAMES
 from a3d.timing import TAU_S
+from onboard.camera_faults import CAMERA_TIMEOUT_S
 
 # The vehicle's numbers, shared with ``a3d hil run`` (hil.scenario.spec).
 #: Take-off and cruise altitude: the flight controller's bring-up bound (1..120 m).
@@ -249,7 +250,7 @@ class OnboardConfig:
         metadata=option("end the flight after this (default: no limit)", type=POSITIVE_S),
     )
     camera_timeout_s: float = field(
-        default=2.0,
+        default=CAMERA_TIMEOUT_S,
         metadata=option(
             "no frame this long is a camera fault; three in a row end the flight",
             type=POSITIVE_S,

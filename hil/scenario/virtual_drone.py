@@ -45,6 +45,7 @@ from hil.world.appearance import Appearance
 from hil.world.camera import DronePose
 from hil.world.renderer import Renderer
 from hil.world.route import Route
+from onboard.camera_faults import CAMERA_TIMEOUT_S, CameraFaults
 from onboard.decision_ledger import (
     BANDWIDTH_PROBE_ACTION,
     BANDWIDTH_PROBE_DEADLINE_S,
@@ -62,8 +63,6 @@ from onboard.profiler import complexity_from_probe, link_sample
 from onboard.scheduler_runtime import SchedulerRuntime
 
 NS = 1_000_000_000
-CAMERA_TIMEOUT_S = 2.0  # the app's --camera-timeout-s: three in a row end the flight
-CAMERA_FAULTS_TO_END = 3
 HEARTBEAT_S = 1.0  # PX4 sends HEARTBEAT at 1 Hz
 FM = msgs.FlightMode
 
@@ -117,7 +116,7 @@ class VirtualDrone:
     used_seq: int = 0  # the newest frame the loop has taken
     frame: _Frame | None = None
     camera_until_ns: int = 2**62  # a killed camera sends no frame from then on
-    camera_faults: int = 0
+    camera_faults: CameraFaults = field(default_factory=CameraFaults)
     waiting_frame_since_ns: int | None = None
     autopilot_until_ns: int = 2**62  # a killed autopilot: no heartbeat, a frozen airframe
     command: Command = field(default_factory=Command)
@@ -205,7 +204,7 @@ class VirtualDrone:
             return
         self.used_seq = f.sequence
         self.waiting_frame_since_ns = None
-        self.camera_faults = 0
+        self.camera_faults.on_frame()
         image = self._render(f)
         if self.log_frames != "none":
             self.log.write_frame(f.capture_ns, image, self.log_frames)
@@ -218,9 +217,8 @@ class VirtualDrone:
 
     def on_camera_timeout(self, t_ns: int) -> None:
         """No new frame for the camera timeout: a camera fault; three end the flight."""
-        self.camera_faults += 1
         self.waiting_frame_since_ns = t_ns
-        if self.camera_faults >= CAMERA_FAULTS_TO_END:
+        if self.camera_faults.on_timeout():
             self.end(t_ns, f"camera: no frame for {CAMERA_TIMEOUT_S:g} s")
 
     def _probes(self, t_ns: int, image: np.ndarray, capture_ns: int, action: Action) -> int:

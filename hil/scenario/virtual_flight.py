@@ -43,11 +43,12 @@ from hil.scenario.spec import (
     FlightSummary,
     kill_target,
 )
-from hil.scenario.virtual_drone import CAMERA_TIMEOUT_S, VirtualDrone
+from hil.scenario.virtual_drone import VirtualDrone
 from hil.scenario.world_view import ground_truth_world
 from hil.sim_camera import DEFAULT_RATE_HZ
 from hil.virtual_offload import TraceEdge
 from hil.world.route_io import load_route
+from onboard.camera_faults import CAMERA_TIMEOUT_S
 from onboard.exit_codes import exit_code_for
 from onboard.flight.command_law import CommandLawConfig
 from onboard.flight.config import FlightConfig
