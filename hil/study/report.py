@@ -64,6 +64,8 @@ def report_markdown(
     notes: Sequence[str] = (),
 ) -> str:
     x_name = cells[0].x_name if cells else "x"
+    if x_name == "none":  # the policies study sweeps nothing but the policies
+        x_name = "swept"
     out = [
         f"# a3d study {facts.study}",
         "",
