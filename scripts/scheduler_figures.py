@@ -46,6 +46,7 @@ import numpy as np
 from a3d.scheduler.mlp import MLPPolicy
 from a3d.scheduler.policies import Policy, make_policy
 from groundstation.regression import OffloadRegression, fit_log_regression, load_regression
+from hil.scheduler_cli import EVAL_POLICIES
 from hil.sim_env.compare import (
     action_shares,
     versus_fixed_markdown,
@@ -64,17 +65,7 @@ from hil.sim_env.table import PredictionTable
 from hil.traces import BandwidthTrace, heldout_traces, hsdpa_split, load_trace_dir
 
 ROOT = Path(__file__).resolve().parents[1]
-POLICIES = (
-    "a3d",
-    "a3d-noeie",
-    "a3d-lat",
-    "a3d-a2c",
-    "dqn",
-    "local",
-    "offload",
-    "dynamic",
-    "oracle",
-)
+POLICIES = EVAL_POLICIES  # the same rows as `a3d scheduler eval`
 COLORS = {
     "a3d": "#d62728",
     "a3d-a2c": "#e377c2",
