@@ -80,6 +80,10 @@ class MLPPolicy:
         self._ws = ws
         self._bs = bs
         self._act = np.tanh if activation == "tanh" else _relu
+        # One buffer per layer for the single-observation path: a decision allocates no
+        # array (numpy's allocation is a third of a 3-layer forward's cost). Not
+        # re-entrant: a policy object belongs to one loop (the drone's, or an env's).
+        self._out = [np.empty(w.shape[1], dtype=np.float32) for w in ws]
 
     @property
     def layers(self) -> list[Layer]:
@@ -96,7 +100,19 @@ class MLPPolicy:
         return h
 
     def act_index(self, x: npt.NDArray[np.float32]) -> int:
-        return int(np.argmax(self.outputs(x)))
+        """The action of one encoded observation, computed in place: the same operations
+        in the same order as :meth:`outputs`, so bit for bit its result."""
+        if x.ndim != 1 or x.dtype != np.float32:
+            return int(np.argmax(self.outputs(x)))
+        h = x
+        last = len(self._ws) - 1
+        for i, (w, b, out) in enumerate(zip(self._ws, self._bs, self._out, strict=True)):
+            np.dot(h, w, out=out)
+            np.add(out, b, out=out)
+            if i < last:
+                self._act(out, out=out)
+            h = out
+        return int(h.argmax())
 
     def act_batch(self, x: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
         return np.argmax(self.outputs(x), axis=-1)
@@ -146,8 +162,10 @@ class MLPPolicy:
         return cls(name, layers, activation, encoding, meta)  # type: ignore[arg-type]
 
 
-def _relu(x: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
-    return np.maximum(x, 0.0, dtype=np.float32)
+def _relu(
+    x: npt.NDArray[np.float32], out: npt.NDArray[np.float32] | None = None
+) -> npt.NDArray[np.float32]:
+    return np.maximum(x, np.float32(0.0), out=out)
 
 
 def shipped_policy_path(name: str) -> Path:

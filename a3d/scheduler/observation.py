@@ -106,21 +106,23 @@ class SchedulerObservation:
         )
 
 
-def _or(value: float, default: float) -> float:
-    return default if math.isnan(value) else value
-
-
-def _clip(x: float) -> float:
-    return -CLIP if x < -CLIP else CLIP if x > CLIP else x
+# The feature functions below are on every decision's path (encode: ~10 of them): each
+# is one call with its clipping and NaN defaults written inline, no helper calls.
+# ``not x > floor`` is true for NaN too.
 
 
 def bandwidth_feature(bandwidth_mbit_s: float) -> float:
-    b = max(_or(bandwidth_mbit_s, 0.0), BANDWIDTH_FLOOR_MBIT_S)
-    return _clip(math.log(b / BANDWIDTH_REF_MBIT_S) / BANDWIDTH_LOG_SCALE)
+    b = bandwidth_mbit_s if bandwidth_mbit_s > BANDWIDTH_FLOOR_MBIT_S else BANDWIDTH_FLOOR_MBIT_S
+    f = math.log(b / BANDWIDTH_REF_MBIT_S) / BANDWIDTH_LOG_SCALE
+    return -CLIP if f < -CLIP else CLIP if f > CLIP else f
+
+
+_LOG1P_CORES_REF = math.log1p(CORES_REF)
 
 
 def cores_feature(edge_cores: float) -> float:
-    return _clip(math.log1p(max(_or(edge_cores, 0.0), 0.0)) / math.log1p(CORES_REF))
+    f = math.log1p(edge_cores) / _LOG1P_CORES_REF if edge_cores > 0.0 else 0.0
+    return CLIP if f > CLIP else f
 
 
 def link_age_feature(link_age_s: float) -> float:
@@ -129,8 +131,11 @@ def link_age_feature(link_age_s: float) -> float:
     return age / LINK_AGE_REF_S
 
 
+_LOG1P_COUNT_REF = math.log1p(COUNT_REF)
+
+
 def count_feature(n: int) -> float:
-    return math.log1p(n) / math.log1p(COUNT_REF) if n > 0 else 0.0
+    return math.log1p(n) / _LOG1P_COUNT_REF if n > 0 else 0.0
 
 
 # Per action index: (offloaded, resolution / 448, JPEG quality / 100), and none
@@ -144,23 +149,27 @@ def encode(obs: SchedulerObservation, encoding: Encoding) -> npt.NDArray[np.floa
     """The policy input, float32: <c, d> (``eie``) or <theta, p> (``raw``), then b, its
     history, s, the estimate's age, the last window's action, decisions and transfers."""
     if encoding == "eie":
-        f0 = _clip(max(_or(obs.complexity, 0.0), 0.0) / COMPLEXITY_SCALE)
-        f1 = _clip(max(_or(obs.dynamics, 0.0), 0.0) / DYNAMICS_SCALE)
+        c, d, s0, s1 = obs.complexity, obs.dynamics, COMPLEXITY_SCALE, DYNAMICS_SCALE
     elif encoding == "raw":
-        f0 = _clip(_or(obs.steering_rad, 0.0) / STEERING_SCALE)
-        f1 = _clip(_or(obs.collision_prob, 0.0))
+        c, d, s0, s1 = obs.steering_rad, obs.collision_prob, STEERING_SCALE, 1.0
     else:
         raise InputError(f"unknown observation encoding {encoding!r}; use one of {ENCODINGS}")
+    if encoding == "eie":  # c and d are >= 0; NaN (not measured) is 0
+        f0 = c / s0 if c > 0.0 else 0.0
+        f1 = d / s1 if d > 0.0 else 0.0
+    else:
+        f0 = 0.0 if math.isnan(c) else c / s0
+        f1 = 0.0 if math.isnan(d) else d / s1
     hist = obs.bandwidth_history_mbit_s
-    past = [bandwidth_feature(hist[i] if i < len(hist) else math.nan) for i in range(HISTORY_DEPTH)]
+    n = len(hist)
     a = obs.last_action
     last = _ACTION_FEATURES[a] if 0 <= a < N_ACTIONS else _NO_ACTION
     return np.array(
         (
-            f0,
-            f1,
+            -CLIP if f0 < -CLIP else CLIP if f0 > CLIP else f0,
+            -CLIP if f1 < -CLIP else CLIP if f1 > CLIP else f1,
             bandwidth_feature(obs.bandwidth_mbit_s),
-            *past,
+            *[bandwidth_feature(hist[i] if i < n else math.nan) for i in range(HISTORY_DEPTH)],
             cores_feature(obs.edge_cores),
             link_age_feature(obs.link_age_s),
             *last,

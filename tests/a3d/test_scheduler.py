@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from a3d.device_profile import load_edge_profile
 from a3d.errors import ConfigError, InputError
@@ -205,6 +207,28 @@ def test_mlp_policy_file_round_trip(tmp_path: Path) -> None:
     # single observations go through the same encoder as the environment's
     obs = SchedulerObservation(0.1, 0.02, 1.5, 2.0, 0.1, 0.2)
     assert back.act(obs) == ACTIONS[pol.act_index(encode(obs, "raw"))]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    activation=st.sampled_from(["tanh", "relu"]),
+    seed=st.integers(0, 2**16),
+    scale=st.floats(1e-3, 1e3),
+)
+def test_the_in_place_decision_is_the_batch_forward_bit_for_bit(
+    activation: str, seed: int, scale: float
+) -> None:
+    """``act_index`` (one observation, preallocated buffers) is the hot path on board;
+    ``outputs`` / ``act_batch`` are what training and the environments call."""
+    pol = _random_policy("eie", activation)
+    x = (np.random.default_rng(seed).normal(size=(8, OBS_DIM)) * scale).astype(np.float32)
+    batch = pol.act_batch(x)
+    for row, want in zip(x, batch, strict=True):
+        got = pol.act_index(row)
+        assert np.array_equal(pol._out[-1], pol.outputs(row))  # the logits, not only argmax
+        assert got == want
+    # the buffers are the last call's: a second policy object does not share them
+    assert pol.act_index(x[0]) == _random_policy("eie", activation).act_index(x[0])
 
 
 def test_mlp_policy_rejects_bad_files(tmp_path: Path) -> None:
