@@ -5,7 +5,9 @@
 Target: <= 50 us per decision (issue 15; the paper measured 4.35-6.35 ms on a Jetson
 Nano with SB3). A decision = encode the observation + MLP forward + argmax. Timed side by side in
 each round: the numpy runtime on one observation (``MLPPolicy.act``), and SB3's
-``model.predict(obs, deterministic=True)`` with a torch copy of the same network.
+``model.predict(obs, deterministic=True)`` with a torch copy of the same network; and
+the decision's two parts alone (encoding, the in-place forward) next to the forward as
+the batch path computes it (``outputs``: a new array per layer).
 Medians of per-round means are reported, with the load average.
 
 The policy is the shipped one (``--policy``) if the package has it, else a random network
@@ -76,6 +78,19 @@ def main() -> None:
     def numpy_call() -> None:
         pol.act(obs)
 
+    def encode_call() -> None:
+        encode(obs, pol.encoding)
+
+    x_enc = encode(obs, pol.encoding)
+
+    def forward_call() -> None:
+        pol.act_index(x_enc)
+
+    def allocating_call() -> None:
+        # the forward as the batch path computes it (a new array per layer): what a
+        # decision cost before act_index got its buffers
+        int(np.argmax(pol.outputs(x_enc)))
+
     def torch_call() -> None:
         x = torch.as_tensor(encode(obs, pol.encoding)).unsqueeze(0)
         with torch.no_grad():
@@ -92,6 +107,9 @@ def main() -> None:
 
     cases = {
         "numpy MLPPolicy.act": numpy_call,
+        "numpy: encode alone": encode_call,
+        "numpy: forward alone": forward_call,
+        "numpy: forward, alloc": allocating_call,
         "torch forward": torch_call,
         "SB3 model.predict": sb3_call,
     }
