@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -12,18 +11,9 @@ from pathlib import Path
 import pytest
 
 from hil.scenario.processes import ProcessFailed, ProcessGroup, wait_until
+from tests.hil.proc_state import alive
 
 PY = sys.executable
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    # a zombie is dead for our purposes
-    with open(f"/proc/{pid}/stat") as f:
-        return f.read().split()[2] != "Z"
 
 
 def test_a_crashed_critical_child_fails_the_flight_with_its_output(tmp_path: Path) -> None:
@@ -59,10 +49,10 @@ def test_children_die_with_a_killed_runner(tmp_path: Path) -> None:
     r = subprocess.Popen([PY, "-c", runner])
     wait_until(lambda: pidfile.exists() and pidfile.read_text() != "", 20, "the child pid")
     child = int(pidfile.read_text())
-    assert _alive(child)
+    assert alive(child)
     r.kill()
     r.wait(10)
     deadline = time.monotonic() + 10
-    while _alive(child) and time.monotonic() < deadline:
+    while alive(child) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not _alive(child), "the child outlived its SIGKILLed runner"
+    assert not alive(child), "the child outlived its SIGKILLed runner"

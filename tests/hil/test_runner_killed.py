@@ -15,6 +15,7 @@ import pytest
 
 from a3d.flight_log import FlightLogReader
 from hil.scenario.processes import wait_until
+from tests.hil.proc_state import alive
 from tests.hil.test_flight import ROUTE
 
 pytestmark = pytest.mark.hil
@@ -33,14 +34,6 @@ def _children(pid: int) -> list[int]:
         if int(fields[1]) == pid and fields[0] != "Z":
             out.append(int(entry.name))
     return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
 
 
 def _decisions(log: Path) -> int:
@@ -93,9 +86,9 @@ def test_a_sigkilled_runner_leaves_no_process_no_secret_and_a_readable_log(
         runner.send_signal(signal.SIGKILL)
         runner.wait(10)
         deadline = time.monotonic() + 10
-        while any(_alive(c) for c in children) and time.monotonic() < deadline:
+        while any(alive(c) for c in children) and time.monotonic() < deadline:
             time.sleep(0.1)
-        left = {c: _cmdline(c) for c in children if _alive(c)}
+        left = {c: _cmdline(c) for c in children if alive(c)}
         assert not left, f"parts outlived the killed runner: {left}"
     finally:
         if runner.poll() is None:
