@@ -1,5 +1,6 @@
-"""Write held-out routes that look unlike the training routes as route files, for the
-studies: ``a3d study latency --route DIR/look-SEED.json ...`` flies them.
+"""Write held-out routes that look unlike the training routes, as route files.
+
+The studies fly them: ``a3d study latency --route DIR/look-SEED.json ...``.
 
     .venv/bin/python scripts/write_other_look_routes.py --count 10 --out routes/other_looks
 
