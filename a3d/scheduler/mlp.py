@@ -80,10 +80,16 @@ class MLPPolicy:
         self._ws = ws
         self._bs = bs
         self._act = np.tanh if activation == "tanh" else _relu
-        # One buffer per layer for the single-observation path: a decision allocates no
-        # array (numpy's allocation is a third of a 3-layer forward's cost). Not
+        # The single-observation path (every decision, in every harness) allocates no
+        # array and makes one numpy call per layer less: each layer's bias is the last
+        # row of an augmented weight matrix, and each layer's input buffer ends in a
+        # constant 1 (a decision is ~3 us per numpy call on a small CPU). Not
         # re-entrant: a policy object belongs to one loop (the drone's, or an env's).
-        self._out = [np.empty(w.shape[1], dtype=np.float32) for w in ws]
+        self._wa = [
+            np.ascontiguousarray(np.vstack([w, b[None, :]])) for w, b in zip(ws, bs, strict=True)
+        ]
+        self._in = [np.ones(w.shape[0] + 1, dtype=np.float32) for w in ws]
+        self._out = [buf[:-1] for buf in self._in[1:]] + [np.empty(width, dtype=np.float32)]
 
     @property
     def layers(self) -> list[Layer]:
@@ -100,19 +106,17 @@ class MLPPolicy:
         return h
 
     def act_index(self, x: npt.NDArray[np.float32]) -> int:
-        """The action of one encoded observation, computed in place: the same operations
-        in the same order as :meth:`outputs`, so bit for bit its result."""
+        """The action of one encoded observation, computed in place (the bias folded into
+        the weights: equal to :meth:`outputs` up to float rounding)."""
         if x.ndim != 1 or x.dtype != np.float32:
             return int(np.argmax(self.outputs(x)))
-        h = x
-        last = len(self._ws) - 1
-        for i, (w, b, out) in enumerate(zip(self._ws, self._bs, self._out, strict=True)):
-            np.dot(h, w, out=out)
-            np.add(out, b, out=out)
+        self._in[0][:-1] = x
+        last = len(self._wa) - 1
+        for i, (wa, h, out) in enumerate(zip(self._wa, self._in, self._out, strict=True)):
+            np.dot(h, wa, out=out)
             if i < last:
                 self._act(out, out=out)
-            h = out
-        return int(h.argmax())
+        return int(self._out[-1].argmax())
 
     def act_batch(self, x: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
         return np.argmax(self.outputs(x), axis=-1)

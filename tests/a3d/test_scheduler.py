@@ -215,19 +215,23 @@ def test_mlp_policy_file_round_trip(tmp_path: Path) -> None:
     seed=st.integers(0, 2**16),
     scale=st.floats(1e-3, 1e3),
 )
-def test_the_in_place_decision_is_the_batch_forward_bit_for_bit(
+def test_the_in_place_decision_is_the_batch_forward(
     activation: str, seed: int, scale: float
 ) -> None:
-    """``act_index`` (one observation, preallocated buffers) is the hot path on board;
-    ``outputs`` / ``act_batch`` are what training and the environments call."""
+    """``act_index`` (one observation, bias folded into preallocated buffers) is what
+    every harness calls a decision; ``outputs`` / ``act_batch`` is the plain forward."""
     pol = _random_policy("eie", activation)
     x = (np.random.default_rng(seed).normal(size=(8, OBS_DIM)) * scale).astype(np.float32)
-    batch = pol.act_batch(x)
-    for row, want in zip(x, batch, strict=True):
+    want = pol.outputs(x)
+    for row, logits in zip(x, want, strict=True):
         got = pol.act_index(row)
-        assert np.array_equal(pol._out[-1], pol.outputs(row))  # the logits, not only argmax
-        assert got == want
-    # the buffers are the last call's: a second policy object does not share them
+        # float32 rounding of sums in another order, relative to the largest logit
+        tol = 1e-5 * (1.0 + float(np.abs(logits).max()))
+        np.testing.assert_allclose(pol._out[-1], logits, rtol=0, atol=tol)
+        top2 = np.sort(logits)[-2:]
+        if top2[1] - top2[0] > 2 * tol:  # not a tie within rounding
+            assert got == int(np.argmax(logits))
+    # the buffers are per policy object: another one gives the same answer
     assert pol.act_index(x[0]) == _random_policy("eie", activation).act_index(x[0])
 
 
