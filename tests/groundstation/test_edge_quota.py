@@ -41,8 +41,16 @@ def test_two_drones_with_different_quotas(tmp_path: Path) -> None:
     reg.write_text(json.dumps(REGRESSION))
 
     async def run() -> None:
+        # No rate limit in the way: on a fast CPU (AMD EPYC) 0.4 cores serve 448 px
+        # back-to-back at more than the default 100 requests/s, and the refusals would
+        # hide what is measured here, the kernel's cap.
         async with running_server(
-            total_cores=0.5, lower_bound=0.1, upper_bound=0.5, containers="cgroup", regression=reg
+            total_cores=0.5,
+            lower_bound=0.1,
+            upper_bound=0.5,
+            containers="cgroup",
+            regression=reg,
+            max_rate_hz=10_000.0,
         ) as server:
             expect = plan_round(["slow", "fast"], [LOW_B, HIGH_B], server.policy, 1, 0)
             quota = {a.drone_id: a.enforced_cores for a in expect}
