@@ -17,6 +17,7 @@ from typing import Any
 from a3d.cli_types import (
     COUNT,
     COUNT_OR_ZERO,
+    FRACTION,
     SEED,
     add_aliased,
     count,
@@ -133,6 +134,19 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     tr.add_argument(
         "--rounds", type=COUNT_OR_ZERO, default=None, help="DAgger rounds after round 0"
+    )
+    tr.add_argument(
+        "--from-weights",
+        type=WEIGHTS,
+        default=None,
+        help="skip round 0: the DAgger rounds fine-tune this weight set (the shipped one, say)",
+    )
+    tr.add_argument(
+        "--label-balance",
+        type=FRACTION,
+        default=None,
+        help="strength of the |steering| balance of the batches, 0 (none) to 1 (uniform "
+        "over bins), in every round (default: the recipe's)",
     )
     tr.add_argument("--resume", action="store_true", help="go on from the checkpoints in --out")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -418,7 +432,14 @@ def train_config(ns: argparse.Namespace) -> Any:
     from hil.model_recipe import PRESETS
 
     cfg = replace(PRESETS[ns.preset].first, threads=ns.threads, seed=ns.seed)
-    for field in ("epochs", "steps_per_epoch", "batch_size", "pool_size", "pool_refresh"):
+    for field in (
+        "epochs",
+        "steps_per_epoch",
+        "batch_size",
+        "pool_size",
+        "pool_refresh",
+        "label_balance",
+    ):
         value = getattr(ns, field, None)
         if value is not None:
             cfg = replace(cfg, **{field: value})
@@ -426,12 +447,15 @@ def train_config(ns: argparse.Namespace) -> Any:
 
 
 def recipe_of(ns: argparse.Namespace) -> Any:
-    """The chosen recipe with the command line's overrides (round 0 and --rounds)."""
+    """The chosen recipe with the command line's overrides (round 0, --rounds and
+    --label-balance, which also holds for the DAgger rounds)."""
     from dataclasses import replace
 
     from hil.model_recipe import PRESETS
 
     recipe = replace(PRESETS[ns.preset], first=train_config(ns))
+    if getattr(ns, "label_balance", None) is not None:
+        recipe = replace(recipe, finetune=replace(recipe.finetune, label_balance=ns.label_balance))
     if ns.rounds is not None:
         if ns.rounds < 0:
             raise ConfigError(f"--rounds must be >= 0, got {ns.rounds}")
@@ -460,12 +484,15 @@ def train_rendered(ns: argparse.Namespace, out: Path) -> dict[str, Any]:
         threads=ns.threads,
         resume=ns.resume,
         quiet=ns.quiet,
+        from_weights=ns.from_weights,
     )
 
 
 def _train(ns: argparse.Namespace) -> int:
     from a3d.nav.pipeline import train_and_export
 
+    if ns.data is not None and ns.from_weights is not None:
+        raise ConfigError("--from-weights starts the rendered recipe's DAgger rounds, not --data")
     if ns.data is None:
         train_rendered(ns, ns.out)
         return 0

@@ -15,7 +15,9 @@
 Everything lands in ``out/round-K/`` (weight set, curves, checkpoint, visited poses and
 the rollouts' outcomes); a finished round is not redone, an interrupted one resumes from
 its checkpoint (``resume``), so the whole recipe survives being killed. The last round's
-weight set and the curve of all rounds are copied to ``out``.
+weight set and the curve of all rounds are copied to ``out``. ``from_weights`` skips round
+0: the given weight set (the shipped v2, say) is copied in as round 0 and the DAgger rounds
+fine-tune it.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from a3d.nav.artifacts import MANIFEST_NAME, load_model, load_weight_set
-from a3d.nav.curves import CURVE_PNG, plot, read_csv, write_csv
+from a3d.nav.curves import CURVE_PNG, STEPS_CSV, plot, read_csv, write_csv
 from a3d.nav.data import NavDataset
 from a3d.nav.training import EpochRecord, TrainConfig, TrainHistory, TrainState
 from hil.model_rollouts import (
@@ -203,10 +205,19 @@ def run_recipe(
     resume: bool = False,
     log: Callable[[str], None] = print,
     quiet: bool = False,
+    from_weights: Path | None = None,
 ) -> dict[str, Any]:
     """All rounds of ``recipe`` into ``out/round-K``; the last one's weight set and the
     curve of all rounds into ``out``. Returns the final manifest's info."""
+    from a3d.errors import ConfigError
+
     t0 = time.monotonic()
+    if from_weights is not None:
+        if recipe.rounds < 1:
+            raise ConfigError("starting from given weights needs at least one DAgger round")
+        if not (out / "round-0" / MANIFEST_NAME).is_file():
+            log(f"round 0: the weight set {from_weights}, copied")
+            copy_weight_set(from_weights, out / "round-0")
     rounds_info: list[dict[str, Any]] = []
     for k in range(recipe.rounds + 1):
         rdir = out / f"round-{k}"
@@ -274,10 +285,25 @@ def _finish(
     info["train_cpu_minutes"] = round(sum(r["train_cpu_minutes"] or 0 for r in rounds_info), 2)
     info["recipe_wall_minutes_this_session"] = round(wall_s / 60, 2)
     export_weight_set(load_model(last), out, trained=True, info=info)
-    history = combined_history([out / f"round-{k}" for k in range(recipe.rounds + 1)])
+    # A round 0 copied from given weights has no curves of its own.
+    trained_here = [out / f"round-{k}" for k in range(recipe.rounds + 1)]
+    history = combined_history([d for d in trained_here if (d / STEPS_CSV).is_file()])
     write_csv(history, out)
     plot(history, out / CURVE_PNG, title="DroNet-SPP v3: round 0 and DAgger rounds")
     return info
+
+
+def copy_weight_set(src: Path, dst: Path) -> None:
+    """``src``'s weight set copied file by file into ``dst`` after its manifest check;
+    the manifest's info says where it came from."""
+    ws = load_weight_set(src)
+    ws.verify()
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in ws.manifest["files"]:
+        (dst / name).write_bytes((Path(src) / name).read_bytes())
+    manifest = dict(ws.manifest)
+    manifest["info"] = {**manifest.get("info", {}), "copied_from": str(src)}
+    (dst / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
 
 
 def combined_history(round_dirs: Sequence[Path]) -> TrainHistory:

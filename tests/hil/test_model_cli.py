@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from a3d.cli import main
-from a3d.nav.artifacts import load_weight_set
+from a3d.nav.artifacts import default_weights_dir, load_weight_set
 
 KEYS = {"resolution", "jpeg_quality", "rmse", "eva", "collision_acc", "collision_f1"}
 
@@ -147,3 +147,29 @@ def test_flight_check_compares_decisions_with_labels_along_the_flight(
     ratios = [line.split("|")[4].strip() for line in out.splitlines() if line.startswith("| 0.")]
     assert "0.50" in ratios and set(ratios) <= {"-", "0.50"}
     assert main(["model", "flight-check", str(tmp_path / "missing.mcap")]) == 2
+
+
+def test_dagger_from_given_weights_skips_round_0(tmp_path: Path) -> None:
+    """--from-weights: the shipped set is round 0; one DAgger round fine-tunes it with
+    the given --label-balance, and the curve holds only what was trained here."""
+    out = tmp_path / "model"
+    argv = ["model", "train", "--out", str(out), "--preset", "short", "--quiet"]
+    argv += ["--train-routes", "1", "--curvy-routes", "1", "--val-routes", "1"]
+    argv += ["--val-frames", "8", "--threads", "1", "--label-balance", "0.25"]
+    argv += ["--from-weights", str(default_weights_dir())]
+    assert main(argv) == 0
+    shipped = load_weight_set().manifest
+    round0 = load_weight_set(out / "round-0").manifest
+    assert round0["files"]["dronet_spp_448.onnx"] == shipped["files"]["dronet_spp_448.onnx"]
+    assert not (out / "round-0" / "checkpoint.pt").is_file()  # copied, not trained
+    info = load_weight_set(out).manifest["info"]
+    assert [r["round"] for r in info["recipe"]["rounds"]] == [0, 1]
+    assert info["recipe"]["finetune"]["label_balance"] == 0.25
+    assert (out / "train_steps.csv").read_text().count("\n") == 1 + 2  # round 1's steps
+
+
+def test_from_weights_needs_a_dagger_round_and_no_shards(tmp_path: Path) -> None:
+    weights = str(default_weights_dir())
+    base = ["model", "train", "--out", str(tmp_path / "m"), "--from-weights", weights]
+    assert main([*base, "--rounds", "0", "--val-frames", "2"]) == 2
+    assert main([*base, "--data", str(tmp_path)]) == 2
