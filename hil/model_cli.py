@@ -19,6 +19,7 @@ from a3d.cli_types import (
     COUNT_OR_ZERO,
     FRACTION,
     SEED,
+    Number,
     add_aliased,
     count,
     input_dir,
@@ -147,6 +148,20 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         default=None,
         help="strength of the |steering| balance of the batches, 0 (none) to 1 (uniform "
         "over bins), in every round (default: the recipe's)",
+    )
+    tr.add_argument(
+        "--random-look-frac",
+        type=FRACTION,
+        default=None,
+        help="share of the training route variants drawn with a random look over the "
+        "whole route schema (default: the recipe's)",
+    )
+    tr.add_argument(
+        "--appearance-strength",
+        type=Number(lo=0.0, hi=1.5),
+        default=None,
+        help="width of the training frames' random light, haze, blur and noise, 0 to 1.5 "
+        "(default: the recipe's)",
     )
     tr.add_argument("--resume", action="store_true", help="go on from the checkpoints in --out")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -447,8 +462,8 @@ def train_config(ns: argparse.Namespace) -> Any:
 
 
 def recipe_of(ns: argparse.Namespace) -> Any:
-    """The chosen recipe with the command line's overrides (round 0, --rounds and
-    --label-balance, which also holds for the DAgger rounds)."""
+    """The chosen recipe with the command line's overrides: round 0's, --rounds, and
+    the balance and the training frames' looks, which hold for every round."""
     from dataclasses import replace
 
     from hil.model_recipe import PRESETS
@@ -456,6 +471,9 @@ def recipe_of(ns: argparse.Namespace) -> Any:
     recipe = replace(PRESETS[ns.preset], first=train_config(ns))
     if getattr(ns, "label_balance", None) is not None:
         recipe = replace(recipe, finetune=replace(recipe.finetune, label_balance=ns.label_balance))
+    for field in ("random_look_frac", "appearance_strength"):
+        if getattr(ns, field, None) is not None:
+            recipe = replace(recipe, sample=replace(recipe.sample, **{field: getattr(ns, field)}))
     if ns.rounds is not None:
         if ns.rounds < 0:
             raise ConfigError(f"--rounds must be >= 0, got {ns.rounds}")

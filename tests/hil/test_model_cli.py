@@ -151,11 +151,12 @@ def test_flight_check_compares_decisions_with_labels_along_the_flight(
 
 def test_dagger_from_given_weights_skips_round_0(tmp_path: Path) -> None:
     """--from-weights: the shipped set is round 0; one DAgger round fine-tunes it with
-    the given --label-balance, and the curve holds only what was trained here."""
+    the given balance and looks, and the curve holds only what was trained here."""
     out = tmp_path / "model"
     argv = ["model", "train", "--out", str(out), "--preset", "short", "--quiet"]
     argv += ["--train-routes", "1", "--curvy-routes", "1", "--val-routes", "1"]
     argv += ["--val-frames", "8", "--threads", "1", "--label-balance", "0.25"]
+    argv += ["--random-look-frac", "0", "--appearance-strength", "1"]
     argv += ["--from-weights", str(default_weights_dir())]
     assert main(argv) == 0
     shipped = load_weight_set().manifest
@@ -165,6 +166,8 @@ def test_dagger_from_given_weights_skips_round_0(tmp_path: Path) -> None:
     info = load_weight_set(out).manifest["info"]
     assert [r["round"] for r in info["recipe"]["rounds"]] == [0, 1]
     assert info["recipe"]["finetune"]["label_balance"] == 0.25
+    sample = info["recipe"]["sample"]
+    assert (sample["random_look_frac"], sample["appearance_strength"]) == (0.0, 1.0)
     assert (out / "train_steps.csv").read_text().count("\n") == 1 + 2  # round 1's steps
 
 
