@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from a3d.nav.artifacts import MANIFEST_NAME, load_model, load_weight_set
+from a3d.nav.artifacts import MANIFEST_NAME, load_model, load_weight_set, write_manifest
 from a3d.nav.curves import CURVE_PNG, STEPS_CSV, plot, read_csv, write_csv
 from a3d.nav.data import NavDataset
 from a3d.nav.training import EpochRecord, TrainConfig, TrainHistory, TrainState
@@ -303,7 +303,7 @@ def copy_weight_set(src: Path, dst: Path) -> None:
         (dst / name).write_bytes((Path(src) / name).read_bytes())
     manifest = dict(ws.manifest)
     manifest["info"] = {**manifest.get("info", {}), "copied_from": str(src)}
-    (dst / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+    write_manifest(dst, manifest)
 
 
 def combined_history(round_dirs: Sequence[Path]) -> TrainHistory:

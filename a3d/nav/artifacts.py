@@ -99,6 +99,11 @@ class WeightSet:
         return self._read(onnx_name(resolution_px))
 
 
+def write_manifest(directory: Path, manifest: dict[str, Any]) -> None:
+    """A weight set's manifest into ``directory`` (the one format every writer uses)."""
+    (directory / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+
+
 def load_weight_set(directory: str | Path | None = None) -> WeightSet:
     """Open the shipped weight set, or the one in ``directory``."""
     root: Traversable | Path = default_weights_dir() if directory is None else Path(directory)

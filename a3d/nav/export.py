@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import copy
 import io
-import json
 import warnings
 from pathlib import Path
 from typing import Any
@@ -21,11 +20,11 @@ from torch import Tensor, nn
 
 from a3d.nav.artifacts import (
     MANIFEST_FORMAT,
-    MANIFEST_NAME,
     STATE_DICT_NAME,
     TORCHSCRIPT_NAME,
     onnx_name,
     sha256_hex,
+    write_manifest,
 )
 from a3d.nav.model import DroNetSPP, WindowedSpatialPyramidPool, count_macs, feature_map_size
 from a3d.nav.preprocess import RESOLUTIONS_PX
@@ -120,5 +119,5 @@ def export_weight_set(
         },
         "info": info or {},
     }
-    (out / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+    write_manifest(out, manifest)
     return out
