@@ -204,9 +204,10 @@ class WorkerCore:
         t2 = time.perf_counter_ns()
         reply.inference_cpu_time_ns = time.process_time_ns() - cpu0
         pad_ns = self._padding_ns(r, t2 - t1)
+        t3 = t2  # no padding is 0 ns of it, not the scheduler's noise between two clock reads
         if pad_ns > 0:
             time.sleep(pad_ns / 1e9)
-        t3 = time.perf_counter_ns()
+            t3 = time.perf_counter_ns()
         reply.padding_time_ns = t3 - t2
         reply.inference_time_ns = t3 - t1
         reply.steering_rad = out.steering_rad

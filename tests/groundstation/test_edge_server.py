@@ -272,7 +272,9 @@ def test_unreachable_edge_fails_fast() -> None:
             t0 = time.monotonic()
             res = await offload(c, jpeg(), deadline_s=5.0)
             assert res.status is OffloadStatus.UNREACHABLE
-            assert time.monotonic() - t0 < 0.1
+            # far below the 5 s deadline it would wait out if it did not fail fast; a loose
+            # bound, since a shared machine can stall a process for tens of ms
+            assert time.monotonic() - t0 < 1.0
         finally:
             await c.close()
 

@@ -48,7 +48,7 @@ def test_result_is_local_inference_on_the_same_jpeg(core: WorkerCore, r: int) ->
     assert reply.steering_rad == pytest.approx(local.steering_rad, abs=1e-4)
     assert reply.collision_prob == pytest.approx(local.collision_prob, abs=1e-4)
     assert reply.inference_time_ns > 0 and reply.decode_time_ns > 0
-    assert reply.inference_cpu_time_ns > 0 and reply.padding_time_ns < 1_000_000
+    assert reply.inference_cpu_time_ns > 0 and reply.padding_time_ns == 0
     assert (reply.sequence, reply.capture_time_ns, reply.worker_threads) == (3, 9, 1)
 
 
