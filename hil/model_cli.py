@@ -91,10 +91,11 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         help="train (the shipped recipe, or on shards), write curves and a weight set",
         description="Train DroNet+SPP (DroNet's loss and beta schedule, label-balanced "
         "batches, a random resolution per batch, JPEG augmentation) and export the weight "
-        "set. Without --data this is the shipped recipe (hil.model_recipe): frames "
-        "rendered as training goes over random looks, then DAgger rounds that fly the "
-        "candidate in virtual time and train on where it went; checkpoints after every "
-        "epoch, --resume goes on after an interruption.",
+        "set. Without --data this is a recipe of hil.model_recipe (--preset): frames "
+        "rendered as training goes, then DAgger rounds that fly the candidate in virtual "
+        "time and train on where it went; the shipped one fine-tunes model v2's weights "
+        "(--from-weights). Checkpoints after every epoch, --resume goes on after an "
+        "interruption.",
     )
     tr.add_argument(
         "--data",
@@ -108,7 +109,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         default=DEFAULT_TRAIN_DIR,
         help="output folder",
     )
-    _route_args(tr)
+    _route_args(tr, recipe_seed=True)
     tr.add_argument("--epochs", type=COUNT, default=None, help="epochs (default: the recipe's)")
     tr.add_argument(
         "--steps-per-epoch",
@@ -130,8 +131,9 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     tr.add_argument(
         "--preset",
         default="shipped",
-        choices=("shipped", "short"),
-        help="recipe: the shipped one (about 2 h on 2 cores) or a minutes-long one (tests)",
+        choices=("shipped", "scratch", "short"),
+        help="recipe: the shipped weights' (one DAgger round from model v2's, ~15 min on 2 "
+        "cores), the full one from scratch (about 3 h) or a minutes-long one (tests)",
     )
     tr.add_argument(
         "--rounds", type=COUNT_OR_ZERO, default=None, help="DAgger rounds after round 0"
@@ -241,7 +243,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     fc.set_defaults(func=_flight_check)
 
 
-def _route_args(p: argparse.ArgumentParser) -> None:
+def _route_args(p: argparse.ArgumentParser, *, recipe_seed: bool = False) -> None:
     p.add_argument(
         "--train-routes", type=COUNT_OR_ZERO, default=DEFAULT_TRAIN_ROUTES, help="generated roads"
     )
@@ -257,7 +259,13 @@ def _route_args(p: argparse.ArgumentParser) -> None:
         default=DEFAULT_VAL_ROUTES,
         help="validation routes of each family",
     )
-    p.add_argument("--seed", type=SEED, default=0, help="first route seed; training seed")
+    if recipe_seed:
+        p.add_argument(
+            "--seed", type=SEED, default=None, help="first route seed; training seed "
+            "(default: the recipe's)",
+        )  # fmt: skip
+    else:
+        p.add_argument("--seed", type=SEED, default=0, help="first route seed; training seed")
 
 
 def _flight_check(ns: argparse.Namespace) -> int:
@@ -508,9 +516,19 @@ def train_rendered(ns: argparse.Namespace, out: Path) -> dict[str, Any]:
 
 def _train(ns: argparse.Namespace) -> int:
     from a3d.nav.pipeline import train_and_export
+    from hil.model_recipe import PRESETS
+
+    if ns.seed is None:
+        ns.seed = PRESETS[ns.preset].seed
 
     if ns.data is not None and ns.from_weights is not None:
         raise ConfigError("--from-weights starts the rendered recipe's DAgger rounds, not --data")
+    fine_tunes = PRESETS[ns.preset].fine_tunes
+    if ns.data is None and ns.from_weights is None and fine_tunes is not None:
+        raise ConfigError(
+            f"the {ns.preset!r} recipe fine-tunes a weight set; give {fine_tunes} "
+            "(or --preset scratch to train from DroNet's initialisation)"
+        )
     if ns.data is None:
         train_rendered(ns, ns.out)
         return 0

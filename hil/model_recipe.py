@@ -16,8 +16,13 @@ Everything lands in ``out/round-K/`` (weight set, curves, checkpoint, visited po
 the rollouts' outcomes); a finished round is not redone, an interrupted one resumes from
 its checkpoint (``resume``), so the whole recipe survives being killed. The last round's
 weight set and the curve of all rounds are copied to ``out``. ``from_weights`` skips round
-0: the given weight set (the shipped v2, say) is copied in as round 0 and the DAgger rounds
-fine-tune it.
+0: the given weight set is copied in as round 0 and the DAgger rounds fine-tune it.
+
+The presets: ``shipped`` is how the shipped weights (v3) were made, one DAgger round
+that fine-tunes model v2 on v2's own sampling (it needs v2's weights, ``fine_tunes``);
+``scratch`` is the full recipe from DroNet's initialisation (label-balanced round 0 on
+random looks, two DAgger rounds), which flew worse (``docs/model_card.md``); ``short``
+is minutes long, for tests.
 """
 
 from __future__ import annotations
@@ -59,6 +64,10 @@ class Recipe:
     visited_frac: float = 0.3  # share of a DAgger round's frames at visited poses
     sample: SampleConfig = TRAIN_SAMPLE
     frames_per_route: int = FRAMES_PER_ROUTE
+    seed: int = 0  # the training seed unless one is given
+    # The weight set round 0 must be (given with ``from_weights``): how to get it, or
+    # None when round 0 trains from scratch.
+    fine_tunes: str | None = None
 
 
 # Steering: plain MSE on label-balanced batches (strength 0.5); collision: DroNet's hard
@@ -70,11 +79,25 @@ _V3 = TrainConfig(
     hard_mining=False,
     resolution_weights=(0.25, 0.4, 0.35),
 )
+_FINETUNE = replace(_V3, epochs=4, lr=3e-4, dronet_epoch_start=100.0)
+_ROLLOUTS = RolloutPlan(flights=12, time_limit_s=45.0)
+SCRATCH = Recipe(first=_V3, finetune=_FINETUNE, rounds=2, rollouts=_ROLLOUTS)
+# Model v2 is in the repository's history: the last commit that shipped it.
+V2_COMMIT = "4461ba3"
+V2_HOW = (
+    f"model v2's weight set: `git archive {V2_COMMIT} a3d/nav/weights | tar -x -C /tmp/v2`, "
+    "then --from-weights /tmp/v2/a3d/nav/weights"
+)
+# The shipped v3: no label balance (it broke every balanced run's flights), no random
+# looks and v2's appearance width (random looks cost coastline), seed 1.
 SHIPPED = Recipe(
     first=_V3,
-    finetune=replace(_V3, epochs=4, lr=3e-4, dronet_epoch_start=100.0),
-    rounds=2,
-    rollouts=RolloutPlan(flights=12, time_limit_s=45.0),
+    finetune=replace(_FINETUNE, label_balance=0.0),
+    rounds=1,
+    rollouts=_ROLLOUTS,
+    sample=SampleConfig(random_look_frac=0.0, appearance_strength=1.0),
+    seed=1,
+    fine_tunes=V2_HOW,
 )
 # Minutes, for tests: a few steps of a few frames, one DAgger round of one short flight.
 _TINY = TrainConfig(
@@ -94,7 +117,7 @@ SHORT = Recipe(
     rollouts=RolloutPlan(flights=1, latencies_s=(0.2,), time_limit_s=3.0),
     frames_per_route=8,
 )
-PRESETS = {"shipped": SHIPPED, "short": SHORT}
+PRESETS = {"shipped": SHIPPED, "scratch": SCRATCH, "short": SHORT}
 
 
 class RenderedFrames:
@@ -212,6 +235,8 @@ def run_recipe(
     from a3d.errors import ConfigError
 
     t0 = time.monotonic()
+    if from_weights is None and recipe.fine_tunes is not None:
+        raise ConfigError(f"this recipe fine-tunes a weight set; give {recipe.fine_tunes}")
     if from_weights is not None:
         if recipe.rounds < 1:
             raise ConfigError("starting from given weights needs at least one DAgger round")

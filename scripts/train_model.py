@@ -1,12 +1,17 @@
 """Reproduce the shipped navigation model: the recipe -> weight set -> install.
 
     .venv/bin/python scripts/train_model.py [--install] [--out artifacts/nav_model]
-        [--resume] [--preset shipped|short] [any other `a3d model train` option]
+        [--resume] [--preset shipped|scratch|short] [any other `a3d model train` option]
 
-1. Runs ``a3d model train`` (the recipe of :mod:`hil.model_recipe`: round 0 on frames
-   rendered as training goes over random looks, then DAgger rounds) at a lowered CPU
-   priority, since the machine may be shared. It checkpoints after every epoch; after
-   an interruption the same command with ``--resume`` goes on.
+    # the shipped weights (v3): one DAgger round that fine-tunes model v2, ~15 min
+    git archive 4461ba3 a3d/nav/weights | tar -x -C /tmp/v2
+    .venv/bin/python scripts/train_model.py --install --from-weights /tmp/v2/a3d/nav/weights
+
+1. Runs ``a3d model train`` (a recipe of :mod:`hil.model_recipe`: DAgger rounds that
+   fly the previous round's weights and train on where they went, after a round 0
+   trained here or given with ``--from-weights``) at a lowered CPU priority, since the
+   machine may be shared. It checkpoints after every epoch; after an interruption the
+   same command with ``--resume`` goes on.
 2. Writes curves and the weight set to ``--out``.
 3. With ``--install``, copies the weight set into ``a3d/nav/weights/`` (what the package
    ships) and the training curve to ``docs/model_training_curve.png``.

@@ -176,3 +176,19 @@ def test_from_weights_needs_a_dagger_round_and_no_shards(tmp_path: Path) -> None
     base = ["model", "train", "--out", str(tmp_path / "m"), "--from-weights", weights]
     assert main([*base, "--rounds", "0", "--val-frames", "2"]) == 2
     assert main([*base, "--data", str(tmp_path)]) == 2
+
+
+def test_the_shipped_recipe_says_which_weights_it_fine_tunes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The default preset is the shipped weights' recipe: a DAgger round on model v2,
+    whose weights the user must give; it says where they are, before any work."""
+    from hil.model_recipe import PRESETS, V2_COMMIT
+
+    assert main(["model", "train", "--out", str(tmp_path / "m"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert f"git archive {V2_COMMIT} a3d/nav/weights" in err and "--preset scratch" in err
+    assert not (tmp_path / "m").exists()
+    shipped = PRESETS["shipped"]
+    assert (shipped.rounds, shipped.finetune.label_balance, shipped.seed) == (1, 0.0, 1)
+    assert PRESETS["scratch"].fine_tunes is None
