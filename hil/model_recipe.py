@@ -312,9 +312,13 @@ def _finish(
     export_weight_set(load_model(last), out, trained=True, info=info)
     # A round 0 copied from given weights has no curves of its own.
     trained_here = [out / f"round-{k}" for k in range(recipe.rounds + 1)]
-    history = combined_history([d for d in trained_here if (d / STEPS_CSV).is_file()])
+    with_curves = [d for d in trained_here if (d / STEPS_CSV).is_file()]
+    history = combined_history(with_curves)
     write_csv(history, out)
-    plot(history, out / CURVE_PNG, title="DroNet-SPP v3: round 0 and DAgger rounds")
+    title = "round 0 and DAgger rounds" if trained_here[0] in with_curves else (
+        f"DAgger round{'s' if recipe.rounds > 1 else ''} from given weights"
+    )  # fmt: skip
+    plot(history, out / CURVE_PNG, title=f"DroNet-SPP: {title}")
     return info
 
 
