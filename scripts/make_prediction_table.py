@@ -2,6 +2,7 @@
 
     nice -n 10 .venv/bin/python scripts/make_prediction_table.py [--out PATH] [--fps 15]
         [--train-flights 10] [--flight-s 140] [--quick]
+    .venv/bin/python scripts/make_prediction_table.py --summary TABLE   # what it says
 
 Records flights with the simulated world (``hil.world.recorded_flight.fly_route``: the route's
 centreline at a speed and frame rate, with a smooth lateral wander and a seeded look)
@@ -33,7 +34,9 @@ from a3d.nav import load_engine
 from a3d.nav.artifacts import load_weight_set
 from a3d.scheduler.jpeg_sizes import jpeg_sizes_to_json
 from hil.sim_env.defaults import shipped_table_path
+from hil.sim_env.table import PredictionTable
 from hil.sim_env.table_gen import RecordedFlight, build_table
+from hil.sim_env.table_summary import summary_markdown
 from hil.world import load_route
 from hil.world.appearance import Appearance
 from hil.world.generator import EVAL_SEEDS, TRAIN_SEEDS, generate_route
@@ -98,7 +101,16 @@ def main() -> int:
     ap.add_argument("--flight-s", type=float, default=140.0)
     ap.add_argument("--engine", default="fastest")
     ap.add_argument("--quick", action="store_true", help="a small table, for trying things")
+    ap.add_argument(
+        "--summary",
+        type=Path,
+        metavar="TABLE",
+        help="only print what an existing table says about the model (no new table)",
+    )
     ns = ap.parse_args()
+    if ns.summary is not None:
+        print(summary_markdown(PredictionTable.load(ns.summary)))
+        return 0
     weights = load_weight_set()
     manifest = weights.manifest
     if not weights.trained:
@@ -137,6 +149,7 @@ def main() -> int:
         f"{ns.out}: {table.n_frames} frames, {ns.out.stat().st_size / 1e6:.2f} MB, "
         f"{time.monotonic() - t0:.0f} s; JPEG 448/q95 median {sizes[(448, 95)]:.0f} bytes"
     )
+    print(summary_markdown(table))
     return 0
 
 
