@@ -75,7 +75,8 @@ def test_eval_renders_held_out_frames_on_the_fly(capsys: pytest.CaptureFixture[s
 
 def test_train_on_frames_rendered_as_training_goes(tmp_path: Path) -> None:
     out = tmp_path / "model"
-    argv = ["model", "train", "--out", str(out), "--train-routes", "1", "--curvy-routes", "1"]
+    argv = ["model", "train", "--out", str(out), "--preset", "scratch"]
+    argv += ["--train-routes", "1", "--curvy-routes", "1"]
     argv += ["--val-routes", "1", "--val-frames", "8", "--pool-size", "16"]
     argv += ["--pool-refresh", "2", "--epochs", "1", "--steps-per-epoch", "3"]
     argv += ["--batch-size", "8", "--threads", "1", "--rounds", "0", "--quiet"]
