@@ -91,6 +91,12 @@ class MLPPolicy:
         self._in = [np.ones(w.shape[0] + 1, dtype=np.float32) for w in ws]
         self._out = [buf[:-1] for buf in self._in[1:]] + [np.empty(width, dtype=np.float32)]
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Rebuilt from its layers: pickling would copy the layer buffers apart from the
+        # views into them that act_index writes through, and a policy sent to a worker
+        # process would then read stale inputs (every decision garbage).
+        return (type(self), (self.name, self.layers, self.activation, self.encoding, self.meta))
+
     @property
     def layers(self) -> list[Layer]:
         return list(zip(self._ws, self._bs, strict=True))

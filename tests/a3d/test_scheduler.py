@@ -235,6 +235,22 @@ def test_the_in_place_decision_is_the_batch_forward(
     assert pol.act_index(x[0]) == _random_policy("eie", activation).act_index(x[0])
 
 
+def test_a_policy_sent_to_another_process_decides_the_same() -> None:
+    """Pickled (a worker pool, deepcopy), the in-place buffers are rebuilt: a copy of
+    the views would leave every layer after the first reading its stale buffer."""
+    import copy
+    import pickle
+
+    pol = _random_policy("eie", "tanh")
+    x = np.random.default_rng(2).normal(size=(64, OBS_DIM)).astype(np.float32)
+    want = pol.outputs(x)
+    for other in (pickle.loads(pickle.dumps(pol)), copy.deepcopy(pol)):
+        for row, logits in zip(x, want, strict=True):
+            other.act_index(row)
+            np.testing.assert_allclose(other._out[-1], logits, rtol=0, atol=1e-4)
+        assert (other.name, other.encoding, other.meta) == (pol.name, pol.encoding, pol.meta)
+
+
 def test_mlp_policy_rejects_bad_files(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="layer 0 has shape"):
         MLPPolicy("x", [(np.zeros((3, 12), np.float32), np.zeros(12, np.float32))], "tanh", "eie")
