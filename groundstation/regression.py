@@ -57,7 +57,7 @@ class OffloadRegression:
             "model": "offload_ratio = clip(intercept + slope * ln(bandwidth_mbit_s), 0, 1)",
             "intercept": self.intercept,
             "slope": self.slope,
-            "r_squared": self.r_squared,
+            "r_squared": None if math.isnan(self.r_squared) else self.r_squared,  # JSON has no NaN
             "samples": self.samples,
             "source": self.source,
         }
@@ -82,12 +82,21 @@ def fit_log_regression(
     x = np.log(b)
     if np.ptp(x) == 0:
         raise ConfigError("all observations have the same bandwidth: the slope is undefined")
+    ss_tot = float(((f - f.mean()) ** 2).sum())
+    if ss_tot == 0:
+        # One ratio at every bandwidth (a policy that always offloads, say): R is that
+        # constant; least squares would give a slope of float noise, maybe below 0.
+        return OffloadRegression(float(f[0]), 0.0, source, math.nan, int(b.size))
     design = np.stack([np.ones_like(x), x], axis=1)
     (a, c), *_ = np.linalg.lstsq(design, f, rcond=None)
+    if c < 0:
+        raise ConfigError(
+            f"the offloading ratio falls with bandwidth in these observations (slope {c:.4g} "
+            "per ln Mbit/s); Algorithm 1 assumes R grows with it: check the data"
+        )
     pred = a + c * x
     ss_res = float(((f - pred) ** 2).sum())
-    ss_tot = float(((f - f.mean()) ** 2).sum())
-    r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else math.nan
+    r2 = 1.0 - ss_res / ss_tot
     return OffloadRegression(float(a), float(c), source, r2, int(b.size))
 
 
@@ -109,7 +118,7 @@ def parse_regression(data: Any, origin: str) -> OffloadRegression:
         a,
         c,
         str(data.get("source", "")),
-        float(data.get("r_squared", math.nan)),
+        math.nan if data.get("r_squared") is None else float(data["r_squared"]),
         int(data.get("samples", 0)),
     )
 

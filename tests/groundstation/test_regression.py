@@ -47,6 +47,20 @@ def test_fit_refuses_bad_data() -> None:
         fit_log_regression([1.0, 2.0], [0.1, 1.5])
     with pytest.raises(ConfigError, match="same bandwidth"):
         fit_log_regression([2.0, 2.0], [0.1, 0.5])
+    # a ratio that falls with bandwidth is refused before it is written, not by every
+    # flight that loads it
+    with pytest.raises(ConfigError, match="falls with bandwidth"):
+        fit_log_regression([1.0, 2.0, 4.0], [0.9, 0.5, 0.1])
+
+
+def test_a_constant_ratio_fits_a_flat_line_that_round_trips() -> None:
+    """A policy that offloads every window at every bandwidth: R = 1, slope exactly 0
+    (least squares gives float noise, once -1e-16, which the loader refuses)."""
+    reg = fit_log_regression([0.25, 1.0, 4.0, 11.3], [1.0, 1.0, 1.0, 1.0])
+    assert (reg.intercept, reg.slope) == (1.0, 0.0)
+    text = json.dumps(reg.to_json(), allow_nan=False)
+    back = parse_regression(json.loads(text), "test")
+    assert (back.intercept, back.slope) == (1.0, 0.0) and math.isnan(back.r_squared)
 
 
 def test_parse_names_the_problem() -> None:
