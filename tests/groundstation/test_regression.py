@@ -91,10 +91,12 @@ def test_shipped_fit_matches_its_data(tmp_path: Path) -> None:
     assert refit["slope"] == pytest.approx(shipped.slope)
     assert refit["samples"] == shipped.samples == int(m.group(1))
     b, f, _ = script.read_csv(data)
-    # More bandwidth, more offloading, on average over the sweep.
+    # More bandwidth, more offloading, on average over the sweep (by how much is the
+    # policy's: 0.90 -> 0.94 for the policy of model v3, which offloads 448 px at JPEG
+    # 60 in most windows even at 0.25 Mbit/s)
     lo = np.mean([fi for bi, fi in zip(b, f, strict=True) if bi <= 0.5])
     hi = np.mean([fi for bi, fi in zip(b, f, strict=True) if bi >= 8])
-    assert hi > lo + 0.5
+    assert hi > lo
     # The script's no-argument run refits exactly this; the Dynamic-rule stand-in the
     # allocator used before stays, marked as such (`generate` regenerates it).
     assert data == script.TRAINED_CSV
