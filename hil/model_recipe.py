@@ -85,8 +85,9 @@ SCRATCH = Recipe(first=_V3, finetune=_FINETUNE, rounds=2, rollouts=_ROLLOUTS)
 # Model v2 is in the repository's history: the last commit that shipped it.
 V2_COMMIT = "4461ba3"
 V2_HOW = (
-    f"model v2's weight set: `git archive {V2_COMMIT} a3d/nav/weights | tar -x -C /tmp/v2`, "
-    "then --from-weights /tmp/v2/a3d/nav/weights"
+    "model v2's weight set: `mkdir -p /tmp/v2 && git archive "
+    f"{V2_COMMIT} a3d/nav/weights | tar -x -C /tmp/v2`, then --from-weights "
+    "/tmp/v2/a3d/nav/weights"
 )
 # The shipped v3: no label balance (it broke every balanced run's flights), no random
 # looks and v2's appearance width (random looks cost coastline), seed 1.

@@ -4,7 +4,7 @@
         [--resume] [--preset shipped|scratch|short] [any other `a3d model train` option]
 
     # the shipped weights (v3): one DAgger round that fine-tunes model v2, ~15 min
-    git archive 4461ba3 a3d/nav/weights | tar -x -C /tmp/v2
+    mkdir -p /tmp/v2 && git archive 4461ba3 a3d/nav/weights | tar -x -C /tmp/v2
     .venv/bin/python scripts/train_model.py --install --from-weights /tmp/v2/a3d/nav/weights
 
 1. Runs ``a3d model train`` (a recipe of :mod:`hil.model_recipe`: DAgger rounds that
