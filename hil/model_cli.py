@@ -523,13 +523,8 @@ def _train(ns: argparse.Namespace) -> int:
 
     if ns.data is not None and ns.from_weights is not None:
         raise ConfigError("--from-weights starts the rendered recipe's DAgger rounds, not --data")
-    fine_tunes = PRESETS[ns.preset].fine_tunes
-    if ns.data is None and ns.from_weights is None and fine_tunes is not None:
-        raise ConfigError(
-            f"the {ns.preset!r} recipe fine-tunes a weight set; give {fine_tunes} "
-            "(or --preset scratch to train from DroNet's initialisation)"
-        )
     if ns.data is None:
+        recipe_of(ns).check_start(ns.from_weights)  # before the validation frames render
         train_rendered(ns, ns.out)
         return 0
     cfg = train_config(ns)

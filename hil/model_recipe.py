@@ -69,6 +69,18 @@ class Recipe:
     # None when round 0 trains from scratch.
     fine_tunes: str | None = None
 
+    def check_start(self, from_weights: Path | None) -> None:
+        """Raise ConfigError if round 0 cannot start this way (before any work is done)."""
+        from a3d.errors import ConfigError
+
+        if from_weights is None and self.fine_tunes is not None:
+            raise ConfigError(
+                f"this recipe fine-tunes a weight set; give {self.fine_tunes} "
+                "(or --preset scratch to train from DroNet's initialisation)"
+            )
+        if from_weights is not None and self.rounds < 1:
+            raise ConfigError("starting from given weights needs at least one DAgger round")
+
 
 # Steering: plain MSE on label-balanced batches (strength 0.5); collision: DroNet's hard
 # mining. Resolutions weighted a little towards 224 px (448 px steps cost ~4x more).
@@ -233,17 +245,11 @@ def run_recipe(
 ) -> dict[str, Any]:
     """All rounds of ``recipe`` into ``out/round-K``; the last one's weight set and the
     curve of all rounds into ``out``. Returns the final manifest's info."""
-    from a3d.errors import ConfigError
-
     t0 = time.monotonic()
-    if from_weights is None and recipe.fine_tunes is not None:
-        raise ConfigError(f"this recipe fine-tunes a weight set; give {recipe.fine_tunes}")
-    if from_weights is not None:
-        if recipe.rounds < 1:
-            raise ConfigError("starting from given weights needs at least one DAgger round")
-        if not (out / "round-0" / MANIFEST_NAME).is_file():
-            log(f"round 0: the weight set {from_weights}, copied")
-            copy_weight_set(from_weights, out / "round-0")
+    recipe.check_start(from_weights)
+    if from_weights is not None and not (out / "round-0" / MANIFEST_NAME).is_file():
+        log(f"round 0: the weight set {from_weights}, copied")
+        copy_weight_set(from_weights, out / "round-0")
     rounds_info: list[dict[str, Any]] = []
     for k in range(recipe.rounds + 1):
         rdir = out / f"round-{k}"

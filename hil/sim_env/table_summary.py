@@ -34,12 +34,13 @@ def action_agreement(
     """Every action against the truth column of the same frame, over all frames."""
     st = table.steering_rad.astype(np.float64)
     err = np.abs(st - table.truth_rad[:, None])
+    sizes = table.median_jpeg_bytes()
     return [
         ActionAgreement(
             a,
             float(np.median(err[:, a.index])),
             float(np.mean(err[:, a.index] <= epsilon_rad)),
-            float(np.median(table.jpeg_bytes[:, a.index])) if a.offload else None,
+            sizes.get((a.resolution_px, a.jpeg_quality)),
         )
         for a in ACTIONS
     ]
