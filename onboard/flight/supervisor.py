@@ -38,8 +38,9 @@ PILOT_MODES = (
 )
 # Wake a little after a decision goes stale, so the hover is the output at that tick.
 _STALE_MARGIN_NS = 100_000
-# A timer that fires this much before its deadline is on time, not a re-phase.
-_ON_TIME_NS = 500_000
+# A timer that fires this much before its deadline is on time, not a re-phase: the
+# stream keeps its absolute deadlines, so one gap may be this much longer than a period.
+ON_TIME_TOLERANCE_NS = 500_000
 
 
 @dataclass(frozen=True)
@@ -178,7 +179,7 @@ class OffboardSupervisor:
 
     def _next_wake(self, now_ns: int) -> int:
         p = self.period_ns
-        if now_ns < self._deadline_ns - _ON_TIME_NS:
+        if now_ns < self._deadline_ns - ON_TIME_TOLERANCE_NS:
             self._deadline_ns = now_ns + p  # woken early (a decision): re-phase from now
         else:
             late = now_ns - self._deadline_ns

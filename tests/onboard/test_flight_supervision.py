@@ -11,11 +11,11 @@ import math
 from collections.abc import Awaitable, Callable
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from onboard.flight import CommandLawConfig, Decision, FlightConfig, FlightController, State
-from onboard.flight.supervisor import OffboardSupervisor, Telemetry
+from onboard.flight.supervisor import ON_TIME_TOLERANCE_NS, OffboardSupervisor, Telemetry
 from tests.mocks.fake_vehicle import FakeVehicle
 from tests.mocks.virtual_time import LoopClock, run_virtual
 
@@ -158,6 +158,8 @@ def test_a_dead_vehicle_link_ends_commanding_without_commands() -> None:
         max_size=60,
     )
 )
+# A tick 0.13 ms before the deadline is on time: the next deadline stays on the grid.
+@example([(1.0, 0.0, 0.0, False), (0.033203125, 0.0, 0.0, False)])
 def test_the_supervisor_never_oversleeps_and_hovers_only_when_stale(
     events: list[tuple[float, float, float, bool]],
 ) -> None:
@@ -170,7 +172,8 @@ def test_the_supervisor_never_oversleeps_and_hovers_only_when_stale(
         if is_decision:
             sup.submit(Decision(steer, p, t - 1, t), t)
         tick = sup.tick(t, Telemetry(altitude_m=2.5))
-        assert t < tick.next_wake_ns <= t + PERIOD_NS + 1
+        # An early-but-on-time wake keeps the absolute deadline: at most a tolerance late.
+        assert t < tick.next_wake_ns <= t + PERIOD_NS + ON_TIME_TOLERANCE_NS
         newest = sup.law.newest
         stale = newest is None or t - newest.ready_time_ns > 0.5 * NS
         assert tick.setpoint.hover == stale
