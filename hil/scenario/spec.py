@@ -27,6 +27,7 @@ from a3d.errors import ConfigError
 from a3d.scheduler.actions import Action
 from a3d.scheduler.policies import POLICY_NAMES
 from groundstation.defaults import ALLOCATOR_NAMES
+from hil.geometric_pilot import MODEL, PilotSpec
 from hil.link.trace_spec import DEFAULT_TRACE
 from onboard.app_config import (
     ALTITUDE,
@@ -265,6 +266,19 @@ class FlightSpec:
         ),
     )
 
+    # Who decides: the model, or the geometric pilot (the frame pose's labels; virtual
+    # time only, where the pose is known): what the route and the latency allow.
+    pilot: str = field(
+        default=MODEL,
+        metadata=option(
+            "who decides: the navigation model, or label (label:K): the steering label "
+            "(times K) and collision label of each frame's pose, a perfect perceiver "
+            "(virtual clock only)",
+            type=parsed_by(PilotSpec.parse, "pilot"),
+            group=SCHEDULING,
+        ),
+    )
+
     # Camera frames in the log: png (exact replay), jpeg, none; None: png in real time,
     # none in virtual time (rendering them again is what costs; replay needs them).
     log_frames: str | None = field(
@@ -288,6 +302,11 @@ class FlightSpec:
             raise ConfigError("--policy fixed needs --action, e.g. --action 224/edge-q60")
         if not self.traces:
             raise ConfigError("at least one trace")
+        if not PilotSpec.parse(self.pilot).is_model and self.clock != "virtual":
+            raise ConfigError(
+                f"--pilot {self.pilot}: only the simulator knows a frame's pose; "
+                "use --clock virtual"
+            )
         for part, after_s in self.kills:
             kill_target(part, self.drones)
             NON_NEGATIVE_S.require(after_s, f"--kill {part}@{after_s}")

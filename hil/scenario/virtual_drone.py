@@ -39,6 +39,7 @@ from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import LatencyModel
 from a3d.scheduler.policies import Policy, observes_complexity
 from hil.dynamics import Command, Multirotor, State, body_to_ned
+from hil.geometric_pilot import GeometricPilot
 from hil.scenario.monitor import FlightMonitor
 from hil.virtual_offload import TraceEdge, VirtualOffload, offload
 from hil.world.appearance import Appearance
@@ -99,6 +100,8 @@ class VirtualDrone:
     seed: int = 0
     log_frames: str = "none"
     trace_name: str = ""
+    # Decides from the frame's pose instead of the model (``--pilot label``); None: the model.
+    pilot: GeometricPilot | None = None
     scheduler: SchedulerRuntime = field(init=False)
     supervisor: OffboardSupervisor = field(init=False)
     ledger: DecisionLedger = field(default_factory=DecisionLedger)
@@ -295,10 +298,12 @@ class VirtualDrone:
                 d.request_bytes = view.jpeg_bytes
                 if math.isfinite(r.received_s):
                     d.received_time_ns = round(r.received_s * NS)
-            if r.on_edge:
-                on_edge = True
-                out = self.engine.infer(view.image, r_px)
-        if not on_edge:
+            on_edge = r.on_edge
+        if self.pilot is not None:  # a perfect perceiver: the frame's pose, not its pixels
+            out = self.pilot.decide(f.pose)
+        elif on_edge:
+            out = self.engine.infer(view.image, r_px)
+        else:
             out = self.engine.infer(image, r_px)
         d.steering_rad, d.collision_prob = out.steering_rad, out.collision_prob
         d.location = msgs.Location.LOCATION_EDGE if on_edge else msgs.Location.LOCATION_ONBOARD
@@ -355,8 +360,11 @@ class VirtualDrone:
     def _truth(self, t_ns: int, d: msgs.NavDecision) -> None:
         """QoN's ideal decision for the scene at the apply time (448 px, JPEG 95)."""
         self.applied.append(d)
-        img = self.renderer.render(self.pose(), self.appearance, frame_seed=d.frame_sequence)
-        truth = self.engine.infer(truth_view(img), TRUTH_RESOLUTION_PX).steering_rad
+        if self.pilot is not None:  # the ideal decision is the pilot's own at the apply pose
+            truth = self.pilot.decide(self.pose()).steering_rad
+        else:
+            img = self.renderer.render(self.pose(), self.appearance, frame_seed=d.frame_sequence)
+            truth = self.engine.infer(truth_view(img), TRUTH_RESOLUTION_PX).steering_rad
         err = abs(d.steering_rad - truth)
         t = msgs.DecisionTruth(
             timestamp_ns=t_ns,

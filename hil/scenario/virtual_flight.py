@@ -32,6 +32,7 @@ from a3d.timing import TAU_S
 from groundstation.allocator import AllocatorKind
 from groundstation.regression import load_regression
 from groundstation.state_sync import AllocationPolicy, plan_round
+from hil.geometric_pilot import pilot_for
 from hil.link.trace_spec import resolve_trace
 from hil.scenario.analysis import flight_qon, qon_windows, summary_metadata_of
 from hil.scenario.monitor import FlightMonitor
@@ -201,6 +202,7 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
                 "seed": str(spec.seed),
                 "device_profile": spec.device_profile,
                 "edge_profile": spec.edge_profile,
+                "pilot": spec.pilot,
             },
         )
         log.attach("map.json", "application/json", json.dumps(route_map_json(route)).encode())
@@ -227,6 +229,7 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
                 seed=spec.seed * 100 + i,  # the autopilot's --seed of drone i
                 log_frames=spec.log_frames or "none",
                 trace_name=trace_spec,
+                pilot=pilot_for(spec.pilot, route),
             )
         )
     try:

@@ -165,6 +165,13 @@ def _add_study(sub: argparse._SubParsersAction[Any], s: StudyDef) -> None:
     )
     add("--weights", default=None, type=input_dir("weight set"), help="the weight set folder")
     add(
+        "--pilot",
+        default="model",
+        type=parsed_by(_parse_pilot, "pilot"),
+        help="who decides: the model, or label (label:K): each frame pose's steering label "
+        "(times K) and collision label, a perfect perceiver",
+    )
+    add(
         "--out",
         type=output_path("results folder", folder=True),
         default=None,
@@ -200,6 +207,12 @@ def _choice(names: tuple[str, ...], what: str) -> Callable[[str], str]:
     return check
 
 
+def _parse_pilot(text: str) -> Any:
+    from hil.geometric_pilot import PilotSpec
+
+    return PilotSpec.parse(text)
+
+
 def _parse_action(text: str) -> Any:
     from a3d.scheduler.actions import Action
 
@@ -224,7 +237,7 @@ def _options(ns: argparse.Namespace) -> StudyOptions:
 
     study = STUDIES[ns.study]
     weights = str(ns.weights) if ns.weights is not None else None
-    base = FlightSpec(clock="virtual", time_limit_s=ns.time_limit, weights=weights)
+    base = FlightSpec(clock="virtual", time_limit_s=ns.time_limit, weights=weights, pilot=ns.pilot)
     base = dataclasses.replace(
         base,
         edge_profile=ns.edge_profile,

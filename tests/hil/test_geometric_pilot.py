@@ -1,0 +1,108 @@
+"""The geometric pilot: the frame pose's labels as the decision, in virtual time only."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from a3d.errors import ConfigError
+from a3d.flight_log import FlightLogReader
+from hil.geometric_pilot import GeometricPilot, PilotSpec
+from hil.scenario.spec import FlightSpec
+from hil.scenario.virtual_flight import run_virtual_flight
+from hil.world.camera import DronePose
+from hil.world.labels import labels_for
+from hil.world.route_io import load_route
+from tests.hil.test_flight import ROUTE
+
+
+@pytest.mark.parametrize(
+    ("text", "kind", "gain"),
+    [("model", "model", 1.0), ("label", "label", 1.0), ("label:0.6", "label", 0.6)],
+)
+def test_pilot_names_parse(text: str, kind: str, gain: float) -> None:
+    p = PilotSpec.parse(text)
+    assert (p.kind, p.gain) == (kind, gain)
+
+
+@pytest.mark.parametrize(
+    ("text", "why"),
+    [
+        ("oracle", "use 'model'"),
+        ("model:2", "use 'model'"),
+        ("label:", "a number"),
+        ("label:x", "a number"),
+        ("label:0", r"\(0, 5\]"),
+        ("label:-1", r"\(0, 5\]"),
+        ("label:nan", r"\(0, 5\]"),
+        ("label:6", r"\(0, 5\]"),
+    ],
+)
+def test_bad_pilot_names_say_what_is_accepted(text: str, why: str) -> None:
+    with pytest.raises(ConfigError, match=why):
+        PilotSpec.parse(text)
+
+
+def test_the_label_pilot_needs_the_virtual_clock() -> None:
+    with pytest.raises(ConfigError, match="--clock virtual"):
+        FlightSpec(pilot="label")
+    assert FlightSpec(pilot="label:0.5", clock="virtual").pilot == "label:0.5"
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    s=st.floats(0.0, 290.0),
+    lateral=st.floats(-2.0, 2.0),
+    yaw_error=st.floats(-1.0, 1.0),
+    gain=st.floats(0.1, 2.0),
+)
+def test_the_pilot_decides_the_pose_labels(
+    s: float, lateral: float, yaw_error: float, gain: float
+) -> None:
+    route = load_route("campus")
+    c = route.pose_at(s)
+    n = c.north_m - lateral * math.sin(c.heading_rad)
+    e = c.east_m + lateral * math.cos(c.heading_rad)
+    pose = DronePose(n, e, -2.5, c.heading_rad + yaw_error)
+    out = GeometricPilot(route, gain).decide(pose)
+    lab = labels_for(route, pose)
+    assert out.steering_rad == pytest.approx(gain * lab.steering_rad, abs=1e-12)
+    assert out.collision_prob == float(lab.collision)
+
+
+class _NoModel:
+    """An engine that must not be asked: with the label pilot no decision is the model's."""
+
+    kind = "none"
+
+    def infer(self, image: Any, resolution_px: int) -> Any:
+        raise AssertionError("the model was asked for a decision")
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_label_flight_is_decided_by_the_pilot_alone(tmp_path: Path) -> None:
+    route = tmp_path / "straight.json"
+    route.write_text(json.dumps(ROUTE))
+    spec = FlightSpec(
+        route=str(route),
+        clock="virtual",
+        pilot="label:0.5",
+        forced_latency_s=0.1,
+        log=tmp_path / "label.mcap",
+    )
+    s = run_virtual_flight(spec, _NoModel())  # type: ignore[arg-type]
+    assert s.completed and s.decisions > 0
+    log = FlightLogReader(s.log_path)
+    assert log.metadata["a3d.flight"]["pilot"] == "label:0.5"
+    truths = [r.msg for r in log.messages("/analysis/truth")]
+    assert len(truths) == s.decisions
+    # the ideal decision is the pilot's at the apply pose, so it stays near the decision
+    assert max(abs(t.steering_rad - t.truth_steering_rad) for t in truths) < 0.1
