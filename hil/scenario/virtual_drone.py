@@ -208,13 +208,19 @@ class VirtualDrone:
         self.used_seq = f.sequence
         self.waiting_frame_since_ns = None
         self.camera_faults.on_frame()
-        image = self._render(f)
-        if self.log_frames != "none":
-            self.log.write_frame(f.capture_ns, image, self.log_frames)
         assert sched.current is not None
         action = sched.current.action
+        probe = self.ledger.probe_due(sched.current.state.timestamp_ns)
+        # The pilot decides from the pose: render only where the pixels are used (the
+        # model, an offload's JPEG size, a probe, the log), which makes its flights fast.
+        image = None
+        if self.pilot is None or action.offload or probe or self.log_frames != "none":
+            image = self._render(f)
+        if image is not None and self.log_frames != "none":
+            self.log.write_frame(f.capture_ns, image, self.log_frames)
         t_dec = t_ns
-        if self.ledger.probe_due(sched.current.state.timestamp_ns):
+        if probe:
+            assert image is not None
             t_dec = self._probes(t_ns, image, f.capture_ns, action)
         self._decide(t_dec, f, image, action)
 
@@ -277,7 +283,7 @@ class VirtualDrone:
             )
         return r
 
-    def _decide(self, t_ns: int, f: _Frame, image: np.ndarray, action: Action) -> None:
+    def _decide(self, t_ns: int, f: _Frame, image: np.ndarray | None, action: Action) -> None:
         """The executor: this frame under this action; the decision is ready later."""
         d = msgs.NavDecision(
             frame_sequence=f.sequence,
@@ -289,6 +295,7 @@ class VirtualDrone:
         ready_ns = t_ns + round(local_s * NS)
         on_edge = False
         if action.offload:
+            assert image is not None
             view = edge_view(image, r_px, action.jpeg_quality)
             r = self._send(t_ns, view.jpeg_bytes, r_px, local_s, None)
             ready_ns = round(r.ready_s * NS)
@@ -304,6 +311,7 @@ class VirtualDrone:
         elif on_edge:
             out = self.engine.infer(view.image, r_px)
         else:
+            assert image is not None
             out = self.engine.infer(image, r_px)
         d.steering_rad, d.collision_prob = out.steering_rad, out.collision_prob
         d.location = msgs.Location.LOCATION_EDGE if on_edge else msgs.Location.LOCATION_ONBOARD
