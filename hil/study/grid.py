@@ -57,9 +57,15 @@ def spec_from_dict(data: dict[str, Any], log: Path | None = None) -> FlightSpec:
     return FlightSpec(**{k: tupled(v) for k, v in data.items()}, log=log)
 
 
+# Spec fields added after results directories existed, left out of the key at these
+# values (what every older flight was), so an upgrade does not orphan their rows.
+KEY_OMITTED_AT = {"pilot": "model"}
+
+
 def flight_key(spec: FlightSpec) -> str:
     """Stable hash of the spec's JSON (sorted keys): the flight's identity in a study."""
-    text = json.dumps(spec_dict(spec), sort_keys=True, separators=(",", ":"))
+    d = {k: v for k, v in spec_dict(spec).items() if KEY_OMITTED_AT.get(k, object()) != v}
+    text = json.dumps(d, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:KEY_HEX_DIGITS]
 
 

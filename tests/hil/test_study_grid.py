@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import statistics
@@ -17,6 +18,7 @@ from hypothesis import strategies as st
 from a3d.errors import ConfigError
 from hil.scenario.spec import FlightSpec
 from hil.study.grid import (
+    KEY_HEX_DIGITS,
     STUDIES,
     StudyOptions,
     Trial,
@@ -111,11 +113,21 @@ def test_keys_are_stable_and_name_the_whole_spec() -> None:
     assert flight_key(a) == flight_key(FlightSpec(clock="virtual", seed=1))
     assert flight_key(a) == flight_key(dataclasses.replace(a, log=None))
     assert flight_key(a) == flight_key(FlightSpec(clock="virtual", seed=1, log="x.mcap"))  # type: ignore[arg-type]
-    for change in ({"seed": 2}, {"v_max_m_s": 4.5}, {"traces": ("const:1",)}, {"drones": 2}):
+    changes = ({"seed": 2}, {"v_max_m_s": 4.5}, {"traces": ("const:1",)}, {"drones": 2})
+    for change in (*changes, {"pilot": "label"}):
         assert flight_key(dataclasses.replace(a, **change)) != flight_key(a)  # type: ignore[arg-type]
     # a key is a hash of the spec's JSON: the JSON round trip gives the same spec and key
     d = json.loads(json.dumps(spec_dict(a)))
     assert spec_from_dict(d) == a and flight_key(spec_from_dict(d)) == flight_key(a)
+
+
+def test_a_field_added_later_keeps_the_older_rows_keys() -> None:
+    """A row written before --pilot existed has no pilot in its spec: same flight, same key."""
+    a = FlightSpec(clock="virtual", seed=1, forced_latency_s=0.1)
+    old = {k: v for k, v in spec_dict(a).items() if k != "pilot"}
+    text = json.dumps(old, sort_keys=True, separators=(",", ":"))
+    assert flight_key(a) == hashlib.sha256(text.encode()).hexdigest()[:KEY_HEX_DIGITS]
+    assert flight_key(spec_from_dict(old)) == flight_key(a)
 
 
 # -- statistics ----------------------------------------------------------------------------
