@@ -106,3 +106,33 @@ def test_a_label_flight_is_decided_by_the_pilot_alone(tmp_path: Path) -> None:
     assert len(truths) == s.decisions
     # the ideal decision is the pilot's at the apply pose, so it stays near the decision
     assert max(abs(t.steering_rad - t.truth_steering_rad) for t in truths) < 0.1
+
+
+def test_the_route_writer_keeps_only_what_the_pilot_flies(tmp_path: Path) -> None:
+    """look-1000101 puts a pole at the edge of an S-bend: the pilot stops there for good."""
+    import subprocess
+    import sys
+
+    repo = Path(__file__).resolve().parents[2]
+    run = subprocess.run(
+        [
+            sys.executable,
+            str(repo / "scripts" / "write_other_look_routes.py"),
+            "--count",
+            "2",
+            "--flyable-at-s",
+            "0.1",
+            "--out",
+            str(tmp_path),
+        ],
+        cwd=repo,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    assert sorted(p.name for p in tmp_path.glob("*.json")) == [
+        "look-1000100.json",
+        "look-1000102.json",
+    ]
+    assert "skipped look-1000101: the geometric pilot's flight ended: time limit" in run.stderr
