@@ -4,9 +4,11 @@ It decides from the frame's pose instead of its pixels: the steering label of
 :mod:`hil.world.labels` (times a gain) and the collision label, the outputs a model
 that had learnt its labels exactly would give. Flown through the app's own loop (the
 latency, the scheduler, DroNet's command law, the supervisor), it separates what the
-route and the latency allow from what the model perceives: a route this pilot cannot
-fly at some latency is beyond any model trained to these labels at that latency, and a
-gain below 1 shows what a model that under-steers by that ratio would do.
+route and the latency allow from what the model perceives: a route this pilot flies at
+some latency is one a model that learnt its labels would fly, and a gain below 1 shows
+what a model that under-steers by that ratio would do. The reverse is not a bound: the
+collision label is 0 or 1, so the pilot stops for good at an obstacle in its path,
+where a model whose collision output stays below 1 creeps on, turns and may pass.
 
 Only the simulator knows the frame's pose, so this exists in virtual time only
 (``--pilot label`` of ``a3d hil run --clock virtual`` and ``a3d study``).
