@@ -22,6 +22,11 @@ import numpy as np
 from hil.study.summary import CellSummary
 
 
+def route_label(route: str) -> str:
+    """A route's name on a figure: a route file by its stem, not its whole path."""
+    return Path(route).stem if route.endswith(".json") else route
+
+
 def matplotlib_missing() -> str | None:
     """Why the figure cannot be drawn here, or None when it can."""
     try:
@@ -58,7 +63,7 @@ def study_figure(
     multi_route = len({c.route for c in cells}) > 1
     multi_policy = len({c.policy for c in cells}) > 1
     if study == "policies":
-        labels = [f"{r}\n{p}" if multi_route else p for (r, p, _) in lines]
+        labels = [f"{route_label(r)}\n{p}" if multi_route else p for (r, p, _) in lines]
         flat = [cs[0] for cs in lines.values()]
         pos = np.arange(len(flat))
         errs = np.array([_err(c) for c in flat]).T
@@ -70,7 +75,7 @@ def study_figure(
         x_label = cells[0].x_name.partition("@")[0] if cells else ""
         for (route, policy, fixed), cs in lines.items():
             cs = sorted(cs, key=lambda c: c.x if c.x is not None else math.nan)
-            parts = (route if multi_route or not multi_policy else "",
+            parts = (route_label(route) if multi_route or not multi_policy else "",
                      policy if multi_policy else "", fixed)  # fmt: skip
             label = " ".join(s for s in parts if s)
             xs = [c.x for c in cs]

@@ -136,3 +136,21 @@ def test_the_route_writer_keeps_only_what_the_pilot_flies(tmp_path: Path) -> Non
         "look-1000102.json",
     ]
     assert "skipped look-1000101: the geometric pilot's flight ended: time limit" in run.stderr
+
+
+def test_an_offloading_label_flight_still_sends_frames(tmp_path: Path) -> None:
+    """The pilot decides, but the link carries real JPEGs: their size sets the transfer."""
+    route = tmp_path / "straight.json"
+    route.write_text(json.dumps(ROUTE))
+    spec = FlightSpec(
+        route=str(route),
+        clock="virtual",
+        pilot="label",
+        policy="fixed",
+        action="224/edge-q60",
+        log=tmp_path / "offload.mcap",
+    )
+    s = run_virtual_flight(spec)
+    assert s.completed and s.offload_ratio > 0.8
+    sent = [r.msg for r in FlightLogReader(s.log_path).messages("/nav/decision")]
+    assert sent and all(d.request_bytes > 0 for d in sent if d.sent_time_ns)

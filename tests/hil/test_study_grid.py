@@ -274,3 +274,13 @@ def test_the_cli_needs_neither_ray_nor_the_flight_to_start() -> None:
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+@pytest.mark.parametrize(
+    ("route", "label"),
+    [("campus", "campus"), ("/work/looks/look-1000100.json", "look-1000100"), ("a.json", "a")],
+)
+def test_a_route_file_is_named_by_its_stem_on_figures(route: str, label: str) -> None:
+    from hil.study.figure import route_label
+
+    assert route_label(route) == label
