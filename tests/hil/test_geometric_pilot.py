@@ -88,16 +88,16 @@ class _NoModel:
         pass
 
 
-def test_a_label_flight_is_decided_by_the_pilot_alone(tmp_path: Path) -> None:
-    route = tmp_path / "straight.json"
+def _straight_flight(tmp: Path, pilot: str, **kw: Any) -> FlightSpec:
+    route = tmp / "straight.json"
     route.write_text(json.dumps(ROUTE))
-    spec = FlightSpec(
-        route=str(route),
-        clock="virtual",
-        pilot="label:0.5",
-        forced_latency_s=0.1,
-        log=tmp_path / "label.mcap",
+    return FlightSpec(
+        route=str(route), clock="virtual", pilot=pilot, log=tmp / f"{pilot}.mcap", **kw
     )
+
+
+def test_a_label_flight_is_decided_by_the_pilot_alone(tmp_path: Path) -> None:
+    spec = _straight_flight(tmp_path, "label:0.5", forced_latency_s=0.1)
     s = run_virtual_flight(spec, _NoModel())  # type: ignore[arg-type]
     assert s.completed and s.decisions > 0
     log = FlightLogReader(s.log_path)
@@ -140,16 +140,7 @@ def test_the_route_writer_keeps_only_what_the_pilot_flies(tmp_path: Path) -> Non
 
 def test_an_offloading_label_flight_still_sends_frames(tmp_path: Path) -> None:
     """The pilot decides, but the link carries real JPEGs: their size sets the transfer."""
-    route = tmp_path / "straight.json"
-    route.write_text(json.dumps(ROUTE))
-    spec = FlightSpec(
-        route=str(route),
-        clock="virtual",
-        pilot="label",
-        policy="fixed",
-        action="224/edge-q60",
-        log=tmp_path / "offload.mcap",
-    )
+    spec = _straight_flight(tmp_path, "label", policy="fixed", action="224/edge-q60")
     s = run_virtual_flight(spec)
     assert s.completed and s.offload_ratio > 0.8
     sent = [r.msg for r in FlightLogReader(s.log_path).messages("/nav/decision")]
