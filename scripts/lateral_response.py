@@ -1,0 +1,106 @@
+"""How the navigation model answers a lateral offset on a route's straights.
+
+    .venv/bin/python scripts/lateral_response.py --route campus --route DIR/look-1000104.json
+
+On each route it renders frames on straights (|label| <= 0.05 rad at the centre line),
+the drone displaced sideways by up to 60% of the half width, heading along the road, and
+fits the model's steering (448 px) against the geometric label there. The slope is the
+model's centring gain relative to the label's: about 0.3-0.4 on campus and coastline,
+where the shipped model flies; at 0 or below, an offset is not corrected (or is made
+worse) and the drone drifts off a straight, which is how it fails on routes of other
+looks (docs/model_card.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from a3d.cli_types import COUNT, SEED, input_dir
+from a3d.nav.engines import NavEngine, load_engine
+from hil.scenario.world_view import FLIGHT_ENGINE
+from hil.world.appearance import named_appearance
+from hil.world.camera import CameraConfig, DronePose
+from hil.world.labels import labels_for
+from hil.world.renderer import Renderer
+from hil.world.route import Route
+from hil.world.route_io import load_route
+
+RESOLUTION_PX = 448
+STRAIGHT_RAD = 0.05  # |label| at the centre line below which a place counts as straight
+MAX_OFFSET_FRAC = 0.6  # of the half width
+
+
+@dataclass(frozen=True)
+class LateralResponse:
+    route: str
+    frames: int
+    slope: float  # least-squares slope of the prediction on the label
+    correlation: float
+
+
+def lateral_response(
+    route: Route, name: str, engine: NavEngine, places: int, seed: int
+) -> LateralResponse:
+    rng = np.random.default_rng(seed)
+    renderer = Renderer(route, CameraConfig(), texture_seed=seed, noise_seed=seed)
+    appearance = named_appearance("default", seed)
+    labels: list[float] = []
+    predictions: list[float] = []
+    for s in np.linspace(5.0, max(5.0, route.length_m - 20.0), places):
+        c = route.pose_at(float(s))
+        if (
+            abs(labels_for(route, DronePose(c.north_m, c.east_m, -2.5, c.heading_rad)).steering_rad)
+            > STRAIGHT_RAD
+        ):
+            continue
+        lateral = float(rng.uniform(-MAX_OFFSET_FRAC, MAX_OFFSET_FRAC)) * route.half_width_m
+        pose = DronePose(
+            c.north_m - lateral * math.sin(c.heading_rad),
+            c.east_m + lateral * math.cos(c.heading_rad),
+            -2.5,
+            c.heading_rad,
+        )
+        labels.append(labels_for(route, pose).steering_rad)
+        image = renderer.render(pose, appearance, frame_seed=len(labels))
+        predictions.append(engine.infer(image, RESOLUTION_PX).steering_rad)
+    if len(labels) < 3:
+        raise SystemExit(f"{name}: only {len(labels)} straight places; give more --places")
+    x, y = np.array(labels), np.array(predictions)
+    slope = float(np.polyfit(x, y, 1)[0])
+    return LateralResponse(
+        name, len(labels), round(slope, 3), round(float(np.corrcoef(x, y)[0, 1]), 3)
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--route", action="append", default=None, help="route name or file; repeat")
+    ap.add_argument("--places", type=COUNT, default=120, help="places tried along each route")
+    ap.add_argument("--seed", type=SEED, default=0, help="offsets, textures and noise")
+    ap.add_argument(
+        "--weights", type=input_dir("weight set"), default=None, help="weight set folder"
+    )
+    ap.add_argument("--json", action="store_true", help="one JSON object per route")
+    ns = ap.parse_args(argv)
+    engine = load_engine(FLIGHT_ENGINE, 1, weights_dir=ns.weights)  # as the flights run it
+    try:
+        for name in ns.route or ["campus"]:
+            r = lateral_response(load_route(name), Path(name).stem, engine, ns.places, ns.seed)
+            if ns.json:
+                print(json.dumps(asdict(r)))
+            else:
+                fit = f"slope {r.slope:+.2f}, correlation {r.correlation:+.2f}"
+                print(f"{r.route}: {r.frames} frames, {fit}")
+    finally:
+        engine.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,34 @@
+"""scripts/lateral_response.py: the model's centring gain on a route's straights."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "lateral_response.py"
+
+
+def _script():  # type: ignore[no-untyped-def]
+    spec = importlib.util.spec_from_file_location("lateral_response", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # its dataclass looks its module up there
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_shipped_model_centres_on_campus(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _script().main(["--route", "campus", "--json"]) == 0
+    row = json.loads(capsys.readouterr().out)
+    assert row["route"] == "campus" and row["frames"] > 50
+    # v3 steers back towards the centre line (0.73 at seed 0, 0.99 at seed 1, AMD EPYC)
+    assert row["slope"] > 0.3 and row["correlation"] > 0.3
+
+
+def test_too_few_straights_is_a_clear_error() -> None:
+    with pytest.raises(SystemExit, match=r"only \d+ straight places"):
+        _script().main(["--route", "campus", "--places", "2"])
