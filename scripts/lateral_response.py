@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -54,18 +53,12 @@ def lateral_response(
     predictions: list[float] = []
     for s in np.linspace(5.0, max(5.0, route.length_m - 20.0), places):
         c = route.pose_at(float(s))
-        if (
-            abs(labels_for(route, DronePose(c.north_m, c.east_m, -2.5, c.heading_rad)).steering_rad)
-            > STRAIGHT_RAD
-        ):
+        centre = DronePose.level(c.north_m, c.east_m, c.heading_rad)
+        if abs(labels_for(route, centre).steering_rad) > STRAIGHT_RAD:
             continue
         lateral = float(rng.uniform(-MAX_OFFSET_FRAC, MAX_OFFSET_FRAC)) * route.half_width_m
-        pose = DronePose(
-            c.north_m - lateral * math.sin(c.heading_rad),
-            c.east_m + lateral * math.cos(c.heading_rad),
-            -2.5,
-            c.heading_rad,
-        )
+        rn, re = c.right
+        pose = DronePose.level(c.north_m + lateral * rn, c.east_m + lateral * re, c.heading_rad)
         labels.append(labels_for(route, pose).steering_rad)
         image = renderer.render(pose, appearance, frame_seed=len(labels))
         predictions.append(engine.infer(image, RESOLUTION_PX).steering_rad)

@@ -40,6 +40,7 @@ def pilot_end(route_file: Path, latency_s: float, log_dir: Path) -> str:
     """ "" if the geometric pilot completes the route at this forced latency, else why not."""
     from hil.scenario.spec import FlightSpec
     from hil.scenario.virtual_flight import run_virtual_flight
+    from hil.study.worker import worker_engine
 
     spec = FlightSpec(
         route=str(route_file),
@@ -48,7 +49,7 @@ def pilot_end(route_file: Path, latency_s: float, log_dir: Path) -> str:
         pilot="label",
         log=log_dir / f"{route_file.stem}.mcap",
     )
-    s = run_virtual_flight(spec)
+    s = run_virtual_flight(spec, worker_engine(None))  # the model loaded once, not per route
     return "" if s.completed else f"{s.end_reason} (it flew {s.distance_m:.0f} m)"
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -67,9 +66,10 @@ def test_the_pilot_decides_the_pose_labels(
 ) -> None:
     route = load_route("campus")
     c = route.pose_at(s)
-    n = c.north_m - lateral * math.sin(c.heading_rad)
-    e = c.east_m + lateral * math.cos(c.heading_rad)
-    pose = DronePose(n, e, -2.5, c.heading_rad + yaw_error)
+    rn, re = c.right
+    pose = DronePose.level(
+        c.north_m + lateral * rn, c.east_m + lateral * re, c.heading_rad + yaw_error
+    )
     out = GeometricPilot(route, gain).decide(pose)
     lab = labels_for(route, pose)
     assert out.steering_rad == pytest.approx(gain * lab.steering_rad, abs=1e-12)
