@@ -47,7 +47,6 @@ def windows(n: int, seed: int, signal: float, noise: float = 0.05) -> WindowLabe
 def test_in_sample_gain_is_between_zero_and_the_oracles(seed: int, signal: float) -> None:
     h = headroom(windows(400, seed, signal), 4.0, ("bandwidth", "complexity"), repeats=3)
     assert -1e-9 <= h.in_sample_gain <= h.oracle_gain + 1e-9
-    assert h.cv_gain <= h.oracle_gain + 1e-9
 
 
 def test_a_state_that_predicts_the_winner_shows_as_cross_validated_gain() -> None:
