@@ -83,22 +83,19 @@ def bin_keys(
     return key
 
 
-def bin_policy(
-    key: npt.NDArray[np.int64], qon: npt.NDArray[np.float64], fallback: int
-) -> dict[int, int]:
+def bin_policy(key: npt.NDArray[np.int64], qon: npt.NDArray[np.float64]) -> dict[int, int]:
     """Per cell, the action of highest mean QoN over its rows."""
-    out: dict[int, int] = {}
-    for k in np.unique(key):
-        out[int(k)] = int(np.argmax(qon[key == k].mean(axis=0)))
-    out.setdefault(-1, fallback)
-    return out
+    return {int(k): int(np.argmax(qon[key == k].mean(axis=0))) for k in np.unique(key)}
 
 
 def score(
-    policy: dict[int, int], key: npt.NDArray[np.int64], qon: npt.NDArray[np.float64]
+    policy: dict[int, int],
+    fallback: int,
+    key: npt.NDArray[np.int64],
+    qon: npt.NDArray[np.float64],
 ) -> float:
-    """Mean QoN of ``policy`` on these rows (a cell it never saw gets its fallback)."""
-    picks = np.array([policy.get(int(k), policy[-1]) for k in key], dtype=np.int64)
+    """Mean QoN of ``policy`` on these rows; a cell it never saw takes ``fallback``."""
+    picks = np.array([policy.get(int(k), fallback) for k in key], dtype=np.int64)
     return float(qon[np.arange(qon.shape[0]), picks].mean())
 
 
@@ -134,12 +131,14 @@ def headroom(
         fit_rows[rng.permutation(qon.shape[0])[: qon.shape[0] // 2]] = True
         test_rows = ~fit_rows
         fallback = int(np.argmax(qon[fit_rows].mean(axis=0)))
-        pol = bin_policy(key[fit_rows], qon[fit_rows], fallback)
+        pol = bin_policy(key[fit_rows], qon[fit_rows])
         # both learned from the fit half and scored on the other: does choosing by the
         # state beat the one action that fitted best overall?
         test_q = qon[test_rows]
-        gains.append(score(pol, key[test_rows], test_q) - float(test_q[:, fallback].mean()))
-    full = bin_policy(key, qon, best)
+        gains.append(
+            score(pol, fallback, key[test_rows], test_q) - float(test_q[:, fallback].mean())
+        )
+    full = bin_policy(key, qon)
     return Headroom(
         edge_cores=edge_cores,
         features=tuple(features),
@@ -148,7 +147,7 @@ def headroom(
         best_fixed_action=best,
         best_fixed_qon=float(fixed[best]),
         oracle_gain=float(qon.max(axis=1).mean() - fixed[best]),
-        in_sample_gain=score(full, key, qon) - float(fixed[best]),
+        in_sample_gain=score(full, best, key, qon) - float(fixed[best]),
         cv_gain=float(np.mean(gains)),
         cv_gain_sd=float(np.std(gains)),
     )
