@@ -144,6 +144,22 @@ _ACTION_FEATURES: tuple[tuple[float, float, float], ...] = tuple(
 )
 _NO_ACTION = (0.0, 0.0, 0.0)
 
+#: The name of each column of :func:`encode`'s output, in order (``eie`` names the first
+#: two; under ``raw`` they hold steering and collision instead).
+FEATURE_NAMES: tuple[str, ...] = (
+    "complexity",
+    "dynamics",
+    "bandwidth",
+    *(f"bandwidth_prev{i + 1}" for i in range(HISTORY_DEPTH)),
+    "edge_cores",
+    "link_age",
+    "last_location",
+    "last_resolution",
+    "last_quality",
+    "last_decisions",
+    "last_transfers",
+)
+
 
 def encode(obs: SchedulerObservation, encoding: Encoding) -> npt.NDArray[np.float32]:
     """The policy input, float32: <c, d> (``eie``) or <theta, p> (``raw``), then b, its

@@ -28,22 +28,11 @@ import numpy as np
 import numpy.typing as npt
 
 from a3d.errors import InputError
-from a3d.scheduler.observation import HISTORY_DEPTH
+from a3d.scheduler.observation import FEATURE_NAMES
 from hil.sim_env.labels import WindowLabels
 
-# Encoded features by name (a3d.scheduler.observation.encode's order, EIE encoding).
-FEATURES: dict[str, int] = {
-    "complexity": 0,
-    "dynamics": 1,
-    "bandwidth": 2,
-    **{f"bandwidth_prev{i + 1}": 3 + i for i in range(HISTORY_DEPTH)},
-    "link_age": 4 + HISTORY_DEPTH,
-    "last_location": 5 + HISTORY_DEPTH,
-    "last_resolution": 6 + HISTORY_DEPTH,
-    "last_quality": 7 + HISTORY_DEPTH,
-    "last_decisions": 8 + HISTORY_DEPTH,
-    "last_transfers": 9 + HISTORY_DEPTH,
-}
+# Encoded features by name (EIE encoding); grouping is by edge cores, so no bin uses them.
+FEATURES: dict[str, int] = {n: i for i, n in enumerate(FEATURE_NAMES) if n != "edge_cores"}
 DEFAULT_FEATURE_SETS: tuple[tuple[str, ...], ...] = (
     ("bandwidth",),
     ("bandwidth", "complexity"),
@@ -65,6 +54,12 @@ class Headroom:
     in_sample_gain: float  # the bin policy fitted and scored on all rows (optimistic)
     cv_gain: float  # mean over the repeats of the held-out half's gain
     cv_gain_sd: float  # the spread of that over the repeats
+
+
+def check_features(features: Sequence[str]) -> None:
+    unknown = [f for f in features if f not in FEATURES]
+    if unknown:
+        raise InputError(f"unknown feature {unknown[0]!r}; known: {', '.join(FEATURES)}")
 
 
 def quantile_bins(values: npt.NDArray[np.float32], bins: int) -> npt.NDArray[np.int64]:
@@ -109,9 +104,7 @@ def headroom(
     seed: int = 0,
 ) -> Headroom:
     """The learnable part of the oracle's gap at ``edge_cores`` (see the module docstring)."""
-    unknown = [f for f in features if f not in FEATURES]
-    if unknown:
-        raise InputError(f"unknown feature {unknown[0]!r}; known: {', '.join(FEATURES)}")
+    check_features(features)
     if bins < 1 or repeats < 1 or spread < 1.0:
         raise InputError("bins and repeats must be >= 1 and spread >= 1")
     if edge_cores > 0:

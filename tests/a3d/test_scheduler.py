@@ -33,6 +33,7 @@ from a3d.scheduler import (
 from a3d.scheduler.jpeg_sizes import jpeg_sizes_to_json, parse_jpeg_sizes
 from a3d.scheduler.observation import (
     ENCODER_VERSION,
+    FEATURE_NAMES,
     HISTORY_DEPTH,
     OBS_DIM,
     observation_bounds,
@@ -68,6 +69,20 @@ def test_twelve_actions_in_a_fixed_order() -> None:
 def test_bad_actions_are_clear_errors(make: object, message: str) -> None:
     with pytest.raises(InputError, match=message):
         make()  # type: ignore[operator]
+
+
+def test_feature_names_name_the_encoded_columns() -> None:
+    obs = SchedulerObservation(
+        0.1, 0.05, 2.0, 4.0, bandwidth_history_mbit_s=(3.0,), link_age_s=5.0, last_action=5
+    )  # last window: 224 px on the edge at JPEG 95
+    col = dict(zip(FEATURE_NAMES, encode(obs, "eie").tolist(), strict=True))
+    assert col["complexity"] == pytest.approx(0.5)
+    assert col["bandwidth"] == pytest.approx(math.log(2.0) / 2.0)
+    assert col["bandwidth_prev1"] == pytest.approx(math.log(3.0) / 2.0)
+    assert col["edge_cores"] == pytest.approx(math.log(5.0) / math.log(9.0))
+    assert (col["last_location"], col["last_resolution"], col["last_quality"]) == pytest.approx(
+        (1.0, 0.5, 0.95)
+    )
 
 
 def test_encodings() -> None:
