@@ -20,13 +20,20 @@ import sys
 from pathlib import Path
 
 from a3d.cli_types import COUNT, SEED
+from a3d.errors import InputError
 from a3d.scheduler.actions import ACTIONS
 from hil.sim_env.defaults import load_table
-from hil.sim_env.headroom import DEFAULT_FEATURE_SETS, FEATURES, Headroom, headroom
-from hil.sim_env.labels import Behaviour, WindowLabels, collect_parallel
+from hil.sim_env.headroom import (
+    DEFAULT_FEATURE_SETS,
+    FEATURES,
+    Headroom,
+    check_features,
+    headroom,
+)
+from hil.sim_env.labels import WindowLabels, collect_parallel
 from hil.sim_env.sim import SimConfig
-from hil.traces import load_trace_dir, training_mixture
-from hil.traces.sets import heldout_traces, hsdpa_split
+from hil.sim_env.warm_start import FIRST_ROUND_BEHAVIOUR
+from hil.traces import heldout_traces, hsdpa_heldout, load_trace_dir, training_mixture
 from hil.traces.trace import BandwidthTrace
 
 DEFAULT_HSDPA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "hsdpa"
@@ -45,14 +52,14 @@ def trace_set(which: str, hsdpa: Path) -> list[BandwidthTrace]:
         return heldout_traces()
     if not real:
         raise SystemExit(f"{hsdpa}: no HSDPA traces there (give --hsdpa)")
-    _, held = hsdpa_split([t.name for t in real])
-    return [t for t in real if t.name in set(held)]
+    return hsdpa_heldout(real)
 
 
 def labelled_windows(episodes: int, seed: int, traces: list[BandwidthTrace]) -> WindowLabels:
-    # the a3d recipe's first round: EIE's probe on, half the windows flown by the oracle
-    sim = dataclasses.replace(SimConfig.default(), probe_complexity=True)
-    return collect_parallel(load_table(None), traces, sim, episodes, seed, Behaviour(0.5, 0.2), 1)
+    # the a3d recipe's first round (SimConfig's default probes EIE's complexity)
+    return collect_parallel(
+        load_table(None), traces, SimConfig.default(), episodes, seed, FIRST_ROUND_BEHAVIOUR, 1
+    )
 
 
 def _line(h: Headroom) -> str:
@@ -82,6 +89,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--json", action="store_true", help="print a JSON list of rows")
     ns = ap.parse_args(argv)
+    sets = [tuple(s.split(",")) for s in ns.features] if ns.features else DEFAULT_FEATURE_SETS
+    try:  # before labelling, which takes minutes
+        for s in sets:
+            check_features(s)
+    except InputError as e:
+        print(e, file=sys.stderr)
+        return 2
     if ns.labels is not None:
         try:
             labels = WindowLabels.load(str(ns.labels))
@@ -92,12 +106,13 @@ def main(argv: list[str] | None = None) -> int:
         labels = labelled_windows(ns.episodes, ns.seed, trace_set(ns.traces, ns.hsdpa))
     if ns.save is not None:
         labels.save(str(ns.save))
-    sets = [tuple(s.split(",")) for s in ns.features] if ns.features else DEFAULT_FEATURE_SETS
-    bad = [f for s in sets for f in s if f not in FEATURES]
-    if bad:
-        print(f"unknown feature {bad[0]!r}; known: {', '.join(FEATURES)}", file=sys.stderr)
+    try:
+        rows = [
+            headroom(labels, c, s, bins=ns.bins, seed=ns.seed) for c in EDGE_CORES for s in sets
+        ]
+    except InputError as e:
+        print(e, file=sys.stderr)
         return 2
-    rows = [headroom(labels, c, s, bins=ns.bins, seed=ns.seed) for c in EDGE_CORES for s in sets]
     if ns.json:
         print(json.dumps([dataclasses.asdict(r) for r in rows], indent=1))
         return 0

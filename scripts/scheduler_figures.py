@@ -62,7 +62,7 @@ from hil.sim_env.offload_ratio import (
 )
 from hil.sim_env.sim import SimConfig
 from hil.sim_env.table import PredictionTable
-from hil.traces import BandwidthTrace, heldout_traces, hsdpa_split, load_trace_dir
+from hil.traces import BandwidthTrace, heldout_traces, hsdpa_heldout, load_trace_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICIES = EVAL_POLICIES  # the same rows as `a3d scheduler eval`
@@ -398,15 +398,11 @@ def main() -> int:
     pool = ProcessPoolExecutor(ns.workers)
     rows, records = evaluate(table, synth, policies, sim, workers=ns.workers)
     hsdpa_rows: list[dict[str, Any]] = []
-    real: list[BandwidthTrace] = []
-    held: list[str] = []
+    held: list[BandwidthTrace] = []
     if ns.hsdpa is not None:
-        real = load_trace_dir(ns.hsdpa)
-        _, held = hsdpa_split([t.name for t in real])
+        held = hsdpa_heldout(load_trace_dir(ns.hsdpa))
         print(f"evaluating on {len(held)} held-out HSDPA traces", flush=True)
-        hsdpa_rows, _ = evaluate(
-            table, [t for t in real if t.name in held], policies, sim, workers=ns.workers
-        )
+        hsdpa_rows, _ = evaluate(table, held, policies, sim, workers=ns.workers)
     (data / "eval_synthetic.json").write_text(json.dumps(rows, indent=1) + "\n")
     (data / "eval_hsdpa.json").write_text(json.dumps(hsdpa_rows, indent=1) + "\n")
     results: dict[str, Any] = {
@@ -435,7 +431,7 @@ def main() -> int:
     print("against every fixed action, and the oracle's windows", flush=True)
     sets = {"synthetic": synth}
     if ns.hsdpa is not None:
-        sets["hsdpa"] = [t for t in real if t.name in held]
+        sets["hsdpa"] = held
     vs = versus_fixed_sets(
         table,
         sets,

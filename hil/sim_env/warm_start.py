@@ -42,6 +42,10 @@ if TYPE_CHECKING:
 Objective = Literal["regress", "clone"]
 Target = Literal["qon", "latency"]
 
+#: Who flies the warm start's first labelled round: the oracle in half the windows and a
+#: random action in a fifth, so the labels cover the states both reach.
+FIRST_ROUND_BEHAVIOUR = Behaviour(oracle=0.5, random=0.2)
+
 
 @dataclass(frozen=True)
 class FitConfig:
@@ -165,7 +169,7 @@ def train_from_oracle(
     stats: dict[str, float] = {}
     for rnd in range(cfg.dagger_rounds + 1):
         if pol is None:
-            behaviour, episodes = Behaviour(oracle=0.5, random=0.2), cfg.label_episodes
+            behaviour, episodes = FIRST_ROUND_BEHAVIOUR, cfg.label_episodes
         else:
             behaviour, episodes = Behaviour(0.1, 0.1, pol), cfg.dagger_episodes
         parts.append(

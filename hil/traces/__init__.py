@@ -2,7 +2,13 @@
 
 from hil.traces.loaders import is_trace_file, load_trace, load_trace_dir, save_trace
 from hil.traces.markov import MarkovTraceModel, fit_markov_model, load_model, save_model
-from hil.traces.sets import heldout_traces, hsdpa_split, training_mixture, training_traces
+from hil.traces.sets import (
+    heldout_traces,
+    hsdpa_heldout,
+    hsdpa_split,
+    training_mixture,
+    training_traces,
+)
 from hil.traces.trace import BandwidthTrace
 
 __all__ = [
@@ -10,6 +16,7 @@ __all__ = [
     "MarkovTraceModel",
     "fit_markov_model",
     "heldout_traces",
+    "hsdpa_heldout",
     "hsdpa_split",
     "is_trace_file",
     "load_model",

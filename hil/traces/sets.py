@@ -46,6 +46,13 @@ def hsdpa_split(names: Sequence[str]) -> tuple[list[str], list[str]]:
     return fit, held
 
 
+def hsdpa_heldout(real: Sequence[BandwidthTrace]) -> list[BandwidthTrace]:
+    """The real held-out set: the held-out third of :func:`hsdpa_split`, in name order."""
+    _, held = hsdpa_split([t.name for t in real])
+    keep = set(held)
+    return sorted((t for t in real if t.name in keep), key=lambda t: t.name)
+
+
 def training_traces(
     n: int, model: MarkovTraceModel | None = None, duration_s: float = TRAIN_DURATION_S
 ) -> list[BandwidthTrace]:

@@ -15,6 +15,7 @@ from hil.traces import (
     BandwidthTrace,
     fit_markov_model,
     heldout_traces,
+    hsdpa_heldout,
     hsdpa_split,
     load_model,
     load_trace,
@@ -176,6 +177,7 @@ def test_real_hsdpa_set_loads_and_the_shipped_fit_matches_it() -> None:
     assert len(traces) == 60
     fit, held = hsdpa_split([t.name for t in traces])
     assert len(fit) == 40 and len(held) == 20 and not set(fit) & set(held)
+    assert [t.name for t in hsdpa_heldout(traces)] == sorted(held)
     model = load_model()
     assert set(model.fitted_on) == set(fit)  # the shipped fit never saw the held-out third
     refit = fit_markov_model([t for t in traces if t.name in fit], n_states=model.n_states)
