@@ -5,10 +5,10 @@
 On each route it renders frames on straights (|label| <= 0.05 rad at the centre line),
 the drone displaced sideways by up to 60% of the half width, heading along the road, and
 fits the model's steering (448 px) against the geometric label there. The slope is the
-model's centring gain relative to the label's: about 0.3-0.4 on campus and coastline,
-where the shipped model flies; at 0 or below, an offset is not corrected (or is made
-worse) and the drone drifts off a straight, which is how it fails on routes of other
-looks (docs/model_card.md).
+model's centring gain relative to the label's: for the shipped model about +0.7 to +1.0
+on campus and +0.3 to +0.4 on coastline (seeds 0 and 1), where it flies; at 0 or below,
+an offset is not corrected (or is made worse) and the drone drifts off a straight, which
+is how it fails on routes of other looks (docs/model_card.md).
 """
 
 from __future__ import annotations
