@@ -2,8 +2,9 @@
 inference times. The allocator itself picks the quotas from the drones' bandwidths.
 
 Robust to a shared, noisy machine: each drone's CPU use is checked against its quota (the
-kernel caps it; noise can only lower it), and the inference-time ratio is compared with
-the quota ratio within a wide tolerance.
+kernel caps it; noise can only lower it), the served-request ratio is compared with the
+quota ratio within a wide tolerance, and the slow drone's inferences must take at least
+proportionally longer.
 """
 
 from __future__ import annotations
@@ -86,10 +87,17 @@ def test_two_drones_with_different_quotas(tmp_path: Path) -> None:
             # The kernel caps each container at its quota (CPU time per wall time).
             assert u_s <= quota["slow"] * 1.2 + 0.02, (u_s, quota)
             assert u_f <= quota["fast"] * 1.2 + 0.02, (u_f, quota)
-            # Inference time is inversely proportional to the quota (within noise).
+            # Throughput follows the quota: back to back, each drone is served in proportion
+            # to its share.
             ratio_quota = quota["fast"] / quota["slow"]
+            ratio_served = n_f / n_s
+            assert ratio_quota / 2 <= ratio_served <= ratio_quota * 2, (ratio_served, ratio_quota)
+            # The slow drone's inferences take at least proportionally longer. No upper bound:
+            # on a fast CPU one 448 px inference (~8 ms of CPU) is shorter than the slow share's
+            # 10 ms per 100 ms CFS period, so whether a throttle lands inside it is all or
+            # nothing, and the mean over ~40 inferences ranges over 4.5-8.6x (AMD EPYC).
             ratio_time = t_s / t_f
-            assert ratio_quota / 2 <= ratio_time <= ratio_quota * 2, (ratio_time, ratio_quota)
+            assert ratio_time >= ratio_quota / 2, (ratio_time, ratio_quota, t_s, t_f)
             assert n_f > n_s
 
     asyncio.run(run())
