@@ -159,6 +159,14 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         "whole route schema (default: the recipe's)",
     )
     tr.add_argument(
+        "--road-pose-weight",
+        type=Number(lo=0.0, hi=10.0),
+        default=None,
+        help="weight of an auxiliary training target, the drone's lateral offset (in "
+        "half widths) and heading error on the road, read from the same features as "
+        "steering; in every round (default: the recipe's, 0: none)",
+    )
+    tr.add_argument(
         "--appearance-strength",
         type=Number(lo=0.0, hi=1.5),
         default=None,
@@ -462,6 +470,7 @@ def train_config(ns: argparse.Namespace) -> Any:
         "pool_size",
         "pool_refresh",
         "label_balance",
+        "road_pose_weight",
     ):
         value = getattr(ns, field, None)
         if value is not None:
@@ -471,14 +480,17 @@ def train_config(ns: argparse.Namespace) -> Any:
 
 def recipe_of(ns: argparse.Namespace) -> Any:
     """The chosen recipe with the command line's overrides: round 0's, --rounds, and
-    the balance and the training frames' looks, which hold for every round."""
+    the balance, the road-pose weight and the training frames' looks, which hold for
+    every round."""
     from dataclasses import replace
 
     from hil.model_recipe import PRESETS
 
     recipe = replace(PRESETS[ns.preset], first=train_config(ns))
-    if getattr(ns, "label_balance", None) is not None:
-        recipe = replace(recipe, finetune=replace(recipe.finetune, label_balance=ns.label_balance))
+    for field in ("label_balance", "road_pose_weight"):
+        if getattr(ns, field, None) is not None:
+            finetune = replace(recipe.finetune, **{field: getattr(ns, field)})
+            recipe = replace(recipe, finetune=finetune)
     for field in ("random_look_frac", "appearance_strength"):
         if getattr(ns, field, None) is not None:
             recipe = replace(recipe, sample=replace(recipe.sample, **{field: getattr(ns, field)}))

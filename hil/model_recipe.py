@@ -174,6 +174,10 @@ def frames_to_dataset(frames: list[Any], where: str) -> NavDataset:
         np.array([f.labels.steering_rad for f in frames], np.float32),
         np.array([f.labels.collision for f in frames], np.uint8),
         where,
+        np.array(
+            [[f.labels.lateral_offset_frac, f.labels.heading_error_rad] for f in frames],
+            np.float32,
+        ),
     )
 
 

@@ -85,6 +85,10 @@ def save_checkpoint(state: TrainState, out_dir: Path, extra: dict[str, Any] | No
             "steering_rad": torch.from_numpy(state.pool.steering_rad),
             "collision": torch.from_numpy(state.pool.collision),
         }
+        if state.pool.road_pose is not None:
+            blob["pool"]["road_pose"] = torch.from_numpy(state.pool.road_pose)
+    if state.road_pose_head is not None:
+        blob["road_pose_head"] = state.road_pose_head
     path = out_dir / CHECKPOINT_NAME
     tmp = path.with_suffix(".tmp")
     torch.save(blob, tmp)
@@ -107,7 +111,10 @@ def load_checkpoint(out_dir: Path) -> tuple[TrainState, dict[str, Any]]:
     pool = None
     if "pool" in blob:
         p = blob["pool"]
-        pool = NavDataset(p["images"].numpy(), p["steering_rad"].numpy(), p["collision"].numpy())
+        pose = p["road_pose"].numpy() if "road_pose" in p else None
+        pool = NavDataset(
+            p["images"].numpy(), p["steering_rad"].numpy(), p["collision"].numpy(), pose
+        )
     state = TrainState(
         step=int(blob["step"]),
         model=blob["model"],
@@ -119,5 +126,6 @@ def load_checkpoint(out_dir: Path) -> tuple[TrainState, dict[str, Any]]:
         cursor=int(blob["cursor"]),
         pool=pool,
         pool_frames_seen=int(blob["pool_frames_seen"]),
+        road_pose_head=blob.get("road_pose_head"),
     )
     return state, dict(blob["extra"])

@@ -124,6 +124,7 @@ def read_csv(out_dir: Path) -> TrainHistory:
                     int(row["k_mse"]),
                     int(row["k_bce"]),
                     float(row["lr"]),
+                    float(row.get("pose_mse", 0.0)),  # absent in curves before the head
                 )
             )
     with (out_dir / EPOCHS_CSV).open(encoding="utf-8") as f:

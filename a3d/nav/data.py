@@ -1,8 +1,10 @@
 """Training data for the navigation model: ``.npz`` shards and the batch augmentation.
 
 A shard holds ``images`` (uint8 ``[N, 448, 448]`` grayscale renders), ``steering_rad``
-(float32 ``[N]``, right positive) and ``collision`` (uint8 ``[N]``, 0/1), plus whatever
-metadata its writer adds (``hil/world/dataset.py``). Batches are made as the runtime
+(float32 ``[N]``, right positive) and ``collision`` (uint8 ``[N]``, 0/1), optionally
+``road_pose`` (float32 ``[N, 2]``: the drone's lateral offset in the road's half widths
+and its heading error in radians, both right positive; an auxiliary training target),
+plus whatever metadata its writer adds (``hil/world/dataset.py``). Batches are made as the runtime
 sees frames: downscaled from 448 px with the runtime's interpolation, then (for most
 samples) JPEG-compressed at a random quality, as an offloaded frame would be.
 """
@@ -24,6 +26,8 @@ from a3d.nav.preprocess import INTERPOLATION, to_unit_float
 
 SOURCE_RESOLUTION_PX = 448
 REQUIRED_KEYS = ("images", "steering_rad", "collision")
+ROAD_POSE_KEY = "road_pose"
+ROAD_POSE_COLUMNS = ("lateral_offset_frac", "heading_error_rad")
 
 
 @dataclass
@@ -31,16 +35,22 @@ class NavDataset:
     images: npt.NDArray[np.uint8]  # [N, 448, 448]
     steering_rad: npt.NDArray[np.float32]  # [N]
     collision: npt.NDArray[np.uint8]  # [N]
+    road_pose: npt.NDArray[np.float32] | None = None  # [N, 2], ROAD_POSE_COLUMNS
 
     def __len__(self) -> int:
         return int(self.images.shape[0])
 
     def subset(self, index: npt.NDArray[np.int64]) -> NavDataset:
-        return NavDataset(self.images[index], self.steering_rad[index], self.collision[index])
+        pose = None if self.road_pose is None else self.road_pose[index]
+        return NavDataset(self.images[index], self.steering_rad[index], self.collision[index], pose)
 
 
 def check_arrays(
-    images: np.ndarray, steering: np.ndarray, collision: np.ndarray, where: str
+    images: np.ndarray,
+    steering: np.ndarray,
+    collision: np.ndarray,
+    where: str,
+    road_pose: np.ndarray | None = None,
 ) -> NavDataset:
     if images.dtype != np.uint8 or images.ndim != 3 or images.shape[1] != images.shape[2]:
         raise InputError(
@@ -55,7 +65,16 @@ def check_arrays(
         raise InputError(f"{where}: steering_rad has non-finite values")
     if not np.all((collision == 0) | (collision == 1)):
         raise InputError(f"{where}: collision labels must be 0 or 1")
-    return NavDataset(images, steering.astype(np.float32), collision.astype(np.uint8))
+    if road_pose is not None:
+        if road_pose.shape != (n, len(ROAD_POSE_COLUMNS)):
+            raise InputError(
+                f"{where}: {n} images but {ROAD_POSE_KEY} {road_pose.shape}, "
+                f"expected ({n}, {len(ROAD_POSE_COLUMNS)})"
+            )
+        if not np.all(np.isfinite(road_pose)):
+            raise InputError(f"{where}: {ROAD_POSE_KEY} has non-finite values")
+        road_pose = road_pose.astype(np.float32)
+    return NavDataset(images, steering.astype(np.float32), collision.astype(np.uint8), road_pose)
 
 
 def load_shards(paths: Sequence[str | Path]) -> NavDataset:
@@ -70,8 +89,9 @@ def load_shards(paths: Sequence[str | Path]) -> NavDataset:
                 missing = [k for k in REQUIRED_KEYS if k not in z.files]
                 if missing:
                     raise ConfigError(f"dataset shard {path}: missing arrays {missing}")
+                pose = z[ROAD_POSE_KEY] if ROAD_POSE_KEY in z.files else None
                 parts.append(
-                    check_arrays(z["images"], z["steering_rad"], z["collision"], str(path))
+                    check_arrays(z["images"], z["steering_rad"], z["collision"], str(path), pose)
                 )
         except (OSError, ValueError, zipfile.BadZipFile) as exc:
             raise ConfigError(f"dataset shard {path} cannot be read: {exc}") from exc
@@ -80,10 +100,14 @@ def load_shards(paths: Sequence[str | Path]) -> NavDataset:
     sides = {d.images.shape[1] for d in parts}
     if sides != {SOURCE_RESOLUTION_PX}:
         raise ConfigError(f"dataset shards must be {SOURCE_RESOLUTION_PX} px renders, got {sides}")
+    poses = [d.road_pose for d in parts]
     return NavDataset(
         np.concatenate([d.images for d in parts]),
         np.concatenate([d.steering_rad for d in parts]),
         np.concatenate([d.collision for d in parts]),
+        # A road pose for every frame or for none: a target on some batches only would
+        # weigh the shards that have it.
+        np.concatenate(poses) if all(p is not None for p in poses) else None,  # type: ignore[arg-type]
     )
 
 
@@ -115,21 +139,33 @@ def sample_quality(rng: np.random.Generator, cfg: AugmentConfig) -> int:
     return int(rng.integers(cfg.jpeg_min, cfg.jpeg_max + 1))
 
 
+@dataclass(frozen=True)
+class Batch:
+    x: npt.NDArray[np.float32]  # [B, 1, r, r] in [0, 1]
+    steering_rad: npt.NDArray[np.float32]  # [B]
+    collision: npt.NDArray[np.float32]  # [B]
+    road_pose: npt.NDArray[np.float32] | None  # [B, 2] when the data has it
+
+
 def make_batch(
     data: NavDataset,
     index: npt.NDArray[np.int64],
     resolution_px: int,
     rng: np.random.Generator,
     cfg: AugmentConfig,
-) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
-    """``(x [B,1,r,r] in [0,1], steering [B], collision [B])`` for the samples ``index``."""
+) -> Batch:
+    """The samples ``index`` as the runtime would see them, augmented. A mirrored frame
+    negates every right-positive target: steering, lateral offset and heading error."""
     imgs = np.empty((len(index), resolution_px, resolution_px), np.uint8)
     steer = data.steering_rad[index].astype(np.float32)
+    pose = None if data.road_pose is None else data.road_pose[index].astype(np.float32)
     for i, j in enumerate(index):
         img = jpeg_roundtrip(downscale(data.images[j], resolution_px), sample_quality(rng, cfg))
         if rng.random() < cfg.flip_prob:
             img = img[:, ::-1]
             steer[i] = -steer[i]
+            if pose is not None:
+                pose[i] = -pose[i]
         imgs[i] = img
     x = to_unit_float(imgs)[:, None]
-    return x, steer, data.collision[index].astype(np.float32)
+    return Batch(x, steer, data.collision[index].astype(np.float32), pose)

@@ -139,7 +139,11 @@ class DroNetSPP(nn.Module):
         return self.spp(F.relu(x))
 
     def forward_logits(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        f = self.dropout(self.features(x))
+        return self.heads(self.dropout(self.features(x)))
+
+    def heads(self, f: Tensor) -> tuple[Tensor, Tensor]:
+        """Steering and collision logit from the (dropped-out) SPP features, for
+        training heads that read the same features (an auxiliary target)."""
         return self.steering(f), self.collision(f)
 
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:

@@ -121,7 +121,10 @@ def train_and_export(
         def on_step(rec: StepRecord) -> None:
             bar.update(1)
             if rec.step % 10 == 0:
-                bar.set_postfix(loss=f"{rec.loss:.4f}", px=rec.resolution_px, refresh=False)
+                shown: dict[str, object] = {"loss": f"{rec.loss:.4f}", "px": rec.resolution_px}
+                if cfg.road_pose_weight > 0:
+                    shown["pose"] = f"{rec.pose_mse:.4f}"
+                bar.set_postfix(shown, refresh=False)
 
         model, history = train(
             cfg,

@@ -83,6 +83,8 @@ class FramePool:
             self.data.images[slots] = fresh.images
             self.data.steering_rad[slots] = fresh.steering_rad
             self.data.collision[slots] = fresh.collision
+            if self.data.road_pose is not None and fresh.road_pose is not None:
+                self.data.road_pose[slots] = fresh.road_pose
             self.frames_seen += self.refresh
         p = None if weigh is None else weigh(self.data.steering_rad)
         return self.rng.choice(len(self.data), size=batch_size, replace=False, p=p).astype(np.int64)

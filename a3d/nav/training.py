@@ -14,6 +14,14 @@ epochs (``e = 100 * step / total_steps``), so the phases keep their proportions.
 Each batch is drawn at one random resolution (448/224/112), downscaled from the
 448 px renders with the runtime's interpolation and JPEG-augmented (:mod:`a3d.nav.data`).
 
+An auxiliary target can shape what the features encode: with ``road_pose_weight`` > 0
+a linear head on the same SPP features learns where the drone is on the road (its
+lateral offset in half widths and heading error, :data:`a3d.nav.data.ROAD_POSE_COLUMNS`)
+and ``road_pose_weight`` times its MSE joins the loss. The steering label carries that
+centring only weakly (about 0.09 rad per metre of offset, a few hundredths of the loss
+beside the bends'), so the features need not encode it on a look they were not trained
+on; the head is trained only, never exported.
+
 Straights must not drown the bends: with ``label_balance`` > 0 the samples of a batch
 are drawn with probabilities ``(1 / frequency of their |steering| bin) ** label_balance``
 (capped at ``balance_cap`` times the mean), so at 1 every bin is drawn about equally
@@ -37,15 +45,26 @@ from typing import Any
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch import Tensor
+from torch import Tensor, nn
 
-from a3d.nav.data import AugmentConfig, NavDataset, downscale, jpeg_roundtrip, make_batch
+from a3d.errors import ConfigError
+from a3d.nav.data import (
+    ROAD_POSE_COLUMNS,
+    AugmentConfig,
+    NavDataset,
+    downscale,
+    jpeg_roundtrip,
+    make_batch,
+)
 from a3d.nav.metrics import ANGLE_BIN_EDGES_RAD, NavMetrics, nav_metrics
-from a3d.nav.model import DroNetSPP, PreActResidualBlock
+from a3d.nav.model import SPP_FEATURES, DroNetSPP, PreActResidualBlock
 from a3d.nav.preprocess import RESOLUTIONS_PX, to_unit_float
 from a3d.nav.stream import FramePool, FrameSource
 
 DRONET_EPOCHS = 100.0
+# Road-pose targets are clipped to these magnitudes: frames off the road (a DAgger
+# flight's last poses) would otherwise dominate the auxiliary loss.
+ROAD_POSE_CLIP = (1.5, 1.0)  # half widths, rad
 
 
 def dronet_beta(dronet_epoch: float) -> float:
@@ -109,6 +128,7 @@ class TrainConfig:
     threads: int = 2
     val_samples: int = 400
     dropout: float = 0.5  # DroNet's, before the heads
+    road_pose_weight: float = 0.0  # weight of the auxiliary road-pose MSE; 0: no such head
     # Training on a FrameSource: frames held in memory, and replaced before each batch.
     pool_size: int = 3000
     pool_refresh: int = 5
@@ -127,6 +147,7 @@ class StepRecord:
     k_mse: int
     k_bce: int
     lr: float
+    pose_mse: float = 0.0  # the road-pose head's loss (0 without one), unweighted
 
 
 @dataclass(frozen=True)
@@ -176,6 +197,7 @@ class TrainState:
     cursor: int
     pool: NavDataset | None = None  # the frame pool's frames (training on a source)
     pool_frames_seen: int = 0  # frames taken from the source so far
+    road_pose_head: dict[str, Tensor] | None = None  # the auxiliary head, when trained
 
 
 def predict(
@@ -201,6 +223,12 @@ def evaluate_dataset(
     )
     steer, prob = predict(model, gray)
     return nav_metrics(resolution_px, jpeg_quality, steer, data.steering_rad, prob, data.collision)
+
+
+def road_pose_loss(pred: Tensor, true: Tensor) -> Tensor:
+    """Mean squared error over the batch and both road-pose columns, targets clipped."""
+    limit = torch.tensor(ROAD_POSE_CLIP, dtype=true.dtype)
+    return ((pred - torch.maximum(torch.minimum(true, limit), -limit)) ** 2).mean()
 
 
 def _l2_penalty(model: DroNetSPP) -> Tensor:
@@ -250,7 +278,12 @@ def train(
     model = DroNetSPP(dropout=cfg.dropout).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     if init_state is not None:
         model.load_state_dict(init_state)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    head: nn.Linear | None = None
+    params = list(model.parameters())
+    if cfg.road_pose_weight > 0:
+        head = nn.Linear(SPP_FEATURES, len(ROAD_POSE_COLUMNS))
+        params += list(head.parameters())
+    opt = torch.optim.Adam(params, lr=cfg.lr)
     total = cfg.epochs * cfg.steps_per_epoch
     history = TrainHistory()
     val = None
@@ -271,6 +304,11 @@ def train(
         initial = resume.pool if resume is not None else None
         pool = FramePool(train_data, cfg.pool_size, cfg.pool_refresh, rng, initial=initial)
         data = pool.data
+    if head is not None and data.road_pose is None:
+        raise ConfigError(
+            f"road_pose_weight {cfg.road_pose_weight} needs training frames with a "
+            "road pose (their lateral offset and heading error); these have none"
+        )
     order = rng.permutation(len(data))
     cursor = 0
     first_epoch = 0
@@ -283,6 +321,10 @@ def train(
 
     if resume is not None:
         model.load_state_dict(resume.model)
+        if head is not None:
+            if resume.road_pose_head is None:
+                raise ConfigError("the checkpoint has no road-pose head to resume with")
+            head.load_state_dict(resume.road_pose_head)
         opt.load_state_dict(resume.optimizer)
         rng.bit_generator.state = resume.numpy_rng
         torch.set_rng_state(resume.torch_rng)
@@ -293,6 +335,8 @@ def train(
         first_epoch = resume.step // cfg.steps_per_epoch
     for epoch in range(first_epoch, cfg.epochs):
         model.train()
+        if head is not None:
+            head.train()
         losses = []
         for _ in range(cfg.steps_per_epoch):
             step = len(history.steps)
@@ -307,7 +351,7 @@ def train(
                 index = order[cursor : cursor + cfg.batch_size]
                 cursor += cfg.batch_size
             r = int(rng.choice(cfg.resolutions_px, p=weights))
-            x, s, c = make_batch(data, index, r, rng, cfg.augment)
+            batch = make_batch(data, index, r, rng, cfg.augment)
             e = _dronet_epoch(cfg, step, total)
             beta = dronet_beta(e)
             b = cfg.batch_size
@@ -316,16 +360,31 @@ def train(
             lr = _lr(cfg, step, total)
             for group in opt.param_groups:
                 group["lr"] = lr
-            xt = torch.from_numpy(x).contiguous(memory_format=torch.channels_last)
-            steer, logit = model.forward_logits(xt)
-            l_mse = hard_mined_mse(steer[:, 0], torch.from_numpy(s), k_mse)
-            l_bce = hard_mined_bce(logit[:, 0], torch.from_numpy(c), k_bce)
+            xt = torch.from_numpy(batch.x).contiguous(memory_format=torch.channels_last)
+            f = model.dropout(model.features(xt))
+            steer, logit = model.heads(f)
+            l_mse = hard_mined_mse(steer[:, 0], torch.from_numpy(batch.steering_rad), k_mse)
+            l_bce = hard_mined_bce(logit[:, 0], torch.from_numpy(batch.collision), k_bce)
             loss = l_mse + beta * l_bce + cfg.l2 * _l2_penalty(model)
+            l_pose = torch.zeros(())
+            if head is not None and batch.road_pose is not None:
+                l_pose = road_pose_loss(head(f), torch.from_numpy(batch.road_pose))
+                loss = loss + cfg.road_pose_weight * l_pose
             opt.zero_grad(set_to_none=True)
             loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
             rec = StepRecord(
-                step, epoch, r, loss.item(), l_mse.item(), l_bce.item(), beta, k_mse, k_bce, lr
+                step,
+                epoch,
+                r,
+                loss.item(),
+                l_mse.item(),
+                l_bce.item(),
+                beta,
+                k_mse,
+                k_bce,
+                lr,
+                l_pose.item(),
             )
             history.steps.append(rec)
             losses.append(rec.loss)
@@ -357,6 +416,11 @@ def train(
                     cursor=cursor,
                     pool=pool.data if pool is not None else None,
                     pool_frames_seen=pool.frames_seen if pool is not None else 0,
+                    road_pose_head=(
+                        None
+                        if head is None
+                        else {k: v.detach().clone() for k, v in head.state_dict().items()}
+                    ),
                 )
             )
     model = model.eval().to(memory_format=torch.contiguous_format)

@@ -71,6 +71,9 @@ class Labels:
     lateral_offset_m: float  # right of the centreline positive
     heading_error_rad: float  # drone yaw minus centreline heading (right positive)
     obstacle_distance_m: float  # along the corridor to the first intruding obstacle; inf
+    # lateral_offset_m in the road's half widths (0 on the centreline, +-1 at its edges):
+    # where the drone is on the road whatever the road's width (a training target).
+    lateral_offset_frac: float
 
 
 def steering_label(
@@ -175,4 +178,5 @@ def labels_for(
         lateral_offset_m=proj.lateral_m,
         heading_error_rad=wrap_angle(pose.yaw_rad - proj.heading_rad),
         obstacle_distance_m=first,
+        lateral_offset_frac=proj.lateral_m / route.half_width_m,
     )

@@ -108,6 +108,13 @@ def synthetic(n: int, seed: int = 0) -> NavDataset:
     return NavDataset(imgs, steer, coll)
 
 
+def with_road_pose(d: NavDataset) -> NavDataset:
+    """``d`` with a road pose its images show: the bar's column is the lateral offset
+    too, and the heading error is a fixed fraction of it."""
+    lateral = d.steering_rad / 0.8
+    return replace(d, road_pose=np.stack([lateral, 0.3 * lateral], axis=1).astype(np.float32))
+
+
 def write_shard(path: Path, d: NavDataset) -> Path:
     np.savez(path, images=d.images, steering_rad=d.steering_rad, collision=d.collision)
     return path
@@ -132,12 +139,20 @@ def test_shards_load_and_bad_shards_are_named(tmp_path: Path) -> None:
 def test_batches_downscale_and_compress_as_at_run_time() -> None:
     d = synthetic(6)
     rng = np.random.default_rng(0)
-    x, s, _c = make_batch(d, np.arange(6), 112, rng, AugmentConfig(raw_prob=0.0, flip_prob=0.0))
-    assert x.shape == (6, 1, 112, 112) and x.dtype == np.float32
-    assert x.min() >= 0.0 and x.max() <= 1.0
-    np.testing.assert_array_equal(s, d.steering_rad)
+    b = make_batch(d, np.arange(6), 112, rng, AugmentConfig(raw_prob=0.0, flip_prob=0.0))
+    assert b.x.shape == (6, 1, 112, 112) and b.x.dtype == np.float32
+    assert b.x.min() >= 0.0 and b.x.max() <= 1.0
+    np.testing.assert_array_equal(b.steering_rad, d.steering_rad)
+    assert b.road_pose is None
     flipped = make_batch(d, np.arange(6), 224, rng, AugmentConfig(raw_prob=1.0, flip_prob=1.0))
-    np.testing.assert_allclose(flipped[1], -d.steering_rad)
+    np.testing.assert_allclose(flipped.steering_rad, -d.steering_rad)
+    posed = with_road_pose(d)
+    kept = make_batch(posed, np.arange(6), 112, rng, AugmentConfig(flip_prob=0.0))
+    mirrored = make_batch(posed, np.arange(6), 112, rng, AugmentConfig(flip_prob=1.0))
+    assert posed.road_pose is not None
+    np.testing.assert_array_equal(kept.road_pose, posed.road_pose)
+    # A mirrored frame is offset and yawed to the other side.
+    np.testing.assert_array_equal(mirrored.road_pose, -posed.road_pose)
     img = d.images[0]
     assert jpeg_roundtrip(img, 0) is img
     assert (
@@ -181,13 +196,15 @@ def tiny(**changes: Any) -> TrainConfig:
 class SyntheticSource:
     """A FrameSource of synthetic frames, the next ones each time (seeded)."""
 
-    def __init__(self, seed: int) -> None:
+    def __init__(self, seed: int, road_pose: bool = False) -> None:
         self.seed = seed
         self.taken = 0
+        self.road_pose = road_pose
 
     def take(self, n: int) -> NavDataset:
         self.taken += n
-        return synthetic(n, seed=self.seed * 1000 + self.taken)
+        d = synthetic(n, seed=self.seed * 1000 + self.taken)
+        return with_road_pose(d) if self.road_pose else d
 
     def describe(self) -> str:
         return "synthetic frames"
@@ -244,12 +261,65 @@ def test_a_balanced_pool_draws_the_rare_bends_more_often() -> None:
     assert 0.35 < np.mean(drawn < 10) < 0.65  # about half the draws, not 5 %
 
 
-def test_training_resumes_from_a_checkpoint_exactly(tmp_path: Path) -> None:
+def test_an_auxiliary_head_learns_the_road_pose_the_frames_show() -> None:
+    d = with_road_pose(synthetic(64))
+    cfg = tiny(epochs=2, steps_per_epoch=20, batch_size=16, road_pose_weight=1.0)
+    _, h = train(cfg, d)
+    first = np.mean([s.pose_mse for s in h.steps[:5]])
+    last = np.mean([s.pose_mse for s in h.steps[-5:]])
+    assert last < 0.5 * first
+    # The loss is the weighted sum: with the head, each step's loss carries its term.
+    assert all(s.loss >= s.mse + s.pose_mse - 1e-6 for s in h.steps if s.beta == 0.0)
+    _, plain = train(replace(cfg, road_pose_weight=0.0), d)
+    assert all(s.pose_mse == 0.0 for s in plain.steps)
+    with pytest.raises(ConfigError, match="road pose"):
+        train(cfg, synthetic(16))
+
+
+def test_shards_may_carry_a_road_pose(tmp_path: Path) -> None:
+    d = with_road_pose(synthetic(4))
+    assert d.road_pose is not None
+    path = tmp_path / "posed.npz"
+    np.savez(
+        path,
+        images=d.images,
+        steering_rad=d.steering_rad,
+        collision=d.collision,
+        road_pose=d.road_pose,
+    )
+    loaded = load_shards([path])
+    assert loaded.road_pose is not None
+    np.testing.assert_array_equal(loaded.road_pose, d.road_pose)
+    # Mixed with a shard without one: no road pose at all, not a partial target.
+    assert load_shards([path, write_shard(tmp_path / "plain.npz", d)]).road_pose is None
+    np.savez(
+        path,
+        images=d.images,
+        steering_rad=d.steering_rad,
+        collision=d.collision,
+        road_pose=d.road_pose[:, :1],
+    )
+    with pytest.raises(ConfigError, match=r"posed\.npz: 4 images but road_pose \(4, 1\)"):
+        load_shards([path])
+
+
+@pytest.mark.parametrize("road_pose_weight", [0.0, 0.5])
+def test_training_resumes_from_a_checkpoint_exactly(
+    tmp_path: Path, road_pose_weight: float
+) -> None:
     from a3d.nav.checkpoint import load_checkpoint, save_checkpoint
 
-    cfg = tiny(epochs=3, steps_per_epoch=4, pool_size=16, pool_refresh=2, label_balance=0.5)
+    cfg = tiny(
+        epochs=3,
+        steps_per_epoch=4,
+        pool_size=16,
+        pool_refresh=2,
+        label_balance=0.5,
+        road_pose_weight=road_pose_weight,
+    )
+    posed = road_pose_weight > 0
     val = synthetic(8, seed=99)
-    model_a, whole = train(cfg, SyntheticSource(1), val)
+    model_a, whole = train(cfg, SyntheticSource(1, posed), val)
 
     saved: list[int] = []
 
@@ -261,10 +331,12 @@ def test_training_resumes_from_a_checkpoint_exactly(tmp_path: Path) -> None:
             save_checkpoint(state, tmp_path, {"note": "x"})
             saved.append(state.step)
 
-    train(cfg, SyntheticSource(1), val, on_checkpoint=stop_after_one)
+    train(cfg, SyntheticSource(1, posed), val, on_checkpoint=stop_after_one)
     state, extra = load_checkpoint(tmp_path)
     assert state.step == 4 and extra == {"note": "x"} and len(state.history.epochs) == 1
-    source = SyntheticSource(1)
+    assert (state.road_pose_head is not None) == posed
+    assert state.pool is not None and (state.pool.road_pose is not None) == posed
+    source = SyntheticSource(1, posed)
     source.taken = state.pool_frames_seen  # the source goes on where it stood
     model_b, resumed = train(cfg, source, val, resume=state)
     assert [s.loss for s in resumed.steps] == [s.loss for s in whole.steps]

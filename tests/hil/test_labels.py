@@ -54,6 +54,16 @@ def test_steering_on_a_straight() -> None:
     assert steering_label(r, 20.0, 0.0, -2.5) == pytest.approx(math.pi / 2)
 
 
+def test_where_the_drone_is_on_the_road_in_half_widths() -> None:
+    r = _route()  # 6 m wide: half width 3 m
+    right = labels_for(r, DronePose.level(20.0, 1.5, 0.1))
+    assert right.lateral_offset_m == pytest.approx(1.5)
+    assert right.lateral_offset_frac == pytest.approx(0.5)
+    assert right.heading_error_rad == pytest.approx(0.1)
+    off = labels_for(r, DronePose.level(20.0, -4.5, 0.0))
+    assert off.lateral_offset_frac == pytest.approx(-1.5)  # beyond the left edge
+
+
 def test_facing_backwards_the_blend_does_not_cancel_out() -> None:
     """Near and far bearings of about +pi and -pi are one direction, not opposites."""
     r = _route()

@@ -152,13 +152,14 @@ def test_flight_check_compares_decisions_with_labels_along_the_flight(
 
 def test_dagger_from_given_weights_skips_round_0(tmp_path: Path) -> None:
     """--from-weights: the shipped set is round 0; one DAgger round fine-tunes it with
-    the given balance and looks, and the curve holds only what was trained here."""
+    the given balance, looks and road-pose head, and the curve holds only what was
+    trained here."""
     out = tmp_path / "model"
     argv = ["model", "train", "--out", str(out), "--preset", "short", "--quiet"]
     argv += ["--train-routes", "1", "--curvy-routes", "1", "--val-routes", "1"]
     argv += ["--val-frames", "8", "--threads", "1", "--label-balance", "0.25"]
     argv += ["--random-look-frac", "0", "--appearance-strength", "1"]
-    argv += ["--from-weights", str(default_weights_dir())]
+    argv += ["--road-pose-weight", "0.5", "--from-weights", str(default_weights_dir())]
     assert main(argv) == 0
     shipped = load_weight_set().manifest
     round0 = load_weight_set(out / "round-0").manifest
@@ -167,9 +168,13 @@ def test_dagger_from_given_weights_skips_round_0(tmp_path: Path) -> None:
     info = load_weight_set(out).manifest["info"]
     assert [r["round"] for r in info["recipe"]["rounds"]] == [0, 1]
     assert info["recipe"]["finetune"]["label_balance"] == 0.25
+    assert info["recipe"]["finetune"]["road_pose_weight"] == 0.5
     sample = info["recipe"]["sample"]
     assert (sample["random_look_frac"], sample["appearance_strength"]) == (0.0, 1.0)
-    assert (out / "train_steps.csv").read_text().count("\n") == 1 + 2  # round 1's steps
+    steps = (out / "train_steps.csv").read_text().splitlines()
+    assert len(steps) == 1 + 2  # round 1's steps
+    pose_mse = [float(row.split(",")[-1]) for row in steps[1:]]
+    assert steps[0].endswith(",pose_mse") and all(v > 0 for v in pose_mse)
 
 
 def test_from_weights_needs_a_dagger_round_and_no_shards(tmp_path: Path) -> None:
