@@ -33,26 +33,33 @@ from hil.sim_env.headroom import (
 from hil.sim_env.labels import WindowLabels, collect_parallel
 from hil.sim_env.sim import SimConfig
 from hil.sim_env.warm_start import FIRST_ROUND_BEHAVIOUR
-from hil.traces import heldout_traces, hsdpa_heldout, load_trace_dir, training_mixture
+from hil.traces import (
+    default_hsdpa_dir,
+    heldout_traces,
+    hsdpa_heldout,
+    hsdpa_missing_message,
+    load_trace_dir,
+    training_mixture,
+)
 from hil.traces.trace import BandwidthTrace
 
-DEFAULT_HSDPA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "hsdpa"
 EDGE_CORES = (1.0, 2.0, 4.0, 8.0)
 
 
 TRACE_SETS = ("training", "synthetic-heldout", "hsdpa-heldout")
 
 
-def trace_set(which: str, hsdpa: Path) -> list[BandwidthTrace]:
-    """The training mixture, or one of the two held-out sets ``a3d scheduler eval`` uses."""
-    real = load_trace_dir(hsdpa) if hsdpa.is_dir() else []
-    if which == "training":
-        return training_mixture(64, real)
+def trace_set(which: str, hsdpa: Path | None) -> list[BandwidthTrace]:
+    """The training mixture, or one of the two held-out sets ``a3d scheduler eval`` uses
+    (both real-trace sets need the HSDPA traces: no silent synthetic-only stand-in)."""
     if which == "synthetic-heldout":
         return heldout_traces()
+    if hsdpa is None:
+        raise SystemExit(hsdpa_missing_message())
+    real = load_trace_dir(hsdpa) if hsdpa.is_dir() else []
     if not real:
         raise SystemExit(f"{hsdpa}: no HSDPA traces there (give --hsdpa)")
-    return hsdpa_heldout(real)
+    return training_mixture(64, real) if which == "training" else hsdpa_heldout(real)
 
 
 def labelled_windows(episodes: int, seed: int, traces: list[BandwidthTrace]) -> WindowLabels:
@@ -78,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=COUNT, default=400, help="episodes to label")
     ap.add_argument("--seed", type=SEED, default=0, help="labelling and cross-validation seed")
     ap.add_argument("--bins", type=COUNT, default=4, help="quantile bins per feature")
-    ap.add_argument("--hsdpa", type=Path, default=DEFAULT_HSDPA, help="real traces to mix in")
+    ap.add_argument("--hsdpa", type=Path, default=default_hsdpa_dir(), help="real traces to mix in")
     ap.add_argument(
         "--traces", choices=TRACE_SETS, default="training", help="the traces to label on"
     )

@@ -40,12 +40,12 @@ sys.path.insert(0, str(REPO))
 from a3d.errors import A3DError, ConfigError  # noqa: E402
 from a3d.timing import TAU_S  # noqa: E402
 from groundstation.regression import fit_log_regression  # noqa: E402
+from hil.traces import default_hsdpa_dir, hsdpa_missing_message  # noqa: E402
 
 DATA = REPO / "groundstation" / "data"
 DEFAULT_CSV = DATA / "offload_regression.csv"
 DEFAULT_JSON = DATA / "offload_regression.json"
 TRAINED_CSV = REPO / "docs" / "figures" / "data" / "offload_ratio_a3d.csv"
-DEFAULT_TRACES = Path("/work/shared/data/hsdpa")
 DEFAULT_BANDWIDTHS = (0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0, 5.6, 8.0, 11.3, 16.0)
 DEFAULT_ONBOARD = ("up_core", "jetson_nano")
 DEFAULT_EDGE_CORES = (1.0, 2.0, 4.0)
@@ -228,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="cmd")
     g = sub.add_parser("generate", help="observations of the Dynamic rule over HSDPA traces")
-    g.add_argument("--traces", type=Path, default=DEFAULT_TRACES)
+    g.add_argument("--traces", type=Path, default=default_hsdpa_dir())
     g.add_argument("--out", type=Path, default=DEFAULT_CSV)
     g.add_argument("--bandwidths", type=float, nargs="+", default=list(DEFAULT_BANDWIDTHS))
     g.add_argument("--onboard", nargs="+", default=list(DEFAULT_ONBOARD))
@@ -243,6 +243,8 @@ def main(argv: list[str] | None = None) -> int:
         if ns.cmd is None:
             fit(TRAINED_CSV, DEFAULT_JSON)
         elif ns.cmd == "generate":
+            if ns.traces is None:
+                raise ConfigError(hsdpa_missing_message())
             jpeg, jpeg_src = (ns.jpeg_bytes, "given") if ns.jpeg_bytes else jpeg_bytes_448_q95()
             rows = generate(
                 ns.traces, ns.bandwidths, ns.onboard, ns.edge_profile, ns.edge_cores, jpeg

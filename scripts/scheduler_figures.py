@@ -62,7 +62,13 @@ from hil.sim_env.offload_ratio import (
 )
 from hil.sim_env.sim import SimConfig
 from hil.sim_env.table import PredictionTable
-from hil.traces import BandwidthTrace, heldout_traces, hsdpa_heldout, load_trace_dir
+from hil.traces import (
+    BandwidthTrace,
+    default_hsdpa_dir,
+    heldout_traces,
+    hsdpa_heldout,
+    load_trace_dir,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICIES = EVAL_POLICIES  # the same rows as `a3d scheduler eval`
@@ -367,8 +373,7 @@ def flight_distance_figure(flights_json: Path, path: Path) -> dict[str, dict[str
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    default_hsdpa = ROOT.parent / "shared" / "data" / "hsdpa"
-    ap.add_argument("--hsdpa", type=Path, default=default_hsdpa if default_hsdpa.is_dir() else None)
+    ap.add_argument("--hsdpa", type=Path, default=default_hsdpa_dir())
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures")
     ap.add_argument("--table", type=Path)
     ap.add_argument("--policy-dir", type=Path)

@@ -27,11 +27,10 @@ from pathlib import Path
 from a3d.scheduler.mlp import SHIPPED_POLICIES, shipped_policy_path
 from hil.sim_env.defaults import load_table
 from hil.sim_env.training import VARIANTS, TrainConfig, cpu_seconds, train
-from hil.traces import load_trace_dir, training_mixture
+from hil.traces import default_hsdpa_dir, hsdpa_missing_message, load_trace_dir, training_mixture
 
 ROOT = Path(__file__).resolve().parents[1]
 CURVES = ROOT / "docs" / "figures" / "data"
-DEFAULT_HSDPA = ROOT.parent / "shared" / "data" / "hsdpa"
 # the shipped variants; dqn-noeie (a training curve only) on request
 DEFAULT_VARIANTS = ("a3d", "a3d-noeie", "a3d-lat", "a3d-a2c", "dqn")
 
@@ -43,7 +42,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2, help="label collection processes")
     ap.add_argument("--train-traces", type=int, default=64, help="synthetic training traces")
-    ap.add_argument("--hsdpa", type=Path, default=DEFAULT_HSDPA, help="real traces to mix in")
+    ap.add_argument("--hsdpa", type=Path, default=default_hsdpa_dir(), help="real traces to mix in")
     ap.add_argument("--no-real", action="store_true", help="synthetic training traces only")
     ap.add_argument("--variants", default=",".join(DEFAULT_VARIANTS))
     ap.add_argument("--out", type=Path, default=ROOT / "artifacts" / "scheduler")
@@ -56,7 +55,13 @@ def main() -> int:
         print(f"unknown variant {bad[0]!r}; known: {', '.join(VARIANTS)}", file=sys.stderr)
         return 2
     table = load_table(ns.table)
-    real = [] if ns.no_real or not ns.hsdpa.is_dir() else load_trace_dir(ns.hsdpa)
+    if not ns.no_real and (ns.hsdpa is None or not ns.hsdpa.is_dir()):
+        # The shipped policies were trained with them: leaving them out silently would
+        # train another mixture than the one asked for.
+        where = hsdpa_missing_message() if ns.hsdpa is None else f"{ns.hsdpa} is not a folder"
+        print(f"{where} (or --no-real for synthetic traces only)", file=sys.stderr)
+        return 2
+    real = [] if ns.no_real else load_trace_dir(ns.hsdpa)
     traces = training_mixture(ns.train_traces, real)
     print(
         f"training on {len(traces)} traces ({ns.train_traces} synthetic, "

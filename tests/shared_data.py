@@ -1,22 +1,21 @@
 """Where the team's shared data lies (the HSDPA traces): read in place, never copied.
 
-``$A3D_SHARED_DIR`` if set, else ``../shared`` beside the checkout (the layout of a
-developer's machine), else ``/work/shared`` (where a CI clone elsewhere finds it).
+Where the commands look (:mod:`hil.traces.locations`: ``$A3D_SHARED_DIR``, else
+``../shared`` beside the checkout), else ``/work/shared`` (where a CI clone elsewhere
+finds it).
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
-_REPO = Path(__file__).resolve().parents[1]
+from hil.traces.locations import shared_dir_candidates
 
 
 def shared_dir() -> Path | None:
-    candidates = [os.environ.get("A3D_SHARED_DIR"), _REPO.parent / "shared", "/work/shared"]
-    for c in candidates:
-        if c and Path(c).is_dir():
-            return Path(c)
+    for c in [*shared_dir_candidates(), Path("/work/shared")]:
+        if c.is_dir():
+            return c
     return None
 
 

@@ -1,6 +1,7 @@
 """Bandwidth traces: loaders for both HSDPA formats and a seeded synthetic generator."""
 
 from hil.traces.loaders import is_trace_file, load_trace, load_trace_dir, save_trace
+from hil.traces.locations import default_hsdpa_dir, hsdpa_missing_message
 from hil.traces.markov import MarkovTraceModel, fit_markov_model, load_model, save_model
 from hil.traces.sets import (
     heldout_traces,
@@ -14,9 +15,11 @@ from hil.traces.trace import BandwidthTrace
 __all__ = [
     "BandwidthTrace",
     "MarkovTraceModel",
+    "default_hsdpa_dir",
     "fit_markov_model",
     "heldout_traces",
     "hsdpa_heldout",
+    "hsdpa_missing_message",
     "hsdpa_split",
     "is_trace_file",
     "load_model",

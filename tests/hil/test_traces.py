@@ -192,3 +192,26 @@ def test_real_hsdpa_set_loads_and_the_shipped_fit_matches_it() -> None:
     for q in (10, 50, 90):
         assert np.percentile(synth, q) == pytest.approx(np.percentile(real, q), rel=0.2)
     assert synth.mean() == pytest.approx(real.mean(), rel=0.2)
+
+
+def test_the_default_trace_folder_is_looked_up_in_one_place(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from hil.traces import locations
+
+    checkout = tmp_path / "repo"
+    monkeypatch.setattr(locations, "_CHECKOUT", checkout)
+    monkeypatch.delenv(locations.SHARED_DIR_ENV, raising=False)
+    assert locations.default_hsdpa_dir() is None
+    message = locations.hsdpa_missing_message()
+    assert str(tmp_path / "shared" / "data" / "hsdpa") in message and "--hsdpa" in message
+    beside = tmp_path / "shared" / "data" / "hsdpa"
+    beside.mkdir(parents=True)
+    assert locations.default_hsdpa_dir() == beside
+    # The environment's folder comes first when it holds the traces, and is named.
+    elsewhere = tmp_path / "team"
+    monkeypatch.setenv(locations.SHARED_DIR_ENV, str(elsewhere))
+    assert locations.default_hsdpa_dir() == beside
+    assert str(elsewhere / "data" / "hsdpa") in locations.hsdpa_missing_message()
+    (elsewhere / "data" / "hsdpa").mkdir(parents=True)
+    assert locations.default_hsdpa_dir() == elsewhere / "data" / "hsdpa"
