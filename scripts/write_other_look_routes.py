@@ -13,10 +13,10 @@ with a random look over the whole route schema
 pilot (``--pilot label``, one virtual flight at forced latency L per route) must complete
 it, and further held-out seeds are drawn until COUNT are kept. DroNet's command law stops
 for an obstacle in its path and never goes round it, so on some generated routes (a box
-on a narrow road, a pole at the edge of an S-bend) the pilot hovers there to the time
-limit; each one skipped is printed with the pilot's end reason. (A model whose collision
-output stays below 1 may still creep past: model v3 completes one of them, look-1000105,
-on 8 of 10 seeds.)
+on a narrow road, a pole at the edge of an S-bend) the pilot hovers there until the
+flight ends as stalled; each one skipped is printed with the pilot's end reason. (A
+model whose collision output stays below 1 may still creep past: model v3 completes one
+of them, look-1000105, on 8 of 10 seeds.)
 """
 
 from __future__ import annotations

@@ -1,10 +1,15 @@
 """When a HIL flight ends, and how far it got. Pure: poses and times in, a verdict out.
 
 A flight ends at the route's end, on a deviation (lateral offset beyond half the road
-width, or a collision with an obstacle) or on a time limit. Its distance is the progress
-along the route from where the drone started to where it ended (the paper's flight
-distance); checks begin once the drone is airborne, so take-off on the start line never
-counts as a deviation.
+width, or a collision with an obstacle), when it stalls or on a time limit. It stalls
+when it has not got ``STALL_PROGRESS_M`` further along the route for ``stall_s``: DroNet's
+command law stops for an obstacle in its path and never goes round it (and a pilot may
+hover for other reasons), so such a flight would otherwise hover to the time limit, at
+the price of minutes of simulation, and end with a reason that does not say why.
+
+Its distance is the progress along the route from where the drone started to where it
+ended (the paper's flight distance); checks begin once the drone is airborne, so
+take-off on the start line never counts as a deviation.
 """
 
 from __future__ import annotations
@@ -17,6 +22,10 @@ from hil.world.route import FlightEnd, Route
 
 NS = 1_000_000_000
 AIRBORNE_ALTITUDE_M = 1.0
+# Progress along the route that counts as moving on. A drone that creeps past an
+# obstacle at a few cm/s still makes it within the window; one that hovers does not.
+STALL_PROGRESS_M = 1.0
+STALL_S = 60.0
 
 
 @dataclass
@@ -24,6 +33,7 @@ class FlightMonitor:
     route: Route
     start_s_m: float = 0.0
     time_limit_s: float = math.inf
+    stall_s: float = STALL_S
     airborne: bool = False
     s_m: float = 0.0
     lateral_m: float = 0.0
@@ -35,6 +45,9 @@ class FlightMonitor:
     poses: int = 0
     path_m: float = 0.0
     _last_ne: tuple[float, float] | None = field(default=None, repr=False)
+    # Where the drone last got STALL_PROGRESS_M further along the route, and when.
+    _progress_s_m: float = field(default=-math.inf, repr=False)
+    _progress_ns: int = field(default=0, repr=False)
 
     @property
     def ended(self) -> bool:
@@ -67,6 +80,8 @@ class FlightMonitor:
             self.airborne_ns = t_ns
         check = self.route.check(p.x, p.y, altitude, s_hint_m=self.s_m or self.start_s_m)
         self.s_m, self.lateral_m = check.projection.s_m, check.projection.lateral_m
+        if self.airborne and self.s_m >= self._progress_s_m + STALL_PROGRESS_M:
+            self._progress_s_m, self._progress_ns = self.s_m, t_ns
         if self.airborne and check.end is not FlightEnd.NONE:
             self.end, self.end_ns = check.end, t_ns
             what = {
@@ -77,6 +92,13 @@ class FlightMonitor:
                 " obstacle",
             }
             self.reason = f"{what[check.end]} at s = {self.s_m:.1f} m"
+            return True
+        if self.airborne and (t_ns - self._progress_ns) / NS > self.stall_s:
+            self.reason = (
+                f"stalled at s = {self.s_m:.1f} m (less than {STALL_PROGRESS_M:g} m "
+                f"further along the route in {self.stall_s:g} s)"
+            )
+            self.end_ns = t_ns
             return True
         return self.on_time(t_ns)
 
@@ -99,4 +121,6 @@ class FlightMonitor:
     def outcome(self) -> str:
         if self.end is not FlightEnd.NONE:
             return self.end.value
+        if self.reason.startswith("stalled"):
+            return "stalled"
         return "time_limit" if self.reason.startswith("time limit") else "stopped"

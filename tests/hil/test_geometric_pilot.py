@@ -135,7 +135,7 @@ def test_the_route_writer_keeps_only_what_the_pilot_flies(tmp_path: Path) -> Non
         "look-1000100.json",
         "look-1000102.json",
     ]
-    assert "skipped look-1000101: the geometric pilot's flight ended: time limit" in run.stderr
+    assert "skipped look-1000101: the geometric pilot's flight ended: stalled at s =" in run.stderr
 
 
 def test_an_offloading_label_flight_still_sends_frames(tmp_path: Path) -> None:
