@@ -1,4 +1,5 @@
-"""``a3d model ...``: dataset, training, export and evaluation of the navigation model.
+"""``a3d model ...``: dataset, export and evaluation of the navigation model (training:
+:mod:`hil.model_train_cli`).
 
 It lives in ``hil`` because making data and evaluating need the simulated world
 (``hil.world``); the model itself and its engines are in ``a3d.nav``. Heavy imports
@@ -17,9 +18,7 @@ from typing import Any
 from a3d.cli_types import (
     COUNT,
     COUNT_OR_ZERO,
-    FRACTION,
     SEED,
-    Number,
     add_aliased,
     count,
     input_dir,
@@ -79,103 +78,16 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         default=DEFAULT_DATASET_DIR,
         help="output folder",
     )
-    _route_args(ds)
+    add_route_args(ds)
     ds.add_argument("--train-frames", type=COUNT, default=8000, help="training frames to render")
     ds.add_argument(
         "--val-frames", type=COUNT, default=DEFAULT_VAL_FRAMES, help="validation frames to render"
     )
     ds.set_defaults(func=_dataset)
 
-    tr = msub.add_parser(
-        "train",
-        help="train (the shipped recipe, or on shards), write curves and a weight set",
-        description="Train DroNet+SPP (DroNet's loss and beta schedule, label-balanced "
-        "batches, a random resolution per batch, JPEG augmentation) and export the weight "
-        "set. Without --data this is a recipe of hil.model_recipe (--preset): frames "
-        "rendered as training goes, then DAgger rounds that fly the candidate in virtual "
-        "time and train on where it went; the shipped one fine-tunes model v2's weights "
-        "(--from-weights). Checkpoints after every epoch, --resume goes on after an "
-        "interruption.",
-    )
-    tr.add_argument(
-        "--data",
-        type=input_dir("dataset folder"),
-        default=None,
-        help="train on the shards of this dataset folder (train/, val/) instead",
-    )
-    tr.add_argument(
-        "--out",
-        type=output_path("model folder", folder=True),
-        default=DEFAULT_TRAIN_DIR,
-        help="output folder",
-    )
-    _route_args(tr, recipe_seed=True)
-    tr.add_argument("--epochs", type=COUNT, default=None, help="epochs (default: the recipe's)")
-    tr.add_argument(
-        "--steps-per-epoch",
-        type=COUNT,
-        default=None,
-        help="steps per epoch (default: the recipe's)",
-    )
-    tr.add_argument(
-        "--batch-size", type=COUNT, default=None, help="frames per step (default: the recipe's)"
-    )
-    tr.add_argument("--pool-size", type=COUNT, default=None, help="rendered frames held in memory")
-    tr.add_argument(
-        "--pool-refresh", type=COUNT_OR_ZERO, default=None, help="rendered frames replaced per step"
-    )
-    tr.add_argument(
-        "--val-frames", type=COUNT, default=DEFAULT_VAL_FRAMES, help="rendered validation frames"
-    )
-    tr.add_argument("--threads", type=COUNT, default=2, help="torch threads")
-    tr.add_argument(
-        "--preset",
-        default="shipped",
-        choices=("shipped", "scratch", "short"),
-        help="recipe: the shipped weights' (one DAgger round from model v2's, ~15 min on 2 "
-        "cores), the full one from scratch (about 3 h) or a minutes-long one (tests)",
-    )
-    tr.add_argument(
-        "--rounds", type=COUNT_OR_ZERO, default=None, help="DAgger rounds after round 0"
-    )
-    tr.add_argument(
-        "--from-weights",
-        type=WEIGHTS,
-        default=None,
-        help="skip round 0: the DAgger rounds fine-tune this weight set (the shipped one, say)",
-    )
-    tr.add_argument(
-        "--label-balance",
-        type=FRACTION,
-        default=None,
-        help="strength of the |steering| balance of the batches, 0 (none) to 1 (uniform "
-        "over bins), in every round (default: the recipe's)",
-    )
-    tr.add_argument(
-        "--random-look-frac",
-        type=FRACTION,
-        default=None,
-        help="share of the training route variants drawn with a random look over the "
-        "whole route schema (default: the recipe's)",
-    )
-    tr.add_argument(
-        "--road-pose-weight",
-        type=Number(lo=0.0, hi=10.0),
-        default=None,
-        help="weight of an auxiliary training target, the drone's lateral offset (in "
-        "half widths) and heading error on the road, read from the same features as "
-        "steering; in every round (default: the recipe's, 0: none)",
-    )
-    tr.add_argument(
-        "--appearance-strength",
-        type=Number(lo=0.0, hi=1.5),
-        default=None,
-        help="width of the training frames' random light, haze, blur and noise, 0 to 1.5 "
-        "(default: the recipe's)",
-    )
-    tr.add_argument("--resume", action="store_true", help="go on from the checkpoints in --out")
-    tr.add_argument("--quiet", action="store_true", help="no progress bar")
-    tr.set_defaults(func=_train)
+    from hil.model_train_cli import register_train
+
+    register_train(msub)
 
     ex = msub.add_parser(
         "export",
@@ -251,7 +163,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     fc.set_defaults(func=_flight_check)
 
 
-def _route_args(p: argparse.ArgumentParser, *, recipe_seed: bool = False) -> None:
+def add_route_args(p: argparse.ArgumentParser, *, recipe_seed: bool = False) -> None:
     p.add_argument(
         "--train-routes", type=COUNT_OR_ZERO, default=DEFAULT_TRAIN_ROUTES, help="generated roads"
     )
@@ -408,7 +320,7 @@ def _dataset(ns: argparse.Namespace) -> int:
     return 0
 
 
-def _shards(folder: Path, split: str) -> list[Path]:
+def split_shards(folder: Path, split: str) -> list[Path]:
     paths = sorted((folder / split).glob("*.npz"))
     if split == "train" and not paths:
         raise ConfigError(
@@ -454,108 +366,6 @@ def eval_frames(
     data = frames_to_dataset(fr, "rendered evaluation frames")
     names = ", ".join(r.name for r in chosen)
     return data, f"{frames} frames rendered from {names} (seed {seed})"
-
-
-def train_config(ns: argparse.Namespace) -> Any:
-    """Round 0's training configuration of the chosen recipe, with the given overrides."""
-    from dataclasses import replace
-
-    from hil.model_recipe import PRESETS
-
-    cfg = replace(PRESETS[ns.preset].first, threads=ns.threads, seed=ns.seed)
-    for field in (
-        "epochs",
-        "steps_per_epoch",
-        "batch_size",
-        "pool_size",
-        "pool_refresh",
-        "label_balance",
-        "road_pose_weight",
-    ):
-        value = getattr(ns, field, None)
-        if value is not None:
-            cfg = replace(cfg, **{field: value})
-    return cfg
-
-
-def recipe_of(ns: argparse.Namespace) -> Any:
-    """The chosen recipe with the command line's overrides: round 0's, --rounds, and
-    the balance, the road-pose weight and the training frames' looks, which hold for
-    every round."""
-    from dataclasses import replace
-
-    from hil.model_recipe import PRESETS
-
-    recipe = replace(PRESETS[ns.preset], first=train_config(ns))
-    for field in ("label_balance", "road_pose_weight"):
-        if getattr(ns, field, None) is not None:
-            finetune = replace(recipe.finetune, **{field: getattr(ns, field)})
-            recipe = replace(recipe, finetune=finetune)
-    for field in ("random_look_frac", "appearance_strength"):
-        if getattr(ns, field, None) is not None:
-            recipe = replace(recipe, sample=replace(recipe.sample, **{field: getattr(ns, field)}))
-    if ns.rounds is not None:
-        if ns.rounds < 0:
-            raise ConfigError(f"--rounds must be >= 0, got {ns.rounds}")
-        recipe = replace(recipe, rounds=ns.rounds)
-    return recipe
-
-
-def train_rendered(ns: argparse.Namespace, out: Path) -> dict[str, Any]:
-    """The recipe on frames rendered as training goes; validation frames rendered once."""
-    from hil.model_recipe import frames_to_dataset, run_recipe
-    from hil.world.dataset import sample_frames
-
-    train, val = route_sets(ns.train_routes, ns.curvy_routes, ns.val_routes, ns.seed)
-    t0 = time.monotonic()
-    val_data = frames_to_dataset(
-        list(sample_frames(val, ns.val_frames, ns.seed + 1, sample_config())),
-        "rendered validation frames",
-    )
-    print(f"{len(val_data)} validation frames rendered in {time.monotonic() - t0:.0f} s")
-    return run_recipe(
-        recipe_of(ns),
-        out,
-        train,
-        val_data,
-        seed=ns.seed,
-        threads=ns.threads,
-        resume=ns.resume,
-        quiet=ns.quiet,
-        from_weights=ns.from_weights,
-    )
-
-
-def _train(ns: argparse.Namespace) -> int:
-    from a3d.nav.pipeline import train_and_export
-    from hil.model_recipe import PRESETS
-
-    if ns.seed is None:
-        ns.seed = PRESETS[ns.preset].seed
-
-    if ns.data is not None and ns.from_weights is not None:
-        raise ConfigError("--from-weights starts the rendered recipe's DAgger rounds, not --data")
-    if ns.data is None:
-        recipe_of(ns).check_start(ns.from_weights)  # before the validation frames render
-        train_rendered(ns, ns.out)
-        return 0
-    cfg = train_config(ns)
-    resume = None
-    extra: dict[str, Any] = {}
-    if ns.resume:
-        from a3d.nav.checkpoint import load_checkpoint
-
-        resume, extra = load_checkpoint(ns.out)
-    train_and_export(
-        cfg,
-        _shards(ns.data, "train"),
-        _shards(ns.data, "val"),
-        ns.out,
-        resume=resume,
-        checkpoint_extra=extra,
-        quiet=ns.quiet,
-    )
-    return 0
 
 
 def _export(ns: argparse.Namespace) -> int:
