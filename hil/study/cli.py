@@ -284,6 +284,7 @@ def _cmd_study(ns: argparse.Namespace) -> int:
     from hil.study.engines import make_engine
     from hil.study.report import fmt_num
     from hil.study.run import REPORT_MD, run_study
+    from hil.study.summary import over_routes
 
     study = STUDIES[ns.study]
     opts = _options(ns)
@@ -309,6 +310,14 @@ def _cmd_study(ns: argparse.Namespace) -> int:
             f"{fmt_num(c.completed_frac, 2)}, distance {fmt_num(c.distance_m_mean)} m "
             f"[{fmt_num(c.distance_m_ci95_lo)}, {fmt_num(c.distance_m_ci95_hi)}], QoN "
             f"{fmt_num(c.qon_mean, 3)}, p50 {fmt_num(c.latency_ms_p50_mean, 0)} ms"
+        )
+    for rs in over_routes(result.cells):
+        x = "-" if rs.x is None else f"{rs.x:g}"
+        print(
+            f"over {rs.routes} routes, {rs.policy} {rs.x_name}={x}: completed "
+            f"{fmt_num(rs.completed_frac, 2)} [{fmt_num(rs.completed_ci95_lo, 2)}, "
+            f"{fmt_num(rs.completed_ci95_hi, 2)}] (bootstrap over the routes), "
+            f"{rs.routes_flown} of {rs.routes} routes flown"
         )
     print(
         f"{result.flown} flights flown now ({result.failed} failed), {result.skipped} done "

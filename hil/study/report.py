@@ -9,7 +9,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
-from hil.study.summary import CellSummary, DroneCell
+from hil.study.summary import ROUTE_FLOWN_SHARE, CellSummary, DroneCell, RouteSetSummary
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,7 @@ def report_markdown(
     drones: Sequence[DroneCell] = (),
     failures: Sequence[Mapping[str, Any]] = (),
     notes: Sequence[str] = (),
+    route_sets: Sequence[RouteSetSummary] = (),
 ) -> str:
     x_name = cells[0].x_name if cells else "x"
     if x_name == "none":  # the policies study sweeps nothing but the policies
@@ -93,6 +94,24 @@ def report_markdown(
             f"{fmt_num(c.latency_ms_p50_mean, 0)} | {fmt_num(c.offload_ratio_mean, 2)} | "
             f"{c.failed} |"
         )
+    if route_sets:
+        out += [
+            "",
+            "Over the routes: the mean of the routes' completed shares, each route weighing "
+            "the same, with a 95% bootstrap interval over the routes (a route's flights are "
+            "not independent: a pilot flies a route on every seed or on none); flown: the "
+            f"routes completed on >= {ROUTE_FLOWN_SHARE:.0%} of their flights.",
+            "",
+            f"| policy | {x_name} | routes | flights | completed | 95% CI (routes) | flown |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for rs in route_sets:
+            x = "-" if rs.x is None else f"{rs.x:g}"
+            out.append(
+                f"| {rs.policy} | {x} | {rs.routes} | {rs.flights} | "
+                f"{fmt_num(rs.completed_frac, 2)} | {fmt_num(rs.completed_ci95_lo, 2)} .. "
+                f"{fmt_num(rs.completed_ci95_hi, 2)} | {rs.routes_flown} of {rs.routes} |"
+            )
     if drones:
         out += [
             "",

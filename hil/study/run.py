@@ -25,7 +25,7 @@ from hil.study.grid import StudyDef, StudyOptions, Trial, expand, spec_dict
 from hil.study.logs import pooled_decisions, qon_at_epsilons
 from hil.study.report import StudyFacts, report_markdown, summary_csv
 from hil.study.store import ResultStore
-from hil.study.summary import CellSummary, per_drone, summarise
+from hil.study.summary import CellSummary, over_routes, per_drone, summarise
 from hil.study.worker import FlightTask
 
 log = logging.getLogger(__name__)
@@ -177,7 +177,8 @@ def run_study(
     )
     notes = [STUDY_NOTES[study.name]] if study.name in STUDY_NOTES else []
     failures = [r for r in flown_rows if r["status"] == "failed"]
-    (out_dir / REPORT_MD).write_text(report_markdown(facts, cells, drones, failures, notes))
+    report = report_markdown(facts, cells, drones, failures, notes, over_routes(cells))
+    (out_dir / REPORT_MD).write_text(report)
     return StudyResult(cells, out_dir, flown.flown, flown.failed, flown.skipped)
 
 

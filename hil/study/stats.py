@@ -4,6 +4,11 @@ A closed-loop flight is chaotic: the seed (and even the CPU) decides where a mar
 flight ends, so a study reports the mean of a cell's flights with the Student-t interval
 mean +- t(0.975, n-1) * s / sqrt(n), s the sample standard deviation. The t quantile is
 computed here (regularised incomplete beta, then bisection) so the study needs no SciPy.
+
+Over several routes the flights are not independent samples: a model flies a route on
+every seed or on none, so 100 flights of 10 routes say about as much as 10 routes do.
+:func:`bootstrap_mean_ci` resamples the routes (a percentile bootstrap, seeded, so the
+same numbers give the same interval) for the share of routes' flights completed.
 """
 
 from __future__ import annotations
@@ -11,6 +16,8 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
+
+import numpy as np
 
 from a3d.errors import InputError
 
@@ -113,3 +120,30 @@ def mean_ci(samples: Iterable[float], confidence: float = CONFIDENCE) -> MeanCI:
     s = math.sqrt(math.fsum((x - m) ** 2 for x in xs) / (n - 1))
     half = t_ppf(0.5 + confidence / 2.0, n - 1) * s / math.sqrt(n)
     return MeanCI(n, m, m - half, m + half)
+
+
+BOOTSTRAP_RESAMPLES = 10_000
+
+
+def bootstrap_mean_ci(
+    samples: Iterable[float],
+    confidence: float = CONFIDENCE,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = 0,
+) -> MeanCI:
+    """Mean and percentile-bootstrap interval of the finite values (one value per
+    independent unit, e.g. a route's completed share). Fewer than two: a NaN interval."""
+    xs = np.array([float(x) for x in samples if math.isfinite(x)], dtype=np.float64)
+    n = len(xs)
+    if n == 0:
+        return MeanCI(0, math.nan, math.nan, math.nan)
+    m = float(xs.mean())
+    if n == 1:
+        return MeanCI(1, m, math.nan, math.nan)
+    if resamples < 1:
+        raise InputError(f"a bootstrap needs resamples >= 1, got {resamples}")
+    draws = np.random.default_rng(seed).integers(0, n, size=(resamples, n))
+    means = xs[draws].mean(axis=1)
+    tail = 100.0 * (1.0 - confidence) / 2.0
+    lo, hi = np.percentile(means, [tail, 100.0 - tail])
+    return MeanCI(n, m, float(lo), float(hi))

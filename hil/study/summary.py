@@ -14,7 +14,11 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from hil.study.grid import Trial
-from hil.study.stats import mean_ci
+from hil.study.stats import bootstrap_mean_ci, mean_ci
+
+# A route counts as flown when at least this share of its flights completed it (the
+# model card's closed-loop targets: >= 9 of 10 seeds, >= 80% on routes of other looks).
+ROUTE_FLOWN_SHARE = 0.8
 
 # The keys of a summary row as ``a3d study ... --json`` prints them, in this order.
 JSON_KEYS = (
@@ -177,6 +181,50 @@ def per_drone(trials: Sequence[Trial], rows: Mapping[str, Mapping[str, Any]]) ->
                 distance_m_mean=mean_ci(_num(d["distance_m"]) for d in ds).mean,
                 qon_mean=mean_ci(_num(d["qon"]) for d in ds).mean,
                 latency_ms_p50_mean=mean_ci(_num(d["latency_ms_p50"]) for d in ds).mean,
+            )
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class RouteSetSummary:
+    """One (policy, x) over every route of the study: each route weighs the same."""
+
+    policy: str
+    x_name: str
+    x: float | None
+    routes: int  # routes with flown flights
+    flights: int
+    completed_frac: float  # mean over the routes of each route's completed share
+    completed_ci95_lo: float  # percentile bootstrap over the routes
+    completed_ci95_hi: float
+    routes_flown: int  # routes completed on >= ROUTE_FLOWN_SHARE of their flights
+
+
+def over_routes(cells: Sequence[CellSummary]) -> list[RouteSetSummary]:
+    """Each (policy, x) of a study of two or more routes, pooled over its routes, in the
+    order the cells come; none for a one-route study."""
+    groups: dict[tuple[str, str, float | None], list[CellSummary]] = {}
+    for c in cells:
+        if c.n > 0 and math.isfinite(c.completed_frac):
+            groups.setdefault((c.policy, c.x_name, c.x), []).append(c)
+    out: list[RouteSetSummary] = []
+    for (policy, x_name, x), members in groups.items():
+        if len({c.route for c in members}) < 2:
+            continue
+        shares = [c.completed_frac for c in members]
+        ci = bootstrap_mean_ci(shares)
+        out.append(
+            RouteSetSummary(
+                policy=policy,
+                x_name=x_name,
+                x=x,
+                routes=len(members),
+                flights=sum(c.n for c in members),
+                completed_frac=ci.mean,
+                completed_ci95_lo=ci.lo,
+                completed_ci95_hi=ci.hi,
+                routes_flown=sum(share >= ROUTE_FLOWN_SHARE - 1e-9 for share in shares),
             )
         )
     return out

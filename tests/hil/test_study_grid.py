@@ -28,8 +28,8 @@ from hil.study.grid import (
     spec_from_dict,
 )
 from hil.study.report import StudyFacts, report_markdown, summary_csv
-from hil.study.stats import mean_ci, t_cdf, t_ppf
-from hil.study.summary import JSON_KEYS, per_drone, summarise
+from hil.study.stats import bootstrap_mean_ci, mean_ci, t_cdf, t_ppf
+from hil.study.summary import JSON_KEYS, over_routes, per_drone, summarise
 
 
 def _opts(**kw: Any) -> StudyOptions:
@@ -172,6 +172,26 @@ def test_interval_edge_cases() -> None:
     assert mean_ci(xs).hi == pytest.approx(100 + 2.2622 * sd / math.sqrt(10), abs=1e-3)
 
 
+@given(st.lists(st.floats(0, 1), min_size=2, max_size=20), st.integers(0, 3))
+@settings(max_examples=40, deadline=None)
+def test_bootstrap_interval_holds_the_mean_within_the_samples(xs: list[float], seed: int) -> None:
+    ci = bootstrap_mean_ci(xs, resamples=500, seed=seed)
+    assert ci.n == len(xs) and ci.mean == pytest.approx(statistics.fmean(xs))
+    assert min(xs) - 1e-12 <= ci.lo <= ci.hi <= max(xs) + 1e-12
+    assert ci == bootstrap_mean_ci(xs, resamples=500, seed=seed)  # seeded: repeats
+
+
+def test_bootstrap_over_few_routes_is_wide_and_over_equal_ones_is_a_point() -> None:
+    # One route of ten flown on 8 of 10 seeds, one on 7, the rest on none: 100 flights
+    # would give a Wilson interval of about 9-23%; over the routes it reaches 0.
+    shares = [0.8, 0.7] + [0.0] * 8
+    ci = bootstrap_mean_ci(shares)
+    assert ci.mean == pytest.approx(0.15) and ci.lo == 0.0 and ci.hi > 0.3
+    assert bootstrap_mean_ci([0.5] * 6) == bootstrap_mean_ci([0.5] * 6)
+    assert bootstrap_mean_ci([0.5] * 6).lo == bootstrap_mean_ci([0.5] * 6).hi == 0.5
+    assert math.isnan(bootstrap_mean_ci([0.3]).lo) and bootstrap_mean_ci([]).n == 0
+
+
 # -- summaries -----------------------------------------------------------------------------
 def _summary(distance: float, completed: bool, qon: float = 0.9, drones: int = 1) -> dict[str, Any]:
     s: dict[str, Any] = {
@@ -249,6 +269,28 @@ def test_multi_drone_completion_counts_drones_and_per_drone_cells() -> None:
     assert [(d.drone_id, d.n, d.completed_frac) for d in drones] == [
         ("d0", 2, 1.0), ("d1", 2, 0.0), ("d2", 2, 0.0), ("d3", 2, 0.0)
     ]  # fmt: skip
+
+
+def test_over_routes_weighs_each_route_the_same() -> None:
+    opts = _opts(routes=("campus", "coastline", "r3"), values=(0.1, 0.5), seeds=2)
+    trials = expand(STUDIES["latency"], opts)
+    by_route = {"campus": [True, True], "coastline": [True, False], "r3": [False, False]}
+    sums: list[dict[str, Any] | None] = [
+        _summary(100, by_route[t.route][t.seed]) if t.x == 0.1 else _summary(10, False)
+        for t in trials
+    ]
+    cells = summarise("latency", trials, _rows(trials, sums))
+    sets = {r.x: r for r in over_routes(cells)}
+    assert sets[0.1].routes == 3 and sets[0.1].flights == 6
+    assert sets[0.1].completed_frac == pytest.approx(0.5)  # (1 + 0.5 + 0) / 3
+    assert sets[0.1].routes_flown == 1 and sets[0.5].completed_frac == 0.0
+    facts = StudyFacts("latency", "a3d study latency", 12, 12, 0, 0, {"Test CPU": 12}, 1, None,
+                       None)  # fmt: skip
+    md = report_markdown(facts, cells, route_sets=over_routes(cells))
+    assert "| fixed | 0.1 | 3 | 6 | 0.50 |" in md and "| 1 of 3 |" in md
+    one_route = expand(STUDIES["latency"], _opts(values=(0.1,), seeds=2))
+    one = summarise("latency", one_route, _rows(one_route, [_summary(1, True)] * 2))
+    assert over_routes(one) == []
 
 
 def test_report_and_csv_name_every_cell_and_failure() -> None:
