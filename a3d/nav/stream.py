@@ -2,7 +2,7 @@
 
 A fixed set of a few thousand renders is seen ten times or more in a run, and the model
 learns its routes rather than roads. A :class:`FrameSource` (in this project the
-simulated world's renderer, ``hil.model_cli.RenderedFrames``) yields an endless,
+simulated world's renderer, ``hil.model_recipe.RenderedFrames``) yields an endless,
 seeded sequence of labelled 448 px frames instead; :class:`FramePool` keeps ``size`` of
 them in memory and replaces ``refresh`` randomly chosen ones with new frames before each
 batch, so every frame is used a few times while it is in the pool (rendering costs a
