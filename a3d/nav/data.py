@@ -100,14 +100,14 @@ def load_shards(paths: Sequence[str | Path]) -> NavDataset:
     sides = {d.images.shape[1] for d in parts}
     if sides != {SOURCE_RESOLUTION_PX}:
         raise ConfigError(f"dataset shards must be {SOURCE_RESOLUTION_PX} px renders, got {sides}")
-    poses = [d.road_pose for d in parts]
+    # A road pose for every frame or for none: a target on some batches only would weigh
+    # the shards that have it.
+    poses = [d.road_pose for d in parts if d.road_pose is not None]
     return NavDataset(
         np.concatenate([d.images for d in parts]),
         np.concatenate([d.steering_rad for d in parts]),
         np.concatenate([d.collision for d in parts]),
-        # A road pose for every frame or for none: a target on some batches only would
-        # weigh the shards that have it.
-        np.concatenate(poses) if all(p is not None for p in poses) else None,  # type: ignore[arg-type]
+        np.concatenate(poses) if len(poses) == len(parts) else None,
     )
 
 
