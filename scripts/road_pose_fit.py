@@ -24,7 +24,6 @@ import numpy as np
 from a3d.cli_types import COUNT, COUNT_OR_ZERO, SEED, input_dir
 from a3d.nav.data import ROAD_POSE_COLUMNS, downscale
 from a3d.nav.preprocess import RESOLUTIONS_PX, to_unit_float
-from a3d.nav.training import ROAD_POSE_CLIP
 
 
 def head_r2(
@@ -34,22 +33,27 @@ def head_r2(
     import torch
 
     from a3d.nav.checkpoint import load_checkpoint
-    from a3d.nav.model import SPP_FEATURES, DroNetSPP
+    from a3d.nav.model import DroNetSPP
+    from a3d.nav.training import clip_road_pose, new_road_pose_head
+    from hil.model_recipe import frames_to_dataset
     from hil.world.dataset import SampleConfig, sample_frames
 
     state, _ = load_checkpoint(round_dir)
     if state.road_pose_head is None:
-        raise SystemExit(f"{round_dir}: its checkpoint has no road-pose head (trained without "
-                         "--road-pose-weight)")  # fmt: skip
+        raise SystemExit(
+            f"{round_dir}: its checkpoint has no road-pose head (trained without "
+            "--road-pose-weight)"
+        )
     model = DroNetSPP()
     model.load_state_dict(state.model)
-    head = torch.nn.Linear(SPP_FEATURES, len(ROAD_POSE_COLUMNS))
+    head = new_road_pose_head()
     head.load_state_dict(state.road_pose_head)
     model.eval()
     rendered = list(sample_frames(routes, frames, seed, SampleConfig(random_look_frac=0.0)))
-    truth = np.array([[f.labels.lateral_offset_frac, f.labels.heading_error_rad] for f in rendered])
-    truth = np.clip(truth, -np.array(ROAD_POSE_CLIP), np.array(ROAD_POSE_CLIP))
-    x = to_unit_float(np.stack([downscale(f.image, resolution_px) for f in rendered]))[:, None]
+    data = frames_to_dataset(rendered, "rendered frames")
+    assert data.road_pose is not None  # frames_to_dataset always carries it
+    truth = clip_road_pose(torch.from_numpy(data.road_pose)).numpy()
+    x = to_unit_float(np.stack([downscale(im, resolution_px) for im in data.images]))[:, None]
     with torch.no_grad():
         batches = [torch.from_numpy(x[i : i + 50]) for i in range(0, len(x), 50)]
         pred = np.concatenate([head(model.features(b)).numpy() for b in batches])

@@ -4,9 +4,9 @@ A shard holds ``images`` (uint8 ``[N, 448, 448]`` grayscale renders), ``steering
 (float32 ``[N]``, right positive) and ``collision`` (uint8 ``[N]``, 0/1), optionally
 ``road_pose`` (float32 ``[N, 2]``: the drone's lateral offset in the road's half widths
 and its heading error in radians, both right positive; an auxiliary training target),
-plus whatever metadata its writer adds (``hil/world/dataset.py``). Batches are made as the runtime
-sees frames: downscaled from 448 px with the runtime's interpolation, then (for most
-samples) JPEG-compressed at a random quality, as an offloaded frame would be.
+plus whatever metadata its writer adds (``hil/world/dataset.py``). Batches are made as
+the runtime sees frames: downscaled from 448 px with the runtime's interpolation, then
+(for most samples) JPEG-compressed at a random quality, as an offloaded frame would be.
 """
 
 from __future__ import annotations

@@ -83,6 +83,12 @@ class FramePool:
             self.data.images[slots] = fresh.images
             self.data.steering_rad[slots] = fresh.steering_rad
             self.data.collision[slots] = fresh.collision
+            if (self.data.road_pose is None) != (fresh.road_pose is None):
+                # A slot refreshed without its target would keep the old frame's pose.
+                raise ConfigError(
+                    f"frame source {self.source.describe()}: its frames came with and "
+                    "without a road pose"
+                )
             if self.data.road_pose is not None and fresh.road_pose is not None:
                 self.data.road_pose[slots] = fresh.road_pose
             self.frames_seen += self.refresh

@@ -225,10 +225,20 @@ def evaluate_dataset(
     return nav_metrics(resolution_px, jpeg_quality, steer, data.steering_rad, prob, data.collision)
 
 
+def new_road_pose_head() -> nn.Linear:
+    """The auxiliary head: the SPP features to :data:`ROAD_POSE_COLUMNS`."""
+    return nn.Linear(SPP_FEATURES, len(ROAD_POSE_COLUMNS))
+
+
+def clip_road_pose(true: Tensor) -> Tensor:
+    """Road-pose targets clipped to :data:`ROAD_POSE_CLIP`, as the head is trained on."""
+    limit = torch.tensor(ROAD_POSE_CLIP, dtype=true.dtype)
+    return torch.maximum(torch.minimum(true, limit), -limit)
+
+
 def road_pose_loss(pred: Tensor, true: Tensor) -> Tensor:
     """Mean squared error over the batch and both road-pose columns, targets clipped."""
-    limit = torch.tensor(ROAD_POSE_CLIP, dtype=true.dtype)
-    return ((pred - torch.maximum(torch.minimum(true, limit), -limit)) ** 2).mean()
+    return ((pred - clip_road_pose(true)) ** 2).mean()
 
 
 def _l2_penalty(model: DroNetSPP) -> Tensor:
@@ -281,7 +291,7 @@ def train(
     head: nn.Linear | None = None
     params = list(model.parameters())
     if cfg.road_pose_weight > 0:
-        head = nn.Linear(SPP_FEATURES, len(ROAD_POSE_COLUMNS))
+        head = new_road_pose_head()
         params += list(head.parameters())
     opt = torch.optim.Adam(params, lr=cfg.lr)
     total = cfg.epochs * cfg.steps_per_epoch

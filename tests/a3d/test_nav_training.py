@@ -231,6 +231,10 @@ def test_frame_pool_replaces_frames_and_draws_batches_without_repeats() -> None:
     assert len(changed) == 4 and pool.frames_seen == 14
     with pytest.raises(ConfigError, match="refresh"):
         FramePool(src, 4, 5, np.random.default_rng(0))
+    posed = FramePool(SyntheticSource(3, road_pose=True), 10, 4, np.random.default_rng(0))
+    posed.source = SyntheticSource(4)  # a source whose frames lose their road pose
+    with pytest.raises(ConfigError, match="with and without a road pose"):
+        posed.batch_index(6)
 
 
 def test_balanced_probabilities_equalise_the_steering_bins() -> None:
