@@ -7,14 +7,20 @@ fast.
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import logging
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from a3d.cli_config import add_config_options, add_options, build
 from a3d.cli_types import add_aliased, output_file, output_path, parsed_by
 from a3d.curve_keys import check_key_name
+
+if TYPE_CHECKING:
+    from groundstation.config import EdgeServerConfig
+
+_log = logging.getLogger("groundstation.server")
 
 _SERVE_EPILOG = """\
 security: by default both sockets are CURVE servers. Make keys with
@@ -110,7 +116,6 @@ def _register_profile(esub: Any) -> None:
 
 def _serve(ns: argparse.Namespace) -> int:
     from groundstation.config import EdgeServerConfig
-    from groundstation.server import run_server
 
     logging.getLogger("groundstation").setLevel(logging.DEBUG if ns.verbose >= 2 else logging.INFO)
     return run_server(build(EdgeServerConfig, ns))
@@ -139,4 +144,37 @@ def _keys_gen(ns: argparse.Namespace) -> int:
     for name in ns.names:
         files = generate_keypair(ns.out, name, overwrite=ns.force)
         print(f"{files.public}  (public)\n{files.secret}  (secret, keep it here)")
+    return 0
+
+
+async def serve(config: EdgeServerConfig) -> None:
+    """Start, serve until SIGINT/SIGTERM, shut down in order (every cgroup freed)."""
+    import signal
+
+    from groundstation.server import EdgeServer
+
+    server = EdgeServer(config)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+
+    def on_signal(sig: signal.Signals) -> None:
+        if stop.is_set():
+            _log.warning("%s again: already stopping", sig.name)
+            return
+        _log.info("%s: shutting down", sig.name)
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, on_signal, sig)
+    try:
+        await server.start()
+        await server.serve_until(stop)
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+        await server.stop()
+
+
+def run_server(config: EdgeServerConfig) -> int:
+    asyncio.run(serve(config))
     return 0

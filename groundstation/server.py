@@ -15,12 +15,10 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import ipaddress
 import json
 import logging
 import math
 import os
-import re
 import shutil
 import tempfile
 from collections.abc import Awaitable
@@ -38,10 +36,10 @@ from a3d.msgs import EdgeAllocation, OffloadReply
 from a3d.msgs.edge_pb2 import EdgeStats
 from groundstation.admission import DroneAllowlist, TokenBucket
 from groundstation.auth import DroneAuthenticator, make_curve_server
-from groundstation.cgroups import is_live_server
 from groundstation.config import EdgeServerConfig, host_cores
 from groundstation.container import ServingContainer, Share, WorkerOptions, threads_for
 from groundstation.controller import ContainerController, make_controller
+from groundstation.endpoints import is_loopback, new_ipc_dir, sweep_stale_ipc_dirs
 from groundstation.protocol import Rejected, error_reply, parse_request
 from groundstation.regression import load_regression
 from groundstation.session import DroneSession, Job
@@ -54,9 +52,6 @@ from groundstation.state_sync import (
 from groundstation.stats import EdgeCounters, stats_line, stats_to_dict
 
 log = logging.getLogger("groundstation.server")
-
-IPC_PREFIX = "a3d-edge-"
-_IPC_RE = re.compile(rf"{IPC_PREFIX}(\d+)-\w+")
 
 Error = OffloadReply.Error
 # A minimal kernel quota for a container whose share is 0 (it is sent no work).
@@ -115,7 +110,7 @@ class EdgeServer:
             self.controller = make_controller(cfg.containers)
             for stale in sweep_stale_ipc_dirs(Path(tempfile.gettempdir())):
                 log.info("removed the IPC directory %s of an edge server that is gone", stale)
-            self._ipc_dir = Path(tempfile.mkdtemp(prefix=f"{IPC_PREFIX}{os.getpid()}-"))
+            self._ipc_dir = new_ipc_dir(Path(tempfile.gettempdir()))
             self._ctx = zmq.asyncio.Context()
             if not cfg.insecure:
                 self._auth = DroneAuthenticator(
@@ -481,29 +476,6 @@ class EdgeServer:
             log.error("cannot write %s: %s", self.config.stats_json, exc.strerror)
 
 
-def is_loopback(endpoint: str) -> bool:
-    """Whether a bound ZeroMQ endpoint is reachable from this machine only."""
-    if endpoint.startswith(("ipc://", "inproc://")):
-        return True
-    host = endpoint.removeprefix("tcp://").rpartition(":")[0].strip("[]")
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return host == "localhost"
-
-
-def sweep_stale_ipc_dirs(tmp: Path) -> list[Path]:
-    """Remove the IPC directories of edge servers that died without cleaning up."""
-    removed = []
-    for d in tmp.glob(f"{IPC_PREFIX}*"):
-        m = _IPC_RE.fullmatch(d.name)
-        if m is None or not d.is_dir() or is_live_server(int(m.group(1))):
-            continue
-        shutil.rmtree(d, ignore_errors=True)
-        removed.append(d)
-    return removed
-
-
 def _fire(send: Awaitable[Any]) -> None:
     """Let a non-blocking send complete on its own; its outcome needs no waiting for."""
     asyncio.ensure_future(send).add_done_callback(_swallow_send_error)
@@ -518,34 +490,3 @@ def _swallow_send_error(fut: asyncio.Future[Any]) -> None:
 def _log_task_error(task: asyncio.Future[Any]) -> None:
     if not task.cancelled() and task.exception() is not None:
         log.error("applying a share failed: %r", task.exception())
-
-
-async def serve(config: EdgeServerConfig) -> None:
-    """Start, serve until SIGINT/SIGTERM, shut down in order (every cgroup freed)."""
-    import signal
-
-    server = EdgeServer(config)
-    stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-
-    def on_signal(sig: signal.Signals) -> None:
-        if stop.is_set():
-            log.warning("%s again: already stopping", sig.name)
-            return
-        log.info("%s: shutting down", sig.name)
-        stop.set()
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, on_signal, sig)
-    try:
-        await server.start()
-        await server.serve_until(stop)
-    finally:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.remove_signal_handler(sig)
-        await server.stop()
-
-
-def run_server(config: EdgeServerConfig) -> int:
-    asyncio.run(serve(config))
-    return 0

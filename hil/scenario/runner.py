@@ -16,7 +16,6 @@ import contextlib
 import json
 import logging
 import math
-import os
 import shutil
 import tempfile
 import threading
@@ -27,93 +26,28 @@ from pathlib import Path
 
 import zmq
 
-from a3d import msgs
 from a3d.bus import Subscriber
 from a3d.curve_keys import KeyPair, new_keypair, secret_pipe, write_public_key
 from a3d.errors import A3DError, ConfigError
 from a3d.topics import topic
 from hil.link.netns_link import NetnsLink
 from hil.link.trace_spec import resolve_trace
+from hil.scenario.drone_result import DroneRun, finish_drone
 from hil.scenario.monitor import FlightMonitor
 from hil.scenario.processes import Child, ProcessGroup, a3d_command, free_port, wait_until
+from hil.scenario.route_map import route_map_json
 from hil.scenario.spec import (
     START_SPACING_M,
-    DroneSummary,
     FlightSpec,
     FlightSummary,
     kill_target,
 )
 from hil.traces.trace import BandwidthTrace
-from hil.world.route import Route
 from hil.world.route_io import load_route
 
 log = logging.getLogger(__name__)
 NS = 1_000_000_000
 READY_TIMEOUT_S = 90.0
-
-
-@dataclass
-class DroneRun:
-    index: int
-    drone_id: str
-    start_s_m: float
-    trace: str
-    trace_offset_s: float
-    mavlink_port: int
-    pose_endpoint: str
-    frame_endpoint: str
-    link_port: int
-    raw_log: Path
-    final_log: Path
-    monitor: FlightMonitor
-    onboard: Child | None = None
-    subscriber: Subscriber[msgs.VehicleState] | None = None
-    stop_sent_ns: int = 0
-
-
-def route_map_json(route: Route) -> dict[str, object]:
-    """The route drawn top-down for ``a3d review`` (the log's ``map.json``)."""
-    import numpy as np
-
-    cl = route.centreline
-    s = np.linspace(0.0, route.length_m, max(2, int(route.length_m / 1.0)))
-    poses = [cl.pose_at(float(x)) for x in s]
-    hw = route.half_width_m
-    centre = [[p.north_m, p.east_m] for p in poses]
-
-    def edge(side: float) -> list[list[float]]:
-        return [
-            [
-                p.north_m - side * hw * math.sin(p.heading_rad),
-                p.east_m + side * hw * math.cos(p.heading_rad),
-            ]
-            for p in poses
-        ]
-
-    polys = []
-    for i, o in enumerate(route.obstacles):
-        r = max(o.radius_m, o.width_m / 2, o.length_m / 2, 0.2)
-        ang = np.linspace(0, 2 * math.pi, 12, endpoint=False)
-        polys.append(
-            {
-                "name": f"{o.kind}-{i}",
-                "color": [220, 80, 60],
-                "height_m": o.height_m,
-                "points_ne_m": [
-                    [o.north_m + r * math.cos(a), o.east_m + r * math.sin(a)] for a in ang
-                ],
-            }
-        )
-    return {
-        "frame": "local_ned",
-        "route": route.name,
-        "lines": [
-            {"name": "centreline", "points_ne_m": centre, "color": [200, 200, 80]},
-            {"name": "left_edge", "points_ne_m": edge(-1), "color": [150, 150, 150]},
-            {"name": "right_edge", "points_ne_m": edge(1), "color": [150, 150, 150]},
-        ],
-        "polygons": polys,
-    }
 
 
 @dataclass(frozen=True)
@@ -466,7 +400,9 @@ class HilFlight:
                     d.subscriber.close()
             self._zctx.term()
         log.info("processes ended: %s", codes)
-        summaries = [self._analyse(d) for d in self.drones]
+        summaries = [
+            finish_drone(d, self.route, self.spec, self.proc_dir, self.killed) for d in self.drones
+        ]
         shutil.rmtree(self.work, ignore_errors=True)
         summary = FlightSummary.of(s, summaries)
         if self.crash:
@@ -476,74 +412,6 @@ class HilFlight:
             summary.duration_s if math.isfinite(summary.duration_s) else time.monotonic() - t_start
         )
         return summary
-
-    def _analyse(self, d: DroneRun) -> DroneSummary:
-        from hil.scenario.analysis import analyse_flight
-        from hil.scenario.world_view import ground_truth_world
-
-        m = d.monitor
-        duration = (m.end_ns - m.airborne_ns) / NS if m.end_ns and m.airborne_ns else 0.0
-        end_reason = m.reason
-        app_reason = onboard_exit_reason(d.raw_log)
-        if end_reason.startswith("the onboard app exited") and app_reason:
-            end_reason = f"{end_reason}: {app_reason}"
-        if not d.raw_log.exists():
-            raise A3DError(
-                f"{d.drone_id}: the onboard app wrote no flight log; see "
-                f"{self.proc_dir / (d.drone_id + '-onboard.log')}"
-            )
-        d.final_log.parent.mkdir(parents=True, exist_ok=True)
-        renderer, appearance, engine = ground_truth_world(self.route, self.spec)
-        part = d.final_log.with_name(d.final_log.name + ".part")
-        res = analyse_flight(
-            d.raw_log,
-            part,
-            renderer,
-            appearance,
-            engine,
-            end_ns=m.end_ns or None,
-            summary={
-                "drone_id": d.drone_id,
-                "outcome": m.outcome,
-                "end_reason": end_reason,
-                "distance_m": f"{m.distance_m:.2f}",
-                "duration_s": f"{duration:.2f}",
-                "completed": str(m.completed),
-                **{f"killed_{name}_ns": str(t) for name, t in self.killed.items()},
-            },
-        )
-        engine.close()
-        os.replace(part, d.final_log)  # atomic: the log is always one whole file
-        code = d.onboard.returncode if d.onboard is not None else None
-        return DroneSummary(
-            exit_code=code or 0,
-            drone_id=d.drone_id,
-            route=self.spec.route,
-            policy=self.spec.policy,
-            trace=d.trace,
-            completed=m.completed,
-            outcome=m.outcome,
-            end_reason=end_reason,
-            distance_m=m.distance_m,
-            duration_s=duration,
-            decisions=res.decisions,
-            qon=res.qon,
-            latency_ms_p50=res.latency_ms_p50,
-            latency_ms_p95=res.latency_ms_p95,
-            offload_ratio=res.offload_ratio,
-            fallbacks=res.fallbacks,
-            log_path=str(d.final_log),
-        )
-
-
-def onboard_exit_reason(raw_log: Path) -> str:
-    """Why the onboard app ended, from its log's metadata ("" when it could not say)."""
-    from a3d.flight_log import FlightLogReader
-
-    try:
-        return FlightLogReader(raw_log).metadata.get("a3d.onboard", {}).get("exit_reason", "")
-    except A3DError:
-        return ""
 
 
 def run_flight(spec: FlightSpec) -> FlightSummary:

@@ -36,7 +36,7 @@ from hil.geometric_pilot import pilot_for
 from hil.link.trace_spec import resolve_trace
 from hil.scenario.analysis import flight_qon, qon_windows, summary_metadata_of
 from hil.scenario.monitor import FlightMonitor
-from hil.scenario.runner import route_map_json
+from hil.scenario.route_map import route_map_json
 from hil.scenario.spec import (
     START_SPACING_M,
     DroneSummary,

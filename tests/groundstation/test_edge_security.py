@@ -23,7 +23,7 @@ from a3d.curve_keys import (
 )
 from a3d.errors import ConfigError
 from a3d.msgs import OffloadReply
-from groundstation.server import is_loopback
+from groundstation.endpoints import is_loopback
 from onboard.offload_client import OffloadClientConfig, OffloadStatus
 from tests.groundstation.edge_harness import client, jpeg, offload, running_server, wait_for
 

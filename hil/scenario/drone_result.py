@@ -1,0 +1,111 @@
+"""One real-time drone of a HIL flight (:mod:`hil.scenario.runner`): its parts and
+endpoints while it flies, and after it has landed its final log and summary."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from a3d import msgs
+from a3d.bus import Subscriber
+from a3d.errors import A3DError
+from hil.scenario.monitor import FlightMonitor
+from hil.scenario.processes import Child
+from hil.scenario.spec import DroneSummary, FlightSpec
+from hil.world.route import Route
+
+NS = 1_000_000_000
+
+
+@dataclass
+class DroneRun:
+    index: int
+    drone_id: str
+    start_s_m: float
+    trace: str
+    trace_offset_s: float
+    mavlink_port: int
+    pose_endpoint: str
+    frame_endpoint: str
+    link_port: int
+    raw_log: Path
+    final_log: Path
+    monitor: FlightMonitor
+    onboard: Child | None = None
+    subscriber: Subscriber[msgs.VehicleState] | None = None
+    stop_sent_ns: int = 0
+
+
+def finish_drone(
+    d: DroneRun, route: Route, spec: FlightSpec, proc_dir: Path, killed: Mapping[str, int]
+) -> DroneSummary:
+    """Write the drone's final log (ground truth and QoN added to its raw log, atomically)
+    and its summary. ``killed``: the parts killed on purpose, and when."""
+    from hil.scenario.analysis import analyse_flight
+    from hil.scenario.world_view import ground_truth_world
+
+    m = d.monitor
+    duration = (m.end_ns - m.airborne_ns) / NS if m.end_ns and m.airborne_ns else 0.0
+    end_reason = m.reason
+    app_reason = onboard_exit_reason(d.raw_log)
+    if end_reason.startswith("the onboard app exited") and app_reason:
+        end_reason = f"{end_reason}: {app_reason}"
+    if not d.raw_log.exists():
+        raise A3DError(
+            f"{d.drone_id}: the onboard app wrote no flight log; see "
+            f"{proc_dir / (d.drone_id + '-onboard.log')}"
+        )
+    d.final_log.parent.mkdir(parents=True, exist_ok=True)
+    renderer, appearance, engine = ground_truth_world(route, spec)
+    part = d.final_log.with_name(d.final_log.name + ".part")
+    res = analyse_flight(
+        d.raw_log,
+        part,
+        renderer,
+        appearance,
+        engine,
+        end_ns=m.end_ns or None,
+        summary={
+            "drone_id": d.drone_id,
+            "outcome": m.outcome,
+            "end_reason": end_reason,
+            "distance_m": f"{m.distance_m:.2f}",
+            "duration_s": f"{duration:.2f}",
+            "completed": str(m.completed),
+            **{f"killed_{name}_ns": str(t) for name, t in killed.items()},
+        },
+    )
+    engine.close()
+    os.replace(part, d.final_log)  # atomic: the log is always one whole file
+    code = d.onboard.returncode if d.onboard is not None else None
+    return DroneSummary(
+        exit_code=code or 0,
+        drone_id=d.drone_id,
+        route=spec.route,
+        policy=spec.policy,
+        trace=d.trace,
+        completed=m.completed,
+        outcome=m.outcome,
+        end_reason=end_reason,
+        distance_m=m.distance_m,
+        duration_s=duration,
+        decisions=res.decisions,
+        qon=res.qon,
+        latency_ms_p50=res.latency_ms_p50,
+        latency_ms_p95=res.latency_ms_p95,
+        offload_ratio=res.offload_ratio,
+        fallbacks=res.fallbacks,
+        log_path=str(d.final_log),
+    )
+
+
+def onboard_exit_reason(raw_log: Path) -> str:
+    """Why the onboard app ended, from its log's metadata ("" when it could not say)."""
+    from a3d.flight_log import FlightLogReader
+
+    try:
+        return FlightLogReader(raw_log).metadata.get("a3d.onboard", {}).get("exit_reason", "")
+    except A3DError:
+        return ""
