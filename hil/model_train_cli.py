@@ -74,7 +74,7 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         default="shipped",
         choices=("shipped", "scratch", "short"),
         help="recipe: the shipped weights' (one DAgger round from model v2's, ~15 min on 2 "
-        "cores), the full one from scratch (about 3 h) or a minutes-long one (tests)",
+        "cores), the full one from scratch (about 80 min) or a minutes-long one (tests)",
     )
     tr.add_argument(
         "--rounds", type=COUNT_OR_ZERO, default=None, help="DAgger rounds after round 0"
