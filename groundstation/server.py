@@ -108,9 +108,10 @@ class EdgeServer:
         cfg = self.config
         try:
             self.controller = make_controller(cfg.containers)
-            for stale in sweep_stale_ipc_dirs(Path(tempfile.gettempdir())):
+            tmp = Path(tempfile.gettempdir())
+            for stale in sweep_stale_ipc_dirs(tmp):
                 log.info("removed the IPC directory %s of an edge server that is gone", stale)
-            self._ipc_dir = new_ipc_dir(Path(tempfile.gettempdir()))
+            self._ipc_dir = new_ipc_dir(tmp)
             self._ctx = zmq.asyncio.Context()
             if not cfg.insecure:
                 self._auth = DroneAuthenticator(

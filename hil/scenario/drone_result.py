@@ -10,13 +10,12 @@ from pathlib import Path
 
 from a3d import msgs
 from a3d.bus import Subscriber
+from a3d.clock import ns_to_s
 from a3d.errors import A3DError
 from hil.scenario.monitor import FlightMonitor
 from hil.scenario.processes import Child
 from hil.scenario.spec import DroneSummary, FlightSpec
 from hil.world.route import Route
-
-NS = 1_000_000_000
 
 
 @dataclass
@@ -47,7 +46,7 @@ def finish_drone(
     from hil.scenario.world_view import ground_truth_world
 
     m = d.monitor
-    duration = (m.end_ns - m.airborne_ns) / NS if m.end_ns and m.airborne_ns else 0.0
+    duration = ns_to_s(m.end_ns - m.airborne_ns) if m.end_ns and m.airborne_ns else 0.0
     end_reason = m.reason
     app_reason = onboard_exit_reason(d.raw_log)
     if end_reason.startswith("the onboard app exited") and app_reason:

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from a3d.nav.artifacts import load_model, load_weight_set
+from a3d.cli import main
+from a3d.nav.artifacts import load_weight_set
 from a3d.nav.engines import load_engine
-from a3d.nav.export import export_weight_set
 
 CANDIDATES = sorted(
     p for p in (Path(__file__).parents[2] / "a3d" / "nav" / "candidates").iterdir() if p.is_dir()
@@ -22,12 +22,13 @@ CANDIDATES = sorted(
 def test_candidate_exports_to_a_weight_set_both_engines_serve(
     candidate: Path, tmp_path: Path
 ) -> None:
-    ws = load_weight_set(candidate)  # checks the state dict's SHA-256
-    assert ws.trained
-    export_weight_set(load_model(candidate), tmp_path, trained=True, info=ws.manifest.get("info"))
+    assert load_weight_set(candidate).trained  # checks the state dict's SHA-256
+    out = tmp_path / "full"
+    assert main(["model", "export", "--weights", str(candidate), "--out", str(out)]) == 0
+    assert load_weight_set(out).trained
     frame = np.random.default_rng(0).integers(0, 256, (240, 320), dtype=np.uint8)
-    onnx = load_engine("onnx", weights_dir=tmp_path).infer(frame, 224)
-    ts = load_engine("torchscript", weights_dir=tmp_path).infer(frame, 224)
+    onnx = load_engine("onnx", weights_dir=out).infer(frame, 224)
+    ts = load_engine("torchscript", weights_dir=out).infer(frame, 224)
     assert np.isfinite(onnx.steering_rad) and 0.0 <= onnx.collision_prob <= 1.0
     assert abs(onnx.steering_rad - ts.steering_rad) < 1e-3
     assert abs(onnx.collision_prob - ts.collision_prob) < 1e-3
