@@ -86,6 +86,26 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         help="skip round 0: the DAgger rounds fine-tune this weight set (the shipped one, say)",
     )
     tr.add_argument(
+        "--finetune-lr",
+        type=Number(lo=1e-7, hi=1e-1),
+        default=None,
+        help="peak learning rate of each DAgger round (cosine-decayed like round 0's; "
+        "default: the recipe's, 3e-4)",
+    )
+    tr.add_argument(
+        "--finetune-epochs",
+        type=COUNT,
+        default=None,
+        help="epochs of each DAgger round (default: the recipe's)",
+    )
+    tr.add_argument(
+        "--visited-frac",
+        type=FRACTION,
+        default=None,
+        help="share of a DAgger round's frames rendered at poses the previous round's "
+        "flights visited (default: the recipe's, 0.3)",
+    )
+    tr.add_argument(
         "--label-balance",
         type=FRACTION,
         default=None,
@@ -142,18 +162,25 @@ def train_config(ns: argparse.Namespace) -> Any:
 
 
 def recipe_of(ns: argparse.Namespace) -> Any:
-    """The chosen recipe with the command line's overrides: round 0's, --rounds, and
-    the balance, the road-pose weight and the training frames' looks, which hold for
-    every round."""
+    """The chosen recipe with the command line's overrides: round 0's, --rounds, the
+    DAgger rounds' learning rate, epochs and visited share, and the balance, the
+    road-pose weight and the training frames' looks, which hold for every round."""
     from dataclasses import replace
 
     from hil.model_recipe import PRESETS
 
     recipe = replace(PRESETS[ns.preset], first=train_config(ns))
-    for field in ("label_balance", "road_pose_weight"):
-        if getattr(ns, field, None) is not None:
-            finetune = replace(recipe.finetune, **{field: getattr(ns, field)})
+    for field, name in (
+        ("label_balance", "label_balance"),
+        ("road_pose_weight", "road_pose_weight"),
+        ("lr", "finetune_lr"),
+        ("epochs", "finetune_epochs"),
+    ):
+        if getattr(ns, name, None) is not None:
+            finetune = replace(recipe.finetune, **{field: getattr(ns, name)})
             recipe = replace(recipe, finetune=finetune)
+    if getattr(ns, "visited_frac", None) is not None:
+        recipe = replace(recipe, visited_frac=ns.visited_frac)
     for field in ("random_look_frac", "appearance_strength"):
         if getattr(ns, field, None) is not None:
             recipe = replace(recipe, sample=replace(recipe.sample, **{field: getattr(ns, field)}))

@@ -152,14 +152,15 @@ def test_flight_check_compares_decisions_with_labels_along_the_flight(
 
 def test_dagger_from_given_weights_skips_round_0(tmp_path: Path) -> None:
     """--from-weights: the shipped set is round 0; one DAgger round fine-tunes it with
-    the given balance, looks and road-pose head, and the curve holds only what was
-    trained here."""
+    the given balance, looks, road-pose head, learning rate, epochs and visited share,
+    and the curve holds only what was trained here."""
     out = tmp_path / "model"
     argv = ["model", "train", "--out", str(out), "--preset", "short", "--quiet"]
     argv += ["--train-routes", "1", "--curvy-routes", "1", "--val-routes", "1"]
     argv += ["--val-frames", "8", "--threads", "1", "--label-balance", "0.25"]
     argv += ["--random-look-frac", "0", "--appearance-strength", "1"]
     argv += ["--road-pose-weight", "0.5", "--from-weights", str(default_weights_dir())]
+    argv += ["--finetune-lr", "1e-4", "--finetune-epochs", "1", "--visited-frac", "0.5"]
     assert main(argv) == 0
     shipped = load_weight_set().manifest
     round0 = load_weight_set(out / "round-0").manifest
@@ -169,6 +170,8 @@ def test_dagger_from_given_weights_skips_round_0(tmp_path: Path) -> None:
     assert [r["round"] for r in info["recipe"]["rounds"]] == [0, 1]
     assert info["recipe"]["finetune"]["label_balance"] == 0.25
     assert info["recipe"]["finetune"]["road_pose_weight"] == 0.5
+    assert (info["recipe"]["finetune"]["lr"], info["recipe"]["finetune"]["epochs"]) == (1e-4, 1)
+    assert info["recipe"]["visited_frac"] == 0.5
     sample = info["recipe"]["sample"]
     assert (sample["random_look_frac"], sample["appearance_strength"]) == (0.0, 1.0)
     steps = (out / "train_steps.csv").read_text().splitlines()
