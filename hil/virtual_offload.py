@@ -28,12 +28,12 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from a3d import msgs
+from a3d.clock import NS_PER_S
 from a3d.scheduler.latency import LatencyModel
 from hil.traces.trace import BandwidthTrace
 from onboard.edge_fallback import EdgeFallback, OffloadStatus, expires, fallback_reason
 from onboard.profiler import BandwidthEstimator
 
-NS = 1_000_000_000
 # The enum values as plain ints: the protobuf enum wrapper's attribute lookup is slow,
 # and the training environment decides thousands of offloads a second.
 _NONE = msgs.NavDecision.FALLBACK_NONE
@@ -127,7 +127,7 @@ def offload(
     long; its ``ready_s`` means nothing.
     """
     nan = math.nan
-    now = round(t_s * NS)
+    now = round(t_s * NS_PER_S)
     usable = (
         edge.connected(t_s)
         if probe_deadline_s is not None
@@ -138,7 +138,7 @@ def offload(
     deadline_s = (
         fallback.deadline_s(resolution_px) if probe_deadline_s is None else probe_deadline_s
     )
-    if expires(now + round(deadline_s * NS), now, nbytes, bandwidth.value(now)):
+    if expires(now + round(deadline_s * NS_PER_S), now, nbytes, bandwidth.value(now)):
         return VirtualOffload(None, t_s + local_s, _ABSENT, nan, nan, nan, 0.0)
     back_s, edge_s, served = edge.round_trip(t_s, nbytes, resolution_px)
     if back_s > deadline_s:
@@ -147,7 +147,7 @@ def offload(
         status, waited, received = _ERROR, back_s, t_s + back_s
     else:
         status, waited, received = _OK, back_s, t_s + back_s
-    known_ns = round((t_s + waited) * NS)
+    known_ns = round((t_s + waited) * NS_PER_S)
     fallback.on_outcome(status, known_ns)
     sample = bandwidth.on_offload(status, nbytes, waited, edge_s, known_ns)
     if status is _OK:

@@ -49,7 +49,6 @@ from onboard.scheduler_runtime import SchedulerRuntime
 from onboard.telemetry_log import log_interface, log_vehicle_state, record_topic
 
 log = logging.getLogger(__name__)
-NS = 1_000_000_000
 
 
 @dataclass

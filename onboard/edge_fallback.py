@@ -25,9 +25,9 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from a3d import msgs
+from a3d.clock import NS_PER_S
 from a3d.errors import ConfigError
 
-NS = 1_000_000_000
 MIN_DEADLINE_AFTER_NS = 1_000_000  # below 1 ms a round trip cannot make it
 DEFAULT_DEADLINE_S = 0.5  # without a device profile
 
@@ -77,7 +77,7 @@ def fallback_reason(status: OffloadStatus) -> msgs.NavDecision.Fallback:
 def upload_ns(nbytes: int, bandwidth_mbit_s: float) -> int:
     """The estimated upload time of ``nbytes`` (0 when the bandwidth is unknown)."""
     if math.isfinite(bandwidth_mbit_s) and bandwidth_mbit_s > 0:
-        return round(nbytes * 8 / (bandwidth_mbit_s * 1e6) * NS)
+        return round(nbytes * 8 / (bandwidth_mbit_s * 1e6) * NS_PER_S)
     return 0
 
 
@@ -120,7 +120,7 @@ class EdgeFallback:
         if status in (OffloadStatus.TIMEOUT, OffloadStatus.UNREACHABLE):
             self.failures += 1
             if self.failures >= self.config.failures_before_backoff:
-                self.skip_until_ns = now_ns + round(self.config.edge_backoff_s * NS)
+                self.skip_until_ns = now_ns + round(self.config.edge_backoff_s * NS_PER_S)
                 self.failures = 0
         elif status in (OffloadStatus.OK, OffloadStatus.EDGE_ERROR):
             self.failures = 0

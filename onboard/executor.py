@@ -22,7 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from a3d import msgs
-from a3d.clock import Clock
+from a3d.clock import NS_PER_S, Clock
 from a3d.nav.edge_view import encode_for_edge
 from a3d.scheduler.actions import Action
 from onboard.camera.base import CameraFrame
@@ -32,7 +32,6 @@ from onboard.local_inference import LocalInference
 from onboard.offload_client import OffloadClient, OffloadResult
 from onboard.profiler import BandwidthEstimator, link_sample
 
-NS = 1_000_000_000
 _FB = msgs.NavDecision.Fallback
 
 
@@ -123,7 +122,7 @@ class Executor:
             resolution_px=action.resolution_px,
             jpeg_quality=action.jpeg_quality,
             capture_time_ns=capture_time_ns,
-            deadline_ns=start + round(budget * NS),
+            deadline_ns=start + round(budget * NS_PER_S),
             bandwidth_mbit_s=self.bandwidth.value(start),
         )
         self._account(result, start)
@@ -136,11 +135,11 @@ class Executor:
             return
         self.last_offload_ns = now
         edge_s = math.nan
-        waited_s = (now - start_ns) / NS
+        waited_s = (now - start_ns) / NS_PER_S
         if result.reply is not None and result.received_ns:
             r = result.reply
-            edge_s = (r.queue_time_ns + r.decode_time_ns + r.inference_time_ns) / NS
-            waited_s = result.round_trip_ns / NS
+            edge_s = (r.queue_time_ns + r.decode_time_ns + r.inference_time_ns) / NS_PER_S
+            waited_s = result.round_trip_ns / NS_PER_S
         sample = self.bandwidth.on_offload(
             result.status, result.request_bytes, waited_s, edge_s, now
         )

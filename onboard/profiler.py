@@ -19,10 +19,9 @@ import math
 from dataclasses import dataclass, field
 
 from a3d import msgs
+from a3d.clock import NS_PER_S
 from a3d.eie import complexity, dynamics
 from onboard.edge_fallback import OffloadStatus
-
-NS = 1_000_000_000
 
 
 @dataclass
@@ -75,7 +74,7 @@ class BandwidthEstimator:
         return math.nan
 
     def stale(self, t_ns: int) -> bool:
-        return self.samples == 0 or (t_ns - self.last_sample_ns) > self.max_age_s * NS
+        return self.samples == 0 or (t_ns - self.last_sample_ns) > self.max_age_s * NS_PER_S
 
     def value(self, t_ns: int) -> float:
         return math.nan if self.stale(t_ns) else self.estimate_mbit_s
@@ -115,7 +114,7 @@ class InterfaceThroughput:
         """(tx, rx) in Mbit/s since the previous call (NaN on the first)."""
         out = (math.nan, math.nan)
         if self.last_sent >= 0 and t_ns > self.last_ns:
-            dt = (t_ns - self.last_ns) / NS
+            dt = (t_ns - self.last_ns) / NS_PER_S
             out = (
                 (bytes_sent - self.last_sent) * 8 / dt / 1e6,
                 (bytes_recv - self.last_recv) * 8 / dt / 1e6,

@@ -12,13 +12,12 @@ import math
 from dataclasses import dataclass, field
 
 from a3d import msgs
+from a3d.clock import NS_PER_S
 from a3d.scheduler.actions import Action
 from a3d.scheduler.observation import HISTORY_DEPTH, SchedulerObservation
 from a3d.scheduler.policies import Policy
 from a3d.timing import TAU_S
 from onboard.profiler import BandwidthEstimator, DecisionWindow
-
-NS = 1_000_000_000
 
 
 @dataclass(frozen=True)
@@ -73,7 +72,7 @@ class WindowMemory:
     ) -> SchedulerObservation:
         """The state at ``now_ns``: the estimator's value and what is remembered."""
         b = bandwidth.value(now_ns)
-        age = (now_ns - bandwidth.last_sample_ns) / NS if math.isfinite(b) else math.nan
+        age = (now_ns - bandwidth.last_sample_ns) / NS_PER_S if math.isfinite(b) else math.nan
         return SchedulerObservation(
             complexity=complexity,
             dynamics=dynamics,
@@ -99,7 +98,7 @@ class SchedulerRuntime:
         if not tau_s > 0:
             raise ValueError(f"tau must be > 0 s, got {tau_s}")
         self.policy = policy
-        self.tau_ns = round(tau_s * NS)
+        self.tau_ns = round(tau_s * NS_PER_S)
         self.bandwidth = bandwidth or BandwidthEstimator()
         self.window = DecisionWindow()
         self.complexity = math.nan

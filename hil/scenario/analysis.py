@@ -24,6 +24,7 @@ import numpy as np
 from google.protobuf.message import Message
 
 from a3d import msgs
+from a3d.clock import NS_PER_S
 from a3d.flight_log import FLIGHT_METADATA, SUMMARY_METADATA, FlightLogReader, FlightLogWriter
 from a3d.nav.edge_view import TRUTH_RESOLUTION_PX, truth_view
 from a3d.nav.engines import NavEngine
@@ -34,7 +35,31 @@ from hil.world.appearance import Appearance
 from hil.world.camera import DronePose
 from hil.world.renderer import Renderer
 
-NS = 1_000_000_000
+
+@dataclass(frozen=True)
+class DecisionStats:
+    """What a flight's applied decisions say about its pipeline, computed the same way
+    for a real-time flight's log and a virtual flight's decisions."""
+
+    decisions: int
+    latency_ms_p50: float  # capture to applied
+    latency_ms_p95: float
+    offload_ratio: float
+    fallbacks: int
+
+    @classmethod
+    def of(cls, applied: Sequence[msgs.NavDecision]) -> DecisionStats:
+        lat = np.array([(d.applied_time_ns - d.capture_time_ns) / 1e6 for d in applied])
+        n = len(applied)
+        return cls(
+            decisions=n,
+            latency_ms_p50=float(np.percentile(lat, 50)) if n else math.nan,
+            latency_ms_p95=float(np.percentile(lat, 95)) if n else math.nan,
+            offload_ratio=(
+                sum(d.location == msgs.Location.LOCATION_EDGE for d in applied) / n if n else 0.0
+            ),
+            fallbacks=sum(d.fallback != msgs.NavDecision.Fallback.FALLBACK_NONE for d in applied),
+        )
 
 
 @dataclass(frozen=True)
@@ -88,7 +113,7 @@ def measured_rates_hz(records: list[tuple[str, int]]) -> dict[str, float]:
         last[name] = t
         count[name] = count.get(name, 0) + 1
     return {
-        name: (count[name] - 1) / ((last[name] - first[name]) / NS)
+        name: (count[name] - 1) / ((last[name] - first[name]) / NS_PER_S)
         if last[name] > first[name]
         else 0.0
         for name in count
@@ -147,18 +172,18 @@ def qon_windows(
     start = min(t.timestamp_ns for t in truths)
     stop = max(end_ns, max(t.timestamp_ns for t in truths) + 1)
     qons = windowed_qon(
-        [(t.timestamp_ns - start) / NS for t in truths],
+        [(t.timestamp_ns - start) / NS_PER_S for t in truths],
         [t.steering_rad for t in truths],
         [t.truth_steering_rad for t in truths],
         0.0,
-        (stop - start) / NS,
+        (stop - start) / NS_PER_S,
         window_s,
         epsilon_rad,
     )
     out = []
     for k, q in enumerate(qons):
-        w0 = start + round(k * window_s * NS)
-        w1 = start + round((k + 1) * window_s * NS)
+        w0 = start + round(k * window_s * NS_PER_S)
+        w1 = start + round((k + 1) * window_s * NS_PER_S)
         inside = [t for t in truths if w0 <= t.timestamp_ns < w1]
         out.append(
             msgs.QonWindow(
@@ -222,18 +247,15 @@ def analyse_flight(
             )
         )
     windows = qon_windows(truths, end_ns or 0, window_s, epsilon_rad)
-    lat = np.array([(d.applied_time_ns - d.capture_time_ns) / 1e6 for d in applied])
-    n = len(applied)
+    stats = DecisionStats.of(applied)
     result = FlightAnalysis(
-        decisions=n,
+        decisions=stats.decisions,
         qon=flight_qon(windows),
         qon_windows=[w.qon for w in windows],
-        latency_ms_p50=float(np.percentile(lat, 50)) if n else math.nan,
-        latency_ms_p95=float(np.percentile(lat, 95)) if n else math.nan,
-        offload_ratio=(
-            sum(d.location == msgs.Location.LOCATION_EDGE for d in applied) / n if n else 0.0
-        ),
-        fallbacks=sum(d.fallback != msgs.NavDecision.Fallback.FALLBACK_NONE for d in applied),
+        latency_ms_p50=stats.latency_ms_p50,
+        latency_ms_p95=stats.latency_ms_p95,
+        offload_ratio=stats.offload_ratio,
+        fallbacks=stats.fallbacks,
         mean_abs_error_rad=float(np.mean([t.error_rad for t in truths])) if truths else math.nan,
     )
     _write_final(reader, records, truths, windows, final_log, result, summary or {}, epsilon_rad)

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from a3d import msgs
+from a3d.clock import NS_PER_S
 from a3d.errors import A3DError
 from a3d.flight_log import FlightLogReader
 from hil.scenario.runner import run_flight
@@ -25,7 +26,6 @@ from hil.scenario.spec import FlightSpec
 
 PARTS: tuple[str, ...] = ("edge", "link", "camera", "autopilot")
 CLOCKS: tuple[str, ...] = ("real", "virtual")
-NS = 1_000_000_000
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ def fly_with_fault(spec: FlightSpec, part: str, kill_s: float, clock: str) -> Fa
     decisions: list[msgs.NavDecision] = []
     gap = float("nan")
     # the virtual clock starts at take-off; in real time the runner notes the kill's time
-    t_kill = round(kill_s * NS)
+    t_kill = round(kill_s * NS_PER_S)
     try:
         log = FlightLogReader(summary.log_path)
         killed = [v for k, v in log.flight_metadata().items() if k.startswith("killed_")]
@@ -73,7 +73,7 @@ def fly_with_fault(spec: FlightSpec, part: str, kill_s: float, clock: str) -> Fa
             r.msg for r in log.messages("/nav/decision") if isinstance(r.msg, msgs.NavDecision)
         ]
         sp = np.array([r.time_ns for r in log.messages("/control/setpoint")], np.int64)
-        gap = float(np.diff(sp).max() / NS) if sp.size > 1 else float("nan")
+        gap = float(np.diff(sp).max() / NS_PER_S) if sp.size > 1 else float("nan")
         log_ok = log.count("/analysis/truth") > 0 and bool(log.flight_metadata())
         if clock == "real":
             log_ok = log_ok and "a3d.onboard" in log.metadata

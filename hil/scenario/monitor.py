@@ -18,9 +18,9 @@ import math
 from dataclasses import dataclass, field
 
 from a3d import msgs
+from a3d.clock import NS_PER_S
 from hil.world.route import FlightEnd, Route
 
-NS = 1_000_000_000
 AIRBORNE_ALTITUDE_M = 1.0
 # Progress along the route that counts as moving on. A drone that creeps past an
 # obstacle at a few cm/s still makes it within the window; one that hovers does not.
@@ -93,7 +93,7 @@ class FlightMonitor:
             }
             self.reason = f"{what[check.end]} at s = {self.s_m:.1f} m"
             return True
-        if self.airborne and (t_ns - self._progress_ns) / NS > self.stall_s:
+        if self.airborne and (t_ns - self._progress_ns) / NS_PER_S > self.stall_s:
             self.reason = (
                 f"stalled at s = {self.s_m:.1f} m (less than {STALL_PROGRESS_M:g} m "
                 f"further along the route in {self.stall_s:g} s)"
@@ -106,7 +106,7 @@ class FlightMonitor:
         """The time limit, checked also when no pose comes (a dead autopilot sends none)."""
         if self.ended or not self.airborne:
             return False
-        if (t_ns - self.airborne_ns) / NS > self.time_limit_s:
+        if (t_ns - self.airborne_ns) / NS_PER_S > self.time_limit_s:
             self.reason = f"time limit of {self.time_limit_s:g} s after take-off"
             self.end_ns = t_ns
             return True

@@ -27,6 +27,7 @@ from pathlib import Path
 import zmq
 
 from a3d.bus import Subscriber
+from a3d.clock import NS_PER_S
 from a3d.curve_keys import KeyPair, new_keypair, secret_pipe, write_public_key
 from a3d.errors import A3DError, ConfigError
 from a3d.topics import topic
@@ -46,7 +47,6 @@ from hil.traces.trace import BandwidthTrace
 from hil.world.route_io import load_route
 
 log = logging.getLogger(__name__)
-NS = 1_000_000_000
 READY_TIMEOUT_S = 90.0
 
 
@@ -359,7 +359,7 @@ class HilFlight:
                     d.stop_sent_ns = now
                     self.group.signal(d.onboard)  # SIGTERM: it lands and closes its log
             airborne = self.drones[0].monitor.airborne_ns
-            while kills and airborne and now - airborne >= kills[0][1] * NS:
+            while kills and airborne and now - airborne >= kills[0][1] * NS_PER_S:
                 name, after = kills.pop(0)
                 log.warning("fault injection: killing %s %.0f s after take-off", name, after)
                 self.killed[name] = time.monotonic_ns()

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from a3d import msgs
+from a3d.clock import NS_PER_S
 from a3d.flight_log import FlightLogWriter
 from a3d.mode_changes import COMMANDED
 from a3d.nav.edge_view import TRUTH_RESOLUTION_PX, edge_view, truth_view
@@ -63,13 +64,12 @@ from onboard.flight.supervisor import OffboardSupervisor, Telemetry
 from onboard.profiler import complexity_from_probe, link_sample
 from onboard.scheduler_runtime import SchedulerRuntime
 
-NS = 1_000_000_000
 HEARTBEAT_S = 1.0  # PX4 sends HEARTBEAT at 1 Hz
 FM = msgs.FlightMode
 
 
 def _s(t_ns: int) -> float:
-    return t_ns / NS
+    return t_ns / NS_PER_S
 
 
 @dataclass
@@ -179,7 +179,7 @@ class VirtualDrone:
 
     def on_frame_time(self, t_ns: int) -> None:
         """The camera's clock ticks: a new frame of the pose now (if the camera lives)."""
-        self.next_frame_ns = t_ns + round(NS / self.camera_fps)
+        self.next_frame_ns = t_ns + round(NS_PER_S / self.camera_fps)
         if t_ns >= self.camera_until_ns:
             return
         self.last_frame_seq += 1
@@ -272,7 +272,7 @@ class VirtualDrone:
             probe_deadline_s=probe_s,
         )
         if r.status is not None:
-            known_ns = t_ns + round(r.waited_s * NS)
+            known_ns = t_ns + round(r.waited_s * NS_PER_S)
             self.last_offload_ns = known_ns
             value = bw.value(t_ns)
             if math.isfinite(value):
@@ -292,19 +292,19 @@ class VirtualDrone:
         )
         r_px = action.resolution_px
         local_s = self.latency.local_s(r_px)
-        ready_ns = t_ns + round(local_s * NS)
+        ready_ns = t_ns + round(local_s * NS_PER_S)
         on_edge = False
         if action.offload:
             assert image is not None
             view = edge_view(image, r_px, action.jpeg_quality)
             r = self._send(t_ns, view.jpeg_bytes, r_px, local_s, None)
-            ready_ns = round(r.ready_s * NS)
+            ready_ns = round(r.ready_s * NS_PER_S)
             d.fallback = r.fallback
             if r.status is not None:
                 d.sent_time_ns = t_ns
                 d.request_bytes = view.jpeg_bytes
                 if math.isfinite(r.received_s):
-                    d.received_time_ns = round(r.received_s * NS)
+                    d.received_time_ns = round(r.received_s * NS_PER_S)
             on_edge = r.on_edge
         if self.pilot is not None:  # a perfect perceiver: the frame's pose, not its pixels
             out = self.pilot.decide(f.pose)
@@ -337,9 +337,9 @@ class VirtualDrone:
     def on_keeper(self, t_ns: int) -> None:
         alive = t_ns < self.autopilot_until_ns
         heard = (
-            t_ns - (t_ns % round(HEARTBEAT_S * NS))
+            t_ns - (t_ns % round(HEARTBEAT_S * NS_PER_S))
             if alive
-            else self.autopilot_until_ns - (self.autopilot_until_ns % round(HEARTBEAT_S * NS))
+            else self.autopilot_until_ns - (self.autopilot_until_ns % round(HEARTBEAT_S * NS_PER_S))
         )
         s = self.body.state
         tick = self.supervisor.tick(t_ns, Telemetry(s.altitude_m, heard))

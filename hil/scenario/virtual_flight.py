@@ -15,12 +15,9 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import time
 
-import numpy as np
-
-from a3d import msgs
+from a3d.clock import NS_PER_S
 from a3d.device_profile import load_edge_profile, load_onboard_profile
 from a3d.flight_log import SUMMARY_METADATA, FlightLogWriter
 from a3d.nav.engines import NavEngine
@@ -34,7 +31,7 @@ from groundstation.regression import load_regression
 from groundstation.state_sync import AllocationPolicy, plan_round
 from hil.geometric_pilot import pilot_for
 from hil.link.trace_spec import resolve_trace
-from hil.scenario.analysis import flight_qon, qon_windows, summary_metadata_of
+from hil.scenario.analysis import DecisionStats, flight_qon, qon_windows, summary_metadata_of
 from hil.scenario.monitor import FlightMonitor
 from hil.scenario.route_map import route_map_json
 from hil.scenario.spec import (
@@ -55,14 +52,13 @@ from onboard.flight.command_law import CommandLawConfig
 from onboard.flight.config import FlightConfig
 
 logger = logging.getLogger(__name__)
-NS = 1_000_000_000
 POSE_HZ = 30.0  # /sim/vehicle_pose, and the runner's end-of-flight checks
 STATE_LOG_HZ = 10.0  # /vehicle/state, as the onboard app logs the autopilot's telemetry
 NEVER = 2**62
 
 
 def _ns(t_s: float) -> int:
-    return round(t_s * NS)
+    return round(t_s * NS_PER_S)
 
 
 def _drone_events(d: VirtualDrone) -> int:
@@ -81,11 +77,11 @@ def _kill(drones: list[VirtualDrone], part: str, t_ns: int) -> None:
     index, kind = kill_target(part, len(drones))
     if index is None:  # the edge: every drone loses its connection
         for d in drones:
-            d.edge.alive_until_s = min(d.edge.alive_until_s, t_ns / NS)
+            d.edge.alive_until_s = min(d.edge.alive_until_s, t_ns / NS_PER_S)
         return
     d = drones[index]
     if kind == "link":
-        d.edge.alive_until_s = min(d.edge.alive_until_s, t_ns / NS)
+        d.edge.alive_until_s = min(d.edge.alive_until_s, t_ns / NS_PER_S)
     elif kind == "camera":
         d.camera_until_ns = min(d.camera_until_ns, t_ns)
     elif kind == "autopilot":
@@ -110,7 +106,7 @@ def fly(drones: list[VirtualDrone], spec: FlightSpec) -> float:
     while True:
         active = [d for d in drones if not d.ended]
         if not active:
-            return t / NS
+            return t / NS_PER_S
         t = min(
             [next_alloc, next_pose, next_state, kills[-1][0] if kills else NEVER]
             + [_drone_events(d) for d in active]
@@ -248,13 +244,11 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
 
 def _finish(d: VirtualDrone, spec: FlightSpec) -> DroneSummary:
     m = d.monitor
-    applied = d.applied
     windows = qon_windows(d.truths, m.end_ns, TAU_S, EPSILON_RAD)
     for w in windows:
         d.log.write("/analysis/qon", w)
-    lat = np.array([(x.applied_time_ns - x.capture_time_ns) / 1e6 for x in applied])
-    n = len(applied)
-    duration = (m.end_ns - m.airborne_ns) / NS if m.end_ns else 0.0
+    stats = DecisionStats.of(d.applied)
+    duration = (m.end_ns - m.airborne_ns) / NS_PER_S if m.end_ns else 0.0
     summary = DroneSummary(
         exit_code=exit_code_for(m.reason),
         drone_id=d.name,
@@ -266,14 +260,12 @@ def _finish(d: VirtualDrone, spec: FlightSpec) -> DroneSummary:
         end_reason=m.reason,
         distance_m=m.distance_m,
         duration_s=duration,
-        decisions=n,
+        decisions=stats.decisions,
         qon=flight_qon(windows),
-        latency_ms_p50=float(np.percentile(lat, 50)) if n else math.nan,
-        latency_ms_p95=float(np.percentile(lat, 95)) if n else math.nan,
-        offload_ratio=(
-            sum(x.location == msgs.Location.LOCATION_EDGE for x in applied) / n if n else 0.0
-        ),
-        fallbacks=sum(x.fallback != msgs.NavDecision.Fallback.FALLBACK_NONE for x in applied),
+        latency_ms_p50=stats.latency_ms_p50,
+        latency_ms_p95=stats.latency_ms_p95,
+        offload_ratio=stats.offload_ratio,
+        fallbacks=stats.fallbacks,
         log_path=str(d.log.path),
     )
     # the verdict in the log itself, as the real-time runner's analysis writes it

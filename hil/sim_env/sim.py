@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from a3d.clock import NS_PER_S
 from a3d.eie import dynamics
 from a3d.errors import ConfigError, InputError
 from a3d.qon import EPSILON_RAD, WINDOW_S, qon
@@ -62,8 +63,6 @@ from onboard.decision_ledger import (
 from onboard.edge_fallback import EdgeFallback, FallbackConfig, OffloadStatus
 from onboard.profiler import BandwidthEstimator
 from onboard.scheduler_runtime import WindowMemory
-
-NS = 1_000_000_000
 
 
 @dataclass(frozen=True)
@@ -176,7 +175,7 @@ class DroneSim:
         assert self._trace is not None, "reset() first"
         return self._memory.observe(
             self._bandwidth,
-            round(self.t_s * NS),
+            round(self.t_s * NS_PER_S),
             complexity=self._complexity,
             dynamics=self._dynamics,
             edge_cores=edge_cores,
@@ -186,7 +185,7 @@ class DroneSim:
 
     def _remember(self, r: WindowResult, t0_s: float) -> None:
         """Commit the window that started at ``t0_s`` to what the drone knows."""
-        self._memory.start_window(self._bandwidth, round(t0_s * NS))
+        self._memory.start_window(self._bandwidth, round(t0_s * NS_PER_S))
         self._memory.end_window(r.action, r.n_decisions, r.bandwidth)
         if r.probed_complexity:
             # the window's probe ran on its first frame: c as the next state holds it
@@ -238,9 +237,9 @@ class DroneSim:
             act,
             observes_complexity=cfg.probe_complexity,
             has_edge=True,
-            now_ns=round(t0_s * NS),
-            last_offload_ns=round(last_off * NS) if math.isfinite(last_off) else -(2**62),
-            tau_ns=round(cfg.window_s * NS),
+            now_ns=round(t0_s * NS_PER_S),
+            last_offload_ns=round(last_off * NS_PER_S) if math.isfinite(last_off) else -(2**62),
+            tau_ns=round(cfg.window_s * NS_PER_S),
         )
         res.probed_complexity = plan.complexity
         if plan.bandwidth:

@@ -35,7 +35,7 @@ import math
 from collections.abc import Awaitable, Callable
 
 from a3d import msgs
-from a3d.clock import Clock, MonotonicClock
+from a3d.clock import NS_PER_S, Clock, MonotonicClock, ns_to_s
 from a3d.errors import A3DError, ConfigError
 from onboard.exit_codes import LINK_LOST
 from onboard.flight.command_law import BodySetpoint, Decision, from_nav_decision
@@ -52,9 +52,8 @@ from onboard.flight.supervisor import (
 from onboard.flight.vehicle import Vehicle, VehicleError
 
 log = logging.getLogger(__name__)
-NS = 1_000_000_000
 # Altitude telemetry older than this is not used for the altitude hold.
-ALTITUDE_FRESH_NS = NS
+ALTITUDE_FRESH_NS = NS_PER_S
 _LINK_POLL_S = 0.25  # how often a wait on the vehicle checks that its link lives
 
 
@@ -332,7 +331,7 @@ class FlightController:
             msg = setpoint_message(now_ns, sp, tel.altitude_m)
             for cb in self.on_setpoint:
                 cb(msg)
-            timeout_s = max(0.0, (tick.next_wake_ns - self.clock.now_ns()) / NS)
+            timeout_s = max(0.0, (tick.next_wake_ns - self.clock.now_ns()) / NS_PER_S)
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._wake.wait(), timeout_s)
 
@@ -411,9 +410,9 @@ class FlightController:
             while not task.done():
                 heard = self.vehicle.last_heard_ns
                 now = self.clock.now_ns()
-                if heard is not None and now - heard > self.cfg.link_timeout_s * NS:
+                if heard is not None and now - heard > self.cfg.link_timeout_s * NS_PER_S:
                     raise VehicleError(
-                        f"{LINK_LOST} while {what}: no heartbeat for {(now - heard) / NS:.1f} s"
+                        f"{LINK_LOST} while {what}: no heartbeat for {ns_to_s(now - heard):.1f} s"
                     )
                 await asyncio.wait({task}, timeout=_LINK_POLL_S)
             task.result()

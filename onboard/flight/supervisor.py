@@ -24,12 +24,12 @@ import math
 from dataclasses import dataclass
 
 from a3d import msgs
+from a3d.clock import NS_PER_S
 from a3d.mode_changes import COMMANDED, is_alarm
 from onboard.exit_codes import LINK_LOST
 from onboard.flight.command_law import BodySetpoint, CommandLaw, Decision
 from onboard.flight.config import FlightConfig
 
-NS = 1_000_000_000
 OFFBOARD = msgs.FlightMode.FLIGHT_MODE_OFFBOARD
 PILOT_MODES = (
     msgs.FlightMode.FLIGHT_MODE_POSCTL,
@@ -85,7 +85,7 @@ class OffboardSupervisor:
     def __init__(self, config: FlightConfig | None = None) -> None:
         self.cfg = config or FlightConfig()
         self.law = CommandLaw(self.cfg.law)
-        self.period_ns = round(NS / self.cfg.setpoint_rate_hz)
+        self.period_ns = round(NS_PER_S / self.cfg.setpoint_rate_hz)
         self.commanding = False
         self.release_reason = ""
         self.target_altitude_m: float | None = None
@@ -150,7 +150,7 @@ class OffboardSupervisor:
         newest = self.law.newest
         if sc is None or (newest is not None and newest.ready_time_ns > self._scripted_ns):
             return law_sp
-        if now_ns - self._scripted_ns > self.cfg.law.decision_timeout_s * NS:
+        if now_ns - self._scripted_ns > self.cfg.law.decision_timeout_s * NS_PER_S:
             return law_sp  # stale: the law's hover (with its altitude hold)
         return sc
 
@@ -161,11 +161,11 @@ class OffboardSupervisor:
         reason = ""
         action: str | None = None
         if self.commanding:
-            limit_ns = self.cfg.link_timeout_s * NS
+            limit_ns = self.cfg.link_timeout_s * NS_PER_S
             if tel.heartbeat_ns is not None and now_ns - tel.heartbeat_ns > limit_ns:
-                age = (now_ns - tel.heartbeat_ns) / NS
+                age = (now_ns - tel.heartbeat_ns) / NS_PER_S
                 reason = f"{LINK_LOST}: no heartbeat for {age:.1f} s"
-            elif now_ns - self._fresh_since_ns() > self.cfg.stall_action_after_s * NS:
+            elif now_ns - self._fresh_since_ns() > self.cfg.stall_action_after_s * NS_PER_S:
                 action = self.cfg.stall_action
                 self.stalled = True
                 reason = f"no fresh decision for {self.cfg.stall_action_after_s:g} s: {action}"
@@ -192,7 +192,7 @@ class OffboardSupervisor:
 
     def next_change_ns(self, now_ns: int) -> int | None:
         """When the setpoint would change without new input (a decision timing out)."""
-        timeout_ns = round(self.cfg.law.decision_timeout_s * NS)
+        timeout_ns = round(self.cfg.law.decision_timeout_s * NS_PER_S)
         times = []
         newest = self.law.newest
         if newest is not None:

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from a3d import msgs
-from hil.scenario.monitor import NS, STALL_PROGRESS_M, FlightMonitor
+from a3d.clock import NS_PER_S
+from hil.scenario.monitor import STALL_PROGRESS_M, FlightMonitor
 from hil.world.route import Route
 from hil.world.route_io import parse_route
 
@@ -23,7 +24,7 @@ def _fly(m: FlightMonitor, track: list[tuple[float, float, float]]) -> bool:
     """Feed (t_s, north_m, east_m) poses at 2.5 m altitude; True once the flight ended."""
     for t_s, north_m, east_m in track:
         pose = msgs.VehicleState(position_ned_m=msgs.Vector3(x=north_m, y=east_m, z=-2.5))
-        if m.on_pose(pose, int(t_s * NS)):
+        if m.on_pose(pose, int(t_s * NS_PER_S)):
             return True
     return False
 
@@ -36,7 +37,7 @@ def test_a_hovering_flight_ends_as_stalled_where_it_stopped() -> None:
     assert m.outcome == "stalled" and not m.completed
     assert m.reason.startswith("stalled at s = 30.0 m")
     # 30 s after its last progress (arriving at s = 30 m at t = 10 s), on the next pose.
-    assert m.end_ns == int(40.1 * NS)
+    assert m.end_ns == int(40.1 * NS_PER_S)
     assert m.distance_m == 30.0
 
 

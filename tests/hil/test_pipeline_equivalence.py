@@ -21,6 +21,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from a3d import msgs
+from a3d.clock import NS_PER_S
 from a3d.device_profile import EdgeProfile, OnboardProfile
 from a3d.nav.edge_view import decode_gray_jpeg, edge_view
 from a3d.nav.engines import NavOutput
@@ -35,7 +36,6 @@ from onboard.offload_client import OffloadResult
 from onboard.profiler import BandwidthEstimator
 from tests.mocks.virtual_time import LoopClock, run_virtual
 
-NS = 1_000_000_000
 ONBOARD = OnboardProfile("test", {448: 0.6, 224: 0.25, 112: 0.1})
 LATENCY = LatencyModel(ONBOARD, EdgeProfile("test", (1.0,), {r: (0.05,) for r in (448, 224, 112)}))
 T0_S = 1000.0  # both paths start here (0 would read as "never sent" in the messages)
@@ -100,7 +100,7 @@ class ScriptedClient:
 
     @property
     def connected(self) -> bool:
-        return self.script.connected(self.clock.now_ns() / NS)
+        return self.script.connected(self.clock.now_ns() / NS_PER_S)
 
     async def offload(
         self,
@@ -117,11 +117,11 @@ class ScriptedClient:
         if expires(deadline_ns, now, len(jpeg), bandwidth_mbit_s):
             return OffloadResult(OffloadStatus.EXPIRED, None, self.seq, 0, 0, 0)
         a = self.script.next()
-        if now + round(a.round_trip_s * NS) > deadline_ns:
-            await asyncio.sleep((deadline_ns - now) / NS)
+        if now + round(a.round_trip_s * NS_PER_S) > deadline_ns:
+            await asyncio.sleep((deadline_ns - now) / NS_PER_S)
             return OffloadResult(OffloadStatus.TIMEOUT, None, self.seq, now, 0, len(jpeg))
         await asyncio.sleep(a.round_trip_s)
-        reply = msgs.OffloadReply(sequence=self.seq, inference_time_ns=round(a.edge_s * NS))
+        reply = msgs.OffloadReply(sequence=self.seq, inference_time_ns=round(a.edge_s * NS_PER_S))
         status = OffloadStatus.OK
         if a.served:
             decoded = decode_gray_jpeg(jpeg)
@@ -159,7 +159,7 @@ def real_path(events: list[tuple[int, float]], script: Script) -> tuple[list[Out
                 Outcome(
                     d.location,
                     d.fallback,
-                    (d.ready_time_ns - t0) / NS,
+                    (d.ready_time_ns - t0) / NS_PER_S,
                     d.sent_time_ns > 0,
                     d.steering_rad,
                 )
@@ -193,7 +193,7 @@ def virtual_path(events: list[tuple[int, float]], script: Script) -> tuple[list[
         loc = msgs.Location.LOCATION_EDGE if on_edge else msgs.Location.LOCATION_ONBOARD
         out.append(Outcome(loc, fallback, ready - T0_S, sent, o.steering_rad))
         t = ready
-    return out, (fb.failures, fb.skip_until_ns - round(T0_S * NS), bw)
+    return out, (fb.failures, fb.skip_until_ns - round(T0_S * NS_PER_S), bw)
 
 
 answers = st.builds(

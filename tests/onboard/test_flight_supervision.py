@@ -14,13 +14,13 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
+from a3d.clock import NS_PER_S
 from onboard.flight import CommandLawConfig, Decision, FlightConfig, FlightController, State
 from onboard.flight.supervisor import ON_TIME_TOLERANCE_NS, OffboardSupervisor, Telemetry
 from tests.mocks.fake_vehicle import FakeVehicle
 from tests.mocks.virtual_time import LoopClock, run_virtual
 
-NS = 1_000_000_000
-PERIOD_NS = round(NS / 30.0)
+PERIOD_NS = round(NS_PER_S / 30.0)
 
 
 def config(**kw: float | str) -> FlightConfig:
@@ -86,7 +86,7 @@ def test_a_decision_goes_out_at_once_and_goes_stale_exactly_on_time() -> None:
     after = [s for s in v.setpoints if s.t_ns >= sent["ready"]]
     assert after[0].t_ns == sent["ready"] and after[0].yaw_rate_rad_s > 0
     first_hover = next(s for s in after if s.forward_m_s == 0.0 and s.yaw_rate_rad_s == 0.0)
-    stale_at = sent["ready"] + NS // 2
+    stale_at = sent["ready"] + NS_PER_S // 2
     assert stale_at <= first_hover.t_ns <= stale_at + 200_000
 
 
@@ -139,7 +139,7 @@ def test_a_dead_vehicle_link_ends_commanding_without_commands() -> None:
     assert v.actions == []
     # the last heartbeat came at most one beat before the kill; released 2 s after it
     last_sent = v.setpoints[-1].t_ns
-    assert killed["t"] + 1.5 * NS - PERIOD_NS <= last_sent <= killed["t"] + 2 * NS
+    assert killed["t"] + 1.5 * NS_PER_S - PERIOD_NS <= last_sent <= killed["t"] + 2 * NS_PER_S
 
 
 # -- the pure supervisor -------------------------------------------------------------------
@@ -165,17 +165,17 @@ def test_the_supervisor_never_oversleeps_and_hovers_only_when_stale(
 ) -> None:
     cfg = config(decision_timeout_s=0.5, stall_action_after_s=60.0)
     sup = OffboardSupervisor(cfg)
-    t = 10 * NS
+    t = 10 * NS_PER_S
     sup.start(t, 2.5)
     for dt, steer, p, is_decision in events:
-        t += round(dt * NS)
+        t += round(dt * NS_PER_S)
         if is_decision:
             sup.submit(Decision(steer, p, t - 1, t), t)
         tick = sup.tick(t, Telemetry(altitude_m=2.5))
         # An early-but-on-time wake keeps the absolute deadline: at most a tolerance late.
         assert t < tick.next_wake_ns <= t + PERIOD_NS + ON_TIME_TOLERANCE_NS
         newest = sup.law.newest
-        stale = newest is None or t - newest.ready_time_ns > 0.5 * NS
+        stale = newest is None or t - newest.ready_time_ns > 0.5 * NS_PER_S
         assert tick.setpoint.hover == stale
         c = cfg.law
         assert 0.0 <= tick.setpoint.forward_m_s <= c.v_max_m_s
@@ -206,7 +206,7 @@ def test_a_link_lost_while_landing_ends_the_wait_at_once() -> None:
         t = clock.now_ns()
         with pytest.raises(VehicleError, match="vehicle link lost while landing"):
             await fc.land()
-        waited["s"] = (clock.now_ns() - t) / NS
+        waited["s"] = (clock.now_ns() - t) / NS_PER_S
 
     fly(config(link_timeout_s=2.0), scenario)
     # the last heartbeat was at most half a second before the kill: 2 s later, not 120 s
