@@ -27,6 +27,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "hil.cli",
     "hil.model_cli",
     "hil.scheduler_cli",
+    "onboard.profile_cli",
     "hil.study.cli",
     "onboard.cli",
 )
