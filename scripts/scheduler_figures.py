@@ -22,8 +22,8 @@ Writes into ``--out`` (default ``docs/figures``):
   per-window diagnostics against the oracle (``data/diagnostics.json``);
 * ``data/*.json``: every number behind the plots.
 
-Flight distance against v_max needs closed-loop flights (the HIL virtual-time mode):
-:func:`flight_distance_figure` draws it from that mode's JSON once it exists.
+Flight distance against v_max needs closed-loop flights over seeds: that is the studies
+runner's ``a3d study vmax`` (its own rows, figure and report), not this script.
 """
 
 from __future__ import annotations
@@ -295,82 +295,6 @@ VERSUS_CORES = (1.0, 2.0, 4.0, 8.0)
 VERSUS_POLICIES = ("a3d", "a3d-a2c")
 
 
-V_MAX_M_S = (1.5, 3.0, 4.5, 6.0)
-FLIGHT_POLICIES = ("a3d", "a3d-noeie", "a3d-lat", "a3d-a2c", "dqn", "local", "offload", "dynamic")
-
-
-def fly_vmax(
-    route: str, traces: Sequence[str], out_json: Path, log_dir: Path
-) -> list[dict[str, Any]]:
-    """Closed-loop flights in the HIL virtual-time mode: every policy at every v_max.
-
-    Runs ``a3d hil run --clock virtual --json`` (the HIL issue's flight, with the
-    ``up_core`` profile the policies were trained with) and keeps its summaries.
-    """
-    import subprocess
-
-    runs: list[dict[str, Any]] = []
-    log_dir.mkdir(parents=True, exist_ok=True)
-    for trace in traces:
-        for p in FLIGHT_POLICIES:
-            for v in V_MAX_M_S:
-                log = log_dir / f"{route}_{p}_{v:g}_{trace.replace(':', '_')}.mcap"
-                cmd = [
-                    str(ROOT / ".venv" / "bin" / "a3d"), "hil", "run", "--clock", "virtual",
-                    "--json", "--route", route, "--policy", p, "--v-max", f"{v:g}",
-                    "--onboard-profile", "up_core", "--trace", trace, "--log", str(log),
-                ]  # fmt: skip
-                done = subprocess.run(cmd, capture_output=True, text=True, check=False)
-                if done.returncode != 0:
-                    raise RuntimeError(f"{' '.join(cmd)} failed: {done.stderr[-2000:]}")
-                summary = json.loads(done.stdout)
-                summary.pop("drones", None)
-                runs.append(summary)
-                print(
-                    f"  {route} {trace} {p} {v:g} m/s: {summary['distance_m']:.0f} m, "
-                    f"QoN {summary['qon']:.3f} ({summary['end_reason']})",
-                    flush=True,
-                )
-                log.unlink(missing_ok=True)
-    out_json.write_text(json.dumps(runs, indent=1) + "\n")
-    return runs
-
-
-def flight_distance_figure(flights_json: Path, path: Path) -> dict[str, dict[str, float]]:
-    """Flight distance and QoN against v_max per policy, from virtual-time flights.
-
-    Reads a JSON list of ``a3d hil run --json`` summaries (``policy``, ``distance_m``,
-    ``qon``, ``spec.v_max_m_s``), as :func:`fly_vmax` writes; several traces are averaged.
-    """
-    runs = json.loads(flights_json.read_text())
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
-    out: dict[str, dict[str, float]] = {}
-    for p in FLIGHT_POLICIES:
-        sel = [r for r in runs if r["policy"] == p]
-        if not sel:
-            continue
-        vs = sorted({float(r["spec"]["v_max_m_s"]) for r in sel})
-        dist = [
-            np.mean([r["distance_m"] for r in sel if float(r["spec"]["v_max_m_s"]) == v])
-            for v in vs
-        ]
-        qon = [
-            np.nanmean([r["qon"] for r in sel if float(r["spec"]["v_max_m_s"]) == v]) for v in vs
-        ]
-        axes[0].plot(vs, dist, "o-", label=p, color=COLORS[p])
-        axes[1].plot(vs, qon, "o-", label=p, color=COLORS[p])
-        out[p] = {f"{v:g}": float(d) for v, d in zip(vs, dist, strict=True)}
-    axes[0].set_ylabel("flight distance (m)")
-    axes[1].set_ylabel("QoN")
-    for ax in axes:
-        ax.set_xlabel("v_max (m/s)")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return out
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--hsdpa", type=Path, default=default_hsdpa_dir())
@@ -387,10 +311,6 @@ def main() -> int:
     )
     ap.add_argument("--episodes", type=int, default=3, help="multi-drone episodes per point")
     ap.add_argument("--workers", type=int, default=2, help="evaluation processes")
-    ap.add_argument("--fly-vmax", metavar="ROUTE", help="fly the v_max study on ROUTE (slow)")
-    ap.add_argument(
-        "--fly-traces", default="synthetic:synth_b2_0", help="comma-separated --trace specs"
-    )
     ns = ap.parse_args()
     out: Path = ns.out
     data = out / "data"
@@ -501,12 +421,6 @@ def main() -> int:
         results["multi_drone"] = multi_drone(
             table, sim, a3d, synth, ns.episodes, out, regs[ns.regression], pool
         )
-    flights = data / "flights_vmax.json"
-    if ns.fly_vmax:
-        print("closed-loop flights against v_max (virtual time)", flush=True)
-        fly_vmax(ns.fly_vmax, ns.fly_traces.split(","), flights, ROOT / "artifacts" / "vmax_logs")
-    if flights.is_file():
-        results["flight_distance"] = flight_distance_figure(flights, out / "flight_distance.png")
     pool.shutdown()
     (data / "results.json").write_text(json.dumps(results, indent=1) + "\n")
     print(f"wrote figures and data into {out}")
