@@ -370,13 +370,17 @@ def eval_frames(
 
 def _export(ns: argparse.Namespace) -> int:
     from a3d.nav.artifacts import load_model, load_weight_set
+    from a3d.nav.checkpoint import load_road_pose_head, save_road_pose_head
     from a3d.nav.export import export_weight_set
 
     ws = load_weight_set(ns.weights)
     export_weight_set(
         load_model(ns.weights), ns.out, trained=ws.trained, info=ws.manifest.get("info")
     )
-    print(f"exported {ws.describe()} to {ns.out}")
+    head = load_road_pose_head(Path(ns.weights))
+    if head is not None:  # training only: so that fine-tuning the export goes on with it
+        save_road_pose_head(head, Path(ns.out))
+    print(f"exported {ws.describe()} to {ns.out}" + (" (and its road-pose head)" if head else ""))
     return 0
 
 

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from a3d.nav.artifacts import MANIFEST_NAME, load_model, load_weight_set, write_manifest
+from a3d.nav.checkpoint import load_road_pose_head, save_road_pose_head
 from a3d.nav.curves import CURVE_PNG, STEPS_CSV, plot, read_csv, write_csv
 from a3d.nav.data import NavDataset
 from a3d.nav.training import EpochRecord, TrainConfig, TrainHistory, TrainState
@@ -218,9 +219,17 @@ def train_round(
         visited,
         skip=state.pool_frames_seen if state is not None else 0,
     )
-    init = None
+    init = init_head = None
     if k > 0 and state is None:
-        init = load_model(out.parent / f"round-{k - 1}").state_dict()
+        previous = out.parent / f"round-{k - 1}"
+        init = load_model(previous).state_dict()
+        if cfg.road_pose_weight > 0:
+            init_head = load_road_pose_head(previous)
+            if init_head is None:
+                log(
+                    f"round {k}: no road-pose head was trained with {previous}'s weights; "
+                    "a new one starts from random weights"
+                )
     return train_and_export(
         cfg,
         source,
@@ -229,6 +238,7 @@ def train_round(
         log,
         resume=state,
         init_state=init,
+        init_road_pose_head=init_head,
         checkpoint_extra=extra,
         quiet=quiet,
     )
@@ -321,6 +331,9 @@ def _finish(
     info["train_cpu_minutes"] = round(sum(r["train_cpu_minutes"] or 0 for r in rounds_info), 2)
     info["recipe_wall_minutes_this_session"] = round(wall_s / 60, 2)
     export_weight_set(load_model(last), out, trained=True, info=info)
+    head = load_road_pose_head(last)
+    if head is not None:
+        save_road_pose_head(head, out)
     # A round 0 copied from given weights has no curves of its own.
     trained_here = [out / f"round-{k}" for k in range(recipe.rounds + 1)]
     with_curves = [d for d in trained_here if (d / STEPS_CSV).is_file()]
@@ -334,8 +347,9 @@ def _finish(
 
 
 def copy_weight_set(src: Path, dst: Path) -> None:
-    """``src``'s weight set copied file by file into ``dst`` after its manifest check;
-    the manifest's info says where it came from."""
+    """``src``'s weight set copied file by file into ``dst`` after its manifest check,
+    with the road-pose head trained with it if there is one; the manifest's info says
+    where it came from."""
     ws = load_weight_set(src)
     ws.verify()
     dst.mkdir(parents=True, exist_ok=True)
@@ -344,6 +358,9 @@ def copy_weight_set(src: Path, dst: Path) -> None:
     manifest = dict(ws.manifest)
     manifest["info"] = {**manifest.get("info", {}), "copied_from": str(src)}
     write_manifest(dst, manifest)
+    head = load_road_pose_head(Path(src))
+    if head is not None:  # training only; the next round goes on with it
+        save_road_pose_head(head, dst)
 
 
 def combined_history(round_dirs: Sequence[Path]) -> TrainHistory:

@@ -24,6 +24,9 @@ from a3d.nav.training import EpochRecord, StepRecord, TrainHistory, TrainState
 
 CHECKPOINT_NAME = "checkpoint.pt"
 CHECKPOINT_FORMAT = 1
+# The trained road-pose head beside a weight set (training only: the served files do not
+# include it), so a later round goes on with it instead of a fresh one.
+ROAD_POSE_HEAD_NAME = "road_pose_head.pt"
 
 
 def _metrics(d: dict[str, Any]) -> NavMetrics:
@@ -129,3 +132,34 @@ def load_checkpoint(out_dir: Path) -> tuple[TrainState, dict[str, Any]]:
         road_pose_head=blob.get("road_pose_head"),
     )
     return state, dict(blob["extra"])
+
+
+def save_road_pose_head(head: dict[str, torch.Tensor], out_dir: Path) -> Path:
+    """Write the auxiliary head's weights to ``out_dir/road_pose_head.pt`` (atomically)."""
+    path = out_dir / ROAD_POSE_HEAD_NAME
+    tmp = path.with_suffix(".tmp")
+    torch.save(head, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_road_pose_head(folder: Path) -> dict[str, torch.Tensor] | None:
+    """The road-pose head trained with the weight set in ``folder``: its own file, else
+    the one in the folder's checkpoint (runs from before the file existed); None when
+    neither has one."""
+    for name in (ROAD_POSE_HEAD_NAME, CHECKPOINT_NAME):
+        path = folder / name
+        if not path.is_file():
+            continue
+        try:  # mmap: a checkpoint holds the frame pool too, hundreds of MB
+            blob = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+        except Exception as exc:  # torch raises many types for a bad zip/pickle
+            raise ConfigError(f"{path} cannot be read: {exc}") from exc
+        head = blob if name == ROAD_POSE_HEAD_NAME else blob.get("road_pose_head")
+        if head is not None:
+            if not isinstance(head, dict) or not all(
+                isinstance(v, torch.Tensor) for v in head.values()
+            ):
+                raise ConfigError(f"{path}: not a road-pose head's weights")
+            return {k: v.clone() for k, v in head.items()}
+    return None

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from torch import Tensor
 
-from a3d.nav.checkpoint import save_checkpoint
+from a3d.nav.checkpoint import save_checkpoint, save_road_pose_head
 from a3d.nav.curves import CURVE_PNG, plot, write_csv
 from a3d.nav.data import NavDataset, downscale, jpeg_roundtrip, load_shards
 from a3d.nav.engines import NavEngine
@@ -40,6 +40,7 @@ def train_and_export(
     *,
     resume: TrainState | None = None,
     init_state: dict[str, Tensor] | None = None,
+    init_road_pose_head: dict[str, Tensor] | None = None,
     checkpoint_extra: dict[str, Any] | None = None,
     quiet: bool = False,
 ) -> dict[str, Any]:
@@ -48,8 +49,11 @@ def train_and_export(
 
     A checkpoint goes to ``out_dir`` after every epoch (with ``checkpoint_extra``);
     ``resume`` (from :func:`a3d.nav.checkpoint.load_checkpoint`) goes on from one.
-    ``init_state`` starts from trained weights. A progress bar (loss, ETA) runs on a
-    terminal unless ``quiet``; each epoch is logged with its ETA either way.
+    ``init_state`` starts from trained weights (``init_road_pose_head``: and the head
+    trained with them); a trained road-pose head is kept beside the weight set
+    (:data:`~a3d.nav.checkpoint.ROAD_POSE_HEAD_NAME`, not a served file). A progress
+    bar (loss, ETA) runs on a terminal unless ``quiet``; each epoch is logged with its
+    ETA either way.
     """
     out = Path(out_dir)
     t_load = time.monotonic()
@@ -112,7 +116,10 @@ def train_and_export(
             f"load average {_load_average():.1f})"
         )
 
+    last_head: list[dict[str, Tensor] | None] = [None]
+
     def on_checkpoint(state: TrainState) -> None:
+        last_head[0] = state.road_pose_head
         wall, cpu = minutes_so_far()
         save_checkpoint(state, out, {**before, "train_minutes": wall, "train_cpu_minutes": cpu})
 
@@ -135,6 +142,7 @@ def train_and_export(
             on_checkpoint=on_checkpoint,
             resume=resume,
             init_state=init_state,
+            init_road_pose_head=init_road_pose_head,
         )
     minutes, cpu_minutes = minutes_so_far()
     write_csv(history, out)
@@ -153,6 +161,8 @@ def train_and_export(
         "final_val": [m.as_json() for m in history.epochs[-1].val] if history.epochs else [],
     }
     export_weight_set(model, out, trained=True, info=info)
+    if last_head[0] is not None:
+        save_road_pose_head(last_head[0], out)
     log(
         f"trained in {minutes:.1f} min ({cpu_minutes:.1f} CPU min) on "
         f"{history.frames_seen} distinct frames; "

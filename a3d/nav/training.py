@@ -269,6 +269,7 @@ def train(
     on_checkpoint: Callable[[TrainState], None] | None = None,
     resume: TrainState | None = None,
     init_state: dict[str, Tensor] | None = None,
+    init_road_pose_head: dict[str, Tensor] | None = None,
 ) -> tuple[DroNetSPP, TrainHistory]:
     """Train; returns the model (eval mode, contiguous) and its history.
 
@@ -276,7 +277,9 @@ def train(
     or a :class:`~a3d.nav.stream.FrameSource` (batches come from a
     :class:`~a3d.nav.stream.FramePool` of ``cfg.pool_size`` frames refreshed by
     ``cfg.pool_refresh`` new ones per step). ``init_state`` starts from trained weights
-    instead of DroNet's initialisation (a fine-tuning round). ``resume`` goes on from a
+    instead of DroNet's initialisation (a fine-tuning round), ``init_road_pose_head`` the
+    auxiliary head from the one trained with them (a fresh head's first steps would pull
+    the trained features towards its random start). ``resume`` goes on from a
     state ``on_checkpoint`` was given; a source must then continue where it stood
     (its first ``state.pool_frames_seen`` frames already taken).
     """
@@ -292,6 +295,8 @@ def train(
     params = list(model.parameters())
     if cfg.road_pose_weight > 0:
         head = new_road_pose_head()
+        if init_road_pose_head is not None:
+            head.load_state_dict(init_road_pose_head)
         params += list(head.parameters())
     opt = torch.optim.Adam(params, lr=cfg.lr)
     total = cfg.epochs * cfg.steps_per_epoch

@@ -1,6 +1,7 @@
 """Candidate weight sets (``a3d/nav/candidates/``, state dict and manifest only) stay
 exportable: ``a3d model export`` turns each into a full weight set that both engines
-load and that agree with each other."""
+load and that agree with each other, carrying the road-pose head a candidate was trained
+with (so fine-tuning the export goes on with it)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from a3d.cli import main
 from a3d.nav.artifacts import load_weight_set
+from a3d.nav.checkpoint import ROAD_POSE_HEAD_NAME, load_road_pose_head
 from a3d.nav.engines import load_engine
 
 CANDIDATES = sorted(
@@ -26,6 +29,11 @@ def test_candidate_exports_to_a_weight_set_both_engines_serve(
     out = tmp_path / "full"
     assert main(["model", "export", "--weights", str(candidate), "--out", str(out)]) == 0
     assert load_weight_set(out).trained
+    head = load_road_pose_head(candidate)
+    if (candidate / ROAD_POSE_HEAD_NAME).is_file():
+        exported = load_road_pose_head(out)
+        assert head is not None and exported is not None
+        assert all(torch.equal(head[k], exported[k]) for k in head)
     frame = np.random.default_rng(0).integers(0, 256, (240, 320), dtype=np.uint8)
     onnx = load_engine("onnx", weights_dir=out).infer(frame, 224)
     ts = load_engine("torchscript", weights_dir=out).infer(frame, 224)

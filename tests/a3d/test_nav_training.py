@@ -379,3 +379,50 @@ def test_eval_rows_carry_the_ratio_per_label_bin() -> None:
     assert bins[1] == {"lo_rad": 0.1, "hi_rad": 0.2, "ratio": pytest.approx(2.0), "n": 2}
     assert bins[3]["ratio"] == pytest.approx(0.5) and bins[4]["ratio"] == pytest.approx(1.0)
     assert sum(b["n"] for b in bins) == 7
+
+
+def test_a_fine_tuning_round_goes_on_with_the_road_pose_head_trained_before(
+    tmp_path: Path,
+) -> None:
+    """The head trained with a weight set is kept beside it and is where the next round's
+    head starts (a fresh one would pull the trained features towards its random start);
+    runs from before the head file have it in their checkpoint."""
+    from a3d.nav.checkpoint import (
+        ROAD_POSE_HEAD_NAME,
+        load_road_pose_head,
+        save_checkpoint,
+        save_road_pose_head,
+    )
+    from a3d.nav.training import TrainState
+
+    cfg = tiny(epochs=1, steps_per_epoch=2, pool_size=16, pool_refresh=2, road_pose_weight=0.5)
+    states: list[TrainState] = []
+    model, _ = train(cfg, SyntheticSource(1, True), on_checkpoint=states.append)
+    trained = states[-1].road_pose_head
+    assert trained is not None
+    save_checkpoint(states[-1], tmp_path / "old-run")
+    assert not (tmp_path / "old-run" / ROAD_POSE_HEAD_NAME).is_file()
+    from_checkpoint = load_road_pose_head(tmp_path / "old-run")
+    assert from_checkpoint is not None
+    assert all(torch.equal(trained[k], from_checkpoint[k]) for k in trained)
+    save_road_pose_head(trained, tmp_path)
+    head = load_road_pose_head(tmp_path)
+    assert head is not None and all(torch.equal(trained[k], head[k]) for k in trained)
+    # With no learning the head a round ends with is the one it started from.
+    frozen = replace(cfg, lr=0.0)
+    for init, same in ((head, True), (None, False)):
+        after: list[TrainState] = []
+        train(
+            frozen,
+            SyntheticSource(2, True),
+            init_state=model.state_dict(),
+            init_road_pose_head=init,
+            on_checkpoint=after.append,
+        )
+        end = after[-1].road_pose_head
+        assert end is not None
+        assert all(torch.equal(trained[k], end[k]) for k in trained) == same
+    assert load_road_pose_head(tmp_path / "no-such-run") is None
+    (tmp_path / ROAD_POSE_HEAD_NAME).write_bytes(b"not a head")
+    with pytest.raises(ConfigError, match="cannot be read"):
+        load_road_pose_head(tmp_path)

@@ -10,6 +10,7 @@ import pytest
 
 from a3d.cli import main
 from a3d.nav.artifacts import default_weights_dir, load_weight_set
+from a3d.nav.checkpoint import ROAD_POSE_HEAD_NAME, load_road_pose_head
 
 KEYS = {"resolution", "jpeg_quality", "rmse", "eva", "collision_acc", "collision_f1"}
 
@@ -150,7 +151,9 @@ def test_flight_check_compares_decisions_with_labels_along_the_flight(
     assert main(["model", "flight-check", str(tmp_path / "missing.mcap")]) == 2
 
 
-def test_dagger_from_given_weights_skips_round_0(tmp_path: Path) -> None:
+def test_dagger_from_given_weights_skips_round_0(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """--from-weights: the shipped set is round 0; one DAgger round fine-tunes it with
     the given balance, looks, road-pose head, learning rate, epochs and visited share,
     and the curve holds only what was trained here."""
@@ -178,6 +181,13 @@ def test_dagger_from_given_weights_skips_round_0(tmp_path: Path) -> None:
     assert len(steps) == 1 + 2  # round 1's steps
     pose_mse = [float(row.split(",")[-1]) for row in steps[1:]]
     assert steps[0].endswith(",pose_mse") and all(v > 0 for v in pose_mse)
+    # The shipped set has no road-pose head, so round 1 trained a new one; it is kept
+    # beside round 1's weights and the final set, and an export carries it along.
+    assert "a new one starts from random weights" in capsys.readouterr().out
+    assert (out / "round-1" / ROAD_POSE_HEAD_NAME).is_file()
+    assert (out / ROAD_POSE_HEAD_NAME).is_file()
+    assert main(["model", "export", "--weights", str(out), "--out", str(tmp_path / "ex")]) == 0
+    assert load_road_pose_head(tmp_path / "ex") is not None
 
 
 def test_from_weights_needs_a_dagger_round_and_no_shards(tmp_path: Path) -> None:
