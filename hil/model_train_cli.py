@@ -103,7 +103,8 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         type=FRACTION,
         default=None,
         help="share of a DAgger round's frames rendered at poses the previous round's "
-        "flights visited (default: the recipe's, 0.3)",
+        "flights visited (default: the recipe's, 0.3; 0: a plain continuation, the "
+        "rollouts still fly for their statistics)",
     )
     tr.add_argument(
         "--label-balance",
