@@ -89,8 +89,8 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         "--finetune-lr",
         type=Number(lo=1e-7, hi=1e-1),
         default=None,
-        help="peak learning rate of each DAgger round (cosine-decayed like round 0's; "
-        "default: the recipe's, 3e-4)",
+        help="peak learning rate of each DAgger round, cosine-decayed like round 0's "
+        "(default: the recipe's, 3e-4)",
     )
     tr.add_argument(
         "--finetune-epochs",
@@ -103,8 +103,8 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         type=FRACTION,
         default=None,
         help="share of a DAgger round's frames rendered at poses the previous round's "
-        "flights visited (default: the recipe's, 0.3; 0: a plain continuation, the "
-        "rollouts still fly for their statistics)",
+        "flights visited; 0: a plain continuation, the rollouts still fly for their "
+        "statistics (default: the recipe's, 0.3)",
     )
     tr.add_argument(
         "--label-balance",
