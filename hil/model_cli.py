@@ -378,8 +378,7 @@ def _export(ns: argparse.Namespace) -> int:
         load_model(ns.weights), ns.out, trained=ws.trained, info=ws.manifest.get("info")
     )
     head = load_road_pose_head(Path(ns.weights))
-    if head is not None:  # training only: so that fine-tuning the export goes on with it
-        save_road_pose_head(head, Path(ns.out))
+    save_road_pose_head(head, Path(ns.out))  # training only: a fine-tune goes on with it
     print(f"exported {ws.describe()} to {ns.out}" + (" (and its road-pose head)" if head else ""))
     return 0
 

@@ -331,9 +331,7 @@ def _finish(
     info["train_cpu_minutes"] = round(sum(r["train_cpu_minutes"] or 0 for r in rounds_info), 2)
     info["recipe_wall_minutes_this_session"] = round(wall_s / 60, 2)
     export_weight_set(load_model(last), out, trained=True, info=info)
-    head = load_road_pose_head(last)
-    if head is not None:
-        save_road_pose_head(head, out)
+    save_road_pose_head(load_road_pose_head(last), out)
     # A round 0 copied from given weights has no curves of its own.
     trained_here = [out / f"round-{k}" for k in range(recipe.rounds + 1)]
     with_curves = [d for d in trained_here if (d / STEPS_CSV).is_file()]
@@ -358,9 +356,7 @@ def copy_weight_set(src: Path, dst: Path) -> None:
     manifest = dict(ws.manifest)
     manifest["info"] = {**manifest.get("info", {}), "copied_from": str(src)}
     write_manifest(dst, manifest)
-    head = load_road_pose_head(Path(src))
-    if head is not None:  # training only; the next round goes on with it
-        save_road_pose_head(head, dst)
+    save_road_pose_head(load_road_pose_head(Path(src)), dst)  # the next round goes on with it
 
 
 def combined_history(round_dirs: Sequence[Path]) -> TrainHistory:

@@ -134,9 +134,14 @@ def load_checkpoint(out_dir: Path) -> tuple[TrainState, dict[str, Any]]:
     return state, dict(blob["extra"])
 
 
-def save_road_pose_head(head: dict[str, torch.Tensor], out_dir: Path) -> Path:
-    """Write the auxiliary head's weights to ``out_dir/road_pose_head.pt`` (atomically)."""
+def save_road_pose_head(head: dict[str, torch.Tensor] | None, out_dir: Path) -> Path:
+    """Write the auxiliary head's weights to ``out_dir/road_pose_head.pt`` (atomically);
+    None removes one left there by an earlier weight set, which these weights were not
+    trained with."""
     path = out_dir / ROAD_POSE_HEAD_NAME
+    if head is None:
+        path.unlink(missing_ok=True)
+        return path
     tmp = path.with_suffix(".tmp")
     torch.save(head, tmp)
     os.replace(tmp, path)

@@ -161,8 +161,7 @@ def train_and_export(
         "final_val": [m.as_json() for m in history.epochs[-1].val] if history.epochs else [],
     }
     export_weight_set(model, out, trained=True, info=info)
-    if last_head[0] is not None:
-        save_road_pose_head(last_head[0], out)
+    save_road_pose_head(last_head[0], out)
     log(
         f"trained in {minutes:.1f} min ({cpu_minutes:.1f} CPU min) on "
         f"{history.frames_seen} distinct frames; "

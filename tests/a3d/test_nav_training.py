@@ -423,6 +423,10 @@ def test_a_fine_tuning_round_goes_on_with_the_road_pose_head_trained_before(
         assert end is not None
         assert all(torch.equal(trained[k], end[k]) for k in trained) == same
     assert load_road_pose_head(tmp_path / "no-such-run") is None
+    save_road_pose_head(None, tmp_path / "old-run")  # nothing to remove: no error
+    save_road_pose_head(None, tmp_path)  # weights with no head: a stale one goes
+    assert not (tmp_path / ROAD_POSE_HEAD_NAME).is_file()
+    save_road_pose_head(trained, tmp_path)
     (tmp_path / ROAD_POSE_HEAD_NAME).write_bytes(b"not a head")
     with pytest.raises(ConfigError, match="cannot be read"):
         load_road_pose_head(tmp_path)
