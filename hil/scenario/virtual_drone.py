@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from a3d import msgs
-from a3d.clock import NS_PER_S
+from a3d.clock import NS_PER_S, ns_to_s, s_to_ns
 from a3d.flight_log import FlightLogWriter
 from a3d.mode_changes import COMMANDED
 from a3d.nav.edge_view import TRUTH_RESOLUTION_PX, edge_view, truth_view
@@ -66,10 +66,6 @@ from onboard.scheduler_runtime import SchedulerRuntime
 
 HEARTBEAT_S = 1.0  # PX4 sends HEARTBEAT at 1 Hz
 FM = msgs.FlightMode
-
-
-def _s(t_ns: int) -> float:
-    return t_ns / NS_PER_S
 
 
 @dataclass
@@ -262,7 +258,7 @@ class VirtualDrone:
     ) -> VirtualOffload:
         bw = self.scheduler.bandwidth
         r = offload(
-            _s(t_ns),
+            ns_to_s(t_ns),
             nbytes,
             resolution_px,
             local_s,
@@ -272,7 +268,7 @@ class VirtualDrone:
             probe_deadline_s=probe_s,
         )
         if r.status is not None:
-            known_ns = t_ns + round(r.waited_s * NS_PER_S)
+            known_ns = t_ns + s_to_ns(r.waited_s)
             self.last_offload_ns = known_ns
             value = bw.value(t_ns)
             if math.isfinite(value):
@@ -292,19 +288,19 @@ class VirtualDrone:
         )
         r_px = action.resolution_px
         local_s = self.latency.local_s(r_px)
-        ready_ns = t_ns + round(local_s * NS_PER_S)
+        ready_ns = t_ns + s_to_ns(local_s)
         on_edge = False
         if action.offload:
             assert image is not None
             view = edge_view(image, r_px, action.jpeg_quality)
             r = self._send(t_ns, view.jpeg_bytes, r_px, local_s, None)
-            ready_ns = round(r.ready_s * NS_PER_S)
+            ready_ns = s_to_ns(r.ready_s)
             d.fallback = r.fallback
             if r.status is not None:
                 d.sent_time_ns = t_ns
                 d.request_bytes = view.jpeg_bytes
                 if math.isfinite(r.received_s):
-                    d.received_time_ns = round(r.received_s * NS_PER_S)
+                    d.received_time_ns = s_to_ns(r.received_s)
             on_edge = r.on_edge
         if self.pilot is not None:  # a perfect perceiver: the frame's pose, not its pixels
             out = self.pilot.decide(f.pose)
@@ -337,9 +333,9 @@ class VirtualDrone:
     def on_keeper(self, t_ns: int) -> None:
         alive = t_ns < self.autopilot_until_ns
         heard = (
-            t_ns - (t_ns % round(HEARTBEAT_S * NS_PER_S))
+            t_ns - (t_ns % s_to_ns(HEARTBEAT_S))
             if alive
-            else self.autopilot_until_ns - (self.autopilot_until_ns % round(HEARTBEAT_S * NS_PER_S))
+            else self.autopilot_until_ns - (self.autopilot_until_ns % s_to_ns(HEARTBEAT_S))
         )
         s = self.body.state
         tick = self.supervisor.tick(t_ns, Telemetry(s.altitude_m, heard))
@@ -388,7 +384,7 @@ class VirtualDrone:
     # -- the airframe ----------------------------------------------------------------------
     def advance(self, t_ns: int) -> None:
         if t_ns < self.autopilot_until_ns:
-            self.body.advance(self.command, _s(t_ns))
+            self.body.advance(self.command, ns_to_s(t_ns))
 
     def pose_msg(self, t_ns: int) -> msgs.VehicleState:
         s = self.body.state
@@ -406,5 +402,5 @@ class VirtualDrone:
             armed=True,
             in_air=True,
             battery_remaining_frac=math.nan,
-            sim_time_s=_s(t_ns),
+            sim_time_s=ns_to_s(t_ns),
         )

@@ -17,7 +17,7 @@ import json
 import logging
 import time
 
-from a3d.clock import NS_PER_S
+from a3d.clock import ns_to_s, s_to_ns
 from a3d.device_profile import load_edge_profile, load_onboard_profile
 from a3d.flight_log import SUMMARY_METADATA, FlightLogWriter
 from a3d.nav.engines import NavEngine
@@ -57,10 +57,6 @@ STATE_LOG_HZ = 10.0  # /vehicle/state, as the onboard app logs the autopilot's t
 NEVER = 2**62
 
 
-def _ns(t_s: float) -> int:
-    return round(t_s * NS_PER_S)
-
-
 def _drone_events(d: VirtualDrone) -> int:
     times = [d.next_keeper_ns, d.next_frame_ns]
     if d.pending is not None:
@@ -68,7 +64,7 @@ def _drone_events(d: VirtualDrone) -> int:
     if d.loop_free_ns is not None:
         times.append(d.loop_free_ns)
     if d.waiting_frame_since_ns is not None:
-        times.append(d.waiting_frame_since_ns + _ns(CAMERA_TIMEOUT_S))
+        times.append(d.waiting_frame_since_ns + s_to_ns(CAMERA_TIMEOUT_S))
     return min(times)
 
 
@@ -77,11 +73,11 @@ def _kill(drones: list[VirtualDrone], part: str, t_ns: int) -> None:
     index, kind = kill_target(part, len(drones))
     if index is None:  # the edge: every drone loses its connection
         for d in drones:
-            d.edge.alive_until_s = min(d.edge.alive_until_s, t_ns / NS_PER_S)
+            d.edge.alive_until_s = min(d.edge.alive_until_s, ns_to_s(t_ns))
         return
     d = drones[index]
     if kind == "link":
-        d.edge.alive_until_s = min(d.edge.alive_until_s, t_ns / NS_PER_S)
+        d.edge.alive_until_s = min(d.edge.alive_until_s, ns_to_s(t_ns))
     elif kind == "camera":
         d.camera_until_ns = min(d.camera_until_ns, t_ns)
     elif kind == "autopilot":
@@ -96,8 +92,8 @@ def fly(drones: list[VirtualDrone], spec: FlightSpec) -> float:
         AllocatorKind(spec.allocator), spec.edge_cores, load_regression(), spec.edge_cores
     )
     ids = [d.name for d in drones]
-    kills = sorted(((_ns(after), part) for part, after in spec.kills), reverse=True)
-    tau_ns = _ns(TAU_S)
+    kills = sorted(((s_to_ns(after), part) for part, after in spec.kills), reverse=True)
+    tau_ns = s_to_ns(TAU_S)
     t = 0
     next_alloc = next_pose = next_state = 0
     epoch = 0
@@ -106,7 +102,7 @@ def fly(drones: list[VirtualDrone], spec: FlightSpec) -> float:
     while True:
         active = [d for d in drones if not d.ended]
         if not active:
-            return t / NS_PER_S
+            return ns_to_s(t)
         t = min(
             [next_alloc, next_pose, next_state, kills[-1][0] if kills else NEVER]
             + [_drone_events(d) for d in active]
@@ -128,14 +124,14 @@ def fly(drones: list[VirtualDrone], spec: FlightSpec) -> float:
         if t >= next_state:
             for d in active:
                 d.log.write("/vehicle/state", d.pose_msg(t))
-            next_state += _ns(1.0 / STATE_LOG_HZ)
+            next_state += s_to_ns(1.0 / STATE_LOG_HZ)
         if t >= next_pose:
             for d in active:
                 pose = d.pose_msg(t)
                 d.log.write("/sim/vehicle_pose", pose)
                 if d.monitor.on_pose(pose, t):
                     d.end(t, d.monitor.reason)
-            next_pose += _ns(1.0 / POSE_HZ)
+            next_pose += s_to_ns(1.0 / POSE_HZ)
 
 
 def _drone_step(d: VirtualDrone, t: int) -> None:
@@ -156,7 +152,7 @@ def _drone_step(d: VirtualDrone, t: int) -> None:
         d.loop_free_ns = None
         d.on_loop(t)
     w = d.waiting_frame_since_ns
-    if w is not None and t >= w + _ns(CAMERA_TIMEOUT_S):
+    if w is not None and t >= w + s_to_ns(CAMERA_TIMEOUT_S):
         d.on_camera_timeout(t)
 
 
@@ -248,7 +244,7 @@ def _finish(d: VirtualDrone, spec: FlightSpec) -> DroneSummary:
     for w in windows:
         d.log.write("/analysis/qon", w)
     stats = DecisionStats.of(d.applied)
-    duration = (m.end_ns - m.airborne_ns) / NS_PER_S if m.end_ns else 0.0
+    duration = ns_to_s(m.end_ns - m.airborne_ns) if m.end_ns else 0.0
     summary = DroneSummary(
         exit_code=exit_code_for(m.reason),
         drone_id=d.name,
