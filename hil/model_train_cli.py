@@ -129,6 +129,14 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         "steering; in every round (default: the recipe's, 0: none)",
     )
     tr.add_argument(
+        "--dropout",
+        type=FRACTION,
+        default=None,
+        help="dropout before the steering and collision heads, in every round; it "
+        "shrinks the trained heads' outputs towards 0 as a ridge penalty would "
+        "(default: the recipe's, DroNet's 0.5)",
+    )
+    tr.add_argument(
         "--appearance-strength",
         type=Number(lo=0.0, hi=1.5),
         default=None,
@@ -155,6 +163,7 @@ def train_config(ns: argparse.Namespace) -> Any:
         "pool_refresh",
         "label_balance",
         "road_pose_weight",
+        "dropout",
     ):
         value = getattr(ns, field, None)
         if value is not None:
@@ -174,6 +183,7 @@ def recipe_of(ns: argparse.Namespace) -> Any:
     for field, name in (
         ("label_balance", "label_balance"),
         ("road_pose_weight", "road_pose_weight"),
+        ("dropout", "dropout"),
         ("lr", "finetune_lr"),
         ("epochs", "finetune_epochs"),
     ):

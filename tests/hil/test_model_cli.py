@@ -164,6 +164,7 @@ def test_dagger_from_given_weights_skips_round_0(
     argv += ["--random-look-frac", "0", "--appearance-strength", "1"]
     argv += ["--road-pose-weight", "0.5", "--from-weights", str(default_weights_dir())]
     argv += ["--finetune-lr", "1e-4", "--finetune-epochs", "1", "--visited-frac", "0.5"]
+    argv += ["--dropout", "0.1"]
     assert main(argv) == 0
     shipped = load_weight_set().manifest
     round0 = load_weight_set(out / "round-0").manifest
@@ -173,6 +174,7 @@ def test_dagger_from_given_weights_skips_round_0(
     assert [r["round"] for r in info["recipe"]["rounds"]] == [0, 1]
     assert info["recipe"]["finetune"]["label_balance"] == 0.25
     assert info["recipe"]["finetune"]["road_pose_weight"] == 0.5
+    assert info["recipe"]["finetune"]["dropout"] == info["recipe"]["first"]["dropout"] == 0.1
     assert (info["recipe"]["finetune"]["lr"], info["recipe"]["finetune"]["epochs"]) == (1e-4, 1)
     assert info["recipe"]["visited_frac"] == 0.5
     sample = info["recipe"]["sample"]
