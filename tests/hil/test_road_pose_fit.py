@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import pytest
@@ -13,17 +11,11 @@ from a3d.nav.checkpoint import save_checkpoint
 from a3d.nav.training import TrainConfig, TrainState, train
 from hil.model_recipe import RenderedFrames
 from hil.world.generator import training_routes
-
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "road_pose_fit.py"
+from tests.script_module import load_script
 
 
 def _script():  # type: ignore[no-untyped-def]
-    spec = importlib.util.spec_from_file_location("road_pose_fit", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("road_pose_fit")
 
 
 def _round(tmp_path: Path, road_pose_weight: float) -> Path:
