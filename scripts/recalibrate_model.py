@@ -34,7 +34,9 @@ from a3d.nav.preprocess import RESOLUTIONS_PX
 
 BN_BATCHES_PER_RESOLUTION = 40
 BN_BATCH_SIZE = 32
-ORDER_PX = (448, 224, 112)  # the resolution order the batches are drawn in
+# The order the batches are drawn in, largest first (the flown weights were made so).
+ORDER_PX = tuple(sorted(RESOLUTIONS_PX, reverse=True))
+CHUNK = 256  # frames augmented at once for the head's features (448 px: 200 MB a chunk)
 
 
 def steering_rows(model: Any, val: Any) -> dict[str, Any]:
@@ -112,11 +114,12 @@ def main(argv: list[str] | None = None) -> int:
     model = load_model(ns.weights).eval()
     rng = np.random.default_rng(0)
     augment = AugmentConfig()
-    assert set(ORDER_PX) == set(RESOLUTIONS_PX)
     info: dict[str, Any] = {"from": str(ns.weights), "frames": ns.frames}
     if ns.batchnorm:
         batch_size = min(BN_BATCH_SIZE, len(frames))
-        batches = [
+        # A generator: each batch is made when the estimate takes it (120 at 448 px would
+        # hold gigabytes at once).
+        batches = (
             torch.from_numpy(
                 make_batch(
                     frames, rng.choice(len(frames), batch_size, replace=False), r, rng, augment
@@ -124,15 +127,19 @@ def main(argv: list[str] | None = None) -> int:
             )
             for r in ORDER_PX
             for _ in range(BN_BATCHES_PER_RESOLUTION)
-        ]
+        )
         new = recalibrate_batchnorm(model, batches)
         info["batchnorm"] = {"batches_per_resolution": BN_BATCHES_PER_RESOLUTION}
     else:
         feats, targets = [], []
         for r in ORDER_PX:
-            batch = make_batch(frames, np.arange(len(frames)), r, rng, augment)
-            feats.append(spp_features(model, batch.x))
-            targets.append(batch.steering_rad)
+            # In chunks, in frame order: the same augmentation draws as one whole batch.
+            for i in range(0, len(frames), CHUNK):
+                batch = make_batch(
+                    frames, np.arange(i, min(i + CHUNK, len(frames))), r, rng, augment
+                )
+                feats.append(spp_features(model, batch.x))
+                targets.append(batch.steering_rad)
         head = ridge_head(np.concatenate(feats), np.concatenate(targets), ns.steering_ridge)
         new = with_steering_head(model, head)
         info["steering_ridge"] = ns.steering_ridge

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 import torch
@@ -19,7 +20,9 @@ def _script():  # type: ignore[no-untyped-def]
     return load_script("recalibrate_model")
 
 
-def _run(tmp_path: Path, capsys: pytest.CaptureFixture[str], *what: str) -> tuple[dict, Path]:  # type: ignore[type-arg]
+def _run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], *what: str
+) -> tuple[dict[str, Any], Path]:
     out = tmp_path / "w"
     argv = [str(default_weights_dir()), "--out", str(out), *TINY, "--threads", "1", "--json"]
     assert _script().main([*argv, *what]) == 0
