@@ -30,7 +30,8 @@ from a3d.nav.edge_view import TRUTH_RESOLUTION_PX, truth_view
 from a3d.nav.engines import NavEngine
 from a3d.qon import EPSILON_RAD, WINDOW_S, windowed_qon
 from a3d.topics import TOPICS
-from hil.scenario.spec import DroneSummary
+from hil.scenario.monitor import FlightMonitor
+from hil.scenario.spec import DroneSummary, FlightSpec
 from hil.world.appearance import Appearance
 from hil.world.camera import DronePose
 from hil.world.renderer import Renderer
@@ -64,14 +65,49 @@ class DecisionStats:
 
 @dataclass(frozen=True)
 class FlightAnalysis:
-    decisions: int  # applied decisions
+    stats: DecisionStats  # of the applied decisions
     qon: float  # mean of the window QoNs
     qon_windows: list[float]
-    latency_ms_p50: float
-    latency_ms_p95: float
-    offload_ratio: float
-    fallbacks: int
     mean_abs_error_rad: float
+
+    def verdict_values(self) -> dict[str, Any]:
+        """The values of the ``a3d.summary`` record this analysis gives."""
+        return {**asdict(self.stats), "qon": self.qon}
+
+
+def drone_summary(
+    monitor: FlightMonitor,
+    stats: DecisionStats,
+    qon: float,
+    *,
+    drone_id: str,
+    spec: FlightSpec,
+    trace: str,
+    log_path: Path,
+    end_reason: str | None = None,
+    exit_code: int = 0,
+) -> DroneSummary:
+    """A drone's summary, built by one rule for the real-time and the virtual-time flight:
+    the monitor's verdict, the decisions' statistics and the flight's QoN."""
+    return DroneSummary(
+        exit_code=exit_code,
+        drone_id=drone_id,
+        route=spec.route,
+        policy=spec.policy,
+        trace=trace,
+        completed=monitor.completed,
+        outcome=monitor.outcome,
+        end_reason=monitor.reason if end_reason is None else end_reason,
+        distance_m=monitor.distance_m,
+        duration_s=monitor.duration_s,
+        decisions=stats.decisions,
+        qon=qon,
+        latency_ms_p50=stats.latency_ms_p50,
+        latency_ms_p95=stats.latency_ms_p95,
+        offload_ratio=stats.offload_ratio,
+        fallbacks=stats.fallbacks,
+        log_path=str(log_path),
+    )
 
 
 # The ``a3d.summary`` record's keys (``a3d.flight_log``) and how each value is written.
@@ -92,7 +128,7 @@ _SUMMARY_FORMAT: dict[str, Callable[[Any], str]] = {
 
 def summary_metadata(values: Mapping[str, Any], epsilon_rad: float = EPSILON_RAD) -> dict[str, str]:
     """The ``a3d.summary`` metadata record of a flight from its verdict's values (the
-    fields of a :class:`DroneSummary`, or a :class:`FlightAnalysis` and the runner's)."""
+    fields of a :class:`DroneSummary`, or a :class:`FlightAnalysis`'s and the runner's)."""
     out = {key: fmt(values[key]) for key, fmt in _SUMMARY_FORMAT.items()}
     out["epsilon_rad"] = f"{epsilon_rad:g}"
     return out
@@ -247,15 +283,10 @@ def analyse_flight(
             )
         )
     windows = qon_windows(truths, end_ns or 0, window_s, epsilon_rad)
-    stats = DecisionStats.of(applied)
     result = FlightAnalysis(
-        decisions=stats.decisions,
+        stats=DecisionStats.of(applied),
         qon=flight_qon(windows),
         qon_windows=[w.qon for w in windows],
-        latency_ms_p50=stats.latency_ms_p50,
-        latency_ms_p95=stats.latency_ms_p95,
-        offload_ratio=stats.offload_ratio,
-        fallbacks=stats.fallbacks,
         mean_abs_error_rad=float(np.mean([t.error_rad for t in truths])) if truths else math.nan,
     )
     _write_final(reader, records, truths, windows, final_log, result, summary or {}, epsilon_rad)
@@ -279,7 +310,7 @@ def _write_final(
         "distance_m": float(summary.get("distance_m", "nan")),
         "duration_s": float(summary.get("duration_s", "nan")),
     }
-    verdict = summary_metadata({**runner, **asdict(result)}, epsilon_rad)
+    verdict = summary_metadata({**runner, **result.verdict_values()}, epsilon_rad)
     meta = dict(reader.flight_metadata())
     meta.update(summary)
     meta.update(verdict)

@@ -10,7 +10,6 @@ from pathlib import Path
 
 from a3d import msgs
 from a3d.bus import Subscriber
-from a3d.clock import ns_to_s
 from a3d.errors import A3DError
 from hil.scenario.monitor import FlightMonitor
 from hil.scenario.processes import Child
@@ -42,11 +41,10 @@ def finish_drone(
 ) -> DroneSummary:
     """Write the drone's final log (ground truth and QoN added to its raw log, atomically)
     and its summary. ``killed``: the parts killed on purpose, and when."""
-    from hil.scenario.analysis import analyse_flight
+    from hil.scenario.analysis import analyse_flight, drone_summary
     from hil.scenario.world_view import ground_truth_world
 
     m = d.monitor
-    duration = ns_to_s(m.end_ns - m.airborne_ns) if m.end_ns and m.airborne_ns else 0.0
     end_reason = m.reason
     app_reason = onboard_exit_reason(d.raw_log)
     if end_reason.startswith("the onboard app exited") and app_reason:
@@ -71,7 +69,7 @@ def finish_drone(
             "outcome": m.outcome,
             "end_reason": end_reason,
             "distance_m": f"{m.distance_m:.2f}",
-            "duration_s": f"{duration:.2f}",
+            "duration_s": f"{m.duration_s:.2f}",
             "completed": str(m.completed),
             **{f"killed_{name}_ns": str(t) for name, t in killed.items()},
         },
@@ -79,24 +77,16 @@ def finish_drone(
     engine.close()
     os.replace(part, d.final_log)  # atomic: the log is always one whole file
     code = d.onboard.returncode if d.onboard is not None else None
-    return DroneSummary(
-        exit_code=code or 0,
+    return drone_summary(
+        m,
+        res.stats,
+        res.qon,
         drone_id=d.drone_id,
-        route=spec.route,
-        policy=spec.policy,
+        spec=spec,
         trace=d.trace,
-        completed=m.completed,
-        outcome=m.outcome,
+        log_path=d.final_log,
         end_reason=end_reason,
-        distance_m=m.distance_m,
-        duration_s=duration,
-        decisions=res.decisions,
-        qon=res.qon,
-        latency_ms_p50=res.latency_ms_p50,
-        latency_ms_p95=res.latency_ms_p95,
-        offload_ratio=res.offload_ratio,
-        fallbacks=res.fallbacks,
-        log_path=str(d.final_log),
+        exit_code=code or 0,
     )
 
 

@@ -61,6 +61,13 @@ class FlightMonitor:
     def completed(self) -> bool:
         return self.end is FlightEnd.FINISHED
 
+    @property
+    def duration_s(self) -> float:
+        """From take-off to the end (0 for a flight that never took off or has not ended)."""
+        if not (self.airborne_ns and self.end_ns):
+            return 0.0
+        return (self.end_ns - self.airborne_ns) / NS_PER_S
+
     def on_pose(self, state: msgs.VehicleState, t_ns: int) -> bool:
         """Take one ``/sim/vehicle_pose``; True when the flight has just ended."""
         if self.ended:

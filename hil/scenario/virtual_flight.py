@@ -31,7 +31,13 @@ from groundstation.regression import load_regression
 from groundstation.state_sync import AllocationPolicy, plan_round
 from hil.geometric_pilot import pilot_for
 from hil.link.trace_spec import resolve_trace
-from hil.scenario.analysis import DecisionStats, flight_qon, qon_windows, summary_metadata_of
+from hil.scenario.analysis import (
+    DecisionStats,
+    drone_summary,
+    flight_qon,
+    qon_windows,
+    summary_metadata_of,
+)
 from hil.scenario.monitor import FlightMonitor
 from hil.scenario.route_map import route_map_json
 from hil.scenario.spec import (
@@ -243,26 +249,15 @@ def _finish(d: VirtualDrone, spec: FlightSpec) -> DroneSummary:
     windows = qon_windows(d.truths, m.end_ns, TAU_S, EPSILON_RAD)
     for w in windows:
         d.log.write("/analysis/qon", w)
-    stats = DecisionStats.of(d.applied)
-    duration = ns_to_s(m.end_ns - m.airborne_ns) if m.end_ns else 0.0
-    summary = DroneSummary(
-        exit_code=exit_code_for(m.reason),
+    summary = drone_summary(
+        m,
+        DecisionStats.of(d.applied),
+        flight_qon(windows),
         drone_id=d.name,
-        route=spec.route,
-        policy=spec.policy,
+        spec=spec,
         trace=d.trace_name,
-        completed=m.completed,
-        outcome=m.outcome,
-        end_reason=m.reason,
-        distance_m=m.distance_m,
-        duration_s=duration,
-        decisions=stats.decisions,
-        qon=flight_qon(windows),
-        latency_ms_p50=stats.latency_ms_p50,
-        latency_ms_p95=stats.latency_ms_p95,
-        offload_ratio=stats.offload_ratio,
-        fallbacks=stats.fallbacks,
-        log_path=str(d.log.path),
+        log_path=d.log.path,
+        exit_code=exit_code_for(m.reason),
     )
     # the verdict in the log itself, as the real-time runner's analysis writes it
     d.log.add_metadata(SUMMARY_METADATA, summary_metadata_of(summary))

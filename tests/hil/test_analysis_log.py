@@ -10,7 +10,12 @@ from mcap.reader import make_reader
 
 from a3d import msgs
 from a3d.flight_log import SUMMARY_METADATA, FlightLogReader, FlightLogWriter
-from hil.scenario.analysis import FlightAnalysis, _write_final, summary_metadata_of
+from hil.scenario.analysis import (
+    DecisionStats,
+    FlightAnalysis,
+    _write_final,
+    summary_metadata_of,
+)
 from hil.scenario.spec import DroneSummary
 
 T0 = 7_000_000_000
@@ -26,7 +31,7 @@ def test_the_final_log_derives_each_channel_once_and_measures_rates(tmp_path: Pa
     w.close()
     reader = FlightLogReader(raw)
     assert reader.count("/tf") == 40 and reader.count("/map/scene") == 1
-    result = FlightAnalysis(0, 0.5, [0.5], 100.0, 200.0, 0.25, 1, math.nan)
+    result = FlightAnalysis(DecisionStats(0, 100.0, 200.0, 0.25, 1), 0.5, [0.5], math.nan)
     summary = {"outcome": "off_road", "end_reason": "left the road", "completed": "False"}
     summary |= {"distance_m": "45.5", "duration_s": "22.2", "drone_id": "d0"}
     final = tmp_path / "final.mcap"

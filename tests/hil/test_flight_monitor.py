@@ -55,3 +55,13 @@ def test_the_route_end_and_the_road_edge_end_a_flight() -> None:
     off = FlightMonitor(_straight())
     assert _fly(off, [(0.1 * k, 0.3 * k, 0.05 * k) for k in range(100)])
     assert off.outcome == "off_road" and "left the road" in off.reason
+
+
+def test_duration_runs_from_take_off_to_the_end_and_is_zero_without_a_take_off() -> None:
+    m = FlightMonitor(_straight(20.0))
+    assert m.duration_s == 0.0  # not ended
+    assert _fly(m, [(5.0 + 0.1 * k, 0.3 * k, 0.0) for k in range(100)])
+    assert abs(m.duration_s - (m.end_ns - 5 * NS_PER_S) / NS_PER_S) < 1e-9 and m.duration_s > 6.0
+    grounded = FlightMonitor(_straight())
+    grounded.stop("Ctrl-C", 30 * NS_PER_S)  # before it ever took off
+    assert grounded.duration_s == 0.0  # not the 30 s since the clock's origin
