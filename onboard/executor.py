@@ -22,7 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from a3d import msgs
-from a3d.clock import NS_PER_S, Clock
+from a3d.clock import NS_PER_S, Clock, ns_to_s
 from a3d.nav.edge_view import encode_for_edge
 from a3d.scheduler.actions import Action
 from onboard.camera.base import CameraFrame
@@ -135,11 +135,11 @@ class Executor:
             return
         self.last_offload_ns = now
         edge_s = math.nan
-        waited_s = (now - start_ns) / NS_PER_S
+        waited_s = ns_to_s(now - start_ns)
         if result.reply is not None and result.received_ns:
             r = result.reply
-            edge_s = (r.queue_time_ns + r.decode_time_ns + r.inference_time_ns) / NS_PER_S
-            waited_s = result.round_trip_ns / NS_PER_S
+            edge_s = ns_to_s(r.queue_time_ns + r.decode_time_ns + r.inference_time_ns)
+            waited_s = ns_to_s(result.round_trip_ns)
         sample = self.bandwidth.on_offload(
             result.status, result.request_bytes, waited_s, edge_s, now
         )

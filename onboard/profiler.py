@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass, field
 
 from a3d import msgs
-from a3d.clock import NS_PER_S
+from a3d.clock import NS_PER_S, ns_to_s
 from a3d.eie import complexity, dynamics
 from onboard.edge_fallback import OffloadStatus
 
@@ -114,7 +114,7 @@ class InterfaceThroughput:
         """(tx, rx) in Mbit/s since the previous call (NaN on the first)."""
         out = (math.nan, math.nan)
         if self.last_sent >= 0 and t_ns > self.last_ns:
-            dt = (t_ns - self.last_ns) / NS_PER_S
+            dt = ns_to_s(t_ns - self.last_ns)
             out = (
                 (bytes_sent - self.last_sent) * 8 / dt / 1e6,
                 (bytes_recv - self.last_recv) * 8 / dt / 1e6,

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field
 
 from a3d import msgs
-from a3d.clock import NS_PER_S
+from a3d.clock import NS_PER_S, ns_to_s
 from a3d.scheduler.actions import Action
 from a3d.scheduler.observation import HISTORY_DEPTH, SchedulerObservation
 from a3d.scheduler.policies import Policy
@@ -72,7 +72,7 @@ class WindowMemory:
     ) -> SchedulerObservation:
         """The state at ``now_ns``: the estimator's value and what is remembered."""
         b = bandwidth.value(now_ns)
-        age = (now_ns - bandwidth.last_sample_ns) / NS_PER_S if math.isfinite(b) else math.nan
+        age = ns_to_s(now_ns - bandwidth.last_sample_ns) if math.isfinite(b) else math.nan
         return SchedulerObservation(
             complexity=complexity,
             dynamics=dynamics,

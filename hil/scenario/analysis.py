@@ -24,7 +24,7 @@ import numpy as np
 from google.protobuf.message import Message
 
 from a3d import msgs
-from a3d.clock import NS_PER_S
+from a3d.clock import NS_PER_S, ns_to_s
 from a3d.flight_log import FLIGHT_METADATA, SUMMARY_METADATA, FlightLogReader, FlightLogWriter
 from a3d.nav.edge_view import TRUTH_RESOLUTION_PX, truth_view
 from a3d.nav.engines import NavEngine
@@ -149,7 +149,7 @@ def measured_rates_hz(records: list[tuple[str, int]]) -> dict[str, float]:
         last[name] = t
         count[name] = count.get(name, 0) + 1
     return {
-        name: (count[name] - 1) / ((last[name] - first[name]) / NS_PER_S)
+        name: (count[name] - 1) / ns_to_s(last[name] - first[name])
         if last[name] > first[name]
         else 0.0
         for name in count
@@ -208,11 +208,11 @@ def qon_windows(
     start = min(t.timestamp_ns for t in truths)
     stop = max(end_ns, max(t.timestamp_ns for t in truths) + 1)
     qons = windowed_qon(
-        [(t.timestamp_ns - start) / NS_PER_S for t in truths],
+        [ns_to_s(t.timestamp_ns - start) for t in truths],
         [t.steering_rad for t in truths],
         [t.truth_steering_rad for t in truths],
         0.0,
-        (stop - start) / NS_PER_S,
+        ns_to_s(stop - start),
         window_s,
         epsilon_rad,
     )

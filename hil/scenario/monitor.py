@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass, field
 
 from a3d import msgs
-from a3d.clock import NS_PER_S
+from a3d.clock import ns_to_s
 from hil.world.route import FlightEnd, Route
 
 AIRBORNE_ALTITUDE_M = 1.0
@@ -66,7 +66,7 @@ class FlightMonitor:
         """From take-off to the end (0 for a flight that never took off or has not ended)."""
         if not (self.airborne_ns and self.end_ns):
             return 0.0
-        return (self.end_ns - self.airborne_ns) / NS_PER_S
+        return ns_to_s(self.end_ns - self.airborne_ns)
 
     def on_pose(self, state: msgs.VehicleState, t_ns: int) -> bool:
         """Take one ``/sim/vehicle_pose``; True when the flight has just ended."""
@@ -100,7 +100,7 @@ class FlightMonitor:
             }
             self.reason = f"{what[check.end]} at s = {self.s_m:.1f} m"
             return True
-        if self.airborne and (t_ns - self._progress_ns) / NS_PER_S > self.stall_s:
+        if self.airborne and ns_to_s(t_ns - self._progress_ns) > self.stall_s:
             self.reason = (
                 f"stalled at s = {self.s_m:.1f} m (less than {STALL_PROGRESS_M:g} m "
                 f"further along the route in {self.stall_s:g} s)"
@@ -113,7 +113,7 @@ class FlightMonitor:
         """The time limit, checked also when no pose comes (a dead autopilot sends none)."""
         if self.ended or not self.airborne:
             return False
-        if (t_ns - self.airborne_ns) / NS_PER_S > self.time_limit_s:
+        if ns_to_s(t_ns - self.airborne_ns) > self.time_limit_s:
             self.reason = f"time limit of {self.time_limit_s:g} s after take-off"
             self.end_ns = t_ns
             return True

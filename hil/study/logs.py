@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from a3d import msgs
-from a3d.clock import NS_PER_S
+from a3d.clock import ns_to_s
 from a3d.flight_log import FlightLogReader
 from a3d.qon import WINDOW_S, windowed_qon
 from hil.scenario.analysis import flight_qon as mean_over_windows
@@ -47,13 +47,13 @@ def read_decisions(path: str | Path) -> LoggedDecisions:
     ]
     if windows:
         start = windows[0].window_start_ns
-        span_s = (windows[-1].timestamp_ns - start) / NS_PER_S
-        window_s = (windows[0].timestamp_ns - windows[0].window_start_ns) / NS_PER_S
+        span_s = ns_to_s(windows[-1].timestamp_ns - start)
+        window_s = ns_to_s(windows[0].timestamp_ns - windows[0].window_start_ns)
     else:
         start = truths[0].timestamp_ns if truths else 0
         span_s, window_s = 0.0, WINDOW_S
     return LoggedDecisions(
-        applied_s=np.array([(t.timestamp_ns - start) / NS_PER_S for t in truths], dtype=np.float64),
+        applied_s=np.array([ns_to_s(t.timestamp_ns - start) for t in truths], dtype=np.float64),
         steering_rad=np.array([t.steering_rad for t in truths], dtype=np.float64),
         truth_rad=np.array([t.truth_steering_rad for t in truths], dtype=np.float64),
         latency_ms=np.array(

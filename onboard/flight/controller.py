@@ -331,7 +331,7 @@ class FlightController:
             msg = setpoint_message(now_ns, sp, tel.altitude_m)
             for cb in self.on_setpoint:
                 cb(msg)
-            timeout_s = max(0.0, (tick.next_wake_ns - self.clock.now_ns()) / NS_PER_S)
+            timeout_s = max(0.0, ns_to_s(tick.next_wake_ns - self.clock.now_ns()))
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._wake.wait(), timeout_s)
 

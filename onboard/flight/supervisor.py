@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass
 
 from a3d import msgs
-from a3d.clock import NS_PER_S
+from a3d.clock import NS_PER_S, ns_to_s
 from a3d.mode_changes import COMMANDED, is_alarm
 from onboard.exit_codes import LINK_LOST
 from onboard.flight.command_law import BodySetpoint, CommandLaw, Decision
@@ -163,7 +163,7 @@ class OffboardSupervisor:
         if self.commanding:
             limit_ns = self.cfg.link_timeout_s * NS_PER_S
             if tel.heartbeat_ns is not None and now_ns - tel.heartbeat_ns > limit_ns:
-                age = (now_ns - tel.heartbeat_ns) / NS_PER_S
+                age = ns_to_s(now_ns - tel.heartbeat_ns)
                 reason = f"{LINK_LOST}: no heartbeat for {age:.1f} s"
             elif now_ns - self._fresh_since_ns() > self.cfg.stall_action_after_s * NS_PER_S:
                 action = self.cfg.stall_action
