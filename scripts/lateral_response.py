@@ -8,7 +8,9 @@ fits the model's steering (448 px) against the geometric label there. The slope 
 model's centring gain relative to the label's: for the shipped model about +0.7 to +1.0
 on campus and +0.3 to +0.4 on coastline (seeds 0 and 1), where it flies; at 0 or below,
 an offset is not corrected (or is made worse) and the drone drifts off a straight, which
-is how it fails on routes of other looks (docs/model_card.md).
+is how it fails on routes of other looks (docs/model_card.md). The intercept is a bias
+the look gives the model (it steers off a straight even on the centre line), and the
+mean error on each side shows a model that corrects offsets towards one edge only.
 """
 
 from __future__ import annotations
@@ -40,7 +42,12 @@ class LateralResponse:
     route: str
     frames: int
     slope: float  # least-squares slope of the prediction on the label
+    intercept_rad: float  # the fit's prediction at label 0: a bias of the look
     correlation: float
+    # mean prediction - label over the places displaced to each side: a model that
+    # corrects an offset towards one edge but not the other drifts off on that side
+    error_left_rad: float
+    error_right_rad: float
 
 
 def lateral_response(
@@ -51,6 +58,7 @@ def lateral_response(
     appearance = named_appearance("default", seed)
     labels: list[float] = []
     predictions: list[float] = []
+    laterals: list[float] = []
     for s in np.linspace(5.0, max(5.0, route.length_m - 20.0), places):
         c = route.pose_at(float(s))
         centre = DronePose.level(c.north_m, c.east_m, c.heading_rad)
@@ -60,14 +68,26 @@ def lateral_response(
         rn, re = c.right
         pose = DronePose.level(c.north_m + lateral * rn, c.east_m + lateral * re, c.heading_rad)
         labels.append(labels_for(route, pose).steering_rad)
+        laterals.append(lateral)
         image = renderer.render(pose, appearance, frame_seed=len(labels))
         predictions.append(engine.infer(image, RESOLUTION_PX).steering_rad)
     if len(labels) < 3:
         raise SystemExit(f"{name}: only {len(labels)} straight places; give more --places")
-    x, y = np.array(labels), np.array(predictions)
-    slope = float(np.polyfit(x, y, 1)[0])
+    x, y, lat = np.array(labels), np.array(predictions), np.array(laterals)
+    slope, intercept = (float(v) for v in np.polyfit(x, y, 1))
+    err = y - x
+
+    def side(mask: np.ndarray) -> float:
+        return round(float(err[mask].mean()), 3) if mask.any() else float("nan")
+
     return LateralResponse(
-        name, len(labels), round(slope, 3), round(float(np.corrcoef(x, y)[0, 1]), 3)
+        name,
+        len(labels),
+        round(slope, 3),
+        round(intercept, 3),
+        round(float(np.corrcoef(x, y)[0, 1]), 3),
+        side(lat < 0),
+        side(lat > 0),
     )
 
 
@@ -88,7 +108,11 @@ def main(argv: list[str] | None = None) -> int:
             if ns.json:
                 print(json.dumps(asdict(r)))
             else:
-                fit = f"slope {r.slope:+.2f}, correlation {r.correlation:+.2f}"
+                fit = (
+                    f"slope {r.slope:+.2f}, intercept {r.intercept_rad:+.3f} rad, "
+                    f"correlation {r.correlation:+.2f}; prediction - label displaced left "
+                    f"{r.error_left_rad:+.3f} rad, right {r.error_right_rad:+.3f} rad"
+                )
                 print(f"{r.route}: {r.frames} frames, {fit}")
     finally:
         engine.close()

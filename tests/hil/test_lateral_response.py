@@ -19,6 +19,9 @@ def test_the_shipped_model_centres_on_campus(capsys: pytest.CaptureFixture[str])
     assert row["route"] == "campus" and row["frames"] > 50
     # v3 steers back towards the centre line (0.73 at seed 0, 0.99 at seed 1, AMD EPYC)
     assert row["slope"] > 0.3 and row["correlation"] > 0.3
+    # no bias, and offsets to either side corrected alike (within 0.1 rad)
+    assert abs(row["intercept_rad"]) < 0.1
+    assert abs(row["error_left_rad"]) < 0.1 and abs(row["error_right_rad"]) < 0.1
 
 
 def test_too_few_straights_is_a_clear_error() -> None:
