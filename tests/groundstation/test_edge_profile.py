@@ -60,7 +60,11 @@ def test_profile_command_writes_a_loadable_profile(tmp_path: Path) -> None:
     prof = load_edge_profile(out)
     assert prof.name == "desk" and prof.cores == (0.3, 0.9)
     assert set(prof.latency_s) == {448, 224, 112}
-    # Three times the quota: clearly faster under sustained load (a loose bound: the
-    # machine is shared).
-    assert prof.latency(448, 0.3) > 1.5 * prof.latency(448, 0.9)
+    assert all(0 < t < 10 for ts in prof.latency_s.values() for t in ts)
+    assert all(len(ts) == 2 for ts in prof.latency_s.values())
+    # Not asserted: that 0.3 cores is slower than 0.9. On a loaded machine both points
+    # are bound by contention, not by the quota (a ratio of 1.2 was seen with two
+    # training runs alongside); that a quota throttles is tested on the kernel's own
+    # counter (tests/groundstation/test_cgroups.py), and the profile's numbers belong
+    # to a benchmark, not a unit test.
     assert "cgroup" in prof.source and "mean inference time" in prof.source
