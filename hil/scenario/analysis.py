@@ -64,6 +64,24 @@ class DecisionStats:
 
 
 @dataclass(frozen=True)
+class RunnerVerdict:
+    """How the runner saw a real-time flight end (its monitor's verdict), the part of the
+    ``a3d.summary`` record the log analysis cannot tell."""
+
+    outcome: str
+    end_reason: str
+    completed: bool
+    distance_m: float
+    duration_s: float
+
+    @classmethod
+    def of(cls, monitor: FlightMonitor, end_reason: str) -> RunnerVerdict:
+        return cls(
+            monitor.outcome, end_reason, monitor.completed, monitor.distance_m, monitor.duration_s
+        )
+
+
+@dataclass(frozen=True)
 class FlightAnalysis:
     stats: DecisionStats  # of the applied decisions
     qon: float  # mean of the window QoNs
@@ -249,11 +267,14 @@ def analyse_flight(
     appearance: Appearance,
     engine: NavEngine,
     *,
+    verdict: RunnerVerdict,
+    metadata: Mapping[str, str] | None = None,
     epsilon_rad: float = EPSILON_RAD,
     window_s: float = WINDOW_S,
     end_ns: int | None = None,
-    summary: dict[str, str] | None = None,
 ) -> FlightAnalysis:
+    """Ground truth and QoN of a real-time flight's raw log, written with the raw log's
+    records, ``verdict`` and ``metadata`` (extra ``a3d.flight`` entries) into ``final_log``."""
     reader = FlightLogReader(raw_log)
     records = list(reader.messages())
     poses = [(r.time_ns, r.msg) for r in records if r.topic == "/sim/vehicle_pose"]
@@ -289,7 +310,9 @@ def analyse_flight(
         qon_windows=[w.qon for w in windows],
         mean_abs_error_rad=float(np.mean([t.error_rad for t in truths])) if truths else math.nan,
     )
-    _write_final(reader, records, truths, windows, final_log, result, summary or {}, epsilon_rad)
+    _write_final(
+        reader, records, truths, windows, final_log, result, verdict, metadata or {}, epsilon_rad
+    )
     return result
 
 
@@ -300,19 +323,13 @@ def _write_final(
     windows: list[msgs.QonWindow],
     path: Path,
     result: FlightAnalysis,
-    summary: dict[str, str],
+    runner: RunnerVerdict,
+    metadata: Mapping[str, str],
     epsilon_rad: float,
 ) -> None:
-    runner = {
-        "outcome": summary.get("outcome", ""),
-        "end_reason": summary.get("end_reason", ""),
-        "completed": summary.get("completed", "").lower() == "true",
-        "distance_m": float(summary.get("distance_m", "nan")),
-        "duration_s": float(summary.get("duration_s", "nan")),
-    }
-    verdict = summary_metadata({**runner, **result.verdict_values()}, epsilon_rad)
+    verdict = summary_metadata({**asdict(runner), **result.verdict_values()}, epsilon_rad)
     meta = dict(reader.flight_metadata())
-    meta.update(summary)
+    meta.update(metadata)
     meta.update(verdict)
     meta["analysed_from"] = str(reader.path)
     offset = reader.offset_ns

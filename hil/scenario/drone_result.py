@@ -41,7 +41,7 @@ def finish_drone(
 ) -> DroneSummary:
     """Write the drone's final log (ground truth and QoN added to its raw log, atomically)
     and its summary. ``killed``: the parts killed on purpose, and when."""
-    from hil.scenario.analysis import analyse_flight, drone_summary
+    from hil.scenario.analysis import RunnerVerdict, analyse_flight, drone_summary
     from hil.scenario.world_view import ground_truth_world
 
     m = d.monitor
@@ -64,13 +64,9 @@ def finish_drone(
         appearance,
         engine,
         end_ns=m.end_ns or None,
-        summary={
+        verdict=RunnerVerdict.of(m, end_reason),
+        metadata={
             "drone_id": d.drone_id,
-            "outcome": m.outcome,
-            "end_reason": end_reason,
-            "distance_m": f"{m.distance_m:.2f}",
-            "duration_s": f"{m.duration_s:.2f}",
-            "completed": str(m.completed),
             **{f"killed_{name}_ns": str(t) for name, t in killed.items()},
         },
     )

@@ -13,6 +13,7 @@ from a3d.flight_log import SUMMARY_METADATA, FlightLogReader, FlightLogWriter
 from hil.scenario.analysis import (
     DecisionStats,
     FlightAnalysis,
+    RunnerVerdict,
     _write_final,
     summary_metadata_of,
 )
@@ -32,10 +33,11 @@ def test_the_final_log_derives_each_channel_once_and_measures_rates(tmp_path: Pa
     reader = FlightLogReader(raw)
     assert reader.count("/tf") == 40 and reader.count("/map/scene") == 1
     result = FlightAnalysis(DecisionStats(0, 100.0, 200.0, 0.25, 1), 0.5, [0.5], math.nan)
-    summary = {"outcome": "off_road", "end_reason": "left the road", "completed": "False"}
-    summary |= {"distance_m": "45.5", "duration_s": "22.2", "drone_id": "d0"}
+    verdict = RunnerVerdict("off_road", "left the road", False, 45.5, 22.2)
     final = tmp_path / "final.mcap"
-    _write_final(reader, list(reader.messages()), [], [], final, result, summary, 0.13)
+    _write_final(
+        reader, list(reader.messages()), [], [], final, result, verdict, {"drone_id": "d0"}, 0.13
+    )
 
     log = FlightLogReader(final)
     assert log.count("/tf") == 40 and log.count("/map/scene") == 1  # not doubled
@@ -45,7 +47,9 @@ def test_the_final_log_derives_each_channel_once_and_measures_rates(tmp_path: Pa
     assert verdict["outcome"] == "off_road" and verdict["completed"] == "false"
     assert verdict["distance_m"] == "45.50" and verdict["qon"] == "0.5000"
     assert verdict["fallbacks"] == "1" and verdict["epsilon_rad"] == "0.13"
-    assert log.flight_metadata()["qon"] == "0.5000"  # and in a3d.flight, as before
+    flight = log.flight_metadata()
+    assert flight["qon"] == "0.5000" and flight["drone_id"] == "d0"  # and in a3d.flight
+    assert flight["end_reason"] == "left the road"
     with open(final, "rb") as f:
         rates = {
             c.topic: c.metadata["rate_hz"] for c in make_reader(f).get_summary().channels.values()
