@@ -63,8 +63,9 @@ class FlightMonitor:
 
     @property
     def duration_s(self) -> float:
-        """From take-off to the end (0 for a flight that never took off or has not ended)."""
-        if not (self.airborne_ns and self.end_ns):
+        """From take-off to the end (0 for a flight that never took off or has not ended).
+        ``airborne`` says whether it took off: a virtual clock's take-off may be at 0 ns."""
+        if not (self.airborne and self.ended):
             return 0.0
         return ns_to_s(self.end_ns - self.airborne_ns)
 

@@ -358,8 +358,8 @@ class HilFlight:
                 if d.monitor.ended and not d.stop_sent_ns:
                     d.stop_sent_ns = now
                     self.group.signal(d.onboard)  # SIGTERM: it lands and closes its log
-            airborne = self.drones[0].monitor.airborne_ns
-            while kills and airborne and now - airborne >= kills[0][1] * NS_PER_S:
+            first = self.drones[0].monitor
+            while kills and first.airborne and now - first.airborne_ns >= kills[0][1] * NS_PER_S:
                 name, after = kills.pop(0)
                 log.warning("fault injection: killing %s %.0f s after take-off", name, after)
                 self.killed[name] = time.monotonic_ns()

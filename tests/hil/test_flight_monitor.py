@@ -65,3 +65,6 @@ def test_duration_runs_from_take_off_to_the_end_and_is_zero_without_a_take_off()
     grounded = FlightMonitor(_straight())
     grounded.stop("Ctrl-C", 30 * NS_PER_S)  # before it ever took off
     assert grounded.duration_s == 0.0  # not the 30 s since the clock's origin
+    at_origin = FlightMonitor(_straight(20.0))  # a virtual clock: airborne at 0 ns
+    assert _fly(at_origin, [(0.1 * k, 0.3 * k, 0.0) for k in range(100)])
+    assert at_origin.airborne_ns == 0 and at_origin.duration_s > 6.0

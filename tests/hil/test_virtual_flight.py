@@ -44,6 +44,7 @@ def test_virtual_offload_flight(route_file: Path, tmp_path: Path) -> None:
     s = _fly(route_file, tmp_path, "v", policy="offload")
     assert s.keys() >= SUMMARY_KEYS
     assert s["completed"] is True and s["offload_ratio"] > 0.8
+    assert 0 < s["duration_s"] <= spec_time(s)  # from take-off, within the virtual flight
     assert 100 < s["latency_ms_p50"] < 600  # offloaded: faster than the UP Core's 0.6 s
     spec = s["spec"]
     # how much faster than real time is a benchmark's business (bench/bench_flight.py)
@@ -52,6 +53,12 @@ def test_virtual_offload_flight(route_file: Path, tmp_path: Path) -> None:
     assert log.count("/analysis/truth") == s["decisions"] and log.count("/sim/vehicle_pose") > 0
     d = next(r.msg for r in log.messages("/nav/decision"))
     assert isinstance(d, msgs.NavDecision) and d.applied_time_ns >= d.ready_time_ns > 0
+
+
+def spec_time(summary: dict[str, object]) -> float:
+    spec = summary["spec"]
+    assert isinstance(spec, dict)
+    return float(spec["virtual_time_s"])
 
 
 def test_virtual_flights_repeat_exactly(route_file: Path, tmp_path: Path) -> None:
