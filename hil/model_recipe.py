@@ -17,6 +17,8 @@ the rollouts' outcomes); a finished round is not redone, an interrupted one resu
 its checkpoint (``resume``), so the whole recipe survives being killed. The last round's
 weight set and the curve of all rounds are copied to ``out``. ``from_weights`` skips round
 0: the given weight set is copied in as round 0 and the DAgger rounds fine-tune it.
+``teachers`` distil trained weight sets into every round's targets (their mean
+prediction, ``TrainConfig.teacher_weight`` of the way from the labels).
 
 The presets: ``shipped`` is how the shipped weights (v3) were made, one DAgger round
 that fine-tunes model v2 on v2's own sampling (it needs v2's weights, ``fine_tunes``);
@@ -69,6 +71,9 @@ class Recipe:
     # The weight set round 0 must be (given with ``from_weights``): how to get it, or
     # None when round 0 trains from scratch.
     fine_tunes: str | None = None
+    # Weight sets whose mean prediction every round distils into its targets
+    # (TrainConfig.teacher_weight of the way); none: the labels alone.
+    teachers: tuple[Path, ...] = ()
 
     def check_start(self, from_weights: Path | None) -> None:
         """Raise ConfigError if round 0 cannot start this way (before any work is done)."""
@@ -81,6 +86,8 @@ class Recipe:
             )
         if from_weights is not None and self.rounds < 1:
             raise ConfigError("starting from given weights needs at least one DAgger round")
+        for teacher in self.teachers:
+            load_weight_set(teacher).verify()  # a bad teacher is named before any work
 
 
 # Steering: plain MSE on label-balanced batches (strength 0.5); collision: DroNet's hard
@@ -241,6 +248,7 @@ def train_round(
         init_road_pose_head=init_head,
         checkpoint_extra=extra,
         quiet=quiet,
+        teachers=[load_model(t) for t in recipe.teachers],
     )
 
 
@@ -326,6 +334,7 @@ def _finish(
         "visited_frac": recipe.visited_frac,
         "sample": asdict(recipe.sample),
         "frames_per_route": recipe.frames_per_route,
+        "teachers": [teacher_record(t) for t in recipe.teachers],
     }
     info["train_minutes"] = round(sum(r["train_minutes"] or 0 for r in rounds_info), 2)
     info["train_cpu_minutes"] = round(sum(r["train_cpu_minutes"] or 0 for r in rounds_info), 2)
@@ -342,6 +351,14 @@ def _finish(
     )  # fmt: skip
     plot(history, out / CURVE_PNG, title=f"DroNet-SPP: {title}")
     return info
+
+
+def teacher_record(folder: Path) -> dict[str, str]:
+    """Which weight set taught a model: its folder and its state dict's SHA-256."""
+    from a3d.nav.artifacts import STATE_DICT_NAME
+
+    files = load_weight_set(folder).manifest["files"]
+    return {"path": str(folder), "state_sha256": files[STATE_DICT_NAME]["sha256"]}
 
 
 def copy_weight_set(src: Path, dst: Path) -> None:

@@ -143,6 +143,22 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         help="width of the training frames' random light, haze, blur and noise, 0 to 1.5 "
         "(default: the recipe's)",
     )
+    tr.add_argument(
+        "--teacher",
+        type=WEIGHTS,
+        action="append",
+        default=None,
+        help="a trained weight set whose prediction the targets move towards (knowledge "
+        "distillation); repeat for an ensemble, whose mean is used; the same ones again "
+        "with --resume",
+    )
+    tr.add_argument(
+        "--teacher-weight",
+        type=FRACTION,
+        default=None,
+        help="share of the teachers' mean prediction in the steering and collision "
+        "targets, in every round (default with --teacher: 1, the teachers alone)",
+    )
     tr.add_argument("--resume", action="store_true", help="go on from the checkpoints in --out")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.set_defaults(func=_train)
@@ -195,6 +211,20 @@ def recipe_of(ns: argparse.Namespace) -> Any:
     for field in ("random_look_frac", "appearance_strength"):
         if getattr(ns, field, None) is not None:
             recipe = replace(recipe, sample=replace(recipe.sample, **{field: getattr(ns, field)}))
+    teachers = tuple(Path(t) for t in getattr(ns, "teacher", None) or ())
+    weight = getattr(ns, "teacher_weight", None)
+    if weight is not None and not teachers:
+        raise ConfigError("--teacher-weight needs at least one --teacher")
+    if teachers:
+        share = 1.0 if weight is None else weight
+        if share <= 0:
+            raise ConfigError("--teacher-weight must be above 0 with --teacher")
+        recipe = replace(
+            recipe,
+            teachers=teachers,
+            first=replace(recipe.first, teacher_weight=share),
+            finetune=replace(recipe.finetune, teacher_weight=share),
+        )
     if ns.rounds is not None:
         if ns.rounds < 0:
             raise ConfigError(f"--rounds must be >= 0, got {ns.rounds}")
@@ -236,6 +266,8 @@ def _train(ns: argparse.Namespace) -> int:
 
     if ns.data is not None and ns.from_weights is not None:
         raise ConfigError("--from-weights starts the rendered recipe's DAgger rounds, not --data")
+    if ns.data is not None and ns.teacher:
+        raise ConfigError("--teacher distils into the rendered recipe, not --data")
     if ns.data is None:
         recipe_of(ns).check_start(ns.from_weights)  # before the validation frames render
         train_rendered(ns, ns.out)

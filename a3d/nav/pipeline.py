@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from torch import Tensor
+from torch import Tensor, nn
 
 from a3d.nav.checkpoint import save_checkpoint, save_road_pose_head
 from a3d.nav.curves import CURVE_PNG, plot, write_csv
@@ -43,6 +43,7 @@ def train_and_export(
     init_road_pose_head: dict[str, Tensor] | None = None,
     checkpoint_extra: dict[str, Any] | None = None,
     quiet: bool = False,
+    teachers: Sequence[nn.Module] = (),
 ) -> dict[str, Any]:
     """Train (from shards, a dataset or a frame source), write curves (CSV, PNG) and the
     weight set into ``out_dir``.
@@ -51,7 +52,8 @@ def train_and_export(
     ``resume`` (from :func:`a3d.nav.checkpoint.load_checkpoint`) goes on from one.
     ``init_state`` starts from trained weights (``init_road_pose_head``: and the head
     trained with them); a trained road-pose head is kept beside the weight set
-    (:data:`~a3d.nav.checkpoint.ROAD_POSE_HEAD_NAME`, not a served file). A progress
+    (:data:`~a3d.nav.checkpoint.ROAD_POSE_HEAD_NAME`, not a served file). ``teachers``
+    and ``cfg.teacher_weight`` distil their mean prediction into the targets. A progress
     bar (loss, ETA) runs on a terminal unless ``quiet``; each epoch is logged with its
     ETA either way.
     """
@@ -83,6 +85,11 @@ def train_and_export(
         + (f", validating on {len(val)}" if val is not None else "")
         + f"; {cfg.epochs} epochs x {cfg.steps_per_epoch} steps of {cfg.batch_size}, "
         f"{cfg.threads} thread(s), seed {cfg.seed}"
+        + (
+            f"; targets {cfg.teacher_weight:g} of the way to {len(teachers)} teachers' mean"
+            if teachers
+            else ""
+        )
     )
     t0 = time.monotonic()
     cpu0 = time.process_time()
@@ -143,6 +150,7 @@ def train_and_export(
             resume=resume,
             init_state=init_state,
             init_road_pose_head=init_road_pose_head,
+            teachers=teachers,
         )
     minutes, cpu_minutes = minutes_so_far()
     write_csv(history, out)

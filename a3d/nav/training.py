@@ -29,6 +29,13 @@ often (:func:`balanced_probabilities`). ``hard_mining`` (steering) and
 ``hard_mining_bce`` (collision) off replace DroNet's k schedule by the plain mean over
 the batch.
 
+Seeds disagree off the training looks (each leaves its own steering bias on a look it
+never saw, docs/model_card.md), and their mean disagrees less: with ``teachers`` (trained
+models, eval mode) and ``teacher_weight`` > 0 the targets of each batch move that share
+of the way from the geometric labels to the teachers' mean prediction on the same
+augmented frames (:func:`distilled_targets`), so one DroNet learns what an ensemble
+would answer (Hinton et al. 2015, knowledge distillation).
+
 No wall clock inside: a run is a fixed number of steps and repeats with its seed. At
 the end of every epoch ``on_checkpoint`` gets a :class:`TrainState` (weights, optimiser,
 random generators, history, the frame pool); ``train(..., resume=state)`` goes on from
@@ -38,7 +45,7 @@ it and gives the same run as if it had not stopped.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -129,6 +136,9 @@ class TrainConfig:
     val_samples: int = 400
     dropout: float = 0.5  # DroNet's, before the heads
     road_pose_weight: float = 0.0  # weight of the auxiliary road-pose MSE; 0: no such head
+    # Share of the teachers' mean prediction in the steering and collision targets (0:
+    # the labels alone); needs teachers given to train().
+    teacher_weight: float = 0.0
     # Training on a FrameSource: frames held in memory, and replaced before each batch.
     pool_size: int = 3000
     pool_refresh: int = 5
@@ -241,6 +251,28 @@ def road_pose_loss(pred: Tensor, true: Tensor) -> Tensor:
     return ((pred - clip_road_pose(true)) ** 2).mean()
 
 
+@torch.no_grad()
+def distilled_targets(
+    teachers: Sequence[nn.Module],
+    x: Tensor,
+    steering_rad: Tensor,
+    collision: Tensor,
+    weight: float,
+) -> tuple[Tensor, Tensor]:
+    """The batch's steering and collision targets ``weight`` of the way from the labels
+    to the teachers' mean prediction on the same input ``x`` (collision as a soft label,
+    the mean probability)."""
+    if not teachers or weight <= 0:
+        return steering_rad, collision
+    outs = [t(x) for t in teachers]
+    steer = torch.stack([o[0][:, 0] for o in outs]).mean(0)
+    prob = torch.stack([o[1][:, 0] for o in outs]).mean(0)
+    return (
+        torch.lerp(steering_rad, steer.to(steering_rad.dtype), weight),
+        torch.lerp(collision, prob.to(collision.dtype), weight),
+    )
+
+
 def _l2_penalty(model: DroNetSPP) -> Tensor:
     total = torch.zeros(())
     for block in model.blocks:
@@ -270,6 +302,7 @@ def train(
     resume: TrainState | None = None,
     init_state: dict[str, Tensor] | None = None,
     init_road_pose_head: dict[str, Tensor] | None = None,
+    teachers: Sequence[nn.Module] = (),
 ) -> tuple[DroNetSPP, TrainHistory]:
     """Train; returns the model (eval mode, contiguous) and its history.
 
@@ -283,6 +316,13 @@ def train(
     state ``on_checkpoint`` was given; a source must then continue where it stood
     (its first ``state.pool_frames_seen`` frames already taken).
     """
+    if (cfg.teacher_weight > 0) != bool(teachers):
+        raise ConfigError(
+            f"teacher_weight {cfg.teacher_weight} with {len(teachers)} teacher(s): "
+            "distillation needs both a weight above 0 and at least one teacher"
+        )
+    for t in teachers:
+        t.eval()
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     rng = np.random.default_rng(cfg.seed)
@@ -378,8 +418,15 @@ def train(
             xt = torch.from_numpy(batch.x).contiguous(memory_format=torch.channels_last)
             f = model.dropout(model.features(xt))
             steer, logit = model.heads(f)
-            l_mse = hard_mined_mse(steer[:, 0], torch.from_numpy(batch.steering_rad), k_mse)
-            l_bce = hard_mined_bce(logit[:, 0], torch.from_numpy(batch.collision), k_bce)
+            y_steer, y_coll = distilled_targets(
+                teachers,
+                xt,
+                torch.from_numpy(batch.steering_rad),
+                torch.from_numpy(batch.collision),
+                cfg.teacher_weight,
+            )
+            l_mse = hard_mined_mse(steer[:, 0], y_steer, k_mse)
+            l_bce = hard_mined_bce(logit[:, 0], y_coll, k_bce)
             loss = l_mse + beta * l_bce + cfg.l2 * _l2_penalty(model)
             l_pose = torch.zeros(())
             if head is not None and batch.road_pose is not None:

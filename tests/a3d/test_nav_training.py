@@ -17,6 +17,7 @@ from a3d.nav.metrics import accuracy, explained_variance, f1_score, nav_metrics,
 from a3d.nav.stream import FramePool
 from a3d.nav.training import (
     TrainConfig,
+    distilled_targets,
     dronet_beta,
     dronet_k,
     hard_mined_bce,
@@ -430,3 +431,48 @@ def test_a_fine_tuning_round_goes_on_with_the_road_pose_head_trained_before(
     (tmp_path / ROAD_POSE_HEAD_NAME).write_bytes(b"not a head")
     with pytest.raises(ConfigError, match="cannot be read"):
         load_road_pose_head(tmp_path)
+
+
+class ConstantTeacher(torch.nn.Module):
+    """A stand-in for a trained model: the same answer for every frame."""
+
+    def __init__(self, steering_rad: float, collision_prob: float) -> None:
+        super().__init__()
+        self.answer = (steering_rad, collision_prob)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        ones = torch.ones(x.shape[0], 1)
+        return ones * self.answer[0], ones * self.answer[1]
+
+
+def test_distilled_targets_move_the_labels_to_the_teachers_mean() -> None:
+    x = torch.zeros(2, 1, 112, 112)
+    steer, coll = torch.tensor([0.0, 0.4]), torch.tensor([0.0, 1.0])
+    teachers = [ConstantTeacher(0.2, 0.0), ConstantTeacher(0.6, 1.0)]  # mean 0.4, 0.5
+    s, c = distilled_targets(teachers, x, steer, coll, 0.5)
+    assert torch.allclose(s, torch.tensor([0.2, 0.4])) and torch.allclose(
+        c, torch.tensor([0.25, 0.75])
+    )
+    s, c = distilled_targets(teachers, x, steer, coll, 1.0)
+    assert torch.allclose(s, torch.tensor([0.4, 0.4])) and torch.allclose(
+        c, torch.tensor([0.5, 0.5])
+    )
+    assert distilled_targets([], x, steer, coll, 1.0)[0] is steer  # no teacher: the labels
+
+
+def test_a_student_learns_its_teachers_answer_instead_of_the_labels() -> None:
+    d = synthetic(64)
+    cfg = tiny(epochs=1, steps_per_epoch=40, batch_size=16, lr=3e-3, hard_mining=False)
+    teacher = ConstantTeacher(0.6, 0.9)  # the labels: uniform over +-0.8 rad, mean ~0
+    student, _ = train(replace(cfg, teacher_weight=1.0), d, teachers=[teacher])
+    plain, _ = train(cfg, d)
+    x = torch.from_numpy(
+        make_batch(d, np.arange(32), 112, np.random.default_rng(0), AugmentConfig()).x
+    )
+    with torch.no_grad():
+        taught, alone = student(x)[0].mean().item(), plain(x)[0].mean().item()
+    assert abs(taught - 0.6) < abs(alone - 0.6) - 0.2  # pulled towards the teacher
+    with pytest.raises(ConfigError, match="teacher"):
+        train(replace(cfg, teacher_weight=1.0), d)  # a weight without a teacher
+    with pytest.raises(ConfigError, match="teacher"):
+        train(cfg, d, teachers=[teacher])  # a teacher with weight 0

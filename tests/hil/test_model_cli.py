@@ -90,6 +90,27 @@ def test_train_on_frames_rendered_as_training_goes(tmp_path: Path) -> None:
     assert [r["round"] for r in info["recipe"]["rounds"]] == [0]
 
 
+def test_a_student_is_trained_on_its_teachers_and_names_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "student"
+    shipped = str(default_weights_dir())
+    argv = ["model", "train", "--out", str(out), "--preset", "scratch", "--rounds", "0"]
+    argv += ["--train-routes", "1", "--curvy-routes", "1", "--val-routes", "1"]
+    argv += ["--val-frames", "8", "--pool-size", "16", "--pool-refresh", "2", "--epochs", "1"]
+    argv += ["--steps-per-epoch", "2", "--batch-size", "8", "--threads", "1", "--quiet"]
+    assert main([*argv, "--teacher", shipped, "--teacher", shipped, "--teacher-weight", "0.7"]) == 0
+    assert "targets 0.7 of the way to 2 teachers' mean" in capsys.readouterr().out
+    recipe = load_weight_set(out).manifest["info"]["recipe"]
+    assert recipe["first"]["teacher_weight"] == recipe["finetune"]["teacher_weight"] == 0.7
+    sha = load_weight_set().manifest["files"]["dronet_spp.state.pt"]["sha256"]
+    assert [t["state_sha256"] for t in recipe["teachers"]] == [sha, sha]
+    assert main([*argv, "--teacher-weight", "0.5"]) == 2  # no teacher to weigh
+    assert "--teacher-weight needs at least one --teacher" in capsys.readouterr().err
+    assert main([*argv, "--teacher", str(tmp_path)]) == 2  # not a weight set
+    assert "model manifest" in capsys.readouterr().err  # named before any frame renders
+
+
 @pytest.mark.slow
 def test_the_short_recipe_flies_a_dagger_round_and_resumes(tmp_path: Path) -> None:
     """Round 0, one virtual flight of its weights, a DAgger round on where it went."""
