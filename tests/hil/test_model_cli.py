@@ -74,41 +74,42 @@ def test_eval_renders_held_out_frames_on_the_fly(capsys: pytest.CaptureFixture[s
         assert sum(b["n"] for b in bins) == 6 and bins[0]["lo_rad"] == 0.0
 
 
-def test_train_on_frames_rendered_as_training_goes(tmp_path: Path) -> None:
+def test_train_on_frames_rendered_as_training_goes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The scratch recipe's round 0, here distilling two teachers into the labels."""
     out = tmp_path / "model"
     argv = ["model", "train", "--out", str(out), "--preset", "scratch"]
     argv += ["--train-routes", "1", "--curvy-routes", "1"]
     argv += ["--val-routes", "1", "--val-frames", "8", "--pool-size", "16"]
     argv += ["--pool-refresh", "2", "--epochs", "1", "--steps-per-epoch", "3"]
     argv += ["--batch-size", "8", "--threads", "1", "--rounds", "0", "--quiet"]
-    assert main(argv) == 0
+    shipped = str(default_weights_dir())
+    assert main([*argv, "--teacher", shipped, "--teacher", shipped, "--teacher-weight", "0.7"]) == 0
     info = load_weight_set(out).manifest["info"]
     assert info["train_frames"] == 16 + 3 * 2  # the pool, then two fresh frames a step
     assert info["val_frames"] == 8
     assert "rendered on the fly from 2 routes" in info["train_source"]
     assert (out / "round-0" / "checkpoint.pt").is_file()
     assert [r["round"] for r in info["recipe"]["rounds"]] == [0]
-
-
-def test_a_student_is_trained_on_its_teachers_and_names_them(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    out = tmp_path / "student"
-    shipped = str(default_weights_dir())
-    argv = ["model", "train", "--out", str(out), "--preset", "scratch", "--rounds", "0"]
-    argv += ["--train-routes", "1", "--curvy-routes", "1", "--val-routes", "1"]
-    argv += ["--val-frames", "8", "--pool-size", "16", "--pool-refresh", "2", "--epochs", "1"]
-    argv += ["--steps-per-epoch", "2", "--batch-size", "8", "--threads", "1", "--quiet"]
-    assert main([*argv, "--teacher", shipped, "--teacher", shipped, "--teacher-weight", "0.7"]) == 0
     assert "targets 0.7 of the way to 2 teachers' mean" in capsys.readouterr().out
-    recipe = load_weight_set(out).manifest["info"]["recipe"]
+    recipe = info["recipe"]
     assert recipe["first"]["teacher_weight"] == recipe["finetune"]["teacher_weight"] == 0.7
     sha = load_weight_set().manifest["files"]["dronet_spp.state.pt"]["sha256"]
     assert [t["state_sha256"] for t in recipe["teachers"]] == [sha, sha]
+
+
+def test_teachers_are_checked_before_any_frame_renders(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["model", "train", "--out", str(tmp_path / "m"), "--preset", "scratch", "--quiet"]
     assert main([*argv, "--teacher-weight", "0.5"]) == 2  # no teacher to weigh
     assert "--teacher-weight needs at least one --teacher" in capsys.readouterr().err
-    assert main([*argv, "--teacher", str(tmp_path)]) == 2  # not a weight set
-    assert "model manifest" in capsys.readouterr().err  # named before any frame renders
+    assert main([*argv, "--teacher", str(tmp_path)]) == 2  # a folder, not a weight set
+    assert "model manifest" in capsys.readouterr().err
+    shipped = str(default_weights_dir())
+    assert main([*argv, "--teacher", shipped, "--data", str(tmp_path)]) == 2
+    assert "not --data" in capsys.readouterr().err
 
 
 @pytest.mark.slow
