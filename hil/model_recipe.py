@@ -37,6 +37,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from a3d.errors import ConfigError
 from a3d.nav.artifacts import MANIFEST_NAME, load_model, load_weight_set, write_manifest
 from a3d.nav.checkpoint import load_road_pose_head, save_road_pose_head
 from a3d.nav.curves import CURVE_PNG, STEPS_CSV, plot, read_csv, write_csv
@@ -77,8 +78,6 @@ class Recipe:
 
     def check_start(self, from_weights: Path | None) -> None:
         """Raise ConfigError if round 0 cannot start this way (before any work is done)."""
-        from a3d.errors import ConfigError
-
         if from_weights is None and self.fine_tunes is not None:
             raise ConfigError(
                 f"this recipe fine-tunes a weight set; give {self.fine_tunes} "
@@ -214,9 +213,16 @@ def train_round(
 
     cfg = _round_config(recipe, k, threads, seed)
     state: TrainState | None = None
-    extra: dict[str, Any] = {}
+    teachers = [teacher_record(t)["state_sha256"] for t in recipe.teachers]
+    extra: dict[str, Any] = {"teachers": teachers}
     if resume and (out / CHECKPOINT_NAME).is_file():
         state, extra = load_checkpoint(out)
+        if extra.get("teachers", []) != teachers:
+            raise ConfigError(
+                f"{out / CHECKPOINT_NAME} was trained with {len(extra.get('teachers', []))} "
+                f"teacher(s) other than the {len(teachers)} given: resume with the same "
+                "--teacher weight sets"
+            )
     sample = replace(recipe.sample, visited_frac=recipe.visited_frac if visited else 0.0)
     source = RenderedFrames(
         routes,

@@ -97,6 +97,9 @@ def test_train_on_frames_rendered_as_training_goes(
     assert recipe["first"]["teacher_weight"] == recipe["finetune"]["teacher_weight"] == 0.7
     sha = load_weight_set().manifest["files"]["dronet_spp.state.pt"]["sha256"]
     assert [t["state_sha256"] for t in recipe["teachers"]] == [sha, sha]
+    (out / "round-0" / "manifest.json").unlink()  # as if killed before the round's end
+    assert main([*argv, "--resume"]) == 2  # without its teachers
+    assert "resume with the same --teacher weight sets" in capsys.readouterr().err
 
 
 def test_teachers_are_checked_before_any_frame_renders(
