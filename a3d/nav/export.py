@@ -54,7 +54,8 @@ def state_dict_bytes(model: DroNetSPP) -> bytes:
     return buf.getvalue()
 
 
-def torchscript_bytes(model: DroNetSPP) -> bytes:
+def torchscript_bytes(model: nn.Module) -> bytes:
+    """``model`` (a DroNetSPP, or any module with its inputs and outputs) scripted."""
     buf = io.BytesIO()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
@@ -64,7 +65,13 @@ def torchscript_bytes(model: DroNetSPP) -> bytes:
 
 
 def onnx_bytes(model: DroNetSPP, resolution_px: int) -> bytes:
-    fixed = FixedSizeDroNet(model, resolution_px).eval()
+    return fixed_onnx_bytes(FixedSizeDroNet(model, resolution_px), resolution_px)
+
+
+def fixed_onnx_bytes(fixed: nn.Module, resolution_px: int) -> bytes:
+    """A static-shape graph of ``fixed``, a module for ``resolution_px`` inputs only
+    (its SPP windows spelled out, :class:`FixedSizeDroNet`)."""
+    fixed = fixed.eval()
     example = torch.zeros(1, 1, resolution_px, resolution_px)
     buf = io.BytesIO()
     with warnings.catch_warnings():
