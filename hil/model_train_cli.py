@@ -157,7 +157,7 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         type=FRACTION,
         default=None,
         help="share of the teachers' mean prediction in the steering and collision "
-        "targets, in every round (default with --teacher: 1, the teachers alone)",
+        "targets, in every round (default: 1 with --teacher, the teachers alone)",
     )
     tr.add_argument("--resume", action="store_true", help="go on from the checkpoints in --out")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -15,7 +15,6 @@ import asyncio
 import contextlib
 import logging
 import os
-import socket
 import tty
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -284,10 +283,3 @@ def make_link(spec: LinkSpec, src_system: int, src_component: int) -> Link:
     if spec.kind == "pty":
         return PtyLink(spec, src_system, src_component)
     raise ConfigError(f"link {spec.name}: unknown kind {spec.kind!r}")
-
-
-def free_port(kind: int = socket.SOCK_DGRAM) -> int:
-    """A port free right now on loopback (for tests and multi-instance runs)."""
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])

@@ -20,7 +20,7 @@ from pathlib import Path
 from types import TracebackType
 
 from a3d.errors import A3DError
-from hil.autopilot.links import free_port
+from hil.scenario.processes import free_port
 
 READY = "a3d hil autopilot ready:"
 
@@ -36,8 +36,10 @@ class MockAutopilotProcess:
     ) -> None:
         import socket
 
-        self.offboard_port = free_port()
-        self.gcs_port = free_port() if gcs else 0
+        # The mock's own UDP ports are handed out too: with 0 the kernel could give it
+        # the port another mock sends to before that port's listener binds it.
+        self.offboard_port = free_port(socket.SOCK_DGRAM)
+        self.gcs_port = free_port(socket.SOCK_DGRAM) if gcs else 0
         self.pose_endpoint = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
         self.control_endpoint = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
         self.args = [
@@ -46,11 +48,11 @@ class MockAutopilotProcess:
             "--offboard-port",
             str(self.offboard_port),
             "--offboard-local-port",
-            "0",
+            str(free_port(socket.SOCK_DGRAM)),
             "--gcs-port",
             str(self.gcs_port),
             "--gcs-local-port",
-            "0",
+            str(free_port(socket.SOCK_DGRAM)) if gcs else "0",
             "--pose-endpoint",
             self.pose_endpoint,
             "--control-endpoint",

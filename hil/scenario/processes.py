@@ -40,12 +40,23 @@ def _die_with_parent() -> None:  # runs in the child between fork and exec
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
+# (kind, port) pairs this process handed out: nobody holds a port between its hand-out
+# and the bind of whoever it is for, so the kernel may offer it again meanwhile.
+_HANDED_OUT: set[tuple[int, int]] = set()
+
+
 def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    """A port on loopback that is free now (the kernel picks it)."""
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
+    """A port on loopback that is free now (the kernel picks it) and that this process
+    has not handed out before: two parts given "free" ports in a row must not get the
+    same one (seen as EADDRINUSE when two mock autopilots started side by side)."""
+    for _ in range(100):
+        with socket.socket(socket.AF_INET, kind) as s:
+            s.bind(("127.0.0.1", 0))
+            port: int = s.getsockname()[1]
+        if (kind, port) not in _HANDED_OUT:
+            _HANDED_OUT.add((kind, port))
+            return port
+    raise A3DError("no loopback port left that this process has not handed out already")
 
 
 def a3d_command(*args: str) -> list[str]:

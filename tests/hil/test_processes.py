@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -10,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.scenario.processes import ProcessFailed, ProcessGroup, wait_until
+from hil.scenario.processes import ProcessFailed, ProcessGroup, free_port, wait_until
 from tests.hil.proc_state import alive
 
 PY = sys.executable
@@ -56,3 +57,11 @@ def test_children_die_with_a_killed_runner(tmp_path: Path) -> None:
     while alive(child) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not alive(child), "the child outlived its SIGKILLed runner"
+
+
+def test_free_ports_are_never_handed_out_twice() -> None:
+    """Between a hand-out and its user's bind nobody holds the port, so the kernel may
+    offer it again: two parts must still not be given the same one."""
+    for kind in (socket.SOCK_STREAM, socket.SOCK_DGRAM):
+        ports = [free_port(kind) for _ in range(300)]
+        assert len(set(ports)) == len(ports)
