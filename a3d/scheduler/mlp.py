@@ -8,9 +8,13 @@ it expects as input::
     encoding    "eie" | "raw"         (a3d.scheduler.observation)
     encoder_version  int
     meta_json   JSON text: algorithm, reward, seed, timesteps, training traces ...
+    baseline_cores_upper float64 (k,), baseline_actions int64 (k,), baseline_margin
+                float64 ()      (optional: a :class:`~a3d.scheduler.baseline.CoresBaseline`)
 
 The action is the argmax of the last layer (a categorical policy's mode, or the greedy
-action of a Q-network): the deterministic action SB3 returns for the same state.
+action of a Q-network): the deterministic action SB3 returns for the same state. With a
+baseline, the policy keeps its edge-cores band's action unless the argmax's output beats
+that action's by more than the margin.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import numpy.typing as npt
 
 from a3d.errors import ConfigError
 from a3d.scheduler.actions import ACTIONS, N_ACTIONS, Action
+from a3d.scheduler.baseline import CoresBaseline
 from a3d.scheduler.observation import (
     ENCODER_VERSION,
     ENCODINGS,
@@ -50,6 +55,7 @@ class MLPPolicy:
         activation: Activation,
         encoding: Encoding,
         meta: Mapping[str, Any] | None = None,
+        baseline: CoresBaseline | None = None,
     ) -> None:
         if not layers:
             raise ConfigError(f"policy {name!r} has no layers")
@@ -77,6 +83,7 @@ class MLPPolicy:
         self.activation: Activation = activation
         self.encoding: Encoding = encoding
         self.meta: dict[str, Any] = dict(meta or {})
+        self.baseline = baseline
         self._ws = ws
         self._bs = bs
         self._act = np.tanh if activation == "tanh" else _relu
@@ -95,7 +102,10 @@ class MLPPolicy:
         # Rebuilt from its layers: pickling would copy the layer buffers apart from the
         # views into them that act_index writes through, and a policy sent to a worker
         # process would then read stale inputs (every decision garbage).
-        return (type(self), (self.name, self.layers, self.activation, self.encoding, self.meta))
+        return (
+            type(self),
+            (self.name, self.layers, self.activation, self.encoding, self.meta, self.baseline),
+        )
 
     @property
     def layers(self) -> list[Layer]:
@@ -115,17 +125,37 @@ class MLPPolicy:
         """The action of one encoded observation, computed in place (the bias folded into
         the weights: equal to :meth:`outputs` up to float rounding)."""
         if x.ndim != 1 or x.dtype != np.float32:
-            return int(np.argmax(self.outputs(x)))
+            x = np.asarray(x, dtype=np.float32).reshape(OBS_DIM)
         self._in[0][:-1] = x
         last = len(self._wa) - 1
         for i, (wa, h, out) in enumerate(zip(self._wa, self._in, self._out, strict=True)):
             np.dot(h, wa, out=out)
             if i < last:
                 self._act(out, out=out)
-        return int(self._out[-1].argmax())
+        q = self._out[-1]
+        a = int(q.argmax())
+        base = self.baseline
+        if base is not None:
+            b = base.band_action(x)
+            if not q[a] - q[b] > base.margin:
+                return b
+        return a
 
     def act_batch(self, x: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
-        return np.argmax(self.outputs(x), axis=-1)
+        q = self.outputs(x)
+        a = np.argmax(q, axis=-1)
+        base = self.baseline
+        if base is None:
+            return a
+        b = base.band_actions(x)
+        rows = np.arange(q.shape[0])
+        return np.where(q[rows, a] - q[rows, b] > base.margin, a, b)
+
+    def with_baseline(self, baseline: CoresBaseline | None) -> MLPPolicy:
+        """The same network with another (or no) baseline."""
+        return MLPPolicy(
+            self.name, self.layers, self.activation, self.encoding, self.meta, baseline
+        )
 
     def act(self, observation: SchedulerObservation) -> Action:
         return ACTIONS[self.act_index(encode(observation, self.encoding))]
@@ -139,6 +169,10 @@ class MLPPolicy:
         arrays["encoding"] = np.array(self.encoding)
         arrays["encoder_version"] = np.array(ENCODER_VERSION)
         arrays["meta_json"] = np.array(json.dumps(self.meta, sort_keys=True))
+        if self.baseline is not None:
+            arrays["baseline_cores_upper"] = np.array(self.baseline.cores_upper)
+            arrays["baseline_actions"] = np.array(self.baseline.actions, dtype=np.int64)
+            arrays["baseline_margin"] = np.array(self.baseline.margin)
         with Path(path).open("wb") as f:
             np.savez_compressed(f, **arrays)
 
@@ -169,7 +203,17 @@ class MLPPolicy:
         while f"layer{len(layers)}_w" in z:
             i = len(layers)
             layers.append((z[f"layer{i}_w"], z[f"layer{i}_b"]))
-        return cls(name, layers, activation, encoding, meta)  # type: ignore[arg-type]
+        baseline = None
+        if "baseline_actions" in z:
+            try:
+                baseline = CoresBaseline(
+                    tuple(float(c) for c in z["baseline_cores_upper"]),
+                    tuple(int(a) for a in z["baseline_actions"]),
+                    float(z["baseline_margin"]),
+                )
+            except (KeyError, ConfigError) as exc:
+                raise ConfigError(f"{origin}: bad cores baseline: {exc}") from None
+        return cls(name, layers, activation, encoding, meta, baseline)  # type: ignore[arg-type]
 
 
 def _relu(

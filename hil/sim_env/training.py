@@ -116,14 +116,15 @@ class TrainConfig:
 
 
 def validation_traces(n: int = 8, duration_s: float = 300.0) -> list[BandwidthTrace]:
-    """Synthetic traces for the training-time validation curve (not the eval set)."""
+    """Synthetic traces for the training-time validation curve (not the eval set), link
+    scales log-uniform from a nearly dead link (0.03) to a rich one (2.5)."""
     m = load_model()
     rng = np.random.default_rng(VALIDATION_SEED_BASE)
     return [
         m.generate(
             VALIDATION_SEED_BASE + i,
             duration_s,
-            float(math.exp(rng.uniform(math.log(0.2), math.log(2.5)))),
+            float(math.exp(rng.uniform(math.log(0.03), math.log(2.5)))),
             name=f"val_{i}",
         )
         for i in range(n)
@@ -255,7 +256,7 @@ def train(
         final_val_qon=final_val,
         config=asdict(cfg),
     )
-    pol = MLPPolicy(cfg.variant, pol.layers, pol.activation, pol.encoding, summary)
+    pol = MLPPolicy(cfg.variant, pol.layers, pol.activation, pol.encoding, summary, pol.baseline)
     pol.save(out_dir / "policy.npz")
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     log.info("%s: %.0f s (%.0f s CPU), validation QoN %.3f", cfg.variant, wall, cpu, final_val)

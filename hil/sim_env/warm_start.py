@@ -13,6 +13,14 @@ Then rounds of DAgger: the drone flies the fitted policy (with some oracle and r
 windows), the windows it reaches are labelled and added, and the network is refitted, so
 that it learns the states its own choices lead to.
 
+After every fit the policy gets a :class:`~a3d.scheduler.baseline.CoresBaseline` from
+all labels so far (per band of edge cores, the best action on average) and the margin
+of :data:`MARGINS` that scores best on the validation scenarios: the network only
+overrides its band's action where it predicts more than that margin of gain (margin 0 is
+the plain network, ``inf`` the baseline alone). The network's reward levels are fitted
+to the training flights and do not carry over to others (docs/scheduler.md), so how far
+to trust its departures is measured, not assumed.
+
 The network is the paper's actor, [128, 128] with tanh, exported to the numpy runtime
 (:class:`a3d.scheduler.mlp.MLPPolicy`: the argmax of the last layer).
 """
@@ -29,6 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from a3d.scheduler.actions import N_ACTIONS
+from a3d.scheduler.baseline import fit_baseline
 from a3d.scheduler.mlp import Layer, MLPPolicy
 from a3d.scheduler.observation import OBS_DIM, Encoding
 from hil.sim_env.labels import Behaviour, WindowLabels, collect_parallel
@@ -45,6 +54,8 @@ Target = Literal["qon", "latency"]
 #: Who flies the warm start's first labelled round: the oracle in half the windows and a
 #: random action in a fifth, so the labels cover the states both reach.
 FIRST_ROUND_BEHAVIOUR = Behaviour(oracle=0.5, random=0.2)
+#: The margins (reward units: QoN) the recipe chooses from after every fit.
+MARGINS: tuple[float, ...] = (0.0, 0.005, 0.01, 0.02, 0.04, 0.08, math.inf)
 
 
 @dataclass(frozen=True)
@@ -146,6 +157,22 @@ def fit(
     return MLPPolicy(name, layers, "tanh", encoding, meta), stats
 
 
+def choose_margin(
+    pol: MLPPolicy,
+    labels: WindowLabels,
+    target: Target,
+    validate: Callable[[MLPPolicy], float],
+    margins: Sequence[float] = MARGINS,
+) -> tuple[MLPPolicy, dict[float, float]]:
+    """The policy with the cores baseline of ``labels`` and the margin whose validation
+    score is highest (on a tie the larger: fewer departures from the baseline), and the
+    score of every margin."""
+    base = fit_baseline(targets(labels, target), labels.cores, 0.0)
+    scores = {m: validate(pol.with_baseline(base.with_margin(m))) for m in margins}
+    best = max(margins, key=lambda m: (scores[m], m))
+    return pol.with_baseline(base.with_margin(best)), scores
+
+
 def train_from_oracle(
     cfg: TrainConfig,
     encoding: Encoding,
@@ -167,6 +194,7 @@ def train_from_oracle(
     parts: list[WindowLabels] = []
     pol: MLPPolicy | None = None
     stats: dict[str, float] = {}
+    scores: dict[float, float] = {}
     for rnd in range(cfg.dagger_rounds + 1):
         if pol is None:
             behaviour, episodes = FIRST_ROUND_BEHAVIOUR, cfg.label_episodes
@@ -180,16 +208,36 @@ def train_from_oracle(
         labels = WindowLabels.concat(parts)
         if on_steps is not None:
             on_steps(labels.n)
-        pol, stats = fit(labels, encoding, fc, cfg.variant, meta)
+        net, stats = fit(labels, encoding, fc, cfg.variant, meta)
+        # validation scores QoN: only a QoN-trained network's trust is chosen by it (the
+        # latency variant keeps its plain argmax, margin 0)
+        pol, scores = choose_margin(
+            net, labels, reward, validate, MARGINS if reward == "qon" else (0.0,)
+        )
+        assert pol.baseline is not None
         row = {
             "round": rnd,
             "timesteps": labels.n,
             "wall_s": round(time.monotonic() - t0, 2),
             "val_regret": stats["val_regret"],
-            "val_qon": validate(pol),
+            "val_qon": scores[pol.baseline.margin],
+            "val_qon_network": scores[0.0],
+            "val_qon_baseline": scores.get(math.inf, math.nan),
+            "margin": pol.baseline.margin,
         }
         rows.append(row)
         if progress:
             progress(row)
-    assert pol is not None
-    return pol, rows, {"timesteps": int(rows[-1]["timesteps"]), "fit": stats}
+    assert pol is not None and pol.baseline is not None
+    extra = {
+        "timesteps": int(rows[-1]["timesteps"]),
+        "fit": stats,
+        "baseline": {
+            "cores_upper": [str(c) for c in pol.baseline.cores_upper],  # JSON has no inf
+            "actions": list(pol.baseline.actions),
+            "margin": str(pol.baseline.margin),
+            # the last round's validation QoN of every margin the recipe chose from
+            "validation_qon": {str(m): v for m, v in scores.items()},
+        },
+    }
+    return pol, rows, extra

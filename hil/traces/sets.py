@@ -33,8 +33,10 @@ HELDOUT_LEVELS: tuple[tuple[str, float], ...] = (
 )
 HELDOUT_PER_LEVEL = 2
 HELDOUT_DURATION_S = 300.0
-# Training scales are log-uniform in this range, wider than the held-out levels.
-TRAIN_SCALE_RANGE = (0.15, 3.0)
+# Training scales are log-uniform in this range, wider than the held-out levels: down
+# to links of a few tens of kbit/s (a drone at the edge of WiFi range), where offloading
+# 448 px loses to computing on board; a policy never shown them cannot learn that.
+TRAIN_SCALE_RANGE = (0.02, 3.0)
 TRAIN_DURATION_S = 600.0
 
 
@@ -77,8 +79,9 @@ def heldout_traces(model: MarkovTraceModel | None = None) -> list[BandwidthTrace
     return out
 
 
-# Each real training trace at these link scales: a poorer, the same and a richer link
-REAL_TRAIN_SCALES: tuple[float, ...] = (0.5, 1.0, 2.0)
+# Each real training trace at these link scales: a nearly dead link (~0.06 Mbit/s on
+# average), a poorer, the same and a richer one
+REAL_TRAIN_SCALES: tuple[float, ...] = (0.05, 0.5, 1.0, 2.0)
 
 
 def training_mixture(

@@ -84,9 +84,19 @@ def test_oracle_recipe_learns_from_labels_and_dagger(
     cfg = TrainConfig("a3d", label_episodes=3, dagger_rounds=1, dagger_episodes=2, workers=1)
     summary = train(cfg, table, training_traces(2), tmp_path)
     lines = (tmp_path / "curve.csv").read_text().splitlines()
-    assert lines[0] == "round,timesteps,wall_s,val_regret,val_qon" and len(lines) == 3
+    assert lines[0] == (
+        "round,timesteps,wall_s,val_regret,val_qon,val_qon_network,val_qon_baseline,margin"
+    )
+    assert len(lines) == 3
     steps = round(100.0 / 5.0)
     assert summary["timesteps"] == (3 + 2) * steps  # every labelled window is one row
     pol = MLPPolicy.load(tmp_path / "policy.npz")
     assert pol.meta["algorithm"] == "ORACLE" and pol.encoding == "eie"
     assert [w.shape[1] for w, _ in pol.layers] == [128, 128, 12]
+    # the saved policy carries the cores baseline and the margin the recipe chose, and
+    # that margin scored best on the validation scenarios
+    assert pol.baseline is not None
+    scores = {float(m): q for m, q in summary["baseline"]["validation_qon"].items()}
+    assert pol.baseline.margin in scores
+    assert scores[pol.baseline.margin] == max(scores.values())
+    assert summary["final_val_qon"] == pytest.approx(scores[pol.baseline.margin])
