@@ -92,8 +92,8 @@ def test_shipped_fit_matches_its_data(tmp_path: Path) -> None:
     assert refit["samples"] == shipped.samples == int(m.group(1))
     b, f, _ = script.read_csv(data)
     # More bandwidth, more offloading, on average over the sweep (by how much is the
-    # policy's: 0.90 -> 0.94 for the policy of model v3, which offloads 448 px at JPEG
-    # 60 in most windows even at 0.25 Mbit/s)
+    # policy's: 0.659 -> 0.663 for the policy of 2026-12-24, whose offloading follows
+    # the edge cores and hardly the bandwidth of this grid)
     lo = np.mean([fi for bi, fi in zip(b, f, strict=True) if bi <= 0.5])
     hi = np.mean([fi for bi, fi in zip(b, f, strict=True) if bi >= 8])
     assert hi > lo
