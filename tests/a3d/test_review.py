@@ -243,16 +243,25 @@ def test_no_viewer_anywhere_is_a_one_line_error(tmp_path: Path) -> None:
     assert "no Rerun viewer next to" in res.stderr and "pip install rerun-sdk==" in res.stderr
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+def _free_port_pair() -> int:
+    """A port P with P + 1 free too (`review --web` serves the recording on --port + 1):
+    an ephemeral port's neighbour may belong to another process on a busy machine."""
+    for _ in range(100):
+        with socket.socket() as a, socket.socket() as b:
+            a.bind(("127.0.0.1", 0))
+            port = int(a.getsockname()[1])
+            try:
+                b.bind(("127.0.0.1", port + 1))
+            except (OSError, OverflowError):  # taken, or past 65535
+                continue
+            return port
+    raise AssertionError("no two adjacent free ports on 127.0.0.1")
 
 
 def test_web_serves_the_recording_to_a_browser_and_stops_cleanly(tmp_path: Path) -> None:
     log = tmp_path / "flight.mcap"
     _flight(log, frames=False)
-    port = _free_port()
+    port = _free_port_pair()
     proc = subprocess.Popen(
         [sys.executable, "-m", "a3d.cli", "review", str(log), "--web", "--port", str(port)],
         stdout=subprocess.PIPE,
