@@ -1,10 +1,9 @@
-"""Kernel-enforced shares: two drones with different quotas see proportionally different
-inference times. The allocator itself picks the quotas from the drones' bandwidths.
+"""Kernel-enforced shares: two drones with different quotas are served in proportion to
+them. The allocator itself picks the quotas from the drones' bandwidths.
 
 Robust to a shared, noisy machine: each drone's CPU use is checked against its quota (the
-kernel caps it; noise can only lower it), the served-request ratio is compared with the
-quota ratio within a wide tolerance, and the slow drone's inferences must take at least
-proportionally longer.
+kernel caps it; noise can only lower it) and the served-request ratio is compared with the
+quota ratio within a wide tolerance.
 """
 
 from __future__ import annotations
@@ -69,9 +68,9 @@ def test_two_drones_with_different_quotas(tmp_path: Path) -> None:
 
                 await asyncio.wait_for(asyncio.gather(until_told(slow), until_told(fast)), 60)
 
-                async def stream(c: OffloadClient) -> tuple[int, float, float]:
-                    """Back-to-back requests: count, mean inference s, CPU s / wall s."""
-                    n, infer_ns, cpu_ns = 0, 0, 0
+                async def stream(c: OffloadClient) -> tuple[int, float]:
+                    """Back-to-back requests: count, inference CPU s / wall s."""
+                    n, cpu_ns = 0, 0
                     t_end = time.monotonic() + MEASURE_S
                     t0 = time.monotonic()
                     while time.monotonic() < t_end:
@@ -79,11 +78,10 @@ def test_two_drones_with_different_quotas(tmp_path: Path) -> None:
                         assert res.ok and res.reply is not None, res.detail
                         assert res.reply.allocation.enforced_cores == quota[c.config.drone_id]
                         n += 1
-                        infer_ns += res.reply.inference_time_ns
                         cpu_ns += res.reply.inference_cpu_time_ns
-                    return n, infer_ns / n / 1e9, cpu_ns / 1e9 / (time.monotonic() - t0)
+                    return n, cpu_ns / 1e9 / (time.monotonic() - t0)
 
-                (n_s, t_s, u_s), (n_f, t_f, u_f) = await asyncio.gather(stream(slow), stream(fast))
+                (n_s, u_s), (n_f, u_f) = await asyncio.gather(stream(slow), stream(fast))
             # The kernel caps each container at its quota (CPU time per wall time).
             assert u_s <= quota["slow"] * 1.2 + 0.02, (u_s, quota)
             assert u_f <= quota["fast"] * 1.2 + 0.02, (u_f, quota)
@@ -92,12 +90,11 @@ def test_two_drones_with_different_quotas(tmp_path: Path) -> None:
             ratio_quota = quota["fast"] / quota["slow"]
             ratio_served = n_f / n_s
             assert ratio_quota / 2 <= ratio_served <= ratio_quota * 2, (ratio_served, ratio_quota)
-            # The slow drone's inferences take at least proportionally longer. No upper bound:
-            # on a fast CPU one 448 px inference (~8 ms of CPU) is shorter than the slow share's
-            # 10 ms per 100 ms CFS period, so whether a throttle lands inside it is all or
-            # nothing, and the mean over ~40 inferences ranges over 4.5-8.6x (AMD EPYC).
-            ratio_time = t_s / t_f
-            assert ratio_time >= ratio_quota / 2, (ratio_time, ratio_quota, t_s, t_f)
+            # No check on the mean inference time: once one inference (2.6-8 ms of CPU on
+            # AMD EPYC) is shorter than the slow share's 10 ms per 100 ms CFS period, a
+            # throttle lands inside an inference or between two at random, so that mean's
+            # ratio ranged 1.8-8.6x for a 4x quota in fresh-clone CI runs. The kernel's
+            # share shows in the CPU caps and the served-request ratio above.
             assert n_f > n_s
 
     asyncio.run(run())
