@@ -58,6 +58,10 @@ def record_spec(text: str) -> tuple[str, str]:
     return name, CONNECT_ENDPOINT(endpoint)
 
 
+# Before take-off, how long the first offload may take (the virtual flight warms up alike).
+EDGE_WARMUP_S = 20.0
+
+
 @dataclass(frozen=True)
 class OnboardConfig:
     drone_id: str = field(
@@ -285,7 +289,7 @@ class OnboardConfig:
     )
     # Before take-off: how long the first offload may take.
     edge_warmup_s: float = field(
-        default=20.0,
+        default=EDGE_WARMUP_S,
         metadata=option(
             "before take-off, wait this long for a first offload (0: skip the warm-up)",
             type=NON_NEGATIVE_S,

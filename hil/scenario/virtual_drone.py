@@ -121,6 +121,7 @@ class VirtualDrone:
     command: Command = field(default_factory=Command)
     next_keeper_ns: int = 0
     next_frame_ns: int = 0
+    started_ns: int | None = None  # when offboard began (None: still warming up)
     ended_ns: int | None = None
 
     def __post_init__(self) -> None:
@@ -139,8 +140,22 @@ class VirtualDrone:
         )
 
     # -- start and end -----------------------------------------------------------------
+    def warm_up(self, t_ns: int, deadline_s: float) -> int:
+        """Before take-off, the app's edge warm-up (``OnboardApp._warm_up_edge``): one
+        offload of the first frame, waited for up to ``deadline_s``, so the bandwidth
+        estimate starts from a real transfer. Returns when offboard may begin."""
+        if deadline_s <= 0:
+            return t_ns
+        a = BANDWIDTH_PROBE_ACTION
+        view = edge_view(
+            self._render(_Frame(0, t_ns, self.pose())), a.resolution_px, a.jpeg_quality
+        )
+        r = self._send(t_ns, view.jpeg_bytes, a.resolution_px, 0.0, deadline_s)
+        return t_ns if r.status is None else t_ns + s_to_ns(r.waited_s)
+
     def start(self, t_ns: int) -> None:
         """Offboard begins (the app's start_offboard): the stream, the loop, the camera."""
+        self.started_ns = t_ns
         self.supervisor.start(t_ns, self.altitude_m)
         self._mode(t_ns, FM.FLIGHT_MODE_HOLD, FM.FLIGHT_MODE_OFFBOARD, COMMANDED)
         self.next_keeper_ns = t_ns

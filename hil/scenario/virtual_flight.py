@@ -52,6 +52,7 @@ from hil.scenario.world_view import ground_truth_world
 from hil.sim_camera import DEFAULT_RATE_HZ
 from hil.virtual_offload import TraceEdge
 from hil.world.route_io import load_route
+from onboard.app_config import EDGE_WARMUP_S
 from onboard.camera_faults import CAMERA_TIMEOUT_S
 from onboard.exit_codes import exit_code_for
 from onboard.flight.command_law import CommandLawConfig
@@ -101,41 +102,56 @@ def fly(drones: list[VirtualDrone], spec: FlightSpec) -> float:
     kills = sorted(((s_to_ns(after), part) for part, after in spec.kills), reverse=True)
     tau_ns = s_to_ns(TAU_S)
     t = 0
-    next_alloc = next_pose = next_state = 0
+    next_pose = next_state = 0
     epoch = 0
-    for d in drones:
-        d.start(0)
+
+    def allocate(t_ns: int) -> None:
+        nonlocal epoch
+        reported = [d.reported_mbit_s for d in drones]
+        for d, a in zip(drones, plan_round(ids, reported, rounds, epoch, t_ns), strict=True):
+            d.edge.cores = a.enforced_cores
+            d.scheduler.on_allocation(a.allocated_cores)
+            d.log.write("/edge/allocation", a)
+        epoch += 1
+
+    # The edge shares its cores as the drones connect; each app then warms the edge up
+    # before take-off and starts offboard once it has the answer (or the deadline
+    # passed). Its airframe waits at the start meanwhile, not yet watched.
+    allocate(0)
+    next_alloc = tau_ns
+    start_at = {d.name: d.warm_up(0, EDGE_WARMUP_S) for d in drones}
     while True:
-        active = [d for d in drones if not d.ended]
-        if not active:
+        waiting = [d for d in drones if d.started_ns is None and not d.ended]
+        active = [d for d in drones if d.started_ns is not None and not d.ended]
+        if not active and not waiting:
             return ns_to_s(t)
         t = min(
             [next_alloc, next_pose, next_state, kills[-1][0] if kills else NEVER]
             + [_drone_events(d) for d in active]
+            + [start_at[d.name] for d in waiting]
         )
-        for d in active:
+        for d in active + waiting:
             d.advance(t)
         while kills and kills[-1][0] <= t:
             _kill(drones, kills.pop()[1], t)
         if t >= next_alloc:  # the edge's allocation round, every tau
-            reported = [d.reported_mbit_s for d in drones]
-            for d, a in zip(drones, plan_round(ids, reported, rounds, epoch, t), strict=True):
-                d.edge.cores = a.enforced_cores
-                d.scheduler.on_allocation(a.allocated_cores)
-                d.log.write("/edge/allocation", a)
-            epoch += 1
+            allocate(t)
             next_alloc += tau_ns
+        for d in waiting:
+            if not d.ended and start_at[d.name] <= t:
+                d.start(t)
+                active.append(d)
         for d in active:
             _drone_step(d, t)
         if t >= next_state:
-            for d in active:
+            for d in active + waiting:
                 d.log.write("/vehicle/state", d.pose_msg(t))
             next_state += s_to_ns(1.0 / STATE_LOG_HZ)
         if t >= next_pose:
-            for d in active:
+            for d in active + waiting:
                 pose = d.pose_msg(t)
                 d.log.write("/sim/vehicle_pose", pose)
-                if d.monitor.on_pose(pose, t):
+                if d.started_ns is not None and d.monitor.on_pose(pose, t):
                     d.end(t, d.monitor.reason)
             next_pose += s_to_ns(1.0 / POSE_HZ)
 

@@ -55,6 +55,22 @@ def test_virtual_offload_flight(route_file: Path, tmp_path: Path) -> None:
     assert isinstance(d, msgs.NavDecision) and d.applied_time_ns >= d.ready_time_ns > 0
 
 
+def test_the_edge_is_warmed_up_before_take_off(route_file: Path, tmp_path: Path) -> None:
+    """As the onboard app does: one offload before offboard begins, so the scheduler's
+    first state already has a bandwidth estimate (training starts warm too)."""
+    s = _fly(route_file, tmp_path, "w", policy="local")
+    log = FlightLogReader(str(s["log_path"]))
+    first_sample = next(r.msg for r in log.messages("/link/sample"))
+    offboard = next(r.msg for r in log.messages("/vehicle/mode"))
+    state = next(r.msg for r in log.messages("/scheduler/state"))
+    assert isinstance(first_sample, msgs.LinkSample) and first_sample.outcome == "ok"
+    assert isinstance(offboard, msgs.FlightModeChange)
+    assert offboard.current == msgs.FlightMode.FLIGHT_MODE_OFFBOARD
+    assert 0 < first_sample.timestamp_ns <= offboard.timestamp_ns
+    assert isinstance(state, msgs.SchedulerState)
+    assert state.bandwidth_mbit_s == pytest.approx(first_sample.bandwidth_mbit_s)
+
+
 def spec_time(summary: dict[str, object]) -> float:
     spec = summary["spec"]
     assert isinstance(spec, dict)
