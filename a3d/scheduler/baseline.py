@@ -10,6 +10,12 @@ the training recipe picks the margin on the validation scenarios (``inf``: never
 the policy is then the best static action of each edge size, which still adapts to the
 allocator re-dividing the cores in flight).
 
+At take-off there is no previous window (its encoded resolution is 0, which no window
+gives): the network never saw such a state, since the numerical environment's episodes
+start after a warm-up window, so there the policy takes its band's action whatever the
+network says (in flight, the first window's override picked the edge at 1 core, where
+it times out).
+
 Pure numpy, no clock: the same rule on board, in virtual time and in the training
 environment.
 """
@@ -41,6 +47,8 @@ DEFAULT_CORES_UPPER: tuple[float, ...] = (
     math.inf,
 )
 CORES_COLUMN = FEATURE_NAMES.index("edge_cores")
+#: 0 in this column: no previous window (take-off), never in training.
+FIRST_WINDOW_COLUMN = FEATURE_NAMES.index("last_resolution")
 
 
 @dataclass(frozen=True)
@@ -106,4 +114,4 @@ def fit_baseline(
     return CoresBaseline(up, tuple(actions), margin)
 
 
-__all__ = ["DEFAULT_CORES_UPPER", "CoresBaseline", "fit_baseline"]
+__all__ = ["DEFAULT_CORES_UPPER", "FIRST_WINDOW_COLUMN", "CoresBaseline", "fit_baseline"]

@@ -14,7 +14,7 @@ it expects as input::
 The action is the argmax of the last layer (a categorical policy's mode, or the greedy
 action of a Q-network): the deterministic action SB3 returns for the same state. With a
 baseline, the policy keeps its edge-cores band's action unless the argmax's output beats
-that action's by more than the margin.
+that action's by more than the margin, and always at take-off (no previous window).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import numpy.typing as npt
 
 from a3d.errors import ConfigError
 from a3d.scheduler.actions import ACTIONS, N_ACTIONS, Action
-from a3d.scheduler.baseline import CoresBaseline
+from a3d.scheduler.baseline import FIRST_WINDOW_COLUMN, CoresBaseline
 from a3d.scheduler.observation import (
     ENCODER_VERSION,
     ENCODINGS,
@@ -137,7 +137,7 @@ class MLPPolicy:
         base = self.baseline
         if base is not None:
             b = base.band_action(x)
-            if not q[a] - q[b] > base.margin:
+            if not q[a] - q[b] > base.margin or x[FIRST_WINDOW_COLUMN] == 0.0:
                 return b
         return a
 
@@ -149,7 +149,8 @@ class MLPPolicy:
             return a
         b = base.band_actions(x)
         rows = np.arange(q.shape[0])
-        return np.where(q[rows, a] - q[rows, b] > base.margin, a, b)
+        override = (q[rows, a] - q[rows, b] > base.margin) & (x[:, FIRST_WINDOW_COLUMN] != 0.0)
+        return np.where(override, a, b)
 
     def with_baseline(self, baseline: CoresBaseline | None) -> MLPPolicy:
         """The same network with another (or no) baseline."""

@@ -16,7 +16,12 @@ from hypothesis import strategies as st
 
 from a3d.errors import ConfigError
 from a3d.scheduler.actions import N_ACTIONS
-from a3d.scheduler.baseline import DEFAULT_CORES_UPPER, CoresBaseline, fit_baseline
+from a3d.scheduler.baseline import (
+    DEFAULT_CORES_UPPER,
+    FIRST_WINDOW_COLUMN,
+    CoresBaseline,
+    fit_baseline,
+)
 from a3d.scheduler.mlp import MLPPolicy
 from a3d.scheduler.observation import OBS_DIM, SchedulerObservation, encode
 
@@ -40,7 +45,7 @@ def _baseline(margin: float, seed: int = 0) -> CoresBaseline:
     return CoresBaseline(DEFAULT_CORES_UPPER, acts, margin)
 
 
-def _obs(cores: float, rng: np.random.Generator) -> np.ndarray:
+def _obs(cores: float, rng: np.random.Generator, last_action: int | None = None) -> np.ndarray:
     o = SchedulerObservation(
         complexity=float(rng.uniform(0, 0.4)),
         dynamics=float(rng.uniform(0, 0.4)),
@@ -48,7 +53,7 @@ def _obs(cores: float, rng: np.random.Generator) -> np.ndarray:
         edge_cores=cores,
         bandwidth_history_mbit_s=(float(rng.uniform(0.05, 5)),),
         link_age_s=float(rng.uniform(0, 10)),
-        last_action=int(rng.integers(-1, N_ACTIONS)),
+        last_action=int(rng.integers(-1, N_ACTIONS)) if last_action is None else last_action,
         last_decisions=int(rng.integers(-1, 60)),
         last_transfers=int(rng.integers(-1, 60)),
     )
@@ -104,18 +109,31 @@ def test_the_network_overrides_the_band_only_beyond_the_margin(seed: int, margin
     rng = np.random.default_rng(seed)
     cores = np.where(rng.random(32) < 0.2, 0.0, rng.uniform(0.3, 15.0, 32))
     xs = np.stack([_obs(float(c), rng) for c in cores])
+    xs[:2] = [_obs(float(c), rng, last_action=-1) for c in cores[:2]]  # two take-offs
     q = plain.outputs(xs)
     got = pol.act_batch(xs)
-    for x, qi, g in zip(xs, q, got, strict=True):
+    first = xs[:, FIRST_WINDOW_COLUMN] == 0.0  # take-off: no previous window
+    for x, qi, g, f in zip(xs, q, got, first, strict=True):
         a, b = int(np.argmax(qi)), base.band_action(x)
+        if f:  # a state training never shows: the band's action
+            assert g == b == pol.act_index(x)
+            continue
         if abs(qi[a] - qi[b] - margin) < 1e-4:  # on the margin within float rounding
             continue
         assert g == (a if qi[a] - qi[b] > margin else b)
         assert pol.act_index(x) == g  # the in-place decision is the batch one
     if margin == math.inf:
         assert got.tolist() == base.band_actions(xs).tolist()
-    if margin == 0.0:  # margin 0: the plain network
-        assert got.tolist() == plain.act_batch(xs).tolist()
+    if margin == 0.0:  # margin 0: the plain network, after take-off
+        assert got[~first].tolist() == plain.act_batch(xs[~first]).tolist()
+
+
+def test_take_off_is_the_first_window_and_only_it() -> None:
+    """The take-off test reads the last window's resolution: 0 without one, > 0 after
+    any action (also on board, whose JPEG quality feature is 0)."""
+    for a in range(-1, N_ACTIONS):
+        x = encode(SchedulerObservation(last_action=a), "eie")
+        assert (x[FIRST_WINDOW_COLUMN] == 0.0) == (a == -1)
 
 
 def test_the_baseline_survives_files_pickles_and_copies(tmp_path: Path) -> None:
