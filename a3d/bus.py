@@ -9,7 +9,8 @@ mark of their depth. A subscriber listens to exactly one topic.
 from __future__ import annotations
 
 import contextlib
-from typing import Generic, TypeVar
+from collections.abc import Sequence
+from typing import Any, Generic, TypeVar
 
 import zmq
 import zmq.asyncio
@@ -96,6 +97,15 @@ class Subscriber(Generic[M]):
 
     def close(self) -> None:
         self._sock.close(0)
+
+
+def wait_any(subscribers: Sequence[Subscriber[Any]], timeout_s: float) -> bool:
+    """Block until one of ``subscribers`` has a message or ``timeout_s`` passes; True if
+    one has (a loop that also checks other things wakes on data, not on a fixed tick)."""
+    poller = zmq.Poller()
+    for sub in subscribers:
+        poller.register(sub._sock, zmq.POLLIN)
+    return bool(poller.poll(max(0, round(timeout_s * 1000))))
 
 
 class AsyncSubscriber(Generic[M]):

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import zmq
 
-from a3d.bus import Subscriber
+from a3d.bus import Subscriber, wait_any
 from a3d.clock import NS_PER_S
 from a3d.curve_keys import KeyPair, new_keypair, secret_pipe, write_public_key
 from a3d.errors import A3DError, ConfigError
@@ -48,6 +48,7 @@ from hil.world.route_io import load_route
 
 log = logging.getLogger(__name__)
 READY_TIMEOUT_S = 90.0
+WATCH_TICK_S = 0.02  # the watch loop's longest wait between checks of the processes
 
 
 @dataclass(frozen=True)
@@ -366,7 +367,9 @@ class HilFlight:
                 self.group.kill(by_name[name])
             if all(d.onboard is not None and d.onboard.returncode is not None for d in self.drones):
                 return
-            time.sleep(0.02)
+            # the next pose wakes the loop at once; process exits and time limits are
+            # checked at least every WATCH_TICK_S
+            wait_any([d.subscriber for d in self.drones if d.subscriber is not None], WATCH_TICK_S)
 
     def run(self) -> FlightSummary:
         s = self.spec

@@ -8,7 +8,7 @@ import pytest
 import zmq
 
 from a3d import msgs
-from a3d.bus import Publisher, Subscriber, decode, encode
+from a3d.bus import Publisher, Subscriber, decode, encode, wait_any
 from a3d.errors import InputError
 from a3d.topics import topic
 
@@ -51,4 +51,28 @@ def test_depth_one_topic_keeps_only_the_newest() -> None:
     finally:
         sub.close()
         pub.close()
+        ctx.term()
+
+
+def test_wait_any_wakes_on_the_subscriber_that_has_data() -> None:
+    ctx = zmq.Context()
+    t = topic("/vehicle/state")
+    pubs = [Publisher(ctx, "tcp://127.0.0.1:*") for _ in range(2)]
+    subs: list[Subscriber[msgs.VehicleState]] = [Subscriber(ctx, p.endpoint, t) for p in pubs]
+    try:
+        assert not wait_any(subs, 0.05)  # nothing sent: the timeout
+        deadline = time.monotonic() + 5.0
+        woke = False
+        while not woke and time.monotonic() < deadline:
+            pubs[1].publish(t, msgs.VehicleState(timestamp_ns=7))
+            woke = wait_any(subs, 0.05)
+        assert woke, "subscription never connected"
+        assert subs[0].recv(timeout_s=0) is None
+        got = subs[1].recv(timeout_s=0)
+        assert got is not None and got.timestamp_ns == 7
+    finally:
+        for s in subs:
+            s.close()
+        for p in pubs:
+            p.close()
         ctx.term()
