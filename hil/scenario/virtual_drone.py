@@ -413,7 +413,9 @@ class VirtualDrone:
             pitch_rad=s.pitch_rad,
             yaw_rad=s.yaw_rad,
             yaw_rate_rad_s=s.yaw_rate_rad_s,
-            flight_mode=FM.FLIGHT_MODE_OFFBOARD if not self.ended else FM.FLIGHT_MODE_HOLD,
+            flight_mode=FM.FLIGHT_MODE_OFFBOARD
+            if self.started_ns is not None and not self.ended
+            else FM.FLIGHT_MODE_HOLD,
             armed=True,
             in_air=True,
             battery_remaining_frac=math.nan,

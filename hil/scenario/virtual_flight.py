@@ -141,6 +141,7 @@ def fly(drones: list[VirtualDrone], spec: FlightSpec) -> float:
             if not d.ended and start_at[d.name] <= t:
                 d.start(t)
                 active.append(d)
+        waiting = [d for d in waiting if d.started_ns is None]
         for d in active:
             _drone_step(d, t)
         if t >= next_state:

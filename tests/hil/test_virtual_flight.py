@@ -69,6 +69,11 @@ def test_the_edge_is_warmed_up_before_take_off(route_file: Path, tmp_path: Path)
     assert 0 < first_sample.timestamp_ns <= offboard.timestamp_ns
     assert isinstance(state, msgs.SchedulerState)
     assert state.bandwidth_mbit_s == pytest.approx(first_sample.bandwidth_mbit_s)
+    # the airframe is logged while it waits (not in offboard yet), once per pose tick
+    poses = [r.msg for r in log.messages("/sim/vehicle_pose")]
+    stamps = [m.timestamp_ns for m in poses]  # type: ignore[attr-defined]
+    assert stamps == sorted(set(stamps)) and stamps[0] == 0
+    assert poses[0].flight_mode == msgs.FlightMode.FLIGHT_MODE_HOLD  # type: ignore[attr-defined]
 
 
 def spec_time(summary: dict[str, object]) -> float:
