@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from a3d import msgs
@@ -66,8 +66,12 @@ class Script:
     down: tuple[float, float]  # the link is down in [down[0], down[1]) seconds
     used: int = 0
 
-    def connected(self, t_s: float) -> bool:
-        return not (self.down[0] <= t_s < self.down[1])
+    def connected_ns(self, t_ns: int) -> bool:
+        # In whole nanoseconds, as the executor's clock reads time: the real path's
+        # float loop time and the virtual path's float sum may straddle a bound by less
+        # than that (hypothesis found a gap equal to the outage's length).
+        lo, hi = (round(b * NS_PER_S) for b in self.down)
+        return not (lo <= t_ns < hi)
 
     def next(self) -> EdgeAnswer:
         a = self.answers[self.used % len(self.answers)]
@@ -82,7 +86,7 @@ class ScriptedEdge:
         self.script = script
 
     def connected(self, t_s: float) -> bool:
-        return self.script.connected(t_s)
+        return self.script.connected_ns(round(t_s * NS_PER_S))
 
     def round_trip(self, t_s: float, nbytes: int, resolution_px: int) -> tuple[float, float, bool]:
         a = self.script.next()
@@ -100,7 +104,7 @@ class ScriptedClient:
 
     @property
     def connected(self) -> bool:
-        return self.script.connected(self.clock.now_ns() / NS_PER_S)
+        return self.script.connected_ns(self.clock.now_ns())
 
     async def offload(
         self,
@@ -205,6 +209,11 @@ answers = st.builds(
 
 
 @settings(max_examples=40, deadline=None)
+@example(  # the link comes back the instant the first request goes (a CI failure)
+    events=[(1, 0.14838551000089464)],
+    edge_answers=[EdgeAnswer(1.0, 0.0, True)],
+    down=(1000.0, 1000.1483855100009),
+)
 @given(
     events=st.lists(
         st.tuples(st.integers(0, len(ACTIONS) - 1), st.floats(0.0, 0.5)),
