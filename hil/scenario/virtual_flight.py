@@ -244,7 +244,7 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
                 seed=spec.seed * 100 + i,  # the autopilot's --seed of drone i
                 log_frames=spec.log_frames or "none",
                 trace_name=trace_spec,
-                pilot=pilot_for(spec.pilot, route),
+                pilot=pilot_for(spec.pilot, route, seed=spec.seed * 100 + i),
             )
         )
     try:

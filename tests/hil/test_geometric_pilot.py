@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -16,7 +18,7 @@ from hil.geometric_pilot import GeometricPilot, PilotSpec
 from hil.scenario.spec import FlightSpec
 from hil.scenario.virtual_flight import run_virtual_flight
 from hil.world.camera import DronePose
-from hil.world.labels import labels_for
+from hil.world.labels import LabelConfig, labels_for
 from hil.world.route_io import load_route
 from tests.hil.test_flight import ROUTE
 
@@ -28,6 +30,22 @@ from tests.hil.test_flight import ROUTE
 def test_pilot_names_parse(text: str, kind: str, gain: float) -> None:
     p = PilotSpec.parse(text)
     assert (p.kind, p.gain) == (kind, gain)
+    assert (p.bias_rad, p.noise_rad, p.labels) == (0.0, 0.0, LabelConfig())
+
+
+@pytest.mark.parametrize(
+    ("text", "want"),
+    [
+        ("label:0.8,bias=-0.05,noise=0.1", (0.8, -0.05, 0.1, 8.0, 16.0)),
+        ("label:bias=0.03", (1.0, 0.03, 0.0, 8.0, 16.0)),
+        ("label:near=5,far=12", (1.0, 0.0, 0.0, 5.0, 12.0)),
+        ("label: 1.2 , noise=0.05", (1.2, 0.0, 0.05, 8.0, 16.0)),
+    ],
+)
+def test_an_imperfect_perceiver_parses(text: str, want: tuple[float, ...]) -> None:
+    p = PilotSpec.parse(text)
+    got = (p.gain, p.bias_rad, p.noise_rad, p.labels.lookahead_m, p.labels.far_lookahead_m)
+    assert got == want
 
 
 @pytest.mark.parametrize(
@@ -41,6 +59,13 @@ def test_pilot_names_parse(text: str, kind: str, gain: float) -> None:
         ("label:-1", r"\(0, 5\]"),
         ("label:nan", r"\(0, 5\]"),
         ("label:6", r"\(0, 5\]"),
+        ("label:1,bias=2", r"bias must be in \[-1, 1\] rad"),
+        ("label:noise=-0.1", r"noise must be in \[0, 1\] rad"),
+        ("label:near=0", r"near must be in \(0, 100\] m"),
+        ("label:bias=0.1,bias=0.2", "each once"),
+        ("label:1,2", "is not one of K"),
+        ("label:offset=1", "is not one of K"),
+        ("label:bias=x", "bias must be a number"),
     ],
 )
 def test_bad_pilot_names_say_what_is_accepted(text: str, why: str) -> None:
@@ -74,6 +99,36 @@ def test_the_pilot_decides_the_pose_labels(
     lab = labels_for(route, pose)
     assert out.steering_rad == pytest.approx(gain * lab.steering_rad, abs=1e-12)
     assert out.collision_prob == float(lab.collision)
+
+
+def test_the_imperfect_perceiver_adds_its_bias_and_seeded_noise() -> None:
+    route = load_route("campus")
+    poses = [
+        DronePose.level(p.north_m, p.east_m, p.heading_rad)
+        for p in (route.pose_at(s) for s in np.linspace(0.0, 280.0, 400))
+    ]
+    truth = np.array([labels_for(route, p).steering_rad for p in poses])
+
+    def errors(seed: int) -> np.ndarray:
+        pilot = GeometricPilot(route, bias_rad=0.05, noise_rad=0.1, seed=seed)
+        return np.array([pilot.decide(p).steering_rad for p in poses]) - truth
+
+    e = errors(3)
+    assert abs(e.mean() - 0.05) < 3 * 0.1 / np.sqrt(len(e))  # the bias, within the noise
+    assert 0.08 < e.std() < 0.12
+    np.testing.assert_array_equal(errors(3), e)  # the flight's seed gives its draw again
+    assert not np.array_equal(errors(4), e)
+
+
+def test_the_look_ahead_points_move_the_label() -> None:
+    route = load_route("campus")
+    c = route.pose_at(30.0)  # on the first straight, 15 m before a 90-degree bend
+    rn, re = c.right
+    pose = DronePose.level(c.north_m + rn, c.east_m + re, c.heading_rad)  # 1 m right
+    default = GeometricPilot(route).decide(pose).steering_rad
+    near = GeometricPilot(route, labels=PilotSpec.parse("label:near=4,far=8").labels)
+    # a nearer point turns harder back to the centre, and the far point is not in the bend
+    assert near.decide(pose).steering_rad < default < 0.0
 
 
 class _NoModel:
@@ -145,3 +200,21 @@ def test_an_offloading_label_flight_still_sends_frames(tmp_path: Path) -> None:
     assert s.completed and s.offload_ratio > 0.8
     sent = [r.msg for r in FlightLogReader(s.log_path).messages("/nav/decision")]
     assert sent and all(d.request_bytes > 0 for d in sent if d.sent_time_ns)
+
+
+def test_a_noisy_perceiver_flight_is_its_seed(tmp_path: Path) -> None:
+    """The noise is drawn from the flight's seed: a study's seeds are independent draws
+    and a row is flown again to the bit."""
+
+    def steering(seed: int, name: str, pilot: str = "label:noise=0.05") -> list[float]:
+        spec = _straight_flight(tmp_path, pilot, forced_latency_s=0.1, seed=seed, time_limit_s=8.0)
+        spec = dataclasses.replace(spec, log=tmp_path / f"{name}.mcap")
+        s = run_virtual_flight(spec, _NoModel())  # type: ignore[arg-type]
+        return [r.msg.steering_rad for r in FlightLogReader(s.log_path).messages("/nav/decision")]
+
+    first = steering(1, "a")
+    assert len(first) > 20
+    assert steering(1, "b") == first
+    assert steering(2, "c") != first
+    # ... and only the noise: without it the two seeds fly alike
+    assert steering(1, "d", "label") == steering(2, "e", "label")
