@@ -53,6 +53,7 @@ from hil.model_rollouts import (
 )
 from hil.world.camera import DronePose
 from hil.world.dataset import SampleConfig, stream_frames
+from hil.world.labels import LabelConfig
 from hil.world.route import Route
 
 FRAMES_PER_ROUTE = 300  # per route and round of the rendered training stream
@@ -75,6 +76,9 @@ class Recipe:
     # Weight sets whose mean prediction every round distils into its targets
     # (TrainConfig.teacher_weight of the way); none: the labels alone.
     teachers: tuple[Path, ...] = ()
+    # The geometric labels every round trains to (look-ahead points); the validation
+    # frames must use the same ones, while `a3d model eval` keeps the default definition.
+    labels: LabelConfig = field(default_factory=LabelConfig)
 
     def check_start(self, from_weights: Path | None) -> None:
         """Raise ConfigError if round 0 cannot start this way (before any work is done)."""
@@ -152,9 +156,16 @@ class RenderedFrames:
         config: SampleConfig | None = None,
         visited: dict[str, list[DronePose]] | None = None,
         skip: int = 0,
+        labels: LabelConfig | None = None,
     ) -> None:
         self._frames = stream_frames(
-            routes, seed, frames_per_route, config or SampleConfig(), visited=visited, skip=skip
+            routes,
+            seed,
+            frames_per_route,
+            config or SampleConfig(),
+            labels=labels,
+            visited=visited,
+            skip=skip,
         )
         poses = sum(len(v) for v in (visited or {}).values())
         self._desc = (
@@ -214,7 +225,8 @@ def train_round(
     cfg = _round_config(recipe, k, threads, seed)
     state: TrainState | None = None
     teachers = [teacher_record(t)["state_sha256"] for t in recipe.teachers]
-    extra: dict[str, Any] = {"teachers": teachers}
+    labels = asdict(recipe.labels)
+    extra: dict[str, Any] = {"teachers": teachers, "labels": labels}
     if resume and (out / CHECKPOINT_NAME).is_file():
         state, extra = load_checkpoint(out)
         if extra.get("teachers", []) != teachers:
@@ -222,6 +234,13 @@ def train_round(
                 f"{out / CHECKPOINT_NAME} was trained with {len(extra.get('teachers', []))} "
                 f"teacher(s) other than the {len(teachers)} given: resume with the same "
                 "--teacher weight sets"
+            )
+        # A checkpoint from before the labels were recorded trained to the default ones.
+        if extra.get("labels", asdict(LabelConfig())) != labels:
+            raise ConfigError(
+                f"{out / CHECKPOINT_NAME} was trained to other labels ({extra.get('labels')}) "
+                f"than the ones given ({labels}): resume with the same --label-near-m and "
+                "--label-far-m"
             )
     sample = replace(recipe.sample, visited_frac=recipe.visited_frac if visited else 0.0)
     source = RenderedFrames(
@@ -231,6 +250,7 @@ def train_round(
         sample,
         visited,
         skip=state.pool_frames_seen if state is not None else 0,
+        labels=recipe.labels,
     )
     init = init_head = None
     if k > 0 and state is None:
@@ -341,6 +361,7 @@ def _finish(
         "sample": asdict(recipe.sample),
         "frames_per_route": recipe.frames_per_route,
         "teachers": [teacher_record(t) for t in recipe.teachers],
+        "labels": asdict(recipe.labels),
     }
     info["train_minutes"] = round(sum(r["train_minutes"] or 0 for r in rounds_info), 2)
     info["train_cpu_minutes"] = round(sum(r["train_cpu_minutes"] or 0 for r in rounds_info), 2)

@@ -159,6 +159,20 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         help="share of the teachers' mean prediction in the steering and collision "
         "targets, in every round (default: 1 with --teacher, the teachers alone)",
     )
+    tr.add_argument(
+        "--label-near-m",
+        type=Number(lo=0.5, hi=100.0),
+        default=None,
+        help="the steering label's near look-ahead point (m, default 8); nearer points "
+        "centre harder and tolerate a larger steering bias, and weave at long latencies "
+        "(docs/studies.md, 'What error the loop tolerates'); `a3d model eval` keeps 8 m",
+    )
+    tr.add_argument(
+        "--label-far-m",
+        type=Number(lo=0.5, hi=100.0),
+        default=None,
+        help="the steering label's far look-ahead point (m, default 16)",
+    )
     tr.add_argument("--resume", action="store_true", help="go on from the checkpoints in --out")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.set_defaults(func=_train)
@@ -225,6 +239,14 @@ def recipe_of(ns: argparse.Namespace) -> Any:
             first=replace(recipe.first, teacher_weight=share),
             finetune=replace(recipe.finetune, teacher_weight=share),
         )
+    near, far = getattr(ns, "label_near_m", None), getattr(ns, "label_far_m", None)
+    if near is not None or far is not None:
+        labels = replace(
+            recipe.labels,
+            lookahead_m=recipe.labels.lookahead_m if near is None else near,
+            far_lookahead_m=recipe.labels.far_lookahead_m if far is None else far,
+        )
+        recipe = replace(recipe, labels=labels)
     if ns.rounds is not None:
         if ns.rounds < 0:
             raise ConfigError(f"--rounds must be >= 0, got {ns.rounds}")
@@ -238,14 +260,15 @@ def train_rendered(ns: argparse.Namespace, out: Path) -> dict[str, Any]:
     from hil.world.dataset import sample_frames
 
     train, val = route_sets(ns.train_routes, ns.curvy_routes, ns.val_routes, ns.seed)
+    recipe = recipe_of(ns)
     t0 = time.monotonic()
     val_data = frames_to_dataset(
-        list(sample_frames(val, ns.val_frames, ns.seed + 1, sample_config())),
+        list(sample_frames(val, ns.val_frames, ns.seed + 1, sample_config(), labels=recipe.labels)),
         "rendered validation frames",
     )
     print(f"{len(val_data)} validation frames rendered in {time.monotonic() - t0:.0f} s")
     return run_recipe(
-        recipe_of(ns),
+        recipe,
         out,
         train,
         val_data,
@@ -266,6 +289,10 @@ def _train(ns: argparse.Namespace) -> int:
 
     if ns.data is not None and ns.from_weights is not None:
         raise ConfigError("--from-weights starts the rendered recipe's DAgger rounds, not --data")
+    if ns.data is not None and (ns.label_near_m is not None or ns.label_far_m is not None):
+        raise ConfigError(
+            "--data holds its labels; --label-near-m/--label-far-m label rendered frames"
+        )
     if ns.data is not None and ns.teacher:
         raise ConfigError("--teacher distils into the rendered recipe, not --data")
     if ns.data is None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -100,6 +101,40 @@ def test_train_on_frames_rendered_as_training_goes(
     (out / "round-0" / "manifest.json").unlink()  # as if killed before the round's end
     assert main([*argv, "--resume"]) == 2  # without its teachers
     assert "resume with the same --teacher weight sets" in capsys.readouterr().err
+
+
+def test_a_recipe_trains_to_the_labels_it_is_given(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--label-near-m/--label-far-m: recorded with the weights, held to on --resume."""
+    from hil.model_recipe import RenderedFrames
+    from hil.world.dataset import SampleConfig, stream_frames
+    from hil.world.generator import training_routes
+    from hil.world.labels import LabelConfig, labels_for
+
+    out = tmp_path / "model"
+    argv = ["model", "train", "--out", str(out), "--preset", "scratch"]
+    argv += ["--train-routes", "1", "--curvy-routes", "1", "--val-routes", "1"]
+    argv += ["--val-frames", "8", "--pool-size", "16", "--pool-refresh", "2", "--epochs", "1"]
+    argv += ["--steps-per-epoch", "2", "--batch-size", "8", "--threads", "1", "--rounds", "0"]
+    argv += ["--quiet"]
+    assert main([*argv, "--label-near-m", "5", "--label-far-m", "12"]) == 0
+    labels = load_weight_set(out).manifest["info"]["recipe"]["labels"]
+    assert (labels["lookahead_m"], labels["far_lookahead_m"]) == (5.0, 12.0)
+    (out / "round-0" / "manifest.json").unlink()  # as if killed before the round's end
+    assert main([*argv, "--resume"]) == 2  # to the default labels
+    assert "resume with the same --label-near-m and --label-far-m" in capsys.readouterr().err
+    # The frames a round trains on carry its labels (a nearer point turns harder back).
+    routes = training_routes(1, first_seed=3)
+    near = LabelConfig(lookahead_m=4.0)
+    got = RenderedFrames(routes, 0, 40, labels=near).take(40)
+    want = list(itertools.islice(stream_frames(routes, 0, 40, SampleConfig(), labels=near), 40))
+    np.testing.assert_array_equal(
+        got.steering_rad, np.float32([f.labels.steering_rad for f in want])
+    )
+    by_name = {r.name: r for r in routes}
+    assert all(f.labels == labels_for(by_name[f.route], f.pose, config=near) for f in want[:5])
+    assert any(f.labels != labels_for(by_name[f.route], f.pose) for f in want[:5])
 
 
 def test_teachers_are_checked_before_any_frame_renders(
