@@ -163,15 +163,15 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         "--label-near-m",
         type=Number(lo=0.5, hi=100.0),
         default=None,
-        help="the steering label's near look-ahead point (m, default 8); nearer points "
-        "centre harder and tolerate a larger steering bias, and weave at long latencies "
-        "(docs/studies.md, 'What error the loop tolerates'); `a3d model eval` keeps 8 m",
+        help="the steering label's near look-ahead point in m; nearer points centre "
+        "harder and weave at long latencies (docs/studies.md, 'What error the loop "
+        "tolerates'); `a3d model eval` keeps the default label (default: 8)",
     )
     tr.add_argument(
         "--label-far-m",
         type=Number(lo=0.5, hi=100.0),
         default=None,
-        help="the steering label's far look-ahead point (m, default 16)",
+        help="the steering label's far look-ahead point in m (default: 16)",
     )
     tr.add_argument("--resume", action="store_true", help="go on from the checkpoints in --out")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
