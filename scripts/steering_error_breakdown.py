@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 
 from a3d.cli_types import COUNT, SEED, input_dir
+from a3d.nav.metrics import ANGLE_BIN_EDGES_RAD  # the |label| bins of `a3d model eval`
 
-LABEL_EDGES_RAD = (0.0, 0.1, 0.2, 0.4, 0.6, 0.9, np.inf)
 OFFSET_EDGES = (0.0, 0.2, 0.4, 0.6, 0.8, np.inf)  # |lateral offset| in half widths
 HEADING_EDGES_RAD = (0.0, 0.1, 0.2, 0.4, np.inf)
 
@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
             pred, _ = predict(model, np.stack([downscale(f.image, r) for f in frames]))
             rows[str(r)] = {
                 "rmse_rad": round(float(np.sqrt(np.mean((pred - label) ** 2))), 4),
-                "by_abs_label_rad": breakdown(pred, label, np.abs(label), LABEL_EDGES_RAD),
+                "by_abs_label_rad": breakdown(pred, label, np.abs(label), ANGLE_BIN_EDGES_RAD),
                 "by_abs_offset_half_widths": breakdown(pred, label, offset, OFFSET_EDGES),
                 "by_abs_heading_error_rad": breakdown(pred, label, heading, HEADING_EDGES_RAD),
             }
