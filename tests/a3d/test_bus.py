@@ -40,14 +40,19 @@ def test_depth_one_topic_keeps_only_the_newest() -> None:
         assert got is not None, "subscription never connected"
         for i in range(2, 50):
             pub.publish(t, msgs.VehicleState(timestamp_ns=i))
-        last = None
+        # The 48 messages reach the subscriber's I/O thread over some milliseconds, so
+        # a reader may see a few of them on the way; it must end on the newest and see
+        # far fewer than 48. Wait for the newest with a deadline: a quiet gap is no proof
+        # that nothing is left on a loaded machine.
+        received: list[int] = []
         deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline:
-            m = sub.recv(timeout_s=0.2)
-            if m is None:
-                break
-            last = m
-        assert last is not None and last.timestamp_ns == 49
+        while time.monotonic() < deadline and (not received or received[-1] != 49):
+            m = sub.recv(timeout_s=0.1)
+            if m is not None:
+                received.append(m.timestamp_ns)
+        assert received and received[-1] == 49, f"newest never arrived: {received}"
+        assert len(received) <= 10, f"a depth-1 topic queued old messages: {received}"
+        assert sub.recv(timeout_s=0.05) is None
     finally:
         sub.close()
         pub.close()
