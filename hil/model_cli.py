@@ -19,6 +19,7 @@ from a3d.cli_types import (
     COUNT,
     COUNT_OR_ZERO,
     SEED,
+    Number,
     add_aliased,
     count,
     input_dir,
@@ -138,6 +139,11 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         default=DEFAULT_EVAL_FRAMES,
         help="frames in all (spread by length)",
     )
+    add_label_args(
+        ev,
+        "score against the label a model was trained to (its manifest's "
+        "info.recipe.labels; the targets are stated for the default)",
+    )
     ev.add_argument("--engine", default="onnx", choices=ENGINE_KINDS, help="inference engine")
     ev.add_argument("--threads", type=COUNT, default=1, help="inference threads")
     ev.add_argument("--weights", type=WEIGHTS, help="weight-set folder (default: shipped)")
@@ -160,6 +166,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     add_aliased(
         fc, "--each-decision", ("--trace",), action="store_true", help="print every decision"
     )
+    add_label_args(fc, "the label the decisions are compared with")
     fc.set_defaults(func=_flight_check)
 
 
@@ -188,6 +195,53 @@ def add_route_args(p: argparse.ArgumentParser, *, recipe_seed: bool = False) -> 
         p.add_argument("--seed", type=SEED, default=0, help="first route seed; training seed")
 
 
+LABEL_OPTIONS_NOTE = (
+    "nearer points centre harder and weave at long latencies (docs/studies.md, 'What "
+    "error the loop tolerates')"
+)
+
+
+def add_label_args(p: argparse.ArgumentParser, note: str) -> None:
+    """``--label-near-m``/``--label-far-m``: the steering label's two look-ahead points
+    (hil.world.labels.LabelConfig), the same flags for training and for scoring."""
+    p.add_argument(
+        "--label-near-m",
+        type=Number(lo=0.5, hi=100.0),
+        default=None,
+        help=f"the steering label's near look-ahead point in m; {note} (default: 8)",
+    )
+    p.add_argument(
+        "--label-far-m",
+        type=Number(lo=0.5, hi=100.0),
+        default=None,
+        help="the steering label's far look-ahead point in m (default: 16)",
+    )
+
+
+def label_config(ns: argparse.Namespace, base: Any = None) -> Any:
+    """The LabelConfig of ``--label-near-m``/``--label-far-m`` over ``base`` (default:
+    the default labels); ``base`` itself when neither flag is given."""
+    from dataclasses import replace
+
+    from hil.world.labels import LabelConfig
+
+    base = base if base is not None else LabelConfig()
+    near, far = getattr(ns, "label_near_m", None), getattr(ns, "label_far_m", None)
+    if near is None and far is None:
+        return base
+    return replace(
+        base,
+        lookahead_m=base.lookahead_m if near is None else near,
+        far_lookahead_m=base.far_lookahead_m if far is None else far,
+    )
+
+
+def labels_given(ns: argparse.Namespace) -> bool:
+    return getattr(ns, "label_near_m", None) is not None or (
+        getattr(ns, "label_far_m", None) is not None
+    )
+
+
 def _flight_check(ns: argparse.Namespace) -> int:
     import math
 
@@ -204,6 +258,7 @@ def _flight_check(ns: argparse.Namespace) -> int:
     if not route_name:
         raise ConfigError(f"{ns.log}: the log names no route; give --route")
     route = load_route(route_name)
+    labels = label_config(ns)
     poses: list[Any] = [r.msg for r in log.messages("/sim/vehicle_pose")]
     decisions: list[Any] = [r.msg for r in log.messages("/nav/decision")]
     if not poses or not decisions:
@@ -218,14 +273,15 @@ def _flight_check(ns: argparse.Namespace) -> int:
         i = int(np.clip(np.searchsorted(stamps, d.capture_time_ns), 0, len(poses) - 1))
         if i > 0 and abs(stamps[i - 1] - d.capture_time_ns) < abs(stamps[i] - d.capture_time_ns):
             i -= 1
-        lab = labels_for(route, pose_from_state(poses[i]), s_hint_m=s_hint)
+        lab = labels_for(route, pose_from_state(poses[i]), config=labels, s_hint_m=s_hint)
         s_hint = lab.s_m
         rows.append((lab.s_m, lab.steering_rad, d.steering_rad, lab.lateral_offset_m))
     a = np.array(rows)
     bins = rmse_by_angle(a[:, 2], a[:, 1])
     print(
         f"{ns.log}: {len(a)} decisions on {route.name}, s = {a[0, 0]:.0f}-{a[-1, 0]:.0f} m; "
-        f"steering RMSE against the geometric label at the capture pose "
+        f"steering RMSE against the geometric label ({describe_labels(labels)}) at the "
+        "capture pose "
         f"{math.sqrt(float(np.mean((a[:, 2] - a[:, 1]) ** 2))):.3f} rad\n"
     )
     print("| abs(label) rad | decisions | RMSE rad | mean prediction / label |")
@@ -351,8 +407,10 @@ def eval_frames(
     seed: int = EVAL_SEED,
     quiet: bool = True,
     other_looks: int = 0,
+    labels: Any = None,
 ) -> tuple[Any, str]:
-    """Held-out frames rendered on the fly (as a NavDataset) and a description of them."""
+    """Held-out frames rendered on the fly (as a NavDataset) and a description of them;
+    ``labels`` (a LabelConfig) defaults to the default labels."""
     from a3d.progress import progress_bar
     from hil.model_recipe import frames_to_dataset
     from hil.world.dataset import sample_frames
@@ -360,7 +418,7 @@ def eval_frames(
     chosen = eval_routes(routes, other_looks)
     fr = []
     with progress_bar(frames, "render", unit="frame", quiet=quiet) as bar:
-        for f in sample_frames(chosen, frames, seed, sample_config()):
+        for f in sample_frames(chosen, frames, seed, sample_config(), labels=labels):
             fr.append(f)
             bar.update(1)
     data = frames_to_dataset(fr, "rendered evaluation frames")
@@ -383,6 +441,30 @@ def _export(ns: argparse.Namespace) -> int:
     return 0
 
 
+def describe_labels(labels: Any) -> str:
+    return f"near {labels.lookahead_m:g} m, far {labels.far_lookahead_m:g} m"
+
+
+def _warn_if_trained_to_other_labels(weights: Path | None, labels: Any) -> None:
+    """A model trained to other look-ahead points scores worse against these for reasons
+    that are not its error: say so, with the flags that score it against its own."""
+    from a3d.nav.artifacts import load_weight_set
+
+    trained = load_weight_set(weights).manifest.get("info", {}).get("recipe", {}).get("labels")
+    if not isinstance(trained, dict):
+        return  # trained before the labels were recorded: to the default ones
+    near, far = trained.get("lookahead_m"), trained.get("far_lookahead_m")
+    if not (isinstance(near, (int, float)) and isinstance(far, (int, float))):
+        return
+    if (near, far) != (labels.lookahead_m, labels.far_lookahead_m):
+        print(
+            f"note: these weights were trained to labels near {near:g} m, far {far:g} m, "
+            f"scored here against {describe_labels(labels)}; --label-near-m {near:g} "
+            f"--label-far-m {far:g} scores them against their own",
+            file=sys.stderr,
+        )
+
+
 def _eval(ns: argparse.Namespace) -> int:
     from a3d.nav.data import load_shards
     from a3d.nav.engines import load_engine
@@ -390,14 +472,21 @@ def _eval(ns: argparse.Namespace) -> int:
 
     if ns.frames < 2:
         raise ConfigError(f"--frames must be at least 2, got {ns.frames}")
+    if ns.data and labels_given(ns):
+        raise ConfigError(
+            "--data holds its labels; --label-near-m/--label-far-m label rendered frames"
+        )
     t0 = time.monotonic()
+    labels = label_config(ns)
     if ns.data:
         data = load_shards(ns.data)
         source = ", ".join(str(p) for p in ns.data)
     else:
+        _warn_if_trained_to_other_labels(ns.weights, labels)
         data, source = eval_frames(
-            ns.route, ns.frames, quiet=ns.quiet, other_looks=ns.other_looks or 0
+            ns.route, ns.frames, quiet=ns.quiet, other_looks=ns.other_looks or 0, labels=labels
         )
+        source += f", labels {describe_labels(labels)}"
     with load_engine(ns.engine, threads=ns.threads, weights_dir=ns.weights) as engine:
         rows = evaluate_grid(engine, data, quiet=ns.quiet)
         desc = engine.describe()

@@ -17,8 +17,12 @@ from a3d.errors import ConfigError
 from hil.model_cli import (
     DEFAULT_TRAIN_DIR,
     DEFAULT_VAL_FRAMES,
+    LABEL_OPTIONS_NOTE,
     WEIGHTS,
+    add_label_args,
     add_route_args,
+    label_config,
+    labels_given,
     route_sets,
     sample_config,
     split_shards,
@@ -159,19 +163,10 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         help="share of the teachers' mean prediction in the steering and collision "
         "targets, in every round (default: 1 with --teacher, the teachers alone)",
     )
-    tr.add_argument(
-        "--label-near-m",
-        type=Number(lo=0.5, hi=100.0),
-        default=None,
-        help="the steering label's near look-ahead point in m; nearer points centre "
-        "harder and weave at long latencies (docs/studies.md, 'What error the loop "
-        "tolerates'); `a3d model eval` keeps the default label (default: 8)",
-    )
-    tr.add_argument(
-        "--label-far-m",
-        type=Number(lo=0.5, hi=100.0),
-        default=None,
-        help="the steering label's far look-ahead point in m (default: 16)",
+    add_label_args(
+        tr,
+        LABEL_OPTIONS_NOTE + "; `a3d model eval` and `a3d model flight-check` score "
+        "against the default label unless given the same flags",
     )
     tr.add_argument("--resume", action="store_true", help="go on from the checkpoints in --out")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -239,14 +234,8 @@ def recipe_of(ns: argparse.Namespace) -> Any:
             first=replace(recipe.first, teacher_weight=share),
             finetune=replace(recipe.finetune, teacher_weight=share),
         )
-    near, far = getattr(ns, "label_near_m", None), getattr(ns, "label_far_m", None)
-    if near is not None or far is not None:
-        labels = replace(
-            recipe.labels,
-            lookahead_m=recipe.labels.lookahead_m if near is None else near,
-            far_lookahead_m=recipe.labels.far_lookahead_m if far is None else far,
-        )
-        recipe = replace(recipe, labels=labels)
+    if labels_given(ns):
+        recipe = replace(recipe, labels=label_config(ns, recipe.labels))
     if ns.rounds is not None:
         if ns.rounds < 0:
             raise ConfigError(f"--rounds must be >= 0, got {ns.rounds}")
@@ -289,7 +278,7 @@ def _train(ns: argparse.Namespace) -> int:
 
     if ns.data is not None and ns.from_weights is not None:
         raise ConfigError("--from-weights starts the rendered recipe's DAgger rounds, not --data")
-    if ns.data is not None and (ns.label_near_m is not None or ns.label_far_m is not None):
+    if ns.data is not None and labels_given(ns):
         raise ConfigError(
             "--data holds its labels; --label-near-m/--label-far-m label rendered frames"
         )

@@ -135,6 +135,24 @@ def test_a_recipe_trains_to_the_labels_it_is_given(
     by_name = {r.name: r for r in routes}
     assert all(f.labels == labels_for(by_name[f.route], f.pose, config=near) for f in want[:5])
     assert any(f.labels != labels_for(by_name[f.route], f.pose) for f in want[:5])
+    # eval scores against the default label and says the weights were trained to others;
+    # given the same flags it scores against their own, on frames labelled that way.
+    ev = ["model", "eval", "--route", "campus", "--frames", "6", "--weights", str(out)]
+    ev += ["--json", "--quiet"]
+    capsys.readouterr()
+    assert main(ev) == 0
+    assert "trained to labels near 5 m, far 12 m" in capsys.readouterr().err
+    assert main([*ev, "--label-near-m", "5", "--label-far-m", "12"]) == 0
+    assert capsys.readouterr().err == ""
+    from hil.model_cli import eval_frames
+
+    own, _ = eval_frames(["campus"], 6, labels=LabelConfig(lookahead_m=5.0, far_lookahead_m=12.0))
+    default, _ = eval_frames(["campus"], 6)
+    assert not np.array_equal(own.steering_rad, default.steering_rad)
+    shard = tmp_path / "shard.npz"
+    shard.write_bytes(b"")  # refused before it is read
+    assert main(["model", "eval", "--data", str(shard), "--label-far-m", "12"]) == 2
+    assert "--data holds its labels" in capsys.readouterr().err
 
 
 def test_teachers_are_checked_before_any_frame_renders(
@@ -208,6 +226,12 @@ def test_flight_check_compares_decisions_with_labels_along_the_flight(
     assert "30 decisions on campus" in out
     ratios = [line.split("|")[4].strip() for line in out.splitlines() if line.startswith("| 0.")]
     assert "0.50" in ratios and set(ratios) <= {"-", "0.50"}
+    # Against a label with a nearer far point, the same decisions are no longer half of it.
+    assert main(["model", "flight-check", str(path), "--label-far-m", "10"]) == 0
+    out = capsys.readouterr().out
+    assert "(near 8 m, far 10 m)" in out
+    ratios = [line.split("|")[4].strip() for line in out.splitlines() if line.startswith("| 0.")]
+    assert set(ratios) - {"-", "0.50"}
     assert main(["model", "flight-check", str(tmp_path / "missing.mcap")]) == 2
 
 
