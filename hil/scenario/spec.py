@@ -274,7 +274,8 @@ class FlightSpec:
             "who decides: the navigation model, or label (label:K): the steering label "
             "(times K) and collision label of each frame's pose, a perfect perceiver "
             "(virtual clock only); label:K,bias=B,noise=S adds a model's error (rad, noise "
-            "drawn from --seed), near=N,far=F move the label's look-ahead points (m)",
+            "drawn from --seed; corr=L correlates it over L m of road), near=N,far=F "
+            "move the label's look-ahead points (m)",
             type=parsed_by(PilotSpec.parse, "pilot"),
             group=SCHEDULING,
         ),

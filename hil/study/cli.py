@@ -170,7 +170,8 @@ def _add_study(sub: argparse._SubParsersAction[Any], s: StudyDef) -> None:
         type=parsed_by(_parse_pilot, "pilot"),
         help="who decides: the model, or label (label:K): each frame pose's steering label "
         "(times K) and collision label, a perfect perceiver; label:K,bias=B,noise=S adds a "
-        "model's error (rad), near=N,far=F move the label's look-ahead points (m)",
+        "model's error (rad; corr=L correlates the noise over L m of road), near=N,far=F "
+        "move the label's look-ahead points (m)",
     )
     add(
         "--out",

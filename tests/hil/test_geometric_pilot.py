@@ -46,6 +46,8 @@ def test_an_imperfect_perceiver_parses(text: str, want: tuple[float, ...]) -> No
     p = PilotSpec.parse(text)
     got = (p.gain, p.bias_rad, p.noise_rad, p.labels.lookahead_m, p.labels.far_lookahead_m)
     assert got == want
+    assert p.noise_corr_m == 0.0  # white unless asked
+    assert PilotSpec.parse("label:noise=0.1,corr=20").noise_corr_m == 20.0
 
 
 @pytest.mark.parametrize(
@@ -62,6 +64,7 @@ def test_an_imperfect_perceiver_parses(text: str, want: tuple[float, ...]) -> No
         ("label:1,bias=2", r"bias must be in \[-1, 1\] rad"),
         ("label:noise=-0.1", r"noise must be in \[0, 1\] rad"),
         ("label:near=0", r"near must be in \(0, 100\] m"),
+        ("label:noise=0.1,corr=-1", r"corr must be in \[0, 1000\] m"),
         ("label:bias=0.1,bias=0.2", "each once"),
         ("label:1,2", "is not one of K"),
         ("label:offset=1", "is not one of K"),
@@ -118,6 +121,33 @@ def test_the_imperfect_perceiver_adds_its_bias_and_seeded_noise() -> None:
     assert 0.08 < e.std() < 0.12
     np.testing.assert_array_equal(errors(3), e)  # the flight's seed gives its draw again
     assert not np.array_equal(errors(4), e)
+
+
+@pytest.mark.parametrize("corr_m", [2.0, 10.0])
+def test_correlated_noise_keeps_its_size_and_decays_over_its_length(corr_m: float) -> None:
+    """corr=L: the error persists along the road (a model's error comes from what it sees)
+    with the same spread as white noise; its correlation falls to 1/e over L metres."""
+    route = load_route("campus")
+    step_m = 0.25  # a decision every 0.25 m (3 m/s at 12 Hz)
+    s_grid = np.arange(0.0, 280.0, step_m)
+    poses = [
+        DronePose.level(p.north_m, p.east_m, p.heading_rad) for p in map(route.pose_at, s_grid)
+    ]
+    truth = np.array([labels_for(route, p).steering_rad for p in poses])
+    runs = []
+    for seed in range(8):
+        pilot = GeometricPilot(route, noise_rad=0.1, seed=seed, noise_corr_m=corr_m)
+        runs.append(np.array([pilot.decide(p).steering_rad for p in poses]) - truth)
+    e = np.stack(runs)
+    assert 0.08 < e.std() < 0.12
+    lag = round(corr_m / step_m)
+    rho = np.mean(e[:, lag:] * e[:, :-lag]) / np.mean(e * e)
+    assert abs(rho - np.exp(-1.0)) < 0.1
+    # hovering in place keeps the error: the same pose twice, the same decision
+    pilot = GeometricPilot(route, noise_rad=0.1, seed=0, noise_corr_m=corr_m)
+    assert pilot.decide(poses[10]).steering_rad == pilot.decide(poses[10]).steering_rad
+    white = GeometricPilot(route, noise_rad=0.1, seed=0)
+    assert white.decide(poses[10]).steering_rad != white.decide(poses[10]).steering_rad
 
 
 def test_the_look_ahead_points_move_the_label() -> None:
