@@ -247,42 +247,17 @@ def _flight_check(ns: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from a3d.flight_log import FlightLogReader
     from a3d.nav.metrics import rmse_by_angle
-    from hil.model_rollouts import pose_from_state
-    from hil.world.labels import labels_for
-    from hil.world.route_io import load_route
+    from hil.flight_labels import decisions_vs_labels
 
-    log = FlightLogReader(ns.log)
-    route_name = ns.route or log.flight_metadata().get("route")
-    if not route_name:
-        raise ConfigError(f"{ns.log}: the log names no route; give --route")
-    route = load_route(route_name)
     labels = label_config(ns)
-    poses: list[Any] = [r.msg for r in log.messages("/sim/vehicle_pose")]
-    decisions: list[Any] = [r.msg for r in log.messages("/nav/decision")]
-    if not poses or not decisions:
-        raise ConfigError(
-            f"{ns.log}: needs /sim/vehicle_pose and /nav/decision messages "
-            f"(has {len(poses)} poses, {len(decisions)} decisions)"
-        )
-    stamps = np.array([p.timestamp_ns for p in poses])
-    rows = []
-    s_hint = None
-    for d in decisions:
-        i = int(np.clip(np.searchsorted(stamps, d.capture_time_ns), 0, len(poses) - 1))
-        if i > 0 and abs(stamps[i - 1] - d.capture_time_ns) < abs(stamps[i] - d.capture_time_ns):
-            i -= 1
-        lab = labels_for(route, pose_from_state(poses[i]), config=labels, s_hint_m=s_hint)
-        s_hint = lab.s_m
-        rows.append((lab.s_m, lab.steering_rad, d.steering_rad, lab.lateral_offset_m))
-    a = np.array(rows)
-    bins = rmse_by_angle(a[:, 2], a[:, 1])
+    d = decisions_vs_labels(ns.log, ns.route, labels)
+    bins = rmse_by_angle(d.prediction_rad, d.label_rad)
     print(
-        f"{ns.log}: {len(a)} decisions on {route.name}, s = {a[0, 0]:.0f}-{a[-1, 0]:.0f} m; "
+        f"{ns.log}: {len(d)} decisions on {d.route.name}, s = {d.s_m[0]:.0f}-{d.s_m[-1]:.0f} m; "
         f"steering RMSE against the geometric label ({describe_labels(labels)}) at the "
         "capture pose "
-        f"{math.sqrt(float(np.mean((a[:, 2] - a[:, 1]) ** 2))):.3f} rad\n"
+        f"{math.sqrt(float(np.mean(d.error_rad**2))):.3f} rad\n"
     )
     print("| abs(label) rad | decisions | RMSE rad | mean prediction / label |")
     print("|---|---|---|---|")
@@ -292,7 +267,8 @@ def _flight_check(ns: argparse.Namespace) -> int:
             print(f"| {name} | {n} | {err:.3f} | {r} |")
     if ns.each_decision:
         print("\n    s_m  lateral_m   label    pred")
-        for s, lab_v, pred, lat in rows:
+        for row in zip(d.s_m, d.lateral_offset_m, d.label_rad, d.prediction_rad, strict=True):
+            s, lat, lab_v, pred = row
             print(f"{s:7.1f}  {lat:+9.2f}  {lab_v:+6.2f}  {pred:+6.2f}")
     return 0
 
