@@ -4,13 +4,14 @@ bias, a spread and a correlation length.
     .venv/bin/python scripts/error_correlation.py LOG_OR_STUDY_DIR... [--json]
 
 For every decision of each flight log (an `a3d hil run` or `a3d study` flight; a study
-folder stands for the logs in its ``logs/``), the error is the decision's steering
-minus the geometric label at the pose its frame was captured from
-(hil.flight_labels, what `a3d model flight-check` compares). Per flight: its mean (the
-bias the look gives the model), its spread about that mean, and the autocorrelation of
-that spread against the distance flown between two decisions. The correlation length
-is where the pooled autocorrelation falls to 1/e. The printed
-``--pilot label:bias=B,noise=S,corr=L`` flies the geometric pilot with that error
+folder stands for the logs in its ``logs/``), the decision's steering beside the
+geometric label at the pose its frame was captured from (hil.flight_labels, what `a3d
+model flight-check` compares), fitted as ``prediction = K x label + B + noise``: one
+gain K for all flights (under 1: the model under-steers), a bias B per flight (what the
+look gives the model, plus the slow part of the noise a flight cannot tell from it),
+and the noise's spread and autocorrelation against the distance flown between two
+decisions. The correlation length is where the pooled autocorrelation falls to 1/e. The
+printed ``--pilot label:K,noise=S,corr=L`` flies the geometric pilot with that error
 (docs/hil.md), so a study can ask what such a model would do at other latencies or on
 other routes. Numbers in docs/studies.md ("What error the loop tolerates").
 """
@@ -92,6 +93,17 @@ def correlation_length_m(rows: list[dict[str, float]]) -> float:
     return mids[-1][0]
 
 
+def fit_gain(flights: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    """The slope K of prediction on label with an intercept per flight (the look's bias
+    is its own, the under-steer the model's): ``(label_rad, prediction_rad)`` per flight."""
+    num = den = 0.0
+    for x, y in flights:
+        dx = x - x.mean()
+        num += float(np.sum(dx * (y - y.mean())))
+        den += float(np.sum(dx * dx))
+    return num / den if den > 0.0 else 1.0
+
+
 def main(argv: list[str] | None = None) -> int:
     from hil.flight_labels import decisions_vs_labels
 
@@ -100,31 +112,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print JSON instead of a table")
     ns = ap.parse_args(argv)
     try:
-        logs = flight_logs(ns.paths)
-        per: list[dict[str, Any]] = []
-        series = []
-        for p in logs:
-            d = decisions_vs_labels(p)
-            if len(d) < 3:
-                continue
-            e = d.error_rad
-            series.append((d.s_m, e))
-            per.append(
-                {
-                    "log": str(p),
-                    "route": d.route.name,
-                    "decisions": len(d),
-                    "distance_m": round(float(d.s_m[-1] - d.s_m[0]), 1),
-                    "bias_rad": round(float(e.mean()), 4),
-                    "spread_rad": round(float(e.std()), 4),
-                }
-            )
+        flights = [d for d in map(decisions_vs_labels, flight_logs(ns.paths)) if len(d) >= 3]
     except ConfigError as exc:
         print(f"error_correlation: {exc}", file=sys.stderr)
         return 2
-    if not series:
+    if not flights:
         print("error_correlation: no flight with 3 decisions or more", file=sys.stderr)
         return 2
+    gain = fit_gain([(d.label_rad, d.prediction_rad) for d in flights])
+    per: list[dict[str, Any]] = []
+    series = []
+    for d in flights:
+        e = d.prediction_rad - gain * d.label_rad
+        bias = float(e.mean())
+        series.append((d.s_m, e))
+        per.append(
+            {
+                "route": d.route.name,
+                "decisions": len(d),
+                "distance_m": round(float(d.s_m[-1] - d.s_m[0]), 1),
+                "bias_rad": round(bias, 4),
+                "spread_rad": round(float(e.std()), 4),
+                "rmse_rad": round(float(np.sqrt(np.mean(d.error_rad**2))), 4),
+            }
+        )
     rows = autocorrelation(series)
     length = correlation_length_m(rows)
     w = np.array([f["decisions"] for f in per], dtype=float)
@@ -132,21 +143,25 @@ def main(argv: list[str] | None = None) -> int:
     biases = np.array([f["bias_rad"] for f in per])
     summary = {
         "flights": len(per),
+        "gain": round(gain, 3),
         "spread_rad": round(spread, 4),
         "bias_rad_mean": round(float(biases.mean()), 4),
         "bias_rad_rms": round(float(np.sqrt(np.mean(biases**2))), 4),
         "correlation_length_m": round(length, 2),
-        "pilot": f"label:noise={spread:.3f},corr={length:.1f}",
+        "pilot": f"label:{gain:.2f},noise={spread:.3f},corr={length:.1f}",
     }
     if ns.json:
         json.dump({"summary": summary, "flights": per, "autocorrelation": rows}, sys.stdout)
         print()
         return 0
-    print("| log | route | decisions | distance m | bias rad | spread rad |")
-    print("|---|---|---|---|---|---|")
+    print(
+        f"prediction = {gain:.2f} x label + a bias per flight + noise\n\n"
+        "| route | decisions | distance m | RMSE rad | bias rad | spread rad |\n"
+        "|---|---|---|---|---|---|"
+    )
     for f in per:
         print(
-            f"| {Path(f['log']).name} | {f['route']} | {f['decisions']} | {f['distance_m']} "
+            f"| {f['route']} | {f['decisions']} | {f['distance_m']} | {f['rmse_rad']:.3f} "
             f"| {f['bias_rad']:+.3f} | {f['spread_rad']:.3f} |"
         )
     print("\n| distance between decisions m | pairs | autocorrelation |")
@@ -154,9 +169,10 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         print(f"| {r['lo_m']:g}-{r['hi_m']:g} | {r['pairs']} | {r['rho']:.2f} |")
     print(
-        f"\n{summary['flights']} flights: spread {spread:.3f} rad, bias {biases.mean():+.3f} rad "
-        f"mean, {summary['bias_rad_rms']:.3f} rms over flights; correlation length "
-        f"{length:.1f} m\n--pilot {summary['pilot']} (add bias=B for one look's bias)"
+        f"\n{summary['flights']} flights: gain {gain:.2f}, spread {spread:.3f} rad, bias "
+        f"{biases.mean():+.3f} rad mean, {summary['bias_rad_rms']:.3f} rms over flights; "
+        f"correlation length {length:.1f} m\n--pilot {summary['pilot']} (add bias=B for "
+        "one look's bias)"
     )
     return 0
 

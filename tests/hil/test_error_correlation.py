@@ -38,6 +38,16 @@ def test_the_correlation_length_of_a_known_process_is_found(length_m: float) -> 
     assert 0.7 * length_m < got < 1.4 * length_m
 
 
+def test_the_gain_is_the_slope_within_each_flight() -> None:
+    script = load_script("error_correlation")
+    rng = np.random.default_rng(1)
+    flights = []
+    for bias in (-0.1, 0.05, 0.2):  # a bias per flight must not bend the slope
+        x = rng.uniform(-0.6, 0.6, 300)
+        flights.append((x, 0.6 * x + bias + 0.02 * rng.standard_normal(300)))
+    assert script.fit_gain(flights) == pytest.approx(0.6, abs=0.01)
+
+
 def test_white_noise_has_no_length() -> None:
     script = load_script("error_correlation")
     rng = np.random.default_rng(0)
@@ -46,7 +56,9 @@ def test_white_noise_has_no_length() -> None:
     assert script.correlation_length_m(rows) == 0.0
 
 
-def _fit(tmp: Path, pilot: str, capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:
+def _fit(
+    tmp: Path, pilot: str, capsys: pytest.CaptureFixture[str], route: str | None = None
+) -> dict[str, Any]:
     """Two virtual flights of the geometric pilot with a known error, fitted back."""
     script = load_script("error_correlation")
     study = tmp / pilot.replace(":", "_").replace(",", "_")
@@ -54,6 +66,8 @@ def _fit(tmp: Path, pilot: str, capsys: pytest.CaptureFixture[str]) -> dict[str,
     for seed in (1, 2):
         spec = _straight_flight(tmp, pilot, forced_latency_s=0.1, seed=seed)
         spec = dataclasses.replace(spec, log=study / "logs" / f"{seed}.mcap")
+        if route:
+            spec = dataclasses.replace(spec, route=route)
         assert run_virtual_flight(spec, _NoModel()).decisions > 100  # type: ignore[arg-type]
     assert script.main([str(study), "--json"]) == 0
     summary: dict[str, Any] = json.loads(capsys.readouterr().out)["summary"]
@@ -68,10 +82,11 @@ def test_it_recovers_the_perceiver_a_flight_was_flown_with(
     assert white["bias_rad_mean"] == pytest.approx(0.04, abs=0.01)
     assert white["spread_rad"] == pytest.approx(0.05, abs=0.01)
     assert white["correlation_length_m"] < 0.3
-    assert white["pilot"] == f"label:noise={white['spread_rad']:.3f},corr=0.0"
-    # Correlated noise on the 39 m test road: its flights' means wander (that part of a
-    # model's error a flight cannot tell from a bias), its length is found.
-    corr = _fit(tmp_path, "label:noise=0.05,corr=1", capsys)
+    # Correlated noise and an under-steer on campus (on a straight road the label varies
+    # only with the offsets the noise itself causes, so no gain can be told from it).
+    corr = _fit(tmp_path, "label:0.7,noise=0.05,corr=1", capsys, route="campus")
+    assert corr["gain"] == pytest.approx(0.7, abs=0.1)
+    assert corr["pilot"].startswith("label:0.7")
     assert 0.4 < corr["correlation_length_m"] < 3.0
     script = load_script("error_correlation")
     assert script.main([str(tmp_path / "nothing")]) == 2
