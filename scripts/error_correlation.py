@@ -7,7 +7,8 @@ For every decision of each flight log (an `a3d hil run` or `a3d study` flight; a
 folder stands for the logs in its ``logs/``), the decision's steering beside the
 geometric label at the pose its frame was captured from (hil.flight_labels, what `a3d
 model flight-check` compares), fitted as ``prediction = K x label + B + noise``: one
-gain K for all flights (under 1: the model under-steers), a bias B per flight (what the
+gain K for all flights (under 1: the model under-steers; fitted in the bends, where a
+gain decides a flight), a bias B per flight (what the
 look gives the model, plus the slow part of the noise a flight cannot tell from it),
 and the noise's spread and autocorrelation against the distance flown between two
 decisions. The correlation length is where the pooled autocorrelation falls to 1/e. The
@@ -31,6 +32,7 @@ import numpy as np
 from a3d.errors import ConfigError
 
 LAG_EDGES_M = (0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
+GAIN_FROM_RAD = 0.2
 
 
 def flight_logs(paths: list[Path]) -> list[Path]:
@@ -93,11 +95,16 @@ def correlation_length_m(rows: list[dict[str, float]]) -> float:
     return mids[-1][0]
 
 
-def fit_gain(flights: list[tuple[np.ndarray, np.ndarray]]) -> float:
+def fit_gain(flights: list[tuple[np.ndarray, np.ndarray]], min_label_rad: float = 0.0) -> float:
     """The slope K of prediction on label with an intercept per flight (the look's bias
-    is its own, the under-steer the model's): ``(label_rad, prediction_rad)`` per flight."""
+    is its own, the under-steer the model's), from the decisions whose |label| is at
+    least ``min_label_rad``: ``(label_rad, prediction_rad)`` per flight."""
     num = den = 0.0
-    for x, y in flights:
+    for x_all, y_all in flights:
+        keep = np.abs(x_all) >= min_label_rad
+        if keep.sum() < 2:
+            continue
+        x, y = x_all[keep], y_all[keep]
         dx = x - x.mean()
         num += float(np.sum(dx * (y - y.mean())))
         den += float(np.sum(dx * dx))
@@ -109,6 +116,14 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("paths", type=Path, nargs="+", help="flight logs or study folders")
+    ap.add_argument(
+        "--gain-from-rad",
+        type=float,
+        default=GAIN_FROM_RAD,
+        help="fit the gain on decisions with |label| at least this (default: "
+        f"{GAIN_FROM_RAD}, the bends; on straights the label's small centring asks are "
+        "where a model's look-dependent cues dominate, and they would set the gain)",
+    )
     ap.add_argument("--json", action="store_true", help="print JSON instead of a table")
     ns = ap.parse_args(argv)
     try:
@@ -119,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     if not flights:
         print("error_correlation: no flight with 3 decisions or more", file=sys.stderr)
         return 2
-    gain = fit_gain([(d.label_rad, d.prediction_rad) for d in flights])
+    gain = fit_gain([(d.label_rad, d.prediction_rad) for d in flights], ns.gain_from_rad)
     per: list[dict[str, Any]] = []
     series = []
     for d in flights:
@@ -155,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
         print()
         return 0
     print(
-        f"prediction = {gain:.2f} x label + a bias per flight + noise\n\n"
+        f"prediction = {gain:.2f} x label (fitted where |label| >= {ns.gain_from_rad:g} rad) "
+        "+ a bias per flight + noise\n\n"
         "| route | decisions | distance m | RMSE rad | bias rad | spread rad |\n"
         "|---|---|---|---|---|---|"
     )

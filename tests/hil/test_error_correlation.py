@@ -46,6 +46,11 @@ def test_the_gain_is_the_slope_within_each_flight() -> None:
         x = rng.uniform(-0.6, 0.6, 300)
         flights.append((x, 0.6 * x + bias + 0.02 * rng.standard_normal(300)))
     assert script.fit_gain(flights) == pytest.approx(0.6, abs=0.01)
+    # weak centring on straights (0.2 of small labels) must not set the bends' gain
+    x = np.concatenate([rng.uniform(-0.1, 0.1, 3000), rng.uniform(0.3, 0.6, 300)])
+    y = np.where(np.abs(x) < 0.2, 0.2 * x, 0.6 * x)
+    assert script.fit_gain([(x, y)], min_label_rad=0.2) == pytest.approx(0.6, abs=1e-9)
+    assert script.fit_gain([(x, y)]) < 0.6
 
 
 def test_white_noise_has_no_length() -> None:
