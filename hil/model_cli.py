@@ -13,7 +13,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from a3d.cli_types import (
     COUNT,
@@ -28,6 +28,9 @@ from a3d.cli_types import (
     output_path,
 )
 from a3d.errors import ConfigError
+
+if TYPE_CHECKING:
+    from hil.world.labels import LabelConfig
 
 DEFAULT_DATASET_DIR = Path("artifacts/nav_dataset")
 DEFAULT_TRAIN_DIR = Path("artifacts/nav_model")
@@ -218,14 +221,14 @@ def add_label_args(p: argparse.ArgumentParser, note: str) -> None:
     )
 
 
-def label_config(ns: argparse.Namespace, base: Any = None) -> Any:
+def label_config(ns: argparse.Namespace, base: LabelConfig | None = None) -> LabelConfig:
     """The LabelConfig of ``--label-near-m``/``--label-far-m`` over ``base`` (default:
     the default labels); ``base`` itself when neither flag is given."""
     from dataclasses import replace
 
     from hil.world.labels import LabelConfig
 
-    base = base if base is not None else LabelConfig()
+    base = base or LabelConfig()
     near, far = getattr(ns, "label_near_m", None), getattr(ns, "label_far_m", None)
     if near is None and far is None:
         return base
@@ -267,8 +270,8 @@ def _flight_check(ns: argparse.Namespace) -> int:
             print(f"| {name} | {n} | {err:.3f} | {r} |")
     if ns.each_decision:
         print("\n    s_m  lateral_m   label    pred")
-        for row in zip(d.s_m, d.lateral_offset_m, d.label_rad, d.prediction_rad, strict=True):
-            s, lat, lab_v, pred = row
+        rows = zip(d.s_m, d.lateral_offset_m, d.label_rad, d.prediction_rad, strict=True)
+        for s, lat, lab_v, pred in rows:
             print(f"{s:7.1f}  {lat:+9.2f}  {lab_v:+6.2f}  {pred:+6.2f}")
     return 0
 
@@ -383,7 +386,7 @@ def eval_frames(
     seed: int = EVAL_SEED,
     quiet: bool = True,
     other_looks: int = 0,
-    labels: Any = None,
+    labels: LabelConfig | None = None,
 ) -> tuple[Any, str]:
     """Held-out frames rendered on the fly (as a NavDataset) and a description of them;
     ``labels`` (a LabelConfig) defaults to the default labels."""
@@ -417,11 +420,11 @@ def _export(ns: argparse.Namespace) -> int:
     return 0
 
 
-def describe_labels(labels: Any) -> str:
+def describe_labels(labels: LabelConfig) -> str:
     return f"near {labels.lookahead_m:g} m, far {labels.far_lookahead_m:g} m"
 
 
-def _warn_if_trained_to_other_labels(weights: Path | None, labels: Any) -> None:
+def _warn_if_trained_to_other_labels(weights: Path | None, labels: LabelConfig) -> None:
     """A model trained to other look-ahead points scores worse against these for reasons
     that are not its error: say so, with the flags that score it against its own."""
     from a3d.nav.artifacts import load_weight_set

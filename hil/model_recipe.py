@@ -77,7 +77,8 @@ class Recipe:
     # (TrainConfig.teacher_weight of the way); none: the labels alone.
     teachers: tuple[Path, ...] = ()
     # The geometric labels every round trains to (look-ahead points); the validation
-    # frames must use the same ones, while `a3d model eval` keeps the default definition.
+    # frames must use the same ones, while `a3d model eval` scores against the default
+    # definition unless given the same --label-near-m/--label-far-m.
     labels: LabelConfig = field(default_factory=LabelConfig)
 
     def check_start(self, from_weights: Path | None) -> None:

@@ -234,8 +234,7 @@ def recipe_of(ns: argparse.Namespace) -> Any:
             first=replace(recipe.first, teacher_weight=share),
             finetune=replace(recipe.finetune, teacher_weight=share),
         )
-    if labels_given(ns):
-        recipe = replace(recipe, labels=label_config(ns, recipe.labels))
+    recipe = replace(recipe, labels=label_config(ns, recipe.labels))
     if ns.rounds is not None:
         if ns.rounds < 0:
             raise ConfigError(f"--rounds must be >= 0, got {ns.rounds}")
