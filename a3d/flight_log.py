@@ -46,7 +46,7 @@ from a3d.topics import TOPICS, topic
 log = logging.getLogger(__name__)
 
 FLIGHT_METADATA = "a3d.flight"
-#: The flight's verdict, written when the flight has ended (``hil.scenario.analysis``):
+#: The flight's verdict, written when the flight has ended (``sim.flight.analysis``):
 #: ``outcome``, ``end_reason``, ``completed``, ``distance_m``, ``duration_s``,
 #: ``decisions``, ``qon``, ``latency_ms_p50``, ``latency_ms_p95``, ``offload_ratio``,
 #: ``fallbacks``, ``epsilon_rad``. ``a3d review`` shows it.

@@ -1,7 +1,7 @@
 """Which flight-mode changes are alerts, read from the logged message, for ``a3d review``.
 
 The flight controller gives every :class:`~a3d.msgs.FlightModeChange` a reason
-(``onboard.flight.supervisor.mode_change_reason``): :data:`COMMANDED` for the changes it
+(``onboard.core.supervisor.mode_change_reason``): :data:`COMMANDED` for the changes it
 asked for itself (take-off, offboard, landing), a reason naming the cause for anything
 that took the drone from it (a pilot takeover, a failsafe, a stalled loop, a ground
 station), and none for the modes the autopilot passes through on its own. The alerts are

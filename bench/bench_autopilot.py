@@ -34,7 +34,7 @@ sys.path.insert(0, str(REPO))
 
 from hil.autopilot.gcs import PymavlinkGcs  # noqa: E402
 from hil.autopilot.process import MockAutopilotProcess  # noqa: E402
-from onboard.flight import CommandLawConfig, Decision, FlightConfig, FlightController  # noqa: E402
+from onboard.io.flight import CommandLawConfig, Decision, FlightConfig, FlightController  # noqa: E402
 
 FAST = ("--param", "MPC_TKO_SPEED=3", "--param", "COM_DISARM_PRFLT=-1")
 

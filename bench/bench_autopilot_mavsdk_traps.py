@@ -42,7 +42,7 @@ from a3d.topics import topic  # noqa: E402
 from hil.autopilot.control import send_fault  # noqa: E402
 from hil.autopilot.process import MockAutopilotProcess  # noqa: E402
 from hil.autopilot.server import read_setpoint_trace  # noqa: E402
-from onboard.flight import CommandLawConfig, FlightConfig, FlightController  # noqa: E402
+from onboard.io.flight import CommandLawConfig, FlightConfig, FlightController  # noqa: E402
 
 FAST = ("--param", "MPC_TKO_SPEED=3", "--param", "COM_DISARM_PRFLT=-1")
 
@@ -62,7 +62,7 @@ async def executor_stall(mock: MockAutopilotProcess) -> dict[str, Any]:
     from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityBodyYawspeed
     from mavsdk.plugins.offboard import Offboard
 
-    from onboard.flight.mavsdk_vehicle import MavsdkVehicle
+    from onboard.io.flight.mavsdk_vehicle import MavsdkVehicle
 
     out: dict[str, Any] = {}
     m = Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER))

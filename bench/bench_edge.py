@@ -39,7 +39,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from onboard.offload_client import OffloadClient, OffloadClientConfig, OffloadResult
+from onboard.io.offload_client import OffloadClient, OffloadClientConfig, OffloadResult
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -26,11 +26,11 @@ from typing import Any
 import numpy as np
 
 from a3d.scheduler.actions import ACTIONS, LOCAL_448, Action
-from hil.sim_env.defaults import load_table, shipped_table_path
-from hil.sim_env.env import SchedulerEnv
-from hil.sim_env.synthetic_table import make_synthetic_table
-from hil.sim_env.table import PredictionTable
-from hil.traces import training_traces
+from sim.traces import training_traces
+from train.scheduler.defaults import load_table, shipped_table_path
+from train.scheduler.env import SchedulerEnv
+from train.scheduler.prediction_table import PredictionTable
+from train.scheduler.synthetic_table import make_synthetic_table
 
 
 def _rate(fn: Callable[[], None], seconds: float) -> float:

@@ -32,7 +32,7 @@ import numpy as np
 
 from a3d.flight_log import FlightLogReader
 from hil.scenario.runner import run_flight
-from hil.scenario.spec import FlightSpec
+from sim.flight.spec import FlightSpec
 
 
 def setpoint_stats(log: FlightLogReader) -> dict[str, float]:

@@ -18,9 +18,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from hil.scenario.spec import FlightSpec
-from hil.scenario.virtual_flight import run_virtual_flight
-from hil.study.worker import worker_engine
+from sim.flight.spec import FlightSpec
+from sim.flight.virtual_flight import run_virtual_flight
+from studies.worker import worker_engine
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -29,9 +29,9 @@ from stable_baselines3 import A2C
 from a3d.errors import ConfigError
 from a3d.scheduler.mlp import MLPPolicy, load_shipped_policy
 from a3d.scheduler.observation import OBS_DIM, SchedulerObservation, encode
-from hil.sim_env.env import SchedulerEnv
-from hil.sim_env.synthetic_table import make_synthetic_table
-from hil.traces import training_traces
+from sim.traces import training_traces
+from train.scheduler.env import SchedulerEnv
+from train.scheduler.synthetic_table import make_synthetic_table
 
 
 def _random_policy() -> MLPPolicy:

@@ -37,10 +37,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from hil.world.appearance import Appearance
-from hil.world.camera import CameraConfig, DronePose
-from hil.world.renderer import Renderer
-from hil.world.route_io import load_route
+from sim.world.appearance import Appearance
+from sim.world.camera import CameraConfig, DronePose
+from sim.world.renderer import Renderer
+from sim.world.route_io import load_route
 
 
 def flight_poses(

@@ -46,7 +46,7 @@ sys.path.insert(0, str(REPO))
 from a3d import msgs  # noqa: E402
 from hil.autopilot.process import MockAutopilotProcess  # noqa: E402
 from hil.autopilot.server import read_setpoint_trace  # noqa: E402
-from onboard.flight import CommandLawConfig, Decision, FlightConfig, FlightController  # noqa: E402
+from onboard.io.flight import CommandLawConfig, Decision, FlightConfig, FlightController  # noqa: E402
 
 FAST = (
     "--param",

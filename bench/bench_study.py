@@ -5,7 +5,7 @@
 
 The same grid (the latency study at L = 0.3 s on the route, one flight per seed, each
 cut at ``--time-limit`` s of flight) is flown by each engine into its own results
-directory, through the study's own driver (``hil.study.run.fly_missing``: rows written,
+directory, through the study's own driver (``studies.run.fly_missing``: rows written,
 progress counted):
 
 * ``local x1``: one local worker process;
@@ -35,12 +35,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from hil.scenario.spec import FlightSpec
-from hil.study.engines import Engine, LocalEngine, RayEngine
-from hil.study.grid import STUDIES, StudyOptions, expand
-from hil.study.run import fly_missing
-from hil.study.store import ResultStore
-from hil.study.worker import cpu_model
+from sim.flight.spec import FlightSpec
+from studies.executors import Engine, LocalEngine, RayEngine
+from studies.grid import STUDIES, StudyOptions, expand
+from studies.run import fly_missing
+from studies.store import ResultStore
+from studies.worker import cpu_model
 
 LATENCY_S = 0.3
 
@@ -101,7 +101,7 @@ def main() -> int:
             ("local x2", lambda: LocalEngine(2)),
         ]
         if not ns.no_ray:
-            from hil.study.local_ray import local_ray_head
+            from studies.local_ray import local_ray_head
 
             t = time.monotonic()
             address = stack.enter_context(local_ray_head(cpus=2))

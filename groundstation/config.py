@@ -6,8 +6,10 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from a3d.cli_config import check_fields, option
-from a3d.cli_types import (
+from a3d.engine_kinds import ENGINE_KINDS
+from a3d.errors import ConfigError
+from a3d.options.settings import check_fields, option
+from a3d.options.types import (
     BIND_ENDPOINT,
     CORES,
     COUNT,
@@ -22,8 +24,6 @@ from a3d.cli_types import (
     output_file,
     secret_file,
 )
-from a3d.engine_kinds import ENGINE_KINDS
-from a3d.errors import ConfigError
 from a3d.timing import TAU_S
 from groundstation.allocator import AllocatorKind
 from groundstation.defaults import (

@@ -1,7 +1,7 @@
 """``a3d hil camera``: the simulated camera as a process.
 
 Subscribes the simulator's ground-truth pose (``/sim/vehicle_pose``, published by the
-mock autopilot), renders what the drone's camera sees (:mod:`hil.world.renderer`) at a
+mock autopilot), renders what the drone's camera sees (:mod:`sim.world.renderer`) at a
 fixed rate on absolute deadlines, and publishes ``/camera/frame`` (GRAY8, capture time =
 this host's monotonic clock when the frame is rendered, sequence numbers +1 a frame).
 
@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from a3d import msgs
-from a3d.cli_types import (
+from a3d.errors import ConfigError
+from a3d.options.types import (
     BIND_ENDPOINT,
     CONNECT_ENDPOINT,
     NON_NEGATIVE,
@@ -35,7 +36,6 @@ from a3d.cli_types import (
     name_or_text_file,
     non_empty,
 )
-from a3d.errors import ConfigError
 
 log = logging.getLogger("a3d.hil.camera")
 
@@ -88,7 +88,7 @@ class SimCamera:
 
     def on_pose(self, state: msgs.VehicleState, now_ns: int) -> bool:
         """Take a pose; False (and ignored) if it is not a usable pose."""
-        from hil.world.camera import DronePose
+        from sim.world.camera import DronePose
 
         p = state.position_ned_m
         values = (p.x, p.y, p.z, state.yaw_rad, state.pitch_rad, state.roll_rad)
@@ -311,10 +311,10 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
 def _run(ns: argparse.Namespace) -> int:
     import dataclasses
 
-    from hil.world.appearance import named_appearance
-    from hil.world.camera import CameraConfig
-    from hil.world.renderer import Renderer
-    from hil.world.route_io import load_route
+    from sim.world.appearance import named_appearance
+    from sim.world.camera import CameraConfig
+    from sim.world.renderer import Renderer
+    from sim.world.route_io import load_route
 
     route = load_route(ns.route)
     cam = CameraConfig(

@@ -16,7 +16,7 @@ import tempfile
 from pathlib import Path
 
 from hil.scenario.fault_matrix import CLOCKS, HEADER, PARTS, fault_matrix
-from hil.scenario.spec import FlightSpec
+from sim.flight.spec import FlightSpec
 
 
 def _cpu() -> str:

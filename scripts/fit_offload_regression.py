@@ -40,7 +40,7 @@ sys.path.insert(0, str(REPO))
 from a3d.errors import A3DError, ConfigError  # noqa: E402
 from a3d.timing import TAU_S  # noqa: E402
 from groundstation.regression import fit_log_regression  # noqa: E402
-from hil.traces import default_hsdpa_dir, hsdpa_missing_message  # noqa: E402
+from sim.traces import default_hsdpa_dir, hsdpa_missing_message  # noqa: E402
 
 DATA = REPO / "groundstation" / "data"
 DEFAULT_CSV = DATA / "offload_regression.csv"
@@ -90,9 +90,9 @@ def jpeg_bytes_448_q95() -> tuple[float, str]:
     except ConfigError:
         pass
     from a3d.nav.edge_view import edge_view
-    from hil.world.camera import DronePose
-    from hil.world.renderer import Renderer
-    from hil.world.route_io import load_route
+    from sim.world.camera import DronePose
+    from sim.world.renderer import Renderer
+    from sim.world.route_io import load_route
 
     route = load_route("campus")
     renderer = Renderer(route)
@@ -116,7 +116,7 @@ def generate(
     from a3d.scheduler.latency import LatencyModel
     from a3d.scheduler.observation import SchedulerObservation
     from a3d.scheduler.policies import DynamicPolicy
-    from hil.traces.loaders import load_trace_dir
+    from sim.traces.loaders import load_trace_dir
 
     traces = [t for t in load_trace_dir(traces_dir) if t.mean_mbit_s() > 0]
     edge = load_edge_profile(edge_profile)

@@ -4,17 +4,17 @@
         [--train-flights 10] [--flight-s 140] [--quick]
     .venv/bin/python scripts/make_prediction_table.py --summary TABLE   # what it says
 
-Records flights with the simulated world (``hil.world.recorded_flight.fly_route``: the route's
+Records flights with the simulated world (``train.scheduler.recorded_flight.fly_route``: the route's
 centreline at a speed and frame rate, with a smooth lateral wander and a seeded look)
 and runs the shipped navigation model on every frame for all 12 scheduler actions
-(``hil.sim_env.table_gen``). Flights:
+(``train.scheduler.prediction_table_gen``). Flights:
 
-* train: generated training-distribution routes (``hil.world.generator``, training
+* train: generated training-distribution routes (``sim.world.generator``, training
   seeds) at 1.5, 3, 4.5 and 6 m/s in turn, ``--flight-s`` each;
 * eval (held out): ``campus`` at 2.5 m/s (its whole 300 m), ``coastline`` at 3 m/s (its
   whole 1200 m) and one generated evaluation-seed route at 3 m/s.
 
-Writes the table (default: the shipped ``hil/sim_env/data/prediction_table.npz``) and
+Writes the table (default: the shipped ``train/scheduler/data/prediction_table.npz``) and
 the median JPEG sizes per resolution and quality that the ``dynamic`` policy assumes
 (``a3d/scheduler/data/jpeg_sizes.json``). Regenerate whenever the shipped model changes.
 """
@@ -33,15 +33,15 @@ import numpy as np
 from a3d.nav import load_engine
 from a3d.nav.artifacts import load_weight_set
 from a3d.scheduler.jpeg_sizes import jpeg_sizes_to_json
-from hil.sim_env.defaults import shipped_table_path
-from hil.sim_env.table import PredictionTable
-from hil.sim_env.table_gen import RecordedFlight, build_table
-from hil.sim_env.table_summary import summary_markdown
-from hil.world import load_route
-from hil.world.appearance import Appearance
-from hil.world.generator import EVAL_SEEDS, TRAIN_SEEDS, generate_route
-from hil.world.recorded_flight import fly_route
-from hil.world.route import Route
+from sim.world import load_route
+from sim.world.appearance import Appearance
+from sim.world.generator import EVAL_SEEDS, TRAIN_SEEDS, generate_route
+from sim.world.route import Route
+from train.scheduler.defaults import shipped_table_path
+from train.scheduler.prediction_table import PredictionTable
+from train.scheduler.prediction_table_gen import RecordedFlight, build_table
+from train.scheduler.recorded_flight import fly_route
+from train.scheduler.table_summary import summary_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 TRAIN_SPEEDS_M_S = (1.5, 3.0, 4.5, 6.0)
@@ -123,7 +123,7 @@ def main() -> int:
     meta = {
         "source": (
             f"scripts/make_prediction_table.py: {len(fl)} flights of "
-            "hil.world.recorded_flight.fly_route "
+            "train.scheduler.recorded_flight.fly_route "
             f"at {ns.fps:g} fps, the shipped navigation model "
             f"({'trained' if weights.trained else 'UNTRAINED'} weights)"
         ),

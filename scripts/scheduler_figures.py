@@ -43,32 +43,32 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from a3d.cli.scheduler import EVAL_POLICIES
 from a3d.scheduler.mlp import MLPPolicy
 from a3d.scheduler.policies import Policy, make_policy
 from groundstation.regression import OffloadRegression, fit_log_regression, load_regression
-from hil.scheduler_cli import EVAL_POLICIES
-from hil.sim_env.compare import (
-    action_shares,
-    versus_fixed_markdown,
-    versus_fixed_sets,
-    window_diagnostics,
-)
-from hil.sim_env.defaults import load_table, sim_config
-from hil.sim_env.evaluate import EpisodeRecord, evaluate
-from hil.sim_env.offload_ratio import (
-    BANDWIDTH_GRID_MBIT_S,
-    offload_ratio_rows,
-    write_offload_csv,
-)
-from hil.sim_env.sim import SimConfig
-from hil.sim_env.table import PredictionTable
-from hil.traces import (
+from sim.traces import (
     BandwidthTrace,
     default_hsdpa_dir,
     heldout_traces,
     hsdpa_heldout,
     load_trace_dir,
 )
+from train.scheduler.compare import (
+    action_shares,
+    versus_fixed_markdown,
+    versus_fixed_sets,
+    window_diagnostics,
+)
+from train.scheduler.defaults import load_table, sim_config
+from train.scheduler.drone_sim import SimConfig
+from train.scheduler.evaluate import EpisodeRecord, evaluate
+from train.scheduler.offload_ratio import (
+    BANDWIDTH_GRID_MBIT_S,
+    offload_ratio_rows,
+    write_offload_csv,
+)
+from train.scheduler.prediction_table import PredictionTable
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICIES = EVAL_POLICIES  # the same rows as `a3d scheduler eval`
@@ -227,7 +227,7 @@ def multi_drone(
     reg: OffloadRegression,
     pool: Executor,
 ) -> dict[str, Any]:
-    from hil.sim_env.multi_drone import ALLOCATORS, fleet_study
+    from train.scheduler.multi_drone import ALLOCATORS, fleet_study
 
     by_level = {_level(t.name): t for t in traces if t.name.endswith("_0")}
     four = [by_level[lv] for lv in LEVELS]  # B1..B4, as the paper's four drones

@@ -7,7 +7,7 @@
     mkdir -p /tmp/v2 && git archive 4461ba3 a3d/nav/weights | tar -x -C /tmp/v2
     .venv/bin/python scripts/train_model.py --install --from-weights /tmp/v2/a3d/nav/weights
 
-1. Runs ``a3d model train`` (a recipe of :mod:`hil.model_recipe`: DAgger rounds that
+1. Runs ``a3d model train`` (a recipe of :mod:`train.nav.recipe`: DAgger rounds that
    fly the previous round's weights and train on where they went, after a round 0
    trained here or given with ``--from-weights``) at a lowered CPU priority, since the
    machine may be shared. It checkpoints after every epoch; after an interruption the
@@ -26,9 +26,9 @@ import sys
 from pathlib import Path
 
 from a3d.cli import main as a3d_main
+from a3d.cli.model import DEFAULT_TRAIN_DIR
 from a3d.nav.artifacts import MANIFEST_NAME, load_weight_set
-from a3d.nav.curves import CURVE_PNG
-from hil.model_cli import DEFAULT_TRAIN_DIR
+from train.nav.curves import CURVE_PNG
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE_WEIGHTS = REPO / "a3d" / "nav" / "weights"

@@ -25,9 +25,9 @@ import time
 from pathlib import Path
 
 from a3d.scheduler.mlp import SHIPPED_POLICIES, shipped_policy_path
-from hil.sim_env.defaults import load_table
-from hil.sim_env.training import VARIANTS, TrainConfig, cpu_seconds, train
-from hil.traces import default_hsdpa_dir, hsdpa_missing_message, load_trace_dir, training_mixture
+from sim.traces import default_hsdpa_dir, hsdpa_missing_message, load_trace_dir, training_mixture
+from train.scheduler.defaults import load_table
+from train.scheduler.rl_training import VARIANTS, TrainConfig, cpu_seconds, train
 
 ROOT = Path(__file__).resolve().parents[1]
 CURVES = ROOT / "docs" / "figures" / "data"

@@ -6,7 +6,7 @@ The studies fly them: ``a3d study latency --route DIR/look-SEED.json ...``.
 
 Each route is a held-out generated road or curvy path (seeds the training never sees)
 with a random look over the whole route schema
-(:func:`hil.world.generator.other_look_routes`); the files are plain route JSON that
+(:func:`sim.world.generator.other_look_routes`); the files are plain route JSON that
 ``a3d hil run --route FILE`` and every other command read.
 
 ``--flyable-at-s L`` keeps only routes that a perfect perceiver flies: the geometric
@@ -27,10 +27,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-from a3d.cli_types import COUNT, output_path, seconds
-from hil.world.generator import other_look_routes
-from hil.world.route import Route
-from hil.world.route_io import route_to_json
+from a3d.options.types import COUNT, output_path, seconds
+from sim.world.generator import other_look_routes
+from sim.world.route import Route
+from sim.world.route_io import route_to_json
 
 # Held-out seeds drawn at most per route kept, before giving up.
 MAX_DRAWS_PER_ROUTE = 10
@@ -38,9 +38,9 @@ MAX_DRAWS_PER_ROUTE = 10
 
 def pilot_end(route_file: Path, latency_s: float, log_dir: Path) -> str:
     """ "" if the geometric pilot completes the route at this forced latency, else why not."""
-    from hil.scenario.spec import FlightSpec
-    from hil.scenario.virtual_flight import run_virtual_flight
-    from hil.study.worker import worker_engine
+    from sim.flight.spec import FlightSpec
+    from sim.flight.virtual_flight import run_virtual_flight
+    from studies.worker import worker_engine
 
     spec = FlightSpec(
         route=str(route_file),

@@ -1,4 +1,4 @@
-"""The repository's ``scripts/*.py`` imported as modules, for their tests."""
+"""The research scripts (``experiments/scripts/*.py``) imported as modules, for their tests."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+SCRIPTS = Path(__file__).resolve().parents[1] / "experiments" / "scripts"
 
 
 def load_script(name: str) -> ModuleType:
-    """``scripts/<name>.py``, executed once per call as module ``name``."""
+    """``experiments/scripts/<name>.py``, executed once per call as module ``name``."""
     spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)

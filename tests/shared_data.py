@@ -1,6 +1,6 @@
 """Where the team's shared data lies (the HSDPA traces): read in place, never copied.
 
-Where the commands look (:mod:`hil.traces.locations`: ``$A3D_SHARED_DIR``, else
+Where the commands look (:mod:`sim.traces.locations`: ``$A3D_SHARED_DIR``, else
 ``../shared`` beside the checkout), else ``/work/shared`` (where a CI clone elsewhere
 finds it).
 """
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hil.traces.locations import shared_dir_candidates
+from sim.traces.locations import shared_dir_candidates
 
 
 def shared_dir() -> Path | None:

@@ -5,7 +5,7 @@ dynamics (Eq. 4), drone-edge bandwidth and the edge cores allocated to this dron
 ablation without EIE is <theta, p, b, s>: the latest steering and collision outputs.
 
 Since encoder v3 both carry what the drone remembers of the windows before
-(:class:`onboard.scheduler_runtime.WindowMemory` keeps it, on board and in training):
+(:class:`onboard.core.scheduler_runtime.WindowMemory` keeps it, on board and in training):
 its bandwidth estimate at the previous :data:`HISTORY_DEPTH` window boundaries, how old
 the estimate's newest sample is, and the last window's outcome: its action (location,
 resolution, quality), how many decisions it delivered and how many transfers came back.

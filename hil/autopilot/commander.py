@@ -21,7 +21,7 @@ from hil.autopilot.navigator import CENTERED, Limits, Navigator, RtlPhase, Stick
 from hil.autopilot.params import ParamTable
 from hil.autopilot.px4_modes import Mode, mode_from_main_sub
 from hil.autopilot.setpoints import OffboardSetpoint
-from hil.dynamics import Command, Multirotor, State
+from sim.dynamics import Command, Multirotor, State
 
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 FORCE_MAGIC = 21196.0  # COMPONENT_ARM_DISARM param2: arm without checks / disarm in air

@@ -4,7 +4,7 @@ PX4 runs a "flight task" per mode that turns the mode's goal (hold here, climb t
 take-off altitude, follow the offboard setpoint, go home) into a velocity and yaw
 setpoint for its velocity controller. This module does the same for the modes the mock
 flies, limited by the same parameters (MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP/DN,
-MC_YAWRATE_MAX, ...), and hands the result to :class:`hil.dynamics.Multirotor`.
+MC_YAWRATE_MAX, ...), and hands the result to :class:`sim.dynamics.Multirotor`.
 Pure: every call takes the vehicle state and the time.
 """
 
@@ -17,7 +17,7 @@ from enum import Enum
 from hil.autopilot.params import ParamTable
 from hil.autopilot.px4_modes import Mode
 from hil.autopilot.setpoints import OffboardSetpoint
-from hil.dynamics import Command, State, wrap_pi
+from sim.dynamics import Command, State, wrap_pi
 
 POS_P_PER_S = 0.95  # MPC_XY_P: horizontal position gain
 ALT_P_PER_S = 1.0  # MPC_Z_P

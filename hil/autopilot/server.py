@@ -43,7 +43,7 @@ from hil.autopilot.setpoints import MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NE
 from hil.autopilot.streams import LinkStreams, Reply, StreamSchedule
 from hil.autopilot.telemetry import NORMAL_RATES_HZ, ONBOARD_RATES_HZ, SensorNoise, Telemetry
 from hil.autopilot.vehicle import MockPx4, StartPose
-from hil.dynamics import Multirotor, MultirotorConfig, WindConfig
+from sim.dynamics import Multirotor, MultirotorConfig, WindConfig
 
 log = logging.getLogger("a3d.hil.autopilot")
 

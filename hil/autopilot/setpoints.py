@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from hil.dynamics import body_to_ned
+from sim.dynamics import body_to_ned
 
 # POSITION_TARGET_TYPEMASK bits: a set bit means "ignore this field".
 IGNORE_X, IGNORE_Y, IGNORE_Z = 1, 2, 4

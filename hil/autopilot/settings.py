@@ -1,6 +1,6 @@
 """Turn ``a3d hil autopilot`` options into an :class:`AutopilotConfig`.
 
-Each value was checked where it entered (the options' types, :mod:`a3d.cli_types`);
+Each value was checked where it entered (the options' types, :mod:`a3d.options.types`);
 what is left here are the defaults that depend on ``--instance`` and the rules that
 tie two values together.
 """
@@ -20,7 +20,7 @@ from hil.autopilot.params import ParamTable
 from hil.autopilot.server import AutopilotConfig
 from hil.autopilot.telemetry import SensorNoise
 from hil.autopilot.vehicle import StartPose
-from hil.dynamics import MultirotorConfig, WindConfig
+from sim.dynamics import MultirotorConfig, WindConfig
 
 
 def link_specs(ns: argparse.Namespace) -> list[LinkSpec]:

@@ -25,7 +25,7 @@ from hil.autopilot.commander import Commander
 from hil.autopilot.geo import GeoOrigin
 from hil.autopilot.mavlink import MAVLinkMessage, mav
 from hil.autopilot.px4_modes import Mode
-from hil.dynamics import State
+from sim.dynamics import State
 
 Vec3 = tuple[float, float, float]
 PX4_VERSION = (1, 15, 4)  # reported in AUTOPILOT_VERSION: the release the mock follows

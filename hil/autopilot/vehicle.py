@@ -24,7 +24,7 @@ from hil.autopilot.faults import (
 )
 from hil.autopilot.geo import GeoOrigin
 from hil.autopilot.params import ParamTable
-from hil.dynamics import Command, Multirotor, State
+from sim.dynamics import Command, Multirotor, State
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ import random
 from dataclasses import dataclass
 
 from a3d.errors import ConfigError
-from hil.traces.trace import BandwidthTrace
+from sim.traces.trace import BandwidthTrace
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ import time
 from dataclasses import dataclass, field
 
 from a3d.errors import A3DError
-from hil.traces.trace import BandwidthTrace
+from sim.traces.trace import BandwidthTrace
 
 log = logging.getLogger(__name__)
 

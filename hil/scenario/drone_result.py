@@ -11,10 +11,10 @@ from pathlib import Path
 from a3d import msgs
 from a3d.bus import Subscriber
 from a3d.errors import A3DError
-from hil.scenario.monitor import FlightMonitor
 from hil.scenario.processes import Child
-from hil.scenario.spec import DroneSummary, FlightSpec
-from hil.world.route import Route
+from sim.flight.monitor import FlightMonitor
+from sim.flight.spec import DroneSummary, FlightSpec
+from sim.world.route import Route
 
 
 @dataclass
@@ -41,8 +41,8 @@ def finish_drone(
 ) -> DroneSummary:
     """Write the drone's final log (ground truth and QoN added to its raw log, atomically)
     and its summary. ``killed``: the parts killed on purpose, and when."""
-    from hil.scenario.analysis import RunnerVerdict, analyse_flight, drone_summary
-    from hil.scenario.world_view import ground_truth_world
+    from sim.flight.analysis import RunnerVerdict, analyse_flight, drone_summary
+    from sim.flight.world_view import ground_truth_world
 
     m = d.monitor
     end_reason = m.reason

@@ -22,7 +22,7 @@ from a3d.clock import NS_PER_S
 from a3d.errors import A3DError
 from a3d.flight_log import FlightLogReader
 from hil.scenario.runner import run_flight
-from hil.scenario.spec import FlightSpec
+from sim.flight.spec import FlightSpec
 
 PARTS: tuple[str, ...] = ("edge", "link", "camera", "autopilot")
 CLOCKS: tuple[str, ...] = ("real", "virtual")

@@ -15,9 +15,9 @@ import math
 from dataclasses import dataclass, field
 
 from a3d import msgs
-from onboard.flight.command_law import CommandLawConfig, Decision
-from onboard.flight.config import FlightConfig
-from onboard.flight.supervisor import OffboardSupervisor
+from onboard.core.command_law import CommandLawConfig, Decision
+from onboard.core.flight_config import FlightConfig
+from onboard.core.supervisor import OffboardSupervisor
 
 SETPOINT_TOL = 1e-6  # m/s and rad/s: the same law on the same inputs, float noise only
 # A keeper tick may fall between a decision becoming ready and its submission (the same

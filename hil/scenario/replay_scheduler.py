@@ -23,10 +23,10 @@ from a3d.errors import ConfigError
 from a3d.nav.engines import NavEngine
 from a3d.scheduler.actions import Action
 from a3d.scheduler.policies import Policy, make_policy, observes_complexity
-from onboard.decision_ledger import PROBE_HIGH_PX, PROBE_LOW_PX, plan_probes
-from onboard.edge_fallback import OffloadStatus
-from onboard.profiler import complexity_from_probe
-from onboard.scheduler_runtime import SchedulerRuntime
+from onboard.core.decision_ledger import PROBE_HIGH_PX, PROBE_LOW_PX, plan_probes
+from onboard.core.edge_fallback import OffloadStatus
+from onboard.core.observations import complexity_from_probe
+from onboard.core.scheduler_runtime import SchedulerRuntime
 
 STATE_TOL = 1e-6  # relative, on c, d, b and s
 _STATE_FIELDS = ("complexity", "dynamics", "bandwidth_mbit_s", "edge_cores")

@@ -32,19 +32,19 @@ from a3d.curve_keys import KeyPair, new_keypair, secret_pipe, write_public_key
 from a3d.errors import A3DError, ConfigError
 from a3d.topics import topic
 from hil.link.netns_link import NetnsLink
-from hil.link.trace_spec import resolve_trace
 from hil.scenario.drone_result import DroneRun, finish_drone
-from hil.scenario.monitor import FlightMonitor
 from hil.scenario.processes import Child, ProcessGroup, a3d_command, free_port, wait_until
-from hil.scenario.route_map import route_map_json
-from hil.scenario.spec import (
+from sim.flight.monitor import FlightMonitor
+from sim.flight.route_map import route_map_json
+from sim.flight.spec import (
     START_SPACING_M,
     FlightSpec,
     FlightSummary,
     kill_target,
 )
-from hil.traces.trace import BandwidthTrace
-from hil.world.route_io import load_route
+from sim.traces.spec import resolve_trace
+from sim.traces.trace import BandwidthTrace
+from sim.world.route_io import load_route
 
 log = logging.getLogger(__name__)
 READY_TIMEOUT_S = 90.0
@@ -419,7 +419,7 @@ class HilFlight:
 
 def run_flight(spec: FlightSpec) -> FlightSummary:
     if spec.clock == "virtual":
-        from hil.scenario.virtual_flight import run_virtual_flight
+        from sim.flight.virtual_flight import run_virtual_flight
 
         return run_virtual_flight(spec)
     if spec.netem:

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from a3d.errors import InputError
-from a3d.nav.data import jpeg_roundtrip
 from a3d.nav.edge_view import (
     decode_gray_jpeg,
     edge_view,
@@ -14,6 +13,7 @@ from a3d.nav.edge_view import (
     truth_view,
 )
 from a3d.nav.preprocess import resize_gray
+from train.nav.data import jpeg_roundtrip
 
 
 def test_the_edge_gets_the_models_crop_in_gray() -> None:

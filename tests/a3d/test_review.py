@@ -24,11 +24,11 @@ from hypothesis import strategies as st
 
 from a3d import msgs
 from a3d.cli import main
+from a3d.cli.review import MAP_ATTACHMENT, record
 from a3d.flight_log import SUMMARY_METADATA, FlightLogReader, FlightLogWriter
 from a3d.mode_changes import COMMANDED, is_alert
-from a3d.review import MAP_ATTACHMENT, record
-from a3d.review_map import nice_length
-from a3d.review_recording import summary_text
+from a3d.review.map import nice_length
+from a3d.review.recording import summary_text
 
 T0 = 1_000_000_000
 OFFBOARD = msgs.FlightMode.FLIGHT_MODE_OFFBOARD
@@ -167,7 +167,7 @@ def test_the_summary_shows_the_verdict(tmp_path: Path) -> None:
 
 
 def test_mode_changes_are_alerts_only_when_the_app_did_not_ask() -> None:
-    from onboard.flight.supervisor import is_alarm, mode_change_reason
+    from onboard.core.supervisor import is_alarm, mode_change_reason
 
     def change(prev: int, cur: int, reason: str) -> msgs.FlightModeChange:
         return msgs.FlightModeChange(previous=prev, current=cur, reason=reason)  # type: ignore[arg-type]

@@ -21,7 +21,7 @@ from a3d.msgs import OffloadReply, OffloadRequest
 from a3d.wire import PROTOCOL_VERSION
 from groundstation.config import EdgeServerConfig
 from groundstation.server import EdgeServer
-from onboard.offload_client import OffloadClient, OffloadClientConfig, OffloadResult
+from onboard.io.offload_client import OffloadClient, OffloadClientConfig, OffloadResult
 
 LOOPBACK = "tcp://127.0.0.1:*"
 BASE = EdgeServerConfig(

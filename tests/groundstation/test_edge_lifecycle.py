@@ -18,7 +18,7 @@ import pytest
 
 from groundstation.cgroups import PARENT_PREFIX, find_cpu_mount
 from groundstation.controller import cgroup_unavailable_reason
-from onboard.offload_client import OffloadClient, OffloadClientConfig, OffloadStatus
+from onboard.io.offload_client import OffloadClient, OffloadClientConfig, OffloadStatus
 from tests.groundstation.edge_harness import jpeg, offload, slow_profile
 
 pytestmark = pytest.mark.hil

@@ -10,7 +10,7 @@ import pytest
 
 from a3d.device_profile import load_edge_profile
 from groundstation.controller import cgroup_unavailable_reason
-from groundstation.profiler import core_grid
+from groundstation.latency_profile import core_grid
 
 REPO = Path(__file__).resolve().parents[2]
 REASON = cgroup_unavailable_reason()

@@ -18,7 +18,7 @@ import pytest
 
 from groundstation.controller import cgroup_unavailable_reason
 from groundstation.state_sync import plan_round
-from onboard.offload_client import OffloadClient
+from onboard.io.offload_client import OffloadClient
 from tests.groundstation.edge_harness import client, jpeg, offload, running_server, wait_for
 
 REASON = cgroup_unavailable_reason()

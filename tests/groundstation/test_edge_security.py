@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 
-from a3d.cli_types import secret_file
 from a3d.curve_keys import (
     ALLOW_READABLE_ENV,
     generate_keypair,
@@ -23,8 +22,9 @@ from a3d.curve_keys import (
 )
 from a3d.errors import ConfigError
 from a3d.msgs import OffloadReply
+from a3d.options.types import secret_file
 from groundstation.endpoints import is_loopback
-from onboard.offload_client import OffloadClientConfig, OffloadStatus
+from onboard.io.offload_client import OffloadClientConfig, OffloadStatus
 from tests.groundstation.edge_harness import client, jpeg, offload, running_server, wait_for
 
 pytestmark = pytest.mark.hil

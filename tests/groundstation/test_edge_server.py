@@ -16,7 +16,7 @@ import zmq.asyncio
 from a3d.msgs import OffloadReply
 from a3d.nav.edge_view import decode_gray_jpeg
 from a3d.nav.engines import load_engine
-from onboard.offload_client import OffloadStatus
+from onboard.io.offload_client import OffloadStatus
 from tests.groundstation.edge_harness import (
     RawDrone,
     client,
@@ -264,7 +264,7 @@ def test_unreachable_edge_fails_fast() -> None:
     async def run() -> None:
         async with running_server() as server:
             endpoint = server.endpoint
-        from onboard.offload_client import OffloadClient, OffloadClientConfig
+        from onboard.io.offload_client import OffloadClient, OffloadClientConfig
 
         c = OffloadClient(OffloadClientConfig(endpoint, "d1"))
         await c.start()

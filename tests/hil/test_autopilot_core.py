@@ -27,7 +27,7 @@ from hil.autopilot.setpoints import SetpointRejected, decode_local_ned
 from hil.autopilot.streams import LinkStreams, StreamSchedule
 from hil.autopilot.telemetry import ONBOARD_RATES_HZ, Telemetry
 from hil.autopilot.vehicle import MockPx4
-from hil.dynamics import Multirotor
+from sim.dynamics import Multirotor
 
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
 BODY_VEL_MASK = 0b0000_0101_1100_0111

@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 from hil.scenario.fault_matrix import CLOCKS, FaultRow, fault_matrix
-from hil.scenario.spec import FlightSpec
+from sim.flight.spec import FlightSpec
 from tests.hil.test_flight import MAX_SETPOINT_GAP_S
-from tests.hil.test_virtual_flight import route_file  # noqa: F401 (a fixture)
+from tests.sim.test_virtual_flight import route_file  # noqa: F401 (a fixture)
 
 pytestmark = pytest.mark.hil
 KILL_S = 6.0

@@ -20,7 +20,7 @@ import pytest
 from a3d import msgs
 from a3d.flight_log import FlightLogReader
 from hil.scenario.runner import run_flight
-from hil.scenario.spec import FlightSpec, FlightSummary
+from sim.flight.spec import FlightSpec, FlightSummary
 from tests.a3d.test_flight_log import FOXGLOVE_ONLY
 
 pytestmark = pytest.mark.hil

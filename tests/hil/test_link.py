@@ -14,7 +14,7 @@ import pytest
 from hil.link.link_model import LinkConfig, LinkModel
 from hil.link.netns_link import NetnsLink, kernel_link_features
 from hil.link.shaping_proxy import ShapingProxy
-from hil.traces.trace import BandwidthTrace
+from sim.traces.trace import BandwidthTrace
 
 
 def _const(mbit_s: float) -> BandwidthTrace:
@@ -178,7 +178,7 @@ def test_namespace_link_shapes_the_drone_side() -> None:
 
 def test_trace_specs() -> None:
     from a3d.errors import ConfigError
-    from hil.link.trace_spec import resolve_trace
+    from sim.traces.spec import resolve_trace
 
     assert resolve_trace("const:0").mean_mbit_s() == 0.0
     b1, b4 = resolve_trace("synthetic:synth_b1_0"), resolve_trace("synthetic:synth_b4_0")

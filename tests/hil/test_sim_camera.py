@@ -18,10 +18,10 @@ from a3d import msgs
 from a3d.bus import Publisher, Subscriber
 from a3d.topics import topic
 from hil.sim_camera import READY, SimCamera
-from hil.world.appearance import Appearance
-from hil.world.camera import CameraConfig, DronePose
-from hil.world.renderer import Renderer
-from hil.world.route_io import load_route
+from sim.world.appearance import Appearance
+from sim.world.camera import CameraConfig, DronePose
+from sim.world.renderer import Renderer
+from sim.world.route_io import load_route
 
 SMALL = CameraConfig(width_px=64, height_px=64)
 

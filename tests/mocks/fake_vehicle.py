@@ -1,4 +1,4 @@
-"""A fake vehicle behind the flight controller's :class:`~onboard.flight.vehicle.Vehicle`
+"""A fake vehicle behind the flight controller's :class:`~onboard.io.flight.vehicle.Vehicle`
 contract, for tests in virtual time: it obeys mode commands like PX4 (OFFBOARD only
 with a setpoint streaming, Hold/Land on request), reports its mode on a heartbeat, and
 records every setpoint with the time it arrived. Faults: a pilot takeover, a dead link.
@@ -14,7 +14,7 @@ from typing import Any
 
 from a3d import msgs
 from a3d.clock import Clock
-from onboard.flight.vehicle import Latest, Position, VehicleError
+from onboard.io.flight.vehicle import Latest, Position, VehicleError
 
 FM = msgs.FlightMode
 HEARTBEAT_S = 0.5

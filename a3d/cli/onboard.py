@@ -1,0 +1,52 @@
+"""``a3d onboard fly``: the drone's app, on a PX4 Vision or on a desk against the mock.
+
+Its options are the fields of :class:`~onboard.config.OnboardConfig` (declared there
+once, with their checks), plus ``--config``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+
+def default_log_path(tag: str) -> Path:
+    return Path("logs") / f"{datetime.now():%Y%m%d-%H%M%S}-{tag}.mcap"
+
+
+def register(sub: argparse._SubParsersAction[Any]) -> None:
+    from a3d.options.settings import add_config_options, add_options
+    from onboard.config import OnboardConfig
+
+    p = sub.add_parser(
+        "onboard",
+        help="the drone's app (camera, scheduler, model, offboard)",
+        description="The drone's onboard app.",
+    )
+    osub = p.add_subparsers(dest="onboard_command", metavar="ONBOARD_COMMAND", required=True)
+    f = osub.add_parser(
+        "fly",
+        help="fly autonomously: camera -> scheduler -> model (here or on the edge) -> PX4",
+        description="Fly the drone in PX4 offboard mode from the navigation model's decisions. "
+        "Every tau the scheduler picks resolution, location and JPEG quality; a late or absent "
+        "edge falls back to the onboard model; SIGINT/SIGTERM lands the vehicle first. Writes "
+        "one MCAP flight log.",
+    )
+    add_options(f, OnboardConfig)
+    add_config_options(f)
+    f.set_defaults(func=_cmd_fly)
+
+
+def _cmd_fly(ns: argparse.Namespace) -> int:
+    from a3d.options.settings import build
+    from onboard.config import OnboardConfig
+    from onboard.io.app import run_app
+
+    cfg = build(
+        OnboardConfig,
+        ns,
+        derived={"log_path": lambda kw: default_log_path(kw.get("drone_id", "drone1"))},
+    )
+    return run_app(cfg)

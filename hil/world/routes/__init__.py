@@ -1,4 +1,0 @@
-"""Shipped route files (package data): ``campus.json``, ``coastline.json``.
-
-Load them with :func:`hil.world.route_io.load_route`; the schema is ``docs/routes.md``.
-"""

@@ -1,6 +1,0 @@
-"""Camera sources behind one interface: a device or video (OpenCV/GStreamer), the HIL
-camera topic, and replay of the frames recorded in a flight log. The newest frame wins."""
-
-from onboard.camera.base import CameraError, CameraFrame, CameraSource, open_camera
-
-__all__ = ["CameraError", "CameraFrame", "CameraSource", "open_camera"]
