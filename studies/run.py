@@ -207,3 +207,34 @@ def _multi_drone_cdfs(
         where = f"{name}={first.x:g}" + (f", {fixed}" if fixed else "")
         out[f"{label} ({where})"] = _read_logs(label, pooled_decisions, sel)
     return out
+
+
+def result_text(result: StudyResult, *, as_json: bool = False) -> str:
+    """What ``a3d study`` prints when the study is done: a line per cell and per policy
+    over the routes, and what was flown now (with ``as_json``: the cells' rows)."""
+    from studies.report import fmt_num
+
+    if as_json:
+        return json.dumps([c.json_row() for c in result.cells], indent=1)
+    lines = []
+    for c in result.cells:
+        x = "-" if c.x is None else f"{c.x:g}"
+        lines.append(
+            f"{c.route} {c.policy} {c.x_name}={x}: n {c.n}, completed "
+            f"{fmt_num(c.completed_frac, 2)}, distance {fmt_num(c.distance_m_mean)} m "
+            f"[{fmt_num(c.distance_m_ci95_lo)}, {fmt_num(c.distance_m_ci95_hi)}], QoN "
+            f"{fmt_num(c.qon_mean, 3)}, p50 {fmt_num(c.latency_ms_p50_mean, 0)} ms"
+        )
+    for rs in over_routes(result.cells):
+        x = "-" if rs.x is None else f"{rs.x:g}"
+        lines.append(
+            f"over {rs.routes} routes, {rs.policy} {rs.x_name}={x}: completed "
+            f"{fmt_num(rs.completed_frac, 2)} [{fmt_num(rs.completed_ci95_lo, 2)}, "
+            f"{fmt_num(rs.completed_ci95_hi, 2)}] (bootstrap over the routes), "
+            f"{rs.routes_flown} of {rs.routes} routes flown"
+        )
+    lines.append(
+        f"{result.flown} flights flown now ({result.failed} failed), {result.skipped} done "
+        f"before; report: {result.out_dir / REPORT_MD}"
+    )
+    return "\n".join(lines)

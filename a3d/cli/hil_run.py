@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from a3d.engine_kinds import ENGINE_KINDS
+from a3d.options.output import Output
 from a3d.options.settings import add_config_options, add_options, build
 from a3d.options.types import NON_NEGATIVE, input_file
 from onboard.config import SPEED_M_S, YAW_GAIN_PER_S
@@ -24,7 +25,7 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
         "per drone with the post-flight ground truth and QoN in it.",
     )
     add_options(p, FlightSpec)
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    add_options(p, Output, skip=("quiet",), helps={"json": "print the summary as one JSON object"})
     add_config_options(p, spec=True)
     p.set_defaults(func=_cmd_run)
 
@@ -83,7 +84,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         spec = dataclasses.replace(spec, log=spec.log_path())
     print(f"a3d hil run: flight log {spec.log}", file=sys.stderr, flush=True)
     summary = run_flight(spec)
-    print(summary.to_json() if ns.json else summary.text(), flush=True)
+    print(summary.to_json() if build(Output, ns).json else summary.text(), flush=True)
     return summary.exit_code
 
 

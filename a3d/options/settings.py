@@ -1,12 +1,15 @@
 """Command-line options declared once, on the settings dataclasses, and config files.
 
-A settings dataclass (``FlightSpec``, ``OnboardConfig``, ``EdgeServerConfig``) marks each
-field a user may set with :func:`option`: its flag, help text, type (an
-:mod:`a3d.options.types` check), group and old spellings. :func:`add_options` turns those
-fields into argparse options; :func:`build` makes the dataclass from, in order, the
-field defaults, ``--from-spec`` (a ``--json`` summary's ``spec``), ``--config`` (TOML or
-JSON) and the command line. Every value, typed or read from a file, goes through the
-same type; a key that is no option is an error naming the file.
+Every ``a3d`` command declares its options this one way: a settings dataclass
+(``FlightSpec``, ``OnboardConfig``, ``StudySettings`` ...) marks each field a user may set
+with :func:`option`: its flag (or a positional argument), help text, type (an
+:mod:`a3d.options.types` check), group and old spellings. The field's default is the
+option's default, declared nowhere else. :func:`add_options` turns those fields into
+argparse arguments; :func:`build` makes the dataclass from, in order, the field
+defaults, ``--from-spec`` (a ``--json`` summary's ``spec``), ``--config`` (TOML or JSON)
+and the command line. Every value, typed or read from a file, goes through the same
+type; a key that is no option is an error naming the file. An old spelling still
+parses, with a warning on stderr naming the current one.
 
 A config file's keys are the options' long names with ``_`` for ``-`` (``tau_s`` for
 ``--tau-s``, ``trace = ["a", "b"]`` for ``--trace a --trace b``); the old spellings are
@@ -26,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from a3d.errors import ConfigError
-from a3d.options.types import add_aliased, flag_action, input_file
+from a3d.options.types import add_aliased, flag_action, input_file, warn_old_spelling
 
 _KEY = "a3d_option"
 
@@ -34,13 +37,24 @@ _KEY = "a3d_option"
 @dataclass(frozen=True)
 class Option:
     help: str
-    flag: str = ""  # default: --FIELD-NAME
+    flag: str = ""  # default: --FIELD-NAME (a positional's: FIELD_NAME)
+    short: str = ""  # a one-letter spelling shown beside the flag, e.g. -q
     type: Callable[[str], Any] | None = None  # argparse type; also checks file values
     choices: Sequence[str] | None = None
     metavar: str | None = None
     group: str = ""
-    aliases: tuple[str, ...] = ()  # old spellings: accepted, hidden from --help
+    aliases: tuple[str, ...] = ()  # old spellings: accepted with a warning, hidden from --help
     repeat: bool = False  # a list: the flag is given once per item
+    # With repeat: ``type`` returns a list (a comma list of values) that extends the field.
+    split: bool = False
+    # "+": the flag (or positional) takes one or more values at once (with repeat, again
+    # and again); "?": a positional that may be left out.
+    nargs: str | None = None
+    positional: bool = False
+    negatable: bool = True  # an on/off field: --x/--no-x; False: --x alone turns it on
+    exclusive: str = ""  # options with the same name here are mutually exclusive
+    # Shown in --help as the default instead of the field's (a default the help explains).
+    shown_default: Any = dataclasses.field(default=None, compare=False)
     # The field's value from the parsed one (e.g. tuple(...), an enum), and back to what
     # the option takes (for the default shown in --help and for a summary's spec).
     to_field: Callable[[Any], Any] | None = None
@@ -59,6 +73,8 @@ class _Bound:
 
     @property
     def flag(self) -> str:
+        if self.opt.positional:
+            return self.opt.flag or self.field.name
         return self.opt.flag or "--" + self.field.name.replace("_", "-")
 
     @property
@@ -69,7 +85,14 @@ class _Bound:
     def is_flag(self) -> bool:
         return self.field.type in (bool, "bool")
 
+    @property
+    def required(self) -> bool:
+        f = self.field
+        return f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+
     def default(self) -> Any:
+        if self.opt.shown_default is not None:
+            return self.opt.shown_default
         f = self.field
         if f.default is not dataclasses.MISSING:
             value = f.default
@@ -80,8 +103,24 @@ class _Bound:
         return self.opt.from_field(value) if self.opt.from_field else value
 
 
-def _bound(cls: type) -> list[_Bound]:
-    return [_Bound(f, f.metadata[_KEY]) for f in dataclasses.fields(cls) if _KEY in f.metadata]
+_CLASSES = "_a3d_settings_classes"
+
+
+def _skip_key(cls: type) -> str:
+    return f"_a3d_skip_{cls.__module__}.{cls.__qualname__}"
+
+
+def _bound(cls: type, ns: argparse.Namespace | None = None) -> list[_Bound]:
+    """The option fields of ``cls``; with ``ns``, those its command added (the skipped
+    ones left out, as :func:`add_options` recorded them)."""
+    skipped: frozenset[str] = frozenset()
+    if ns is not None:
+        skipped = getattr(ns, _skip_key(cls), frozenset())
+    return [
+        _Bound(f, f.metadata[_KEY])
+        for f in dataclasses.fields(cls)
+        if _KEY in f.metadata and f.name not in skipped
+    ]
 
 
 def add_options(
@@ -90,41 +129,87 @@ def add_options(
     groups: dict[str, Any] | None = None,
     *,
     skip: Iterable[str] = (),
+    helps: dict[str, str] | None = None,
+    shown_defaults: dict[str, Any] | None = None,
 ) -> None:
-    """Add an option for each :func:`option` field of ``cls`` (defaults are SUPPRESS in
-    the namespace, so :func:`build` can tell what the command line gave)."""
+    """Add an argument for each :func:`option` field of ``cls`` but the ``skip`` ones
+    (defaults are SUPPRESS in the namespace, so :func:`build` can tell what the command
+    line gave; a field without a default is a required option). ``helps`` and
+    ``shown_defaults`` (by field name) say it for one of several commands that share the
+    settings (e.g. a study's own default policies)."""
     groups = dict(groups or {})
-    skipped = set(skip)
+    helps, shown_defaults = helps or {}, shown_defaults or {}
+    skipped = frozenset(skip)
+    unknown = (skipped | set(helps) | set(shown_defaults)) - {
+        f.name for f in dataclasses.fields(cls)
+    }
+    if unknown:
+        raise TypeError(f"{cls.__name__} has no fields {sorted(unknown)}")
+    if skipped:
+        parser.set_defaults(**{_skip_key(cls): skipped})
+    # The command's settings classes: a config file's key may belong to any of them.
+    parser.set_defaults(**{_CLASSES: (*(parser.get_default(_CLASSES) or ()), cls)})
+    exclusive: dict[tuple[str, str], Any] = {}
     for b in _bound(cls):
         if b.field.name in skipped:
             continue
+        name = b.field.name
+        if name in helps or name in shown_defaults:
+            opt = dataclasses.replace(
+                b.opt,
+                help=helps.get(name, b.opt.help),
+                shown_default=shown_defaults.get(name, b.opt.shown_default),
+            )
+            b = _Bound(b.field, opt)
         g = b.opt.group
         if g and g not in groups:
             groups[g] = parser.add_argument_group(g)
         target = groups[g] if g else parser
-        kw: dict[str, Any] = {"dest": b.dest, "default": argparse.SUPPRESS}
+        if b.opt.exclusive:
+            key = (g, b.opt.exclusive)
+            if key not in exclusive:
+                exclusive[key] = target.add_mutually_exclusive_group()
+            target = exclusive[key]
+        kw: dict[str, Any] = {"default": argparse.SUPPRESS}
         if b.is_flag:
-            kw["action"] = flag_action()
+            kw["action"] = flag_action() if b.opt.negatable else "store_true"
         else:
-            kw["action"] = "append" if b.opt.repeat else "store"
+            if b.opt.repeat:
+                kw["action"] = "extend" if b.opt.split or b.opt.nargs else "append"
+            else:
+                kw["action"] = "store"
+            if b.opt.nargs is not None:
+                kw["nargs"] = b.opt.nargs
             if b.opt.type is not None:
                 kw["type"] = b.opt.type
             if b.opt.choices is not None:
                 kw["choices"] = b.opt.choices
             if b.opt.metavar is not None:
                 kw["metavar"] = b.opt.metavar
-        action = add_aliased(target, b.flag, b.opt.aliases, help=b.opt.help, **kw)
-        action.shown_default = b.default()  # type: ignore[attr-defined]
+        if b.opt.positional:
+            if not b.required and b.opt.nargs is None:
+                kw["nargs"] = "?"
+            action: Any = target.add_argument(b.dest, help=b.opt.help, **kw)
+        else:
+            if b.required:
+                kw["required"] = True
+            flags = (b.flag, b.opt.short) if b.opt.short else (b.flag,)
+            action = add_aliased(target, flags, b.opt.aliases, dest=b.dest, help=b.opt.help, **kw)
+        action.shown_default = b.default()
+        action.a3d_field = f"{cls.__name__}.{b.field.name}"
 
 
-def add_config_options(parser: argparse.ArgumentParser, spec: bool = False) -> None:
+def add_config_options(
+    parser: argparse.ArgumentParser, spec: bool = False, example: str = "tau_s = 5.0"
+) -> None:
+    """``--config`` (and with ``spec`` ``--from-spec``); ``example``: one of its keys."""
     g = parser.add_argument_group("config files (the command line overrides them)")
     g.add_argument(
         "--config",
         type=input_file("config file", text=True),
         metavar="FILE",
         help="settings from a TOML (or JSON) file whose keys are this command's long "
-        "options with _ for - (e.g. tau_s = 5.0)",
+        f"options with _ for - (e.g. {example})",
     )
     if spec:
         g.add_argument(
@@ -154,9 +239,9 @@ def read_config(path: Path) -> dict[str, Any]:
     return data
 
 
-def _by_key(cls: type) -> dict[str, _Bound]:
+def _by_key(cls: type, ns: argparse.Namespace | None = None) -> dict[str, _Bound]:
     keys: dict[str, _Bound] = {}
-    for b in _bound(cls):
+    for b in _bound(cls, ns):
         keys[b.dest] = b
         for alias in b.opt.aliases:
             keys[alias.lstrip("-").replace("-", "_")] = b
@@ -185,35 +270,50 @@ def _convert(b: _Bound, value: Any, where: str) -> Any:
         if not isinstance(value, bool):
             raise ConfigError(f"{where}: expected true or false, got {value!r}")
         return value
-    if b.opt.repeat:
+    if b.opt.repeat or b.opt.nargs == "+":
         items = value if isinstance(value, list) else [value]
         out = [one(v) for v in items]
+        if b.opt.split:
+            out = [v for vs in out for v in vs]
     else:
         out = one(value)
     if b.opt.choices is not None:
-        for v in out if b.opt.repeat else [out]:
+        for v in out if isinstance(out, list) else [out]:
             if v not in b.opt.choices:
                 raise ConfigError(f"{where}: {v!r} is not one of {', '.join(b.opt.choices)}")
     return out
 
 
-def config_values(cls: type, data: dict[str, Any], source: str) -> dict[str, Any]:
-    """Option values (by dest) from a config file's table."""
-    keys = _by_key(cls)
+def config_values(
+    cls: type, data: dict[str, Any], source: str, ns: argparse.Namespace | None = None
+) -> dict[str, Any]:
+    """Option values (by dest) from a config file's table (with ``ns``: only the
+    options its command has)."""
+    keys = _by_key(cls, ns)
+    others = {
+        k for other in getattr(ns, _CLASSES, ()) if other is not cls for k in _by_key(other, ns)
+    }
     out: dict[str, Any] = {}
     for key, value in data.items():
         b = keys.get(key)
+        if b is None and key in others:
+            continue  # another of the command's settings classes takes it
         if b is None:
-            near = difflib.get_close_matches(key, list(keys), n=1)
+            near = difflib.get_close_matches(key, [*keys, *others], n=1)
             hint = f"; did you mean {near[0]}?" if near else ""
             raise ConfigError(f"{source}: unknown setting {key!r}{hint}")
         if b.dest in out:
             raise ConfigError(f"{source}: {key!r} repeats a setting given under another name")
+        if key != b.dest:
+            current = b.dest if b.opt.positional else b.flag.lstrip("-").replace("-", "_")
+            warn_old_spelling(f"{source}: {key}", current)
         out[b.dest] = _convert(b, value, f"{source}: {key}")
     return out
 
 
-def spec_values(cls: type, path: Path, drop: Iterable[str] = ()) -> dict[str, Any]:
+def spec_values(
+    cls: type, path: Path, drop: Iterable[str] = (), ns: argparse.Namespace | None = None
+) -> dict[str, Any]:
     """Option values from the ``spec`` of a ``--json`` summary (keyed by field name;
     result keys that are no option are left out, and so are the ``drop`` fields)."""
     try:
@@ -225,7 +325,7 @@ def spec_values(cls: type, path: Path, drop: Iterable[str] = ()) -> dict[str, An
         raise ConfigError(f"{path}: no spec object (give the output of a --json run)")
     dropped = set(drop)
     out: dict[str, Any] = {}
-    for b in _bound(cls):
+    for b in _bound(cls, ns):
         name = b.field.name
         if name in dropped or name not in spec or spec[name] is None:
             continue
@@ -245,15 +345,16 @@ def build(
     values: dict[str, Any] = {}
     spec = getattr(ns, "from_spec", None)
     if spec is not None:
-        values.update(spec_values(cls, spec, drop=("log", "log_path")))
+        values.update(spec_values(cls, spec, drop=("log", "log_path"), ns=ns))
     config = getattr(ns, "config", None)
     if config is not None:
-        values.update(config_values(cls, read_config(config), str(config)))
-    for b in _bound(cls):
+        values.update(config_values(cls, read_config(config), str(config), ns))
+    bound = _bound(cls, ns)
+    for b in bound:
         if hasattr(ns, b.dest):
             values[b.dest] = getattr(ns, b.dest)
     kwargs: dict[str, Any] = {}
-    for b in _bound(cls):
+    for b in bound:
         if b.dest in values:
             v = values[b.dest]
             kwargs[b.field.name] = b.opt.to_field(v) if b.opt.to_field else v
@@ -263,6 +364,19 @@ def build(
     return cls(**kwargs)
 
 
+def default_of(cls: type, name: str) -> Any:
+    """The default of field ``name`` of dataclass ``cls``: for an option of one command
+    whose default is another's setting (declared there once)."""
+    for f in dataclasses.fields(cls):
+        if f.name == name:
+            if f.default is not dataclasses.MISSING:
+                return f.default
+            if f.default_factory is not dataclasses.MISSING:
+                return f.default_factory()
+            raise TypeError(f"{cls.__name__}.{name} has no default")
+    raise TypeError(f"{cls.__name__} has no field {name!r}")
+
+
 def check_fields(obj: Any) -> None:
     """For ``__post_init__``: the numbers and choices of ``obj`` set in code obey the same
     rules (the options' types) as those given on the command line."""
@@ -270,7 +384,7 @@ def check_fields(obj: Any) -> None:
         value = getattr(obj, b.field.name)
         if b.opt.from_field is not None:
             value = b.opt.from_field(value)
-        if value is None or b.is_flag or b.opt.repeat:
+        if value is None or b.is_flag or b.opt.repeat or b.opt.nargs == "+":
             continue
         require = getattr(b.opt.type, "require", None)
         if require is not None:

@@ -19,6 +19,7 @@ import math
 import os
 import re
 import stat
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -107,13 +108,46 @@ class A3DArgumentParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {one_line} (see {self.prog} --help)\n")
 
 
-def add_aliased(target: Any, flag: str, aliases: Sequence[str], **kwargs: Any) -> argparse.Action:
+def warn_old_spelling(used: str, current: str) -> None:
+    """One line on stderr: ``used`` is an old spelling (still accepted) of ``current``."""
+    print(f"a3d: warning: {used} is deprecated; use {current}", file=sys.stderr)
+
+
+def add_aliased(
+    target: Any, flag: str | Sequence[str], aliases: Sequence[str], **kwargs: Any
+) -> argparse.Action:
     """``target.add_argument(flag, ...)`` that also takes the old spellings ``aliases``,
-    accepted for one release and left out of ``--help``."""
-    action: argparse.Action = target.add_argument(flag, *aliases, **kwargs)
+    accepted for one release with a warning, and left out of ``--help``. ``flag``: the
+    shown spellings, the long one first (e.g. ``("--quiet", "-q")``)."""
+    flags = (flag,) if isinstance(flag, str) else tuple(flag)
+    if aliases:
+        kind = kwargs.get("action")
+        base: type[argparse.Action] = target._registry_get("action", kind, kind)
+        kwargs["action"] = _warning_on(base, set(aliases), flags[0])
+    action: argparse.Action = target.add_argument(*flags, *aliases, **kwargs)
     hidden = set(aliases) | {"--no-" + a[2:] for a in aliases if a.startswith("--")}
     action.hidden_aliases = hidden  # type: ignore[attr-defined]
     return action
+
+
+def _warning_on(base: type[argparse.Action], old: set[str], flag: str) -> type[argparse.Action]:
+    """``base`` that warns when it is given by one of the ``old`` spellings."""
+    old_off = {"--no-" + a[2:] for a in old if a.startswith("--")}
+
+    def call(
+        self: argparse.Action,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        if option_string in old:
+            warn_old_spelling(option_string, flag)
+        elif option_string in old_off:
+            warn_old_spelling(option_string, "--no-" + flag[2:])
+        base.__call__(self, parser, namespace, values, option_string)
+
+    return type(f"Old{base.__name__}", (base,), {"__call__": call})
 
 
 def flag_action() -> type[argparse.Action]:

@@ -12,6 +12,7 @@ import pytest
 
 from a3d.cli import build_parser
 from a3d.errors import ConfigError
+from a3d.options.output import Output
 from a3d.options.settings import build
 from groundstation.allocator import AllocatorKind
 from groundstation.config import EdgeServerConfig
@@ -42,6 +43,9 @@ def test_a_toml_config_under_the_command_line(tmp_path: Path) -> None:
     assert spec.device_profile == "jetson_nano"
     again = build(FlightSpec, _ns("hil", "run", "--config", str(cfg), "--trace", "const:1"))
     assert again.traces == ("const:1",)  # a list on the command line replaces the file's
+    cfg.write_text('route = "coastline"\njson = true\n')  # a key of the printing options
+    ns = _ns("hil", "run", "--config", str(cfg))
+    assert build(FlightSpec, ns).route == "coastline" and build(Output, ns).json is True
 
 
 def _summary(spec: FlightSpec, tmp: Path) -> Path:
@@ -138,6 +142,31 @@ def test_edge_config_json_with_old_and_new_keys(tmp_path: Path) -> None:
     assert (edge.idle_timeout_s, edge.total_cores, edge.tau_s) == (12.0, 3.0, 2.0)
     assert edge.allocator is AllocatorKind.EVEN and edge.limits.max_jpeg_bytes == 4096
     assert edge.allowed_drones == frozenset({"d1", "d2"})
+
+
+def test_a_study_config_file_and_the_flight_defaults(tmp_path: Path) -> None:
+    from studies.grid import STUDIES
+    from studies.settings import StudySettings
+
+    cfg = tmp_path / "study.toml"
+    cfg.write_text('seeds = 3\nroute = ["campus", "coastline"]\nv_max = [2.0, 4.0]\n')
+    s = build(StudySettings, _ns("study", "vmax", "--config", str(cfg), "--seeds", "5"))
+    assert (s.seeds, s.routes, s.v_max_values_m_s) == (5, ("campus", "coastline"), (2.0, 4.0))
+    opts = s.options(STUDIES["vmax"])
+    assert opts.values == (2.0, 4.0) and opts.policies == STUDIES["vmax"].default_policies
+    # What a study does not sweep is the flight's own default, declared once (FlightSpec).
+    plain = build(StudySettings, _ns("study", "latency")).options(STUDIES["latency"])
+    spec = FlightSpec()
+    assert (plain.base.v_max_m_s, plain.base.edge_cores) == (spec.v_max_m_s, spec.edge_cores)
+    assert plain.values == STUDIES["latency"].default_values
+    # v_max is the swept values in the vmax study, the flights' one elsewhere
+    cfg.write_text("v_max = 2.0\n")
+    one = build(StudySettings, _ns("study", "latency", "--config", str(cfg)))
+    assert one.options(STUDIES["latency"]).base.v_max_m_s == 2.0
+    cfg.write_text("edge_cores = 3.0\n")
+    with pytest.raises(ConfigError, match="unknown setting 'policy'"):
+        cfg.write_text('policy = "a3d"\n')  # the latency study fixes its policy
+        build(StudySettings, _ns("study", "latency", "--config", str(cfg)))
 
 
 def test_numbers_set_in_code_obey_the_option_rules() -> None:

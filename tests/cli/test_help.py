@@ -92,6 +92,49 @@ def test_old_spellings_still_parse_but_are_hidden() -> None:
     assert run.onboard_profile == "jetson_nano"
 
 
+# Commands still declaring options with plain argparse (being moved, one at a time).
+NOT_YET_FROM_FIELDS = (
+    "a3d model",
+    "a3d scheduler",
+    "a3d hil autopilot",
+    "a3d hil fault",
+    "a3d hil link",
+    "a3d hil camera",
+    "a3d hil replay",
+    "a3d params",
+    "a3d review",
+    "a3d edge profile",
+    "a3d keys",
+    "a3d profile",
+)
+# Options of every command: --config/--from-spec read the fields' values from a file.
+FILE_OPTIONS = {"--config", "--from-spec"}
+
+
+@pytest.mark.parametrize("prog", sorted(p for p in PARSERS if p != "a3d"))
+def test_every_option_is_a_settings_field(prog: str) -> None:
+    """One way to declare an option: a field of a settings dataclass (a3d.options)."""
+    if prog.startswith(NOT_YET_FROM_FIELDS):
+        pytest.skip("not moved yet")
+    for a in _options(PARSERS[prog]):
+        if set(a.option_strings) & FILE_OPTIONS:
+            continue
+        name = "/".join(_shown_flags(a)) or a.dest
+        assert getattr(a, "a3d_field", None), f"{prog} {name}: not declared by option()"
+
+
+def test_an_old_spelling_warns_and_names_the_new_one(capsys: pytest.CaptureFixture[str]) -> None:
+    ns = build_parser().parse_args(["study", "vmax", "--policies", "a3d,local", "--engine", "ray"])
+    assert (ns.policy, ns.executor) == (["a3d", "local"], "ray")
+    err = capsys.readouterr().err.splitlines()
+    assert err == [
+        "a3d: warning: --policies is deprecated; use --policy",
+        "a3d: warning: --engine is deprecated; use --executor",
+    ]
+    build_parser().parse_args(["study", "vmax", "--policy", "a3d"])
+    assert capsys.readouterr().err == ""
+
+
 def test_top_level_help_exits_zero(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["--help"]) == 0
     assert "hil" in capsys.readouterr().out
