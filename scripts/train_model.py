@@ -26,9 +26,9 @@ import sys
 from pathlib import Path
 
 from a3d.cli import main as a3d_main
-from a3d.cli.model import DEFAULT_TRAIN_DIR
 from a3d.nav.artifacts import MANIFEST_NAME, load_weight_set
 from train.nav.curves import CURVE_PNG
+from train.nav.settings import DEFAULT_TRAIN_DIR
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE_WEIGHTS = REPO / "a3d" / "nav" / "weights"

@@ -1,32 +1,16 @@
 """``a3d model train``: the recipe (or shards) to a weight set, with the command line's
-overrides of the recipe (:mod:`train.nav.recipe`).
-
-Heavy imports (torch, the renderer) happen inside the handlers so that ``a3d --help``
-stays fast.
+overrides of the recipe (:mod:`train.nav.recipe`). The options are the fields of
+:class:`~train.nav.train_settings.TrainSettings`; the training is
+:func:`train.nav.commands.train`.
 """
 
 from __future__ import annotations
 
 import argparse
-import time
-from pathlib import Path
 from typing import Any
 
-from a3d.cli.model import (
-    DEFAULT_TRAIN_DIR,
-    DEFAULT_VAL_FRAMES,
-    LABEL_OPTIONS_NOTE,
-    WEIGHTS,
-    add_label_args,
-    add_route_args,
-    label_config,
-    labels_given,
-    route_sets,
-    sample_config,
-    split_shards,
-)
-from a3d.errors import ConfigError
-from a3d.options.types import COUNT, COUNT_OR_ZERO, FRACTION, Number, input_dir, output_path
+from a3d.options.settings import add_config_options, add_options, build
+from train.nav.train_settings import TrainSettings
 
 
 def register_train(msub: argparse._SubParsersAction[Any]) -> None:
@@ -42,265 +26,13 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         "(--from-weights). Checkpoints after every epoch, --resume goes on after an "
         "interruption.",
     )
-    tr.add_argument(
-        "--data",
-        type=input_dir("dataset folder"),
-        default=None,
-        help="train on the shards of this dataset folder (train/, val/) instead",
-    )
-    tr.add_argument(
-        "--out",
-        type=output_path("model folder", folder=True),
-        default=DEFAULT_TRAIN_DIR,
-        help="output folder",
-    )
-    add_route_args(tr, recipe_seed=True)
-    tr.add_argument("--epochs", type=COUNT, default=None, help="epochs (default: the recipe's)")
-    tr.add_argument(
-        "--steps-per-epoch",
-        type=COUNT,
-        default=None,
-        help="steps per epoch (default: the recipe's)",
-    )
-    tr.add_argument(
-        "--batch-size", type=COUNT, default=None, help="frames per step (default: the recipe's)"
-    )
-    tr.add_argument("--pool-size", type=COUNT, default=None, help="rendered frames held in memory")
-    tr.add_argument(
-        "--pool-refresh", type=COUNT_OR_ZERO, default=None, help="rendered frames replaced per step"
-    )
-    tr.add_argument(
-        "--val-frames", type=COUNT, default=DEFAULT_VAL_FRAMES, help="rendered validation frames"
-    )
-    tr.add_argument("--threads", type=COUNT, default=2, help="torch threads")
-    tr.add_argument(
-        "--preset",
-        default="shipped",
-        choices=("shipped", "scratch", "short"),
-        help="recipe: the shipped weights' (one DAgger round from model v2's, ~15 min on 2 "
-        "cores), the full one from scratch (about 80 min) or a minutes-long one (tests)",
-    )
-    tr.add_argument(
-        "--rounds", type=COUNT_OR_ZERO, default=None, help="DAgger rounds after round 0"
-    )
-    tr.add_argument(
-        "--from-weights",
-        type=WEIGHTS,
-        default=None,
-        help="skip round 0: the DAgger rounds fine-tune this weight set (the shipped one, say)",
-    )
-    tr.add_argument(
-        "--finetune-lr",
-        type=Number(lo=1e-7, hi=1e-1),
-        default=None,
-        help="peak learning rate of each DAgger round, cosine-decayed like round 0's "
-        "(default: the recipe's, 3e-4)",
-    )
-    tr.add_argument(
-        "--finetune-epochs",
-        type=COUNT,
-        default=None,
-        help="epochs of each DAgger round (default: the recipe's)",
-    )
-    tr.add_argument(
-        "--visited-frac",
-        type=FRACTION,
-        default=None,
-        help="share of a DAgger round's frames rendered at poses the previous round's "
-        "flights visited; 0: a plain continuation, the rollouts still fly for their "
-        "statistics (default: the recipe's, 0.3)",
-    )
-    tr.add_argument(
-        "--label-balance",
-        type=FRACTION,
-        default=None,
-        help="strength of the |steering| balance of the batches, 0 (none) to 1 (uniform "
-        "over bins), in every round (default: the recipe's)",
-    )
-    tr.add_argument(
-        "--random-look-frac",
-        type=FRACTION,
-        default=None,
-        help="share of the training route variants drawn with a random look over the "
-        "whole route schema (default: the recipe's)",
-    )
-    tr.add_argument(
-        "--road-pose-weight",
-        type=Number(lo=0.0, hi=10.0),
-        default=None,
-        help="weight of an auxiliary training target, the drone's lateral offset (in "
-        "half widths) and heading error on the road, read from the same features as "
-        "steering; in every round (default: the recipe's, 0: none)",
-    )
-    tr.add_argument(
-        "--dropout",
-        type=FRACTION,
-        default=None,
-        help="dropout before the steering and collision heads, in every round; it "
-        "shrinks the trained heads' outputs towards 0 as a ridge penalty would "
-        "(default: the recipe's, DroNet's 0.5)",
-    )
-    tr.add_argument(
-        "--appearance-strength",
-        type=Number(lo=0.0, hi=1.5),
-        default=None,
-        help="width of the training frames' random light, haze, blur and noise, 0 to 1.5 "
-        "(default: the recipe's)",
-    )
-    tr.add_argument(
-        "--teacher",
-        type=WEIGHTS,
-        action="append",
-        default=None,
-        help="a trained weight set whose prediction the targets move towards (knowledge "
-        "distillation); repeat for an ensemble, whose mean is used; the same ones again "
-        "with --resume",
-    )
-    tr.add_argument(
-        "--teacher-weight",
-        type=FRACTION,
-        default=None,
-        help="share of the teachers' mean prediction in the steering and collision "
-        "targets, in every round (default: 1 with --teacher, the teachers alone)",
-    )
-    add_label_args(
-        tr,
-        LABEL_OPTIONS_NOTE + "; `a3d model eval` and `a3d model flight-check` score "
-        "against the default label unless given the same flags",
-    )
-    tr.add_argument("--resume", action="store_true", help="go on from the checkpoints in --out")
-    tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_options(tr, TrainSettings)
+    add_config_options(tr, example="epochs = 30")
     tr.set_defaults(func=_train)
 
 
-def train_config(ns: argparse.Namespace) -> Any:
-    """Round 0's training configuration of the chosen recipe, with the given overrides."""
-    from dataclasses import replace
-
-    from train.nav.recipe import PRESETS
-
-    cfg = replace(PRESETS[ns.preset].first, threads=ns.threads, seed=ns.seed)
-    for field in (
-        "epochs",
-        "steps_per_epoch",
-        "batch_size",
-        "pool_size",
-        "pool_refresh",
-        "label_balance",
-        "road_pose_weight",
-        "dropout",
-    ):
-        value = getattr(ns, field, None)
-        if value is not None:
-            cfg = replace(cfg, **{field: value})
-    return cfg
-
-
-def recipe_of(ns: argparse.Namespace) -> Any:
-    """The chosen recipe with the command line's overrides: round 0's, --rounds, the
-    DAgger rounds' learning rate, epochs and visited share, and the balance, the
-    road-pose weight and the training frames' looks, which hold for every round."""
-    from dataclasses import replace
-
-    from train.nav.recipe import PRESETS
-
-    recipe = replace(PRESETS[ns.preset], first=train_config(ns))
-    for field, name in (
-        ("label_balance", "label_balance"),
-        ("road_pose_weight", "road_pose_weight"),
-        ("dropout", "dropout"),
-        ("lr", "finetune_lr"),
-        ("epochs", "finetune_epochs"),
-    ):
-        if getattr(ns, name, None) is not None:
-            finetune = replace(recipe.finetune, **{field: getattr(ns, name)})
-            recipe = replace(recipe, finetune=finetune)
-    if getattr(ns, "visited_frac", None) is not None:
-        recipe = replace(recipe, visited_frac=ns.visited_frac)
-    for field in ("random_look_frac", "appearance_strength"):
-        if getattr(ns, field, None) is not None:
-            recipe = replace(recipe, sample=replace(recipe.sample, **{field: getattr(ns, field)}))
-    teachers = tuple(Path(t) for t in getattr(ns, "teacher", None) or ())
-    weight = getattr(ns, "teacher_weight", None)
-    if weight is not None and not teachers:
-        raise ConfigError("--teacher-weight needs at least one --teacher")
-    if teachers:
-        share = 1.0 if weight is None else weight
-        if share <= 0:
-            raise ConfigError("--teacher-weight must be above 0 with --teacher")
-        recipe = replace(
-            recipe,
-            teachers=teachers,
-            first=replace(recipe.first, teacher_weight=share),
-            finetune=replace(recipe.finetune, teacher_weight=share),
-        )
-    recipe = replace(recipe, labels=label_config(ns, recipe.labels))
-    if ns.rounds is not None:
-        if ns.rounds < 0:
-            raise ConfigError(f"--rounds must be >= 0, got {ns.rounds}")
-        recipe = replace(recipe, rounds=ns.rounds)
-    return recipe
-
-
-def train_rendered(ns: argparse.Namespace, out: Path) -> dict[str, Any]:
-    """The recipe on frames rendered as training goes; validation frames rendered once."""
-    from train.nav.dataset import sample_frames
-    from train.nav.recipe import frames_to_dataset, run_recipe
-
-    train, val = route_sets(ns.train_routes, ns.curvy_routes, ns.val_routes, ns.seed)
-    recipe = recipe_of(ns)
-    t0 = time.monotonic()
-    val_data = frames_to_dataset(
-        list(sample_frames(val, ns.val_frames, ns.seed + 1, sample_config(), labels=recipe.labels)),
-        "rendered validation frames",
-    )
-    print(f"{len(val_data)} validation frames rendered in {time.monotonic() - t0:.0f} s")
-    return run_recipe(
-        recipe,
-        out,
-        train,
-        val_data,
-        seed=ns.seed,
-        threads=ns.threads,
-        resume=ns.resume,
-        quiet=ns.quiet,
-        from_weights=ns.from_weights,
-    )
-
-
 def _train(ns: argparse.Namespace) -> int:
-    from train.nav.pipeline import train_and_export
-    from train.nav.recipe import PRESETS
+    from train.nav.commands import train
 
-    if ns.seed is None:
-        ns.seed = PRESETS[ns.preset].seed
-
-    if ns.data is not None and ns.from_weights is not None:
-        raise ConfigError("--from-weights starts the rendered recipe's DAgger rounds, not --data")
-    if ns.data is not None and labels_given(ns):
-        raise ConfigError(
-            "--data holds its labels; --label-near-m/--label-far-m label rendered frames"
-        )
-    if ns.data is not None and ns.teacher:
-        raise ConfigError("--teacher distils into the rendered recipe, not --data")
-    if ns.data is None:
-        recipe_of(ns).check_start(ns.from_weights)  # before the validation frames render
-        train_rendered(ns, ns.out)
-        return 0
-    cfg = train_config(ns)
-    resume = None
-    extra: dict[str, Any] = {}
-    if ns.resume:
-        from train.nav.checkpoint import load_checkpoint
-
-        resume, extra = load_checkpoint(ns.out)
-    train_and_export(
-        cfg,
-        split_shards(ns.data, "train"),
-        split_shards(ns.data, "val"),
-        ns.out,
-        resume=resume,
-        checkpoint_extra=extra,
-        quiet=ns.quiet,
-    )
+    train(build(TrainSettings, ns))
     return 0

@@ -87,7 +87,6 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
-    from a3d.cli.model import DEFAULT_VAL_ROUTES, route_sets, sample_config
     from a3d.nav.artifacts import load_model
     from train.nav.data import AugmentConfig, make_batch
     from train.nav.dataset import sample_frames
@@ -99,6 +98,8 @@ def main(argv: list[str] | None = None) -> int:
         with_steering_head,
     )
     from train.nav.recipe import TRAIN_SAMPLE, frames_to_dataset
+    from train.nav.settings import DEFAULT_VAL_ROUTES
+    from train.nav.splits import route_sets, sample_config
 
     torch.set_num_threads(ns.threads)
     train_routes, val_routes = route_sets(

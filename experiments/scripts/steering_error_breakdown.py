@@ -69,12 +69,13 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
-    from a3d.cli.model import DEFAULT_VAL_ROUTES, route_sets, sample_config
     from a3d.nav.artifacts import load_model
     from a3d.nav.preprocess import RESOLUTIONS_PX
     from train.nav.data import downscale
     from train.nav.dataset import sample_frames
     from train.nav.loop import predict
+    from train.nav.settings import DEFAULT_VAL_ROUTES
+    from train.nav.splits import route_sets, sample_config
 
     torch.set_num_threads(ns.threads)
     train_routes, val_routes = route_sets(40, 40, DEFAULT_VAL_ROUTES, ns.route_seed)

@@ -144,7 +144,7 @@ def test_a_recipe_trains_to_the_labels_it_is_given(
     assert "trained to labels near 5 m, far 12 m" in capsys.readouterr().err
     assert main([*ev, "--label-near-m", "5", "--label-far-m", "12"]) == 0
     assert capsys.readouterr().err == ""
-    from a3d.cli.model import eval_frames
+    from train.nav.splits import eval_frames
 
     own, _ = eval_frames(["campus"], 6, labels=LabelConfig(lookahead_m=5.0, far_lookahead_m=12.0))
     default, _ = eval_frames(["campus"], 6)
