@@ -43,7 +43,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from a3d.cli.scheduler import EVAL_POLICIES
 from a3d.scheduler.mlp import MLPPolicy
 from a3d.scheduler.policies import Policy, make_policy
 from groundstation.regression import OffloadRegression, fit_log_regression, load_regression
@@ -69,6 +68,7 @@ from train.scheduler.offload_ratio import (
     write_offload_csv,
 )
 from train.scheduler.prediction_table import PredictionTable
+from train.scheduler.settings import EVAL_POLICIES
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICIES = EVAL_POLICIES  # the same rows as `a3d scheduler eval`

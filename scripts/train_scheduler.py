@@ -27,7 +27,8 @@ from pathlib import Path
 from a3d.scheduler.mlp import SHIPPED_POLICIES, shipped_policy_path
 from sim.traces import default_hsdpa_dir, hsdpa_missing_message, load_trace_dir, training_mixture
 from train.scheduler.defaults import load_table
-from train.scheduler.rl_training import VARIANTS, TrainConfig, cpu_seconds, train
+from train.scheduler.policy_config import VARIANTS, PolicyTrainConfig
+from train.scheduler.rl_training import cpu_seconds, train
 
 ROOT = Path(__file__).resolve().parents[1]
 CURVES = ROOT / "docs" / "figures" / "data"
@@ -72,7 +73,7 @@ def main() -> int:
     summaries = {}
     t0, c0 = time.monotonic(), cpu_seconds()
     for v in names:
-        cfg = TrainConfig(
+        cfg = PolicyTrainConfig(
             v, timesteps=ns.timesteps, n_envs=ns.envs, seed=ns.seed, workers=ns.workers
         )
 

@@ -193,7 +193,7 @@ def add_options(
         else:
             if b.required:
                 kw["required"] = True
-            flags = (b.flag, b.opt.short) if b.opt.short else (b.flag,)
+            flags = (b.opt.short, b.flag) if b.opt.short else (b.flag,)
             action = add_aliased(target, flags, b.opt.aliases, dest=b.dest, help=b.opt.help, **kw)
         action.shown_default = b.default()
         action.a3d_field = f"{cls.__name__}.{b.field.name}"

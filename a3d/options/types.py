@@ -118,12 +118,13 @@ def add_aliased(
 ) -> argparse.Action:
     """``target.add_argument(flag, ...)`` that also takes the old spellings ``aliases``,
     accepted for one release with a warning, and left out of ``--help``. ``flag``: the
-    shown spellings, the long one first (e.g. ``("--quiet", "-q")``)."""
+    shown spellings (e.g. ``("-q", "--quiet")``)."""
     flags = (flag,) if isinstance(flag, str) else tuple(flag)
     if aliases:
         kind = kwargs.get("action")
         base: type[argparse.Action] = target._registry_get("action", kind, kind)
-        kwargs["action"] = _warning_on(base, set(aliases), flags[0])
+        current = next((f for f in flags if f.startswith("--")), flags[0])
+        kwargs["action"] = _warning_on(base, set(aliases), current)
     action: argparse.Action = target.add_argument(*flags, *aliases, **kwargs)
     hidden = set(aliases) | {"--no-" + a[2:] for a in aliases if a.startswith("--")}
     action.hidden_aliases = hidden  # type: ignore[attr-defined]

@@ -185,6 +185,20 @@ def test_a_model_train_config_overrides_the_recipe(tmp_path: Path) -> None:
         build(TrainSettings, _ns("model", "train", "--config", str(cfg))).recipe()
 
 
+def test_a_scheduler_config_sets_the_command_and_its_simulated_hardware(tmp_path: Path) -> None:
+    from train.scheduler.settings import PolicyEvalSettings, SimSettings
+
+    cfg = tmp_path / "eval.toml"
+    cfg.write_text('edge_cores = 2.0\npolicy = ["a3d", "local"]\nrtt_s = 0.1\n')
+    ns = _ns("scheduler", "eval", "--config", str(cfg), "--deadline-s", "0.5")
+    ev, hw = build(PolicyEvalSettings, ns), build(SimSettings, ns)
+    assert (ev.edge_cores, ev.policies) == (2.0, ("a3d", "local"))
+    assert (hw.rtt_s, hw.offload_deadline_s) == (0.1, 0.5)
+    cfg.write_text("rtt = 0.1\n")
+    with pytest.raises(ConfigError, match="did you mean rtt_s"):
+        build(SimSettings, _ns("scheduler", "eval", "--config", str(cfg)))
+
+
 def test_numbers_set_in_code_obey_the_option_rules() -> None:
     with pytest.raises(ConfigError, match="--edge-cores"):
         FlightSpec(edge_cores=float("inf"))

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal, cast
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -28,9 +28,8 @@ from a3d.scheduler.actions import N_ACTIONS
 from a3d.scheduler.observation import Encoding, encode, observation_bounds
 from sim.traces.trace import BandwidthTrace
 from train.scheduler.drone_sim import DroneSim, SimConfig, WindowResult
+from train.scheduler.policy_config import Reward
 from train.scheduler.prediction_table import PredictionTable
-
-Reward = Literal["qon", "latency"]
 
 
 @dataclass(frozen=True)

@@ -29,10 +29,9 @@ from sim.traces.trace import BandwidthTrace
 from train.scheduler.drone_sim import DroneSim, SimConfig, WindowResult
 from train.scheduler.env import valid_starts
 from train.scheduler.prediction_table import PredictionTable
+from train.scheduler.settings import DEFAULT_EPISODE_S, DEFAULT_EVAL_CORES
 
 ORACLE = "oracle"
-# The paper's allocator never gives one drone more than h = 4 cores.
-DEFAULT_EVAL_CORES = 4.0
 
 
 @dataclass(frozen=True)
@@ -58,7 +57,7 @@ def scenarios_for_trace(
     table: PredictionTable,
     trace: BandwidthTrace,
     sim: SimConfig,
-    episode_s: float = 100.0,
+    episode_s: float = DEFAULT_EPISODE_S,
     edge_cores: float = DEFAULT_EVAL_CORES,
     split: str = "eval",
 ) -> list[Scenario]:
@@ -131,7 +130,7 @@ def evaluate(
     traces: Sequence[BandwidthTrace],
     policies: Mapping[str, Policy | None],
     sim: SimConfig,
-    episode_s: float = 100.0,
+    episode_s: float = DEFAULT_EPISODE_S,
     edge_cores: float = DEFAULT_EVAL_CORES,
     progress: Callable[[int, int], None] | None = None,
     workers: int = 1,

@@ -35,84 +35,25 @@ import logging
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from a3d.errors import ConfigError
-from a3d.qon import WINDOW_S
 from a3d.scheduler.mlp import MLPPolicy
-from a3d.scheduler.observation import Encoding
 from sim.traces.markov import load_model
 from sim.traces.trace import BandwidthTrace
 from train.scheduler.drone_sim import DroneSim, SimConfig
-from train.scheduler.env import EpisodeConfig, Reward, SchedulerEnv
+from train.scheduler.env import EpisodeConfig, SchedulerEnv
 from train.scheduler.evaluate import Scenario, run_episode, scenarios_for_trace
+from train.scheduler.policy_config import VARIANTS, PolicyTrainConfig, Variant
 from train.scheduler.prediction_table import PredictionTable
 
 log = logging.getLogger(__name__)
 
-Algo = Literal["a2c", "dqn", "oracle"]
 VALIDATION_SEED_BASE = 500_000
-
-
-@dataclass(frozen=True)
-class Variant:
-    algo: Algo
-    encoding: Encoding
-    reward: Reward
-
-
-VARIANTS: dict[str, Variant] = {
-    "a3d": Variant("oracle", "eie", "qon"),
-    "a3d-noeie": Variant("oracle", "raw", "qon"),
-    "a3d-lat": Variant("oracle", "eie", "latency"),
-    "a3d-a2c": Variant("a2c", "eie", "qon"),
-    "dqn": Variant("dqn", "eie", "qon"),
-    "dqn-noeie": Variant("dqn", "raw", "qon"),
-}
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    variant: str = "a3d"
-    timesteps: int = 300_000
-    n_envs: int = 8
-    seed: int = 0
-    eval_every: int = 10_000
-    a2c_n_steps: int = 5
-    a2c_ent_coef: float = 0.01
-    a2c_normalize_advantage: bool = False
-    a2c_gae_lambda: float = 1.0
-    dqn_learning_rate: float = 5e-4
-    dqn_buffer_size: int = 100_000
-    dqn_learning_starts: int = 2_000
-    dqn_exploration_fraction: float = 0.2
-    # the oracle warm start: labelled episodes of the first round and of each DAgger round
-    label_episodes: int = 400
-    dagger_rounds: int = 1
-    dagger_episodes: int = 200
-    workers: int = 2  # label collection processes; A2C/DQN: environment processes if > 1
-
-    def __post_init__(self) -> None:
-        if self.variant not in VARIANTS:
-            raise ConfigError(f"unknown variant {self.variant!r}; known: {', '.join(VARIANTS)}")
-        if self.timesteps < 1 or self.n_envs < 1 or self.eval_every < 1:
-            raise ConfigError("timesteps, n_envs and eval_every must be >= 1")
-        if self.label_episodes < 1 or self.dagger_rounds < 0 or self.workers < 1:
-            raise ConfigError("label episodes and workers must be >= 1, DAgger rounds >= 0")
-
-    @property
-    def progress_total(self) -> int:
-        """What ``train``'s ``on_steps`` counts up to: the A2C/DQN timesteps, or the
-        windows the oracle recipe labels."""
-        if VARIANTS[self.variant].algo != "oracle":
-            return self.timesteps
-        episodes = self.label_episodes + self.dagger_rounds * self.dagger_episodes
-        return episodes * round(EpisodeConfig().episode_s / WINDOW_S)
 
 
 def validation_traces(n: int = 8, duration_s: float = 300.0) -> list[BandwidthTrace]:
@@ -143,7 +84,7 @@ def validation_scenarios(
     return out
 
 
-def _make_model(cfg: TrainConfig, vec_env: Any) -> Any:
+def _make_model(cfg: PolicyTrainConfig, vec_env: Any) -> Any:
     import torch
     from stable_baselines3 import A2C, DQN
 
@@ -184,7 +125,7 @@ def _make_model(cfg: TrainConfig, vec_env: Any) -> Any:
 
 
 def train(
-    cfg: TrainConfig,
+    cfg: PolicyTrainConfig,
     table: PredictionTable,
     traces: Sequence[BandwidthTrace],
     out_dir: Path,
@@ -273,7 +214,7 @@ def cpu_seconds() -> float:
 
 
 def _train_sb3(
-    cfg: TrainConfig,
+    cfg: PolicyTrainConfig,
     v: Variant,
     table: PredictionTable,
     traces: Sequence[BandwidthTrace],

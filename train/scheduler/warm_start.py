@@ -47,7 +47,7 @@ from train.scheduler.oracle_labels import Behaviour, WindowLabels, collect_paral
 from train.scheduler.prediction_table import PredictionTable
 
 if TYPE_CHECKING:
-    from train.scheduler.rl_training import TrainConfig
+    from train.scheduler.policy_config import PolicyTrainConfig
 
 Objective = Literal["regress", "clone"]
 Target = Literal["qon", "latency"]
@@ -175,7 +175,7 @@ def choose_margin(
 
 
 def train_from_oracle(
-    cfg: TrainConfig,
+    cfg: PolicyTrainConfig,
     encoding: Encoding,
     reward: Target,
     table: PredictionTable,

@@ -13,9 +13,10 @@ from a3d.scheduler.mlp import MLPPolicy
 from a3d.scheduler.observation import OBS_DIM, observation_bounds
 from sim.traces import training_traces
 from train.scheduler.env import SchedulerEnv
+from train.scheduler.policy_config import VARIANTS, PolicyTrainConfig
 from train.scheduler.policy_export import export_policy
 from train.scheduler.prediction_table import PredictionTable
-from train.scheduler.rl_training import VARIANTS, TrainConfig, _make_model, train
+from train.scheduler.rl_training import _make_model, train
 from train.scheduler.synthetic_table import make_synthetic_table
 
 
@@ -47,7 +48,7 @@ def test_numpy_policy_matches_sb3(table: PredictionTable, variant: str, tmp_path
     def make() -> SchedulerEnv:
         return SchedulerEnv(table, traces, encoding=v.encoding, reward=v.reward)
 
-    cfg = TrainConfig(variant, timesteps=600, n_envs=2, seed=3, dqn_learning_starts=100)
+    cfg = PolicyTrainConfig(variant, timesteps=600, n_envs=2, seed=3, dqn_learning_starts=100)
     model = _make_model(cfg, DummyVecEnv([make, make]))
     model.learn(600)
     exported = export_policy(model, variant, v.encoding)
@@ -65,7 +66,7 @@ def test_numpy_policy_matches_sb3(table: PredictionTable, variant: str, tmp_path
 
 
 def test_train_writes_curve_policy_and_summary(table: PredictionTable, tmp_path: Path) -> None:
-    cfg = TrainConfig("a3d-a2c", timesteps=400, n_envs=2, eval_every=200, seed=1)
+    cfg = PolicyTrainConfig("a3d-a2c", timesteps=400, n_envs=2, eval_every=200, seed=1)
     summary = train(cfg, table, training_traces(2), tmp_path)
     lines = (tmp_path / "curve.csv").read_text().splitlines()
     assert lines[0] == "timesteps,wall_s,episodes,train_qon,train_return,val_qon"
@@ -81,7 +82,7 @@ def test_oracle_recipe_learns_from_labels_and_dagger(
     table: PredictionTable, tmp_path: Path
 ) -> None:
     """The shipped recipe, small: labelled episodes, a fit, one DAgger round."""
-    cfg = TrainConfig("a3d", label_episodes=3, dagger_rounds=1, dagger_episodes=2, workers=1)
+    cfg = PolicyTrainConfig("a3d", label_episodes=3, dagger_rounds=1, dagger_episodes=2, workers=1)
     summary = train(cfg, table, training_traces(2), tmp_path)
     lines = (tmp_path / "curve.csv").read_text().splitlines()
     assert lines[0] == (
