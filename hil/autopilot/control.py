@@ -8,6 +8,7 @@ import zmq
 
 from a3d.errors import A3DError, InputError
 from a3d.msgs.vehicle_pb2 import AutopilotFault, AutopilotFaultReply
+from hil.autopilot.settings import FaultSettings
 
 
 def send_fault(
@@ -33,3 +34,19 @@ def send_fault(
     finally:
         sock.close(0)
         ctx.term()
+
+
+def inject(s: FaultSettings) -> int:
+    """``a3d hil fault``: send the fault, print the mock's answer; 1 if it refused."""
+    from hil.autopilot.faults import KINDS
+
+    fault = AutopilotFault(
+        kind=KINDS[s.kind],
+        duration_s=s.duration_s,
+        battery_remaining_frac=s.battery_frac,
+        link=s.link,
+    )
+    reply = send_fault(s.control, fault, timeout_s=s.timeout_s)
+    state = "applied" if reply.accepted else "refused"
+    print(f"{s.kind}: {state} at {reply.sim_time_s:.2f} s: {reply.message}")
+    return 0 if reply.accepted else 1

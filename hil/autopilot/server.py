@@ -40,6 +40,15 @@ from hil.autopilot.params import ParamTable
 from hil.autopilot.protocol import Protocol
 from hil.autopilot.px4_modes import to_flight_mode
 from hil.autopilot.setpoints import MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED
+from hil.autopilot.settings import (
+    CONTROL_PORT,
+    DEFAULT_BATTERY_FRAC,
+    DEFAULT_POSE_RATE_HZ,
+    DEFAULT_TICK_HZ,
+    POSE_PORT,
+    PX4_SITL_HOME,
+    local_endpoint,
+)
 from hil.autopilot.streams import LinkStreams, Reply, StreamSchedule
 from hil.autopilot.telemetry import NORMAL_RATES_HZ, ONBOARD_RATES_HZ, SensorNoise, Telemetry
 from hil.autopilot.vehicle import MockPx4, StartPose
@@ -54,7 +63,7 @@ POSE_TOPIC = topic("/sim/vehicle_pose")
 class AutopilotConfig:
     links: list[LinkSpec]
     params: ParamTable
-    origin: GeoOrigin = field(default_factory=lambda: GeoOrigin(47.397742, 8.545594, 488.0))
+    origin: GeoOrigin = PX4_SITL_HOME
     start: StartPose = field(default_factory=StartPose)
     sys_id: int = 1
     seed: int = 0
@@ -63,13 +72,13 @@ class AutopilotConfig:
     airframe: MultirotorConfig = field(default_factory=MultirotorConfig)
     battery: BatteryConfig = field(default_factory=BatteryConfig)
     faults: list[ScheduledFault] = field(default_factory=list)
-    pose_endpoint: str = "tcp://127.0.0.1:5670"
-    pose_rate_hz: float = 50.0
-    control_endpoint: str = "tcp://127.0.0.1:5671"
-    tick_hz: float = 100.0
+    pose_endpoint: str = local_endpoint(POSE_PORT)
+    pose_rate_hz: float = DEFAULT_POSE_RATE_HZ
+    control_endpoint: str = local_endpoint(CONTROL_PORT)
+    tick_hz: float = DEFAULT_TICK_HZ
     setpoint_trace: Path | None = None
     duration_s: float = math.inf  # stop after this much simulation time (benchmarks)
-    initial_battery_frac: float = 1.0
+    initial_battery_frac: float = DEFAULT_BATTERY_FRAC
 
 
 def write_delimited(f: IO[bytes], msg: msgs.VelocitySetpoint) -> None:

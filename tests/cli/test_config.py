@@ -199,6 +199,20 @@ def test_a_scheduler_config_sets_the_command_and_its_simulated_hardware(tmp_path
         build(SimSettings, _ns("scheduler", "eval", "--config", str(cfg)))
 
 
+def test_an_autopilot_config_and_its_defaults_from_the_mock(tmp_path: Path) -> None:
+    from hil.autopilot.battery import BatteryConfig
+    from hil.autopilot.settings import AutopilotSettings
+
+    cfg = tmp_path / "mock.toml"
+    cfg.write_text('instance = 2\nwind_north_m_s = 2.0\nparam = ["MPC_XY_VEL_MAX=5"]\n')
+    s = build(AutopilotSettings, _ns("hil", "autopilot", "--config", str(cfg)))
+    assert (s.instance, s.wind_north_m_s, s.param) == (2, 2.0, ("MPC_XY_VEL_MAX=5",))
+    assert s.battery_endurance_s == BatteryConfig().hover_endurance_s  # declared once
+    ap = s.config()
+    assert ap.sys_id == 3 and ap.control_endpoint == "tcp://127.0.0.1:5711"
+    assert [(ln.name, ln.remote_port) for ln in ap.links] == [("offboard", 14542), ("gcs", 14550)]
+
+
 def test_numbers_set_in_code_obey_the_option_rules() -> None:
     with pytest.raises(ConfigError, match="--edge-cores"):
         FlightSpec(edge_cores=float("inf"))
