@@ -14,12 +14,10 @@ SIGINT/SIGTERM.
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
 import logging
 import math
-import signal
 import statistics
 from dataclasses import dataclass, field
 from typing import Any
@@ -27,20 +25,14 @@ from typing import Any
 from a3d import msgs
 from a3d.errors import ConfigError
 from a3d.options.types import (
-    BIND_ENDPOINT,
-    CONNECT_ENDPOINT,
-    NON_NEGATIVE,
-    SEED,
     Number,
-    count,
-    name_or_text_file,
-    non_empty,
 )
+from hil.autopilot.settings import POSE_PORT, local_endpoint
 
 log = logging.getLogger("a3d.hil.camera")
 
 READY = "a3d hil camera ready:"
-DEFAULT_POSE_ENDPOINT = "tcp://127.0.0.1:5670"
+DEFAULT_POSE_ENDPOINT = local_endpoint(POSE_PORT)  # the mock autopilot's
 DEFAULT_FRAME_ENDPOINT = "tcp://127.0.0.1:5681"
 # A drone standing on the ground has its camera this high (landing gear).
 MIN_CAMERA_ALTITUDE_M = 0.2
@@ -240,112 +232,3 @@ async def run_camera(core: SimCamera, opts: CameraOptions, stop: asyncio.Event) 
         actx.destroy(linger=0)
         ctx.destroy(linger=0)
     return stats
-
-
-def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
-    p = sub.add_parser(
-        "camera",
-        help="simulated camera: renders /sim/vehicle_pose into /camera/frame",
-        description=(
-            "The simulated camera: subscribes the simulator's vehicle pose (the mock "
-            "autopilot publishes it), renders the route from it at a fixed rate and "
-            "publishes grayscale frames on /camera/frame. Runs until Ctrl-C / SIGTERM."
-        ),
-    )
-    p.add_argument(
-        "--route",
-        default="campus",
-        type=name_or_text_file("route file"),
-        help="shipped route name or route file",
-    )
-    p.add_argument(
-        "--pose-endpoint",
-        default=DEFAULT_POSE_ENDPOINT,
-        type=CONNECT_ENDPOINT,
-        help="where /sim/vehicle_pose is published (connects)",
-    )
-    p.add_argument(
-        "--frame-endpoint",
-        default=DEFAULT_FRAME_ENDPOINT,
-        type=BIND_ENDPOINT,
-        help="where to publish /camera/frame (binds; port * = any free port)",
-    )
-    p.add_argument("--rate-hz", type=FRAME_RATE_HZ, default=DEFAULT_RATE_HZ, help="frame rate")
-    p.add_argument(
-        "--resolution", type=count(16, 4096), default=448, help="square image size in px"
-    )
-    p.add_argument(
-        "--fov-deg",
-        type=Number(lo=1, hi=179, unit="deg"),
-        default=90.0,
-        help="horizontal field of view",
-    )
-    p.add_argument(
-        "--tilt-deg", type=Number(lo=-90, hi=90, unit="deg"), default=10.0, help="camera down-tilt"
-    )
-    p.add_argument(
-        "--camera-id", default="sim0", type=non_empty("camera id"), help="the frames' camera id"
-    )
-    p.add_argument(
-        "--seed",
-        type=SEED,
-        default=0,
-        help="ground texture, noise and (with --appearance random) look",
-    )
-    look = p.add_argument_group("appearance")
-    look.add_argument(
-        "--appearance",
-        choices=("default", "plain", "random"),
-        default="default",
-        help="a clear day, no haze/noise at all, or a random look from --seed",
-    )
-    look.add_argument(
-        "--haze-m", type=HAZE_M, help="haze distance (overrides the look; inf: no haze)"
-    )
-    look.add_argument("--noise", type=NON_NEGATIVE, help="sensor noise sigma in grey levels")
-    look.add_argument("--blur-px", type=NON_NEGATIVE, help="blur sigma at 448 px")
-    look.add_argument("--gain", type=NON_NEGATIVE, help="illumination gain")
-    p.set_defaults(func=_run)
-
-
-def _run(ns: argparse.Namespace) -> int:
-    import dataclasses
-
-    from sim.world.appearance import named_appearance
-    from sim.world.camera import CameraConfig
-    from sim.world.renderer import Renderer
-    from sim.world.route_io import load_route
-
-    route = load_route(ns.route)
-    cam = CameraConfig(
-        width_px=ns.resolution,
-        height_px=ns.resolution,
-        hfov_deg=ns.fov_deg,
-        tilt_down_deg=ns.tilt_deg,
-    )
-    look = named_appearance(ns.appearance, ns.seed)
-    overrides = {
-        k: getattr(ns, a)
-        for k, a in (
-            ("haze_m", "haze_m"),
-            ("noise", "noise"),
-            ("blur_px", "blur_px"),
-            ("gain", "gain"),
-        )
-        if getattr(ns, a) is not None
-    }
-    look = dataclasses.replace(look, **overrides)
-    renderer = Renderer(route, cam, texture_seed=ns.seed, noise_seed=ns.seed)
-    core = SimCamera(renderer, look, ns.camera_id)
-    opts = CameraOptions(ns.pose_endpoint, ns.frame_endpoint, ns.rate_hz, ns.camera_id)
-
-    async def main() -> CameraStats:
-        stop = asyncio.Event()
-        loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, stop.set)
-        return await run_camera(core, opts, stop)
-
-    stats = asyncio.run(main())
-    print(f"a3d hil camera stopped: {stats.summary()}", flush=True)
-    return 0

@@ -14,7 +14,7 @@ HIL_COMMAND_MODULES: tuple[str, ...] = (
     "a3d.cli.hil_link",
     "a3d.cli.hil_run",
     "a3d.cli.hil_autopilot",
-    "hil.sim_camera",
+    "a3d.cli.hil_camera",
 )
 
 

@@ -94,7 +94,6 @@ def test_old_spellings_still_parse_but_are_hidden() -> None:
 
 # Commands still declaring options with plain argparse (being moved, one at a time).
 NOT_YET_FROM_FIELDS = (
-    "a3d hil camera",
     "a3d hil replay",
     "a3d params",
     "a3d review",
