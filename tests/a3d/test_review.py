@@ -24,11 +24,12 @@ from hypothesis import strategies as st
 
 from a3d import msgs
 from a3d.cli import main
-from a3d.cli.review import MAP_ATTACHMENT, record
 from a3d.flight_log import SUMMARY_METADATA, FlightLogReader, FlightLogWriter
+from a3d.log_channels import MAP_ATTACHMENT
 from a3d.mode_changes import COMMANDED, is_alert
 from a3d.review.map import nice_length
 from a3d.review.recording import summary_text
+from a3d.review.session import record
 
 T0 = 1_000_000_000
 OFFBOARD = msgs.FlightMode.FLIGHT_MODE_OFFBOARD

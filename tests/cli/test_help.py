@@ -95,7 +95,6 @@ def test_old_spellings_still_parse_but_are_hidden() -> None:
 # Commands still declaring options with plain argparse (being moved, one at a time).
 NOT_YET_FROM_FIELDS = (
     "a3d hil replay",
-    "a3d review",
     "a3d edge profile",
     "a3d keys",
     "a3d profile",
