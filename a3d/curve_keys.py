@@ -24,10 +24,12 @@ import logging
 import os
 import re
 import stat
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from a3d.errors import ConfigError
+from a3d.options.settings import option
+from a3d.options.types import output_path, parsed_by
 
 log = logging.getLogger(__name__)
 
@@ -187,3 +189,37 @@ def load_allowlist(directory: str | Path) -> dict[bytes, str]:
     if not keys:
         raise ConfigError(f"allowlist {d} holds no public .key files")
     return keys
+
+
+@dataclass(frozen=True, kw_only=True)
+class KeyGenSettings:
+    """``a3d keys gen``'s options."""
+
+    names: tuple[str, ...] = field(
+        metadata=option(
+            "key name = drone id, or 'edge'",
+            positional=True,
+            nargs="+",
+            metavar="NAME",
+            type=parsed_by(check_key_name, "key name"),
+            to_field=tuple,
+        )
+    )
+    out: Path = field(
+        default=Path("keys"),
+        metadata=option(
+            "folder to write the keys into",
+            aliases=("--dir",),
+            type=output_path("key folder", folder=True),
+        ),
+    )
+    force: bool = field(
+        default=False, metadata=option("replace existing key files", negatable=False)
+    )
+
+
+def generate_keys(s: KeyGenSettings) -> None:
+    """``a3d keys gen``: a pair for each name, the files printed."""
+    for name in s.names:
+        files = generate_keypair(s.out, name, overwrite=s.force)
+        print(f"{files.public}  (public)\n{files.secret}  (secret, keep it here)")

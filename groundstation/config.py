@@ -352,3 +352,17 @@ class ProfileSettings:
         check_fields(self)
         if self.cores_max is not None and self.cores_max < self.cores_min:
             raise ConfigError(f"--cores-max {self.cores_max} < --cores-min {self.cores_min}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ProfileOutput:
+    """Where ``a3d edge profile`` writes its profile, and how it reports it."""
+
+    out: Path = field(
+        metadata=option(
+            "profile .json to write", aliases=("--output", "-o"), type=output_file("profile")
+        )
+    )
+    json: bool = field(
+        default=False, metadata=option("print the written profile as JSON", negatable=False)
+    )

@@ -29,7 +29,7 @@ from a3d.errors import A3DError
 from a3d.msgs import OffloadRequest
 from a3d.nav.edge_view import encode_gray_jpeg
 from a3d.wire import PROTOCOL_VERSION
-from groundstation.config import ProfileSettings, host_cores
+from groundstation.config import ProfileOutput, ProfileSettings, host_cores
 from groundstation.container import (
     ServingContainer,
     Share,
@@ -149,3 +149,19 @@ async def measure_profile(settings: ProfileSettings) -> EdgeProfile:
 
 def run_profile(settings: ProfileSettings) -> EdgeProfile:
     return asyncio.run(measure_profile(settings))
+
+
+def write_profile(s: ProfileSettings, o: ProfileOutput) -> None:
+    """``a3d edge profile``: measure, check that what is written loads, write, report."""
+    import json
+
+    from a3d.device_profile import parse_profile, profile_to_json
+
+    prof = run_profile(s)
+    data = profile_to_json(prof)
+    parse_profile(data, str(o.out))  # what we write must load
+    o.out.write_text(json.dumps(data, indent=2) + "\n")
+    if o.json:
+        print(json.dumps({"out": str(o.out), "profile": data}, indent=2))
+    else:
+        print(f"wrote {o.out}: {len(prof.cores)} core counts x {len(prof.latency_s)} resolutions")

@@ -1,26 +1,19 @@
 """``a3d edge serve|profile`` and ``a3d keys gen``: the ground station's commands.
 
-Heavy imports (zmq, numpy, the model) happen inside the handlers so ``a3d --help`` stays
-fast.
+Their options are the fields of :class:`~groundstation.config.EdgeServerConfig`,
+:class:`~groundstation.config.ProfileSettings` (and ``ProfileOutput``) and
+:class:`~a3d.curve_keys.KeyGenSettings`. Heavy imports (zmq, numpy, the model) happen
+inside the handlers so ``a3d --help`` stays fast.
 """
 
 from __future__ import annotations
 
 import argparse
-import asyncio
-import json
 import logging
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from a3d.curve_keys import check_key_name
+from a3d.curve_keys import KeyGenSettings
 from a3d.options.settings import add_config_options, add_options, build
-from a3d.options.types import add_aliased, output_file, output_path, parsed_by
-
-if TYPE_CHECKING:
-    from groundstation.config import EdgeServerConfig
-
-_log = logging.getLogger("groundstation.server")
 
 _SERVE_EPILOG = """\
 security: by default both sockets are CURVE servers. Make keys with
@@ -56,22 +49,7 @@ def register(sub: Any) -> None:
         description="Write NAME.key (public: give it to the other side) and NAME.key_secret "
         "(keep it; mode 0600) for each NAME.",
     )
-    gen.add_argument(
-        "names",
-        nargs="+",
-        metavar="NAME",
-        type=parsed_by(check_key_name, "key name"),
-        help="key name = drone id, or 'edge'",
-    )
-    add_aliased(
-        gen,
-        "--out",
-        ("--dir",),
-        type=output_path("key folder", folder=True),
-        default=Path("keys"),
-        help="folder to write the keys into",
-    )
-    gen.add_argument("--force", action="store_true", help="replace existing key files")
+    add_options(gen, KeyGenSettings)
     gen.set_defaults(func=_keys_gen)
 
 
@@ -92,7 +70,7 @@ def _register_serve(esub: Any) -> None:
 
 
 def _register_profile(esub: Any) -> None:
-    from groundstation.config import ProfileSettings
+    from groundstation.config import ProfileOutput, ProfileSettings
 
     p = esub.add_parser(
         "profile",
@@ -101,80 +79,31 @@ def _register_profile(esub: Any) -> None:
         "this machine's cores, 0.1 steps with cgroups) for 448/224/112 px through the real "
         "serving container, and write an edge device profile (the paper's Fig. 12 left).",
     )
-    add_aliased(
-        p,
-        "--out",
-        ("--output", "-o"),
-        type=output_file("profile"),
-        required=True,
-        help="profile .json to write",
-    )
+    add_options(p, ProfileOutput, skip=("json",))
     add_options(p, ProfileSettings)
-    p.add_argument("--json", action="store_true", help="print the written profile as JSON")
+    add_options(p, ProfileOutput, skip=("out",))
     p.set_defaults(func=_profile)
 
 
 def _serve(ns: argparse.Namespace) -> int:
     from groundstation.config import EdgeServerConfig
+    from groundstation.serve import run_server
 
     logging.getLogger("groundstation").setLevel(logging.DEBUG if ns.verbose >= 2 else logging.INFO)
     return run_server(build(EdgeServerConfig, ns))
 
 
 def _profile(ns: argparse.Namespace) -> int:
-    from a3d.device_profile import parse_profile, profile_to_json
-    from groundstation.config import ProfileSettings
-    from groundstation.latency_profile import run_profile
+    from groundstation.config import ProfileOutput, ProfileSettings
+    from groundstation.latency_profile import write_profile
 
     logging.getLogger("groundstation").setLevel(logging.INFO)
-    prof = run_profile(build(ProfileSettings, ns))
-    data = profile_to_json(prof)
-    parse_profile(data, str(ns.out))  # what we write must load
-    ns.out.write_text(json.dumps(data, indent=2) + "\n")
-    if ns.json:
-        print(json.dumps({"out": str(ns.out), "profile": data}, indent=2))
-    else:
-        print(f"wrote {ns.out}: {len(prof.cores)} core counts x {len(prof.latency_s)} resolutions")
+    write_profile(build(ProfileSettings, ns), build(ProfileOutput, ns))
     return 0
 
 
 def _keys_gen(ns: argparse.Namespace) -> int:
-    from a3d.curve_keys import generate_keypair
+    from a3d.curve_keys import generate_keys
 
-    for name in ns.names:
-        files = generate_keypair(ns.out, name, overwrite=ns.force)
-        print(f"{files.public}  (public)\n{files.secret}  (secret, keep it here)")
-    return 0
-
-
-async def serve(config: EdgeServerConfig) -> None:
-    """Start, serve until SIGINT/SIGTERM, shut down in order (every cgroup freed)."""
-    import signal
-
-    from groundstation.server import EdgeServer
-
-    server = EdgeServer(config)
-    stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-
-    def on_signal(sig: signal.Signals) -> None:
-        if stop.is_set():
-            _log.warning("%s again: already stopping", sig.name)
-            return
-        _log.info("%s: shutting down", sig.name)
-        stop.set()
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, on_signal, sig)
-    try:
-        await server.start()
-        await server.serve_until(stop)
-    finally:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.remove_signal_handler(sig)
-        await server.stop()
-
-
-def run_server(config: EdgeServerConfig) -> int:
-    asyncio.run(serve(config))
+    generate_keys(build(KeyGenSettings, ns))
     return 0

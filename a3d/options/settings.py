@@ -106,20 +106,20 @@ class _Bound:
 _CLASSES = "_a3d_settings_classes"
 
 
-def _skip_key(cls: type) -> str:
-    return f"_a3d_skip_{cls.__module__}.{cls.__qualname__}"
+def _added_key(cls: type) -> str:
+    return f"_a3d_fields_{cls.__module__}.{cls.__qualname__}"
 
 
 def _bound(cls: type, ns: argparse.Namespace | None = None) -> list[_Bound]:
-    """The option fields of ``cls``; with ``ns``, those its command added (the skipped
-    ones left out, as :func:`add_options` recorded them)."""
-    skipped: frozenset[str] = frozenset()
+    """The option fields of ``cls``; with ``ns``, those its command added (as
+    :func:`add_options` recorded them)."""
+    added: frozenset[str] | None = None
     if ns is not None:
-        skipped = getattr(ns, _skip_key(cls), frozenset())
+        added = getattr(ns, _added_key(cls), None)
     return [
         _Bound(f, f.metadata[_KEY])
         for f in dataclasses.fields(cls)
-        if _KEY in f.metadata and f.name not in skipped
+        if _KEY in f.metadata and (added is None or f.name in added)
     ]
 
 
@@ -145,10 +145,14 @@ def add_options(
     }
     if unknown:
         raise TypeError(f"{cls.__name__} has no fields {sorted(unknown)}")
-    if skipped:
-        parser.set_defaults(**{_skip_key(cls): skipped})
+    # What this command has of cls (a class may be added in parts, around another's).
+    added = {b.field.name for b in _bound(cls)} - skipped
+    before: frozenset[str] = parser.get_default(_added_key(cls)) or frozenset()
+    parser.set_defaults(**{_added_key(cls): before | added})
     # The command's settings classes: a config file's key may belong to any of them.
-    parser.set_defaults(**{_CLASSES: (*(parser.get_default(_CLASSES) or ()), cls)})
+    classes = parser.get_default(_CLASSES) or ()
+    if cls not in classes:
+        parser.set_defaults(**{_CLASSES: (*classes, cls)})
     exclusive: dict[tuple[str, str], Any] = {}
     for b in _bound(cls):
         if b.field.name in skipped:

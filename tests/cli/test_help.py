@@ -93,12 +93,7 @@ def test_old_spellings_still_parse_but_are_hidden() -> None:
 
 
 # Commands still declaring options with plain argparse (being moved, one at a time).
-NOT_YET_FROM_FIELDS = (
-    "a3d hil replay",
-    "a3d edge profile",
-    "a3d keys",
-    "a3d profile",
-)
+NOT_YET_FROM_FIELDS = ("a3d hil replay",)
 # Options of every command: --config/--from-spec read the fields' values from a file.
 FILE_OPTIONS = {"--config", "--from-spec"}
 
