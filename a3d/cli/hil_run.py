@@ -5,11 +5,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from a3d.engine_kinds import ENGINE_KINDS
 from a3d.options.output import Output
 from a3d.options.settings import add_config_options, add_options, build
-from a3d.options.types import NON_NEGATIVE, input_file
-from onboard.config import SPEED_M_S, YAW_GAIN_PER_S
+from hil.scenario.replay_settings import ReplaySettings
 
 
 def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
@@ -40,35 +38,7 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
         "produce every recorded setpoint. Exits 1 when anything differs beyond the "
         "tolerance.",
     )
-    r.add_argument(
-        "log", type=input_file("flight log"), help="a flight log (.mcap) with recorded frames"
-    )
-    r.add_argument(
-        "--steering-tol",
-        type=NON_NEGATIVE,
-        default=None,
-        help="steering tolerance [rad] (default: 1e-4 with PNG frames, 0.05 with JPEG frames)",
-    )
-    r.add_argument(
-        "--collision-tol",
-        type=NON_NEGATIVE,
-        default=None,
-        help="collision-probability tolerance (default: 1e-4 with PNG frames, 0.05 with JPEG)",
-    )
-    r.add_argument("--engine", choices=ENGINE_KINDS, default="fastest", help="inference engine")
-    r.add_argument(
-        "--v-max",
-        type=SPEED_M_S,
-        default=None,
-        help="replay the command law with this v_max [m/s] instead of the flight's",
-    )
-    r.add_argument(
-        "--yaw-gain",
-        type=YAW_GAIN_PER_S,
-        default=None,
-        help="replay the command law with this yaw gain [1/s] instead of the flight's",
-    )
-    r.add_argument("--json", action="store_true", help="print the report as JSON")
+    add_options(r, ReplaySettings)
     r.set_defaults(func=_cmd_replay)
 
 
@@ -89,21 +59,6 @@ def _cmd_run(ns: argparse.Namespace) -> int:
 
 
 def _cmd_replay(ns: argparse.Namespace) -> int:
-    import dataclasses
-    import json
+    from hil.scenario.replay_settings import run_replay
 
-    from a3d.nav.engines import load_engine
-    from hil.scenario.replay import replay
-
-    with load_engine(ns.engine, threads=1) as engine:
-        law: dict[str, float] = {}
-        if ns.v_max is not None:
-            law["v_max_m_s"] = ns.v_max
-        if ns.yaw_gain is not None:
-            law["yaw_gain_per_s"] = ns.yaw_gain
-        report = replay(ns.log, engine, ns.steering_tol, ns.collision_tol, **law)
-    if ns.json:
-        print(json.dumps({**dataclasses.asdict(report), "ok": report.ok}, indent=2))
-    else:
-        print(report.text())
-    return 0 if report.ok else 1
+    return run_replay(build(ReplaySettings, ns))

@@ -92,8 +92,6 @@ def test_old_spellings_still_parse_but_are_hidden() -> None:
     assert run.onboard_profile == "jetson_nano"
 
 
-# Commands still declaring options with plain argparse (being moved, one at a time).
-NOT_YET_FROM_FIELDS = ("a3d hil replay",)
 # Options of every command: --config/--from-spec read the fields' values from a file.
 FILE_OPTIONS = {"--config", "--from-spec"}
 
@@ -101,8 +99,6 @@ FILE_OPTIONS = {"--config", "--from-spec"}
 @pytest.mark.parametrize("prog", sorted(p for p in PARSERS if p != "a3d"))
 def test_every_option_is_a_settings_field(prog: str) -> None:
     """One way to declare an option: a field of a settings dataclass (a3d.options)."""
-    if prog.startswith(NOT_YET_FROM_FIELDS):
-        pytest.skip("not moved yet")
     for a in _options(PARSERS[prog]):
         if set(a.option_strings) & FILE_OPTIONS:
             continue
