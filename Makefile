@@ -14,14 +14,16 @@ PYTEST_ARGS ?=
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
+# A desk install: the stack plus the stand-ins (`hil`) and the review (`review`). A drone
+# installs the bare package (`pip install .`): only what flies.
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet "$(TORCH_SPEC)"
-	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/pip install --quiet -e '.[hil,review]'
 	touch $@
 
-# The test set-up adds Ray (the `ray` extra), so the suite runs `a3d study --engine ray`
-# against a local head node; `make demo` and the default install do without it.
-$(VENV)/.installed-ray: $(VENV)/.installed
+# The test set-up adds the development tools, training (`train`) and Ray (`ray`), so the
+# suite runs `a3d study --executor ray` against a local head node.
+$(VENV)/.installed-dev: $(VENV)/.installed
 	$(BIN)/pip install --quiet -e '.[dev,ray]'
 	touch $@
 
@@ -30,12 +32,12 @@ demo: $(VENV)/.installed
 	$(BIN)/a3d hil run
 
 ## test: install, lint, type-check and run the fast test suite
-test: $(VENV)/.installed-ray lint
+test: $(VENV)/.installed-dev lint
 	@# pytest exits 5 when it collected nothing: a suite that ran no test has not passed.
 	@$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; fi; exit $$rc
 
-lint: $(VENV)/.installed
+lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
@@ -43,7 +45,7 @@ lint: $(VENV)/.installed
 ## bench: the benchmarks whose numbers the docs quote (minutes; best on a quiet machine)
 BENCHES := bench_model bench_renderer bench_env bench_policy bench_allocator bench_edge \
 	bench_setpoints bench_autopilot bench_flight
-bench: $(VENV)/.installed
+bench: $(VENV)/.installed-dev
 	@for b in $(BENCHES); do echo "== bench/$$b.py"; $(BIN)/python bench/$$b.py || exit 1; done
 
 clean:

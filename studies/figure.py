@@ -27,15 +27,6 @@ def route_label(route: str) -> str:
     return Path(route).stem if route.endswith(".json") else route
 
 
-def matplotlib_missing() -> str | None:
-    """Why the figure cannot be drawn here, or None when it can."""
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        return "matplotlib is not installed (pip install matplotlib)"
-    return None
-
-
 def _err(c: CellSummary) -> tuple[float, float]:
     if not (math.isfinite(c.distance_m_ci95_lo) and math.isfinite(c.distance_m_ci95_hi)):
         return 0.0, 0.0

@@ -18,9 +18,10 @@ from typing import Any
 import numpy as np
 
 from a3d.errors import InputError
+from a3d.extras import missing
 from a3d.progress import progress_bar
 from studies.executors import Engine, Finished, Started
-from studies.figure import matplotlib_missing, study_figure
+from studies.figure import study_figure
 from studies.grid import StudyDef, StudyOptions, Trial, expand, spec_dict
 from studies.logs import pooled_decisions, qon_at_epsilons
 from studies.report import StudyFacts, report_markdown, summary_csv
@@ -155,7 +156,7 @@ def run_study(
     (out_dir / SUMMARY_JSON).write_text(json.dumps([c.json_row() for c in cells], indent=1) + "\n")
     (out_dir / SUMMARY_CSV).write_text(summary_csv(cells))
     drones = per_drone(trials, rows) if study.name == "multi-drone" else []
-    figure_note = matplotlib_missing()
+    figure_note = missing("matplotlib")
     figure = None
     if figure_note is None and cells:
         cdfs = _multi_drone_cdfs(trials, rows) if study.name == "multi-drone" else None

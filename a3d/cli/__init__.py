@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 
 from a3d import __version__
 from a3d.errors import A3DError
+from a3d.extras import install_hint
 from a3d.options.types import A3DArgumentParser
 
 # Modules with a ``register(subparsers)`` function, in the order their commands are listed.
@@ -70,6 +71,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if ns.verbose >= 2:
             raise
         return _fail(f"invalid value: {exc}")
+    except ModuleNotFoundError as exc:
+        # A lean install (a drone's) without the extra this command needs.
+        hint = install_hint(exc.name or "")
+        if hint is None or ns.verbose >= 2:
+            raise
+        return _fail(f"{exc.name} is not installed; this command needs {hint}")
     except BrokenPipeError:
         # The reader went away (``a3d ... | head``): not an error of ours.
         sys.stderr.close()

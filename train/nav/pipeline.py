@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from torch import Tensor, nn
 
+from a3d.extras import missing
 from a3d.nav.engines import NavEngine
 from a3d.nav.preprocess import RESOLUTIONS_PX
 from a3d.progress import progress_bar
@@ -154,7 +155,6 @@ def train_and_export(
         )
     minutes, cpu_minutes = minutes_so_far()
     write_csv(history, out)
-    plot(history, out / CURVE_PNG)
     info = {
         "config": asdict(cfg),
         "train_source": source,
@@ -170,6 +170,11 @@ def train_and_export(
     }
     export_weight_set(model, out, trained=True, info=info)
     save_road_pose_head(last_head[0], out)
+    # The curve after the weights: a missing plotting library never costs a trained model.
+    if (why := missing("matplotlib")) is None:
+        plot(history, out / CURVE_PNG)
+    else:
+        log(f"no training curve PNG ({why}); the curve's numbers are in the CSV")
     log(
         f"trained in {minutes:.1f} min ({cpu_minutes:.1f} CPU min) on "
         f"{history.frames_seen} distinct frames; "
