@@ -44,7 +44,8 @@ lint: $(VENV)/.installed-dev
 
 ## bench: the benchmarks whose numbers the docs quote (minutes; best on a quiet machine)
 BENCHES := bench_model bench_renderer bench_env bench_policy bench_allocator bench_edge \
-	bench_setpoints bench_autopilot bench_flight
+	bench_idle_worker bench_setpoints bench_autopilot bench_autopilot_mavsdk_traps \
+	bench_flight bench_pilot bench_study
 bench: $(VENV)/.installed-dev
 	@for b in $(BENCHES); do echo "== bench/$$b.py"; $(BIN)/python bench/$$b.py || exit 1; done
 
