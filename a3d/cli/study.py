@@ -177,7 +177,7 @@ def _add_study(sub: argparse._SubParsersAction[Any], s: StudyDef) -> None:
         "--out",
         type=output_path("results folder", folder=True),
         default=None,
-        help=f"results folder (default: studies/{s.name})",
+        help=f"results folder (default: logs/studies/{s.name})",
     )
     add_aliased(
         p,
@@ -292,7 +292,7 @@ def _cmd_study(ns: argparse.Namespace) -> int:
     opts = _options(ns)
     check_grid(opts)
     engine = make_engine(ns.engine, ns.workers, ns.ray_address)
-    out = ns.out or Path("studies") / study.name
+    out = ns.out or Path("logs") / "studies" / study.name
     result = run_study(
         study,
         opts,
