@@ -6,6 +6,8 @@ import argparse
 from typing import Any
 
 from a3d.engine_kinds import ENGINE_KINDS
+from a3d.errors import ConfigError
+from a3d.extras import missing
 from a3d.options.settings import add_config_options, add_options, build
 from a3d.options.types import NON_NEGATIVE, input_file
 from onboard.config import SPEED_M_S, YAW_GAIN_PER_S
@@ -79,6 +81,9 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     from sim.flight.spec import FlightSpec
 
     spec = build(FlightSpec, ns)
+    if spec.clock == "real" and (why := missing("pymavlink")):
+        # the mock autopilot would die at start with only its own log saying why
+        raise ConfigError(f"a real-time HIL flight needs the mock PX4: {why}")
     if spec.log is None:  # one name for the whole run (it carries the start time)
         spec = dataclasses.replace(spec, log=spec.log_path())
     print(f"a3d hil run: flight log {spec.log}", file=sys.stderr, flush=True)

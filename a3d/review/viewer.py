@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from a3d.errors import A3DError
+from a3d.extras import install_hint
 
 START_TIMEOUT_S = 30.0
 
@@ -48,9 +49,12 @@ def viewer_executable() -> Path:
     found = shutil.which("rerun")
     if found:
         return Path(found)
+    version = rerun_version()
+    if version == "?":  # no rerun-sdk at all: neither a viewer nor a recording
+        raise ViewerError(f"the review needs Rerun: {install_hint('rerun')}")
     raise ViewerError(
         f"no Rerun viewer next to {sys.executable} or on PATH; hint: "
-        f"`{sys.executable} -m pip install rerun-sdk=={rerun_version()}`, or write a "
+        f"`{sys.executable} -m pip install rerun-sdk=={version}`, or write a "
         "recording with --save OUT.rrd"
     )
 
