@@ -41,6 +41,7 @@ from a3d.errors import A3DError, ConfigError  # noqa: E402
 from a3d.timing import TAU_S  # noqa: E402
 from groundstation.regression import fit_log_regression  # noqa: E402
 from sim.traces import default_hsdpa_dir, hsdpa_missing_message  # noqa: E402
+from train.scheduler.offload_ratio import COLUMNS  # noqa: E402
 
 DATA = REPO / "groundstation" / "data"
 DEFAULT_CSV = DATA / "offload_regression.csv"
@@ -49,17 +50,6 @@ TRAINED_CSV = REPO / "docs" / "figures" / "data" / "offload_ratio_a3d.csv"
 DEFAULT_BANDWIDTHS = (0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0, 5.6, 8.0, 11.3, 16.0)
 DEFAULT_ONBOARD = ("up_core", "jetson_nano")
 DEFAULT_EDGE_CORES = (1.0, 2.0, 4.0)
-COLUMNS = (
-    "mean_bandwidth_mbit_s",
-    "onboard_profile",
-    "edge_profile",
-    "edge_cores",
-    "traces",
-    "windows",
-    "offloaded_windows",
-    "offload_ratio",
-    "offload_ratio_std",
-)
 
 
 @dataclass(frozen=True)
