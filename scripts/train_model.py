@@ -3,15 +3,15 @@
     .venv/bin/python scripts/train_model.py [--install] [--out artifacts/nav_model]
         [--resume] [--preset shipped|scratch|short] [any other `a3d model train` option]
 
-    # the shipped weights (v3): one DAgger round that fine-tunes model v2, ~15 min
-    mkdir -p /tmp/v2 && git archive 4461ba3 a3d/nav/weights | tar -x -C /tmp/v2
-    .venv/bin/python scripts/train_model.py --install --from-weights /tmp/v2/a3d/nav/weights
+    # the shipped weights (v3): one DAgger round that fine-tunes model v2, the weight set
+    # kept in train/nav/weights/v2 (the default preset's parent), ~15 min
+    .venv/bin/python scripts/train_model.py --install
 
 1. Runs ``a3d model train`` (a recipe of :mod:`train.nav.recipe`: DAgger rounds that
    fly the previous round's weights and train on where they went, after a round 0
-   trained here or given with ``--from-weights``) at a lowered CPU priority, since the
-   machine may be shared. It checkpoints after every epoch; after an interruption the
-   same command with ``--resume`` goes on.
+   trained here, the recipe's named parent (model v2) or given with ``--from-weights``)
+   at a lowered CPU priority, since the machine may be shared. It checkpoints after
+   every epoch; after an interruption the same command with ``--resume`` goes on.
 2. Writes curves and the weight set to ``--out``.
 3. With ``--install``, copies the weight set into ``a3d/nav/weights/`` (what the package
    ships) and the training curve to ``docs/model_training_curve.png``.

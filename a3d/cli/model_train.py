@@ -39,8 +39,8 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         "set. Without --data this is a recipe of train.nav.recipe (--preset): frames "
         "rendered as training goes, then DAgger rounds that fly the candidate in virtual "
         "time and train on where it went; the shipped one fine-tunes model v2's weights "
-        "(--from-weights). Checkpoints after every epoch, --resume goes on after an "
-        "interruption.",
+        "(train/nav/weights/v2, or --from-weights). Checkpoints after every epoch, "
+        "--resume goes on after an interruption.",
     )
     tr.add_argument(
         "--data",
@@ -87,7 +87,9 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         "--from-weights",
         type=WEIGHTS,
         default=None,
-        help="skip round 0: the DAgger rounds fine-tune this weight set (the shipped one, say)",
+        help="skip round 0: the DAgger rounds fine-tune this weight set (default: the "
+        "recipe's parent, model v2 in train/nav/weights/v2 for --preset shipped; none for "
+        "scratch and short)",
     )
     tr.add_argument(
         "--finetune-lr",

@@ -16,15 +16,17 @@ Everything lands in ``out/round-K/`` (weight set, curves, checkpoint, visited po
 the rollouts' outcomes); a finished round is not redone, an interrupted one resumes from
 its checkpoint (``resume``), so the whole recipe survives being killed. The last round's
 weight set and the curve of all rounds are copied to ``out``. ``from_weights`` skips round
-0: the given weight set is copied in as round 0 and the DAgger rounds fine-tune it.
+0: the given weight set (by default the recipe's named ``parent``) is copied in as round 0
+and the DAgger rounds fine-tune it.
 ``teachers`` distil trained weight sets into every round's targets (their mean
 prediction, ``TrainConfig.teacher_weight`` of the way from the labels).
 
 The presets: ``shipped`` is how the shipped weights (v3) were made, one DAgger round
-that fine-tunes model v2 on v2's own sampling (it needs v2's weights, ``fine_tunes``);
-``scratch`` is the full recipe from DroNet's initialisation (label-balanced round 0 on
-random looks, two DAgger rounds), which flew worse (``docs/model_card.md``); ``short``
-is minutes long, for tests.
+that fine-tunes model v2 on v2's own sampling (its ``parent``, the weight set kept in
+``train/nav/weights/v2``); ``scratch`` is the full recipe from DroNet's initialisation
+(label-balanced round 0 on random looks, two DAgger rounds), which flew worse
+(``experiments/2026-12-17-scratch-recipe-label-balanced.md``); ``short`` is minutes
+long, for tests.
 """
 
 from __future__ import annotations
@@ -70,9 +72,9 @@ class Recipe:
     sample: SampleConfig = TRAIN_SAMPLE
     frames_per_route: int = FRAMES_PER_ROUTE
     seed: int = 0  # the training seed unless one is given
-    # The weight set round 0 must be (given with ``from_weights``): how to get it, or
-    # None when round 0 trains from scratch.
-    fine_tunes: str | None = None
+    # The named weight set round 0 is when no ``from_weights`` is given (a recipe that
+    # fine-tunes), or None when round 0 trains from scratch.
+    parent: Path | None = None
     # Weight sets whose mean prediction every round distils into its targets
     # (TrainConfig.teacher_weight of the way); none: the labels alone.
     teachers: tuple[Path, ...] = ()
@@ -81,14 +83,22 @@ class Recipe:
     # definition unless given the same --label-near-m/--label-far-m.
     labels: LabelConfig = field(default_factory=LabelConfig)
 
+    def start_weights(self, from_weights: Path | None) -> Path | None:
+        """The weight set round 0 is: ``from_weights`` if given, else the parent."""
+        return from_weights if from_weights is not None else self.parent
+
     def check_start(self, from_weights: Path | None) -> None:
         """Raise ConfigError if round 0 cannot start this way (before any work is done)."""
-        if from_weights is None and self.fine_tunes is not None:
-            raise ConfigError(
-                f"this recipe fine-tunes a weight set; give {self.fine_tunes} "
-                "(or --preset scratch to train from DroNet's initialisation)"
-            )
-        if from_weights is not None and self.rounds < 1:
+        if from_weights is None and self.parent is not None:
+            if not (self.parent / MANIFEST_NAME).is_file():
+                raise ConfigError(
+                    f"this recipe fine-tunes model v2, whose weight set {self.parent} is "
+                    "missing (restore it from the repository, give another with "
+                    "--from-weights, or --preset scratch to train from DroNet's "
+                    "initialisation)"
+                )
+            load_weight_set(self.parent).verify()
+        if self.start_weights(from_weights) is not None and self.rounds < 1:
             raise ConfigError("starting from given weights needs at least one DAgger round")
         for teacher in self.teachers:
             load_weight_set(teacher).verify()  # a bad teacher is named before any work
@@ -106,13 +116,9 @@ _V3 = TrainConfig(
 _FINETUNE = replace(_V3, epochs=4, lr=3e-4, dronet_epoch_start=100.0)
 _ROLLOUTS = RolloutPlan(flights=12, time_limit_s=45.0)
 SCRATCH = Recipe(first=_V3, finetune=_FINETUNE, rounds=2, rollouts=_ROLLOUTS)
-# Model v2 is in the repository's history: the last commit that shipped it.
-V2_COMMIT = "4461ba3"
-V2_HOW = (
-    "model v2's weight set: `mkdir -p /tmp/v2 && git archive "
-    f"{V2_COMMIT} a3d/nav/weights | tar -x -C /tmp/v2`, then --from-weights "
-    "/tmp/v2/a3d/nav/weights"
-)
+# Model v2 (shipped 2026-12-13 to 2026-12-22), kept as the named parent of the shipped
+# weights: its state dict and the ONNX graphs its rollouts fly, as shipped.
+V2_WEIGHTS = Path(__file__).resolve().parent / "weights" / "v2"
 # The shipped v3: no label balance (it broke every balanced run's flights), no random
 # looks and v2's appearance width (random looks cost coastline), seed 1.
 SHIPPED = Recipe(
@@ -122,7 +128,7 @@ SHIPPED = Recipe(
     rollouts=_ROLLOUTS,
     sample=SampleConfig(random_look_frac=0.0, appearance_strength=1.0),
     seed=1,
-    fine_tunes=V2_HOW,
+    parent=V2_WEIGHTS,
 )
 # Minutes, for tests: a few steps of a few frames, one DAgger round of one short flight.
 _TINY = TrainConfig(
@@ -296,6 +302,7 @@ def run_recipe(
     curve of all rounds into ``out``. Returns the final manifest's info."""
     t0 = time.monotonic()
     recipe.check_start(from_weights)
+    from_weights = recipe.start_weights(from_weights)
     if from_weights is not None and not (out / "round-0" / MANIFEST_NAME).is_file():
         log(f"round 0: the weight set {from_weights}, copied")
         copy_weight_set(from_weights, out / "round-0")

@@ -283,17 +283,25 @@ def test_from_weights_needs_a_dagger_round_and_no_shards(tmp_path: Path) -> None
     assert main([*base, "--data", str(tmp_path)]) == 2
 
 
-def test_the_shipped_recipe_says_which_weights_it_fine_tunes(
+def test_the_shipped_recipe_fine_tunes_its_named_parent(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """The default preset is the shipped weights' recipe: a DAgger round on model v2,
-    whose weights the user must give; it says where they are, before any work."""
-    from train.nav.recipe import PRESETS, V2_COMMIT
+    """The default preset is the shipped weights' recipe: a DAgger round on model v2, the
+    weight set kept in train/nav/weights/v2, which it starts from when no --from-weights
+    is given; a missing parent is named, with what to do, before any work."""
+    from dataclasses import replace
 
-    assert main(["model", "train", "--out", str(tmp_path / "m"), "--quiet"]) == 2
-    err = capsys.readouterr().err
-    assert f"git archive {V2_COMMIT} a3d/nav/weights" in err and "--preset scratch" in err
-    assert not (tmp_path / "m").exists()
+    from a3d.errors import ConfigError
+    from train.nav.recipe import PRESETS, V2_WEIGHTS
+
     shipped = PRESETS["shipped"]
+    assert shipped.start_weights(None) == V2_WEIGHTS
+    assert shipped.start_weights(tmp_path) == tmp_path
     assert (shipped.rounds, shipped.finetune.label_balance, shipped.seed) == (1, 0.0, 1)
-    assert PRESETS["scratch"].fine_tunes is None
+    assert PRESETS["scratch"].parent is None and PRESETS["scratch"].start_weights(None) is None
+    # Starting from the parent needs a DAgger round: refused before anything is written.
+    assert main(["model", "train", "--out", str(tmp_path / "m"), "--rounds", "0"]) == 2
+    assert "at least one DAgger round" in capsys.readouterr().err
+    assert not (tmp_path / "m").exists()
+    with pytest.raises(ConfigError, match=r"gone is missing.*--from-weights.*--preset scratch"):
+        replace(shipped, parent=tmp_path / "gone").check_start(None)
