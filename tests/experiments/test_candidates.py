@@ -1,4 +1,5 @@
-"""Candidate weight sets (``train/nav/candidates/``, state dict and manifest only) stay
+"""Candidate weight sets of the lab book (``experiments/weights/``, state dict and
+manifest only: weights an experiment trained and did not ship) stay
 exportable: ``a3d model export`` turns each into a full weight set that both engines
 load and that agree with each other, carrying the road-pose head a candidate was trained
 with (so fine-tuning the export goes on with it)."""
@@ -17,7 +18,7 @@ from a3d.nav.engines import load_engine
 from train.nav.checkpoint import ROAD_POSE_HEAD_NAME, load_road_pose_head
 
 CANDIDATES = sorted(
-    p for p in (Path(__file__).parents[3] / "train" / "nav" / "candidates").iterdir() if p.is_dir()
+    p for p in (Path(__file__).parents[2] / "experiments" / "weights").iterdir() if p.is_dir()
 )
 
 
