@@ -1,7 +1,7 @@
 """Screenshot ``a3d review --web`` of a flight log in headless Chromium (docs/hil.md).
 
     .venv/bin/a3d hil run --log /tmp/flight.mcap          # a default flight (~2.5 min)
-    .venv/bin/python scripts/review_screenshot.py /tmp/flight.mcap docs/figures/review.png
+    .venv/bin/python scripts/review_screenshot.py /tmp/flight.mcap docs/figures/review_web.png
 
 It starts ``a3d review LOG --web`` on a free port, opens the printed URL in headless
 Chromium (Debian's ``chromium`` package) with a fresh profile, waits for Rerun's web

@@ -199,8 +199,8 @@ def add_route_args(p: argparse.ArgumentParser, *, recipe_seed: bool = False) -> 
 
 
 LABEL_OPTIONS_NOTE = (
-    "nearer points centre harder and weave at long latencies (docs/studies.md, 'What "
-    "error the loop tolerates')"
+    "nearer points centre harder and weave at long latencies "
+    "(experiments/2026-12-24-imperfect-perceiver.md)"
 )
 
 

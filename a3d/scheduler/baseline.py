@@ -1,7 +1,7 @@
 """The learned scheduler's fallback: per band of edge cores, the best action on average.
 
 A network fitted to per-window rewards also fits each training flight's reward *level*,
-which does not carry over to other flights (docs/scheduler.md, "More labels ..."): on
+which does not carry over to other flights (experiments/2026-12-24-scheduler-recipe-variants.md): on
 held-out flights its choice can lose to a single fixed action. So a trained policy may
 carry a :class:`CoresBaseline`: for each band of allocated edge cores, the action whose
 mean reward over the training labels is highest in that band, and a margin. The policy

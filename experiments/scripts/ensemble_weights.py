@@ -3,12 +3,12 @@
     .venv/bin/python experiments/scripts/ensemble_weights.py --member RUN_A --member RUN_B --out DIR
     .venv/bin/a3d study latency --route coastline --latency-s 0.1 --seeds 10 --weights DIR
 
-A probe of the ensemble lead (docs/model_card.md, "The mean of the two dropout-free
-seeds"): the members' steering and collision probability are averaged inside each ONNX
-graph (one per resolution) and the TorchScript module, so every engine, study and flight
-runs the mean as it would run one model. It costs the members' sum on board, so it is a
-measurement, not a model to ship; it has no DroNetSPP state dict, so it cannot be
-fine-tuned, but its members can be distilled (``a3d model train --teacher``).
+A probe of the ensemble lead (experiments/2026-12-24-ensemble-of-seeds.md): the members'
+steering and collision probability are averaged inside each ONNX graph (one per
+resolution) and the TorchScript module, so every engine, study and flight runs the mean
+as it would run one model. It costs the members' sum on board, so it is a measurement,
+not a model to ship; it has no DroNetSPP state dict, so it cannot be fine-tuned, but its
+members can be distilled (``a3d model train --teacher``).
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ and the noise's spread and autocorrelation against the distance flown between tw
 decisions. The correlation length is where the pooled autocorrelation falls to 1/e. The
 printed ``--pilot label:K,noise=S,corr=L`` flies the geometric pilot with that error
 (docs/hil.md), so a study can ask what such a model would do at other latencies or on
-other routes. Numbers in docs/studies.md ("What error the loop tolerates").
+other routes. Numbers in experiments/2026-12-24-fitted-perceiver.md.
 """
 
 from __future__ import annotations

@@ -9,7 +9,8 @@ fits the model's steering (448 px) against the geometric label there. The slope 
 model's centring gain relative to the label's: for the shipped model about +0.7 to +1.0
 on campus and +0.3 to +0.4 on coastline (seeds 0 and 1), where it flies; at 0 or below,
 an offset is not corrected (or is made worse) and the drone drifts off a straight, which
-is how it fails on routes of other looks (docs/model_card.md). The intercept is a bias
+is how it fails on routes of other looks (experiments/2026-12-22-model-v3-in-flight.md).
+The intercept is a bias
 the look gives the model (it steers off a straight even on the centre line), and the
 mean error on each side shows a model that corrects offsets towards one edge only.
 """

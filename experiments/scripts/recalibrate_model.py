@@ -19,7 +19,7 @@ mirror) at every served resolution, then either
 prints the steering RMSE and the 448 px prediction/label ratio per |label| bin on the
 recipe's validation frames before and after, and exports the result to ``--out`` (a
 weight set that ``a3d study latency --weights DIR`` flies). Numbers in
-docs/model_card.md ("Re-estimating without training").
+experiments/2026-12-23-recalibration.md.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ frames on each group of routes (as training places them: lateral and heading
 perturbations, the routes' own looks) and prints the R^2 of the head's lateral offset
 (in half widths) and heading error against the geometric labels, per group. Model v5's
 recipe with the head at weight 1 scores about 0.6 on training routes and 0.2 on routes
-of other looks after three rounds (docs/model_card.md, "A road-pose head").
+of other looks after three rounds (experiments/2026-12-22-road-pose-head-finetune.md).
 """
 
 from __future__ import annotations

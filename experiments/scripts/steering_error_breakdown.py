@@ -11,7 +11,7 @@ recipe's ``--seed`` (``--route-seed``), the second from its validation routes. E
 errors on both mean the network does not fit even the routes it trained on better
 than new ones: no generalisation gap, so more data or regularisation cannot lower the
 error; only a better fit can. The breakdown says whether the error sits in bends,
-at offsets or everywhere. Numbers in docs/model_card.md ("Why the RMSE stays near 0.13").
+at offsets or everywhere. Numbers in experiments/2026-12-24-steering-error-breakdown.md.
 """
 
 from __future__ import annotations

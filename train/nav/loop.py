@@ -30,7 +30,8 @@ often (:func:`balanced_probabilities`). ``hard_mining`` (steering) and
 the batch.
 
 Seeds disagree off the training looks (each leaves its own steering bias on a look it
-never saw, docs/model_card.md), and their mean disagrees less: with ``teachers`` (trained
+never saw, experiments/2026-12-23-training-seed-bias.md), and their mean disagrees less:
+with ``teachers`` (trained
 models, eval mode) and ``teacher_weight`` > 0 the targets of each batch move that share
 of the way from the geometric labels to the teachers' mean prediction on the same
 augmented frames (:func:`distilled_targets`), so one DroNet learns what an ensemble

@@ -19,7 +19,8 @@ all labels so far (per band of edge cores, the best action on average) and the m
 of :data:`MARGINS` that scores best on the validation scenarios: the network only
 overrides its band's action where it predicts more than that margin of gain (margin 0 is
 the plain network, ``inf`` the baseline alone). The network's reward levels are fitted
-to the training flights and do not carry over to others (docs/scheduler.md), so how far
+to the training flights and do not carry over to others
+(experiments/2026-12-24-scheduler-recipe-variants.md), so how far
 to trust its departures is measured, not assumed.
 
 The network is the paper's actor, [128, 128] with tanh, exported to the numpy runtime
