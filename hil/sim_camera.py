@@ -36,6 +36,7 @@ from a3d.options.types import (
     name_or_text_file,
     non_empty,
 )
+from sim.world.camera import DEFAULT_RATE_HZ
 
 log = logging.getLogger("a3d.hil.camera")
 
@@ -45,7 +46,6 @@ DEFAULT_FRAME_ENDPOINT = "tcp://127.0.0.1:5681"
 # A drone standing on the ground has its camera this high (landing gear).
 MIN_CAMERA_ALTITUDE_M = 0.2
 STALE_POSE_S = 0.5
-DEFAULT_RATE_HZ = 30.0  # frames per second, as a typical UVC camera
 FRAME_RATE_HZ = Number(lo=0.1, hi=240.0, unit="Hz")
 HAZE_M = Number(lo=0.0, unit="m", allow_inf=True)
 

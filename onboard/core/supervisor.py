@@ -201,3 +201,19 @@ class OffboardSupervisor:
             times.append(self._scripted_ns + timeout_ns)
         future = [t for t in times if t >= now_ns]
         return min(future) if future else None
+
+
+def setpoint_message(
+    t_ns: int, sp: BodySetpoint, altitude_m: float | None = None
+) -> msgs.VelocitySetpoint:
+    """The log record of one setpoint, with the altitude the law saw (for replay)."""
+    return msgs.VelocitySetpoint(
+        timestamp_ns=t_ns,
+        forward_m_s=sp.forward_m_s,
+        right_m_s=sp.right_m_s,
+        down_m_s=sp.down_m_s,
+        yaw_rate_rad_s=sp.yaw_rate_rad_s,
+        decision_capture_time_ns=sp.decision_capture_time_ns,
+        hover=sp.hover,
+        altitude_m=math.nan if altitude_m is None else altitude_m,
+    )

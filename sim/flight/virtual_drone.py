@@ -53,8 +53,7 @@ from onboard.core.edge_fallback import EdgeFallback, FallbackConfig
 from onboard.core.flight_config import FlightConfig
 from onboard.core.observations import complexity_from_probe, link_sample
 from onboard.core.scheduler_runtime import SchedulerRuntime
-from onboard.core.supervisor import OffboardSupervisor, Telemetry
-from onboard.io.flight.controller import setpoint_message
+from onboard.core.supervisor import OffboardSupervisor, Telemetry, setpoint_message
 from sim.dynamics import Command, Multirotor, State, body_to_ned
 from sim.flight.monitor import FlightMonitor
 from sim.geometric_pilot import GeometricPilot

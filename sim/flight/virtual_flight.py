@@ -29,7 +29,6 @@ from a3d.timing import TAU_S
 from groundstation.allocator import AllocatorKind
 from groundstation.regression import load_regression
 from groundstation.state_sync import AllocationPolicy, plan_round
-from hil.sim_camera import DEFAULT_RATE_HZ
 from onboard.config import EDGE_WARMUP_S
 from onboard.core.camera_faults import CAMERA_TIMEOUT_S
 from onboard.core.command_law import CommandLawConfig
@@ -56,6 +55,7 @@ from sim.flight.world_view import ground_truth_world
 from sim.geometric_pilot import pilot_for
 from sim.traces.spec import resolve_trace
 from sim.virtual_offload import TraceEdge
+from sim.world.camera import DEFAULT_RATE_HZ
 from sim.world.route_io import load_route
 
 logger = logging.getLogger(__name__)

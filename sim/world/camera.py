@@ -23,6 +23,9 @@ F64 = NDArray[np.float64]
 MAX_RESOLUTION_PX = 448
 # PX4's MIS_TAKEOFF_ALT default: the altitude a flight holds unless told otherwise.
 DEFAULT_ALTITUDE_M = 2.5
+# Frames per second of the simulated camera (the HIL camera process and the virtual-time
+# flight), as a typical UVC camera.
+DEFAULT_RATE_HZ = 30.0
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ from collections.abc import Awaitable, Callable
 from a3d import msgs
 from a3d.clock import NS_PER_S, Clock, MonotonicClock, ns_to_s
 from a3d.errors import A3DError, ConfigError
-from onboard.core.command_law import BodySetpoint, Decision, from_nav_decision
+from onboard.core.command_law import Decision, from_nav_decision
 from onboard.core.exit_codes import LINK_LOST
 from onboard.core.flight_config import FlightConfig, FlightControllerError, State
 from onboard.core.supervisor import (
@@ -47,6 +47,7 @@ from onboard.core.supervisor import (
     Tick,
     is_alarm,
     mode_change_reason,
+    setpoint_message,
 )
 from onboard.io.flight.stall_guard import LoopStallGuard
 from onboard.io.flight.vehicle import Vehicle, VehicleError
@@ -434,22 +435,6 @@ class FlightController:
         self.vehicle.on_flight_mode = None
         self.vehicle.close()
         self.state = State.CLOSED
-
-
-def setpoint_message(
-    t_ns: int, sp: BodySetpoint, altitude_m: float | None = None
-) -> msgs.VelocitySetpoint:
-    """The log record of one setpoint, with the altitude the law saw (for replay)."""
-    return msgs.VelocitySetpoint(
-        timestamp_ns=t_ns,
-        forward_m_s=sp.forward_m_s,
-        right_m_s=sp.right_m_s,
-        down_m_s=sp.down_m_s,
-        yaw_rate_rad_s=sp.yaw_rate_rad_s,
-        decision_capture_time_ns=sp.decision_capture_time_ns,
-        hover=sp.hover,
-        altitude_m=math.nan if altitude_m is None else altitude_m,
-    )
 
 
 __all__ = ["FlightConfig", "FlightController", "FlightControllerError", "State"]
