@@ -300,6 +300,7 @@ class HilFlight:
                 record=f"/sim/vehicle_pose@{net.pose_local}",
                 attach=map_path,
                 max_flight_s=d.monitor.time_limit_s + 120.0,
+                camera_timeout_s=s.camera_timeout_s,
             ),
             "--meta",
             f"route={s.route}",

@@ -9,7 +9,8 @@ The real-time app (``onboard/io/app.py``) and the virtual-time flight drive the 
   with ``applied_time_ns`` set, so the log holds each decision's whole timing trail
   (end-to-end latency = applied - capture). Older decisions still waiting at that moment
   were superseded before any setpoint flew on them: logged unapplied;
-* once per scheduler window the loop probes (:func:`plan_probes`): the complexity c of
+* once per scheduler window (the first frame of a scheduler step,
+  :mod:`onboard.core.decision_step`) the loop probes (:func:`plan_probes`): the complexity c of
   EIE (one frame at 448 and at 112 px on board) when the policy observes it and the
   window offloads, so that the onboard computer idles (c is measured "at idle times":
   a window computed on board has none, and keeps the last c); and, while the window
@@ -68,14 +69,6 @@ class DecisionLedger:
     offloaded: int = 0
     fallbacks: int = 0
     refused: int = 0
-    _probed_step_ns: int | None = None
-
-    def probe_due(self, step_timestamp_ns: int) -> bool:
-        """True once per scheduler step (named by its state's timestamp)."""
-        if step_timestamp_ns == self._probed_step_ns:
-            return False
-        self._probed_step_ns = step_timestamp_ns
-        return True
 
     def on_ready(self, d: msgs.NavDecision, accepted: bool) -> list[msgs.NavDecision]:
         """A decision came out of the executor; ``accepted``: the controller took it.

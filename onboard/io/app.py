@@ -30,12 +30,18 @@ from a3d.device_profile import load_edge_profile, load_onboard_profile
 from a3d.errors import A3DError, ConfigError
 from a3d.flight_log import BackgroundFlightLog, FlightLogWriter
 from a3d.nav.engines import load_engine
-from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import DEFAULT_ONBOARD_PROFILE, LatencyModel
 from a3d.scheduler.policies import make_policy, observes_complexity, profile_mismatch
 from onboard.config import OnboardConfig
-from onboard.core.camera_faults import CameraFaults
-from onboard.core.decision_ledger import DecisionLedger, plan_probes
+from onboard.core.decision_ledger import DecisionLedger, ProbePlan
+from onboard.core.decision_step import (
+    DecisionStep,
+    EndFlight,
+    Instruction,
+    RunProbes,
+    StepConfig,
+    StepScheduler,
+)
 from onboard.core.edge_fallback import FallbackConfig
 from onboard.core.exit_codes import exit_code_for
 from onboard.core.observations import complexity_from_probe
@@ -105,6 +111,8 @@ class OnboardApp:
         self.local: LocalInference | None = None
         self.scheduler: SchedulerRuntime | None = None
         self.executor: Executor | None = None
+        # A list to record the decision step's instructions in (tests); None: not kept.
+        self.transcript: list[Instruction] | None = None
 
     # -- life cycle --------------------------------------------------------------------
     def stop(self, reason: str) -> None:
@@ -330,58 +338,67 @@ class OnboardApp:
 
     # -- the decision loop -------------------------------------------------------------
     async def _decision_loop(self) -> None:
+        """The iterations of :class:`~onboard.core.decision_step.DecisionStep`, in real time."""
         assert self.scheduler and self.executor and self.fc and self.log
         sched, ex, fc, ledger = self.scheduler, self.executor, self.fc, self.stats.ledger
-        seq = -1
-        faults = CameraFaults()
+        step = DecisionStep(
+            StepConfig(
+                camera_timeout_s=self.cfg.camera_timeout_s,
+                observes_complexity=observes_complexity(sched.policy),
+                has_edge=self.client is not None,
+                tau_ns=sched.tau_ns,
+            ),
+            self.transcript,
+        )
         while not self._stop.is_set():
-            if not fc.commanding:
-                self.stop(f"released: {fc.release_reason or 'flight mode left OFFBOARD'}")
-                return
             t_iter = time.perf_counter()
             now = self.clock.now_ns()
-            if sched.due(now):
-                step = sched.step(now)
-                self.log.write("/scheduler/state", step.state)
-                self.log.write("/scheduler/action", step.action_msg)
+            ins = step.loop(
+                now,
+                commanding=fc.commanding,
+                release_reason=fc.release_reason,
+                scheduler_due=sched.due(now),
+            )
+            if isinstance(ins, EndFlight):
+                self.stop(ins.reason)
+                return
+            if isinstance(ins, StepScheduler):
+                s = sched.step(ins.now_ns)
+                self.log.write("/scheduler/state", s.state)
+                self.log.write("/scheduler/action", s.action_msg)
+                ins = step.stepped(ins.now_ns, s.action)
             t_wait = time.perf_counter()
             try:
-                frame = await self.camera.next_frame(seq, self.cfg.camera_timeout_s)
+                frame = await self.camera.next_frame(ins.after_sequence, ins.timeout_s)
             except CameraError as exc:
                 # No frame: no decision; the controller's watchdog hovers the drone, and a
                 # camera that stays dead ends the flight (landing) instead of hovering on.
                 self.stats.camera_faults += 1
                 log.warning("%s", exc)
-                if faults.on_timeout():
-                    raise
+                if isinstance(out := step.camera_timeout(self.clock.now_ns(), str(exc)), EndFlight):
+                    self.stop(out.reason)
+                    return
                 continue
-            faults.on_frame()
             waited = time.perf_counter() - t_wait
-            seq = frame.sequence
-            assert sched.current is not None
-            action = sched.current.action
-            if ledger.probe_due(sched.current.state.timestamp_ns):  # once a window
-                t_probe = time.perf_counter()
-                await self._probes(frame, action)
-                waited += time.perf_counter() - t_probe  # model work, not framework
             self._log_frame(frame)
-            d = await ex.decide(frame, action, sched.policy.name)
+            got = step.frame(
+                self.clock.now_ns(), frame.sequence, last_offload_ns=ex.last_offload_ns
+            )
+            if isinstance(got, RunProbes):  # once a window
+                t_probe = time.perf_counter()
+                self._probes(frame, got.plan)
+                waited += time.perf_counter() - t_probe  # model work, not framework
+                got = step.probes_started(self.clock.now_ns())
+            d = await ex.decide(frame, got.action, sched.policy.name)
+            step.ready(self.clock.now_ns())
             sched.on_decision(d.steering_rad, d.collision_prob)
             for refused in ledger.on_ready(d, fc.submit(d)):
                 self.log.write("/nav/decision", refused)
+            step.submitted(self.clock.now_ns())
             self.stats.overhead_s.append(time.perf_counter() - t_iter - waited - ex.last_work_s)
 
-    async def _probes(self, frame: CameraFrame, action: Action) -> None:
-        """The window's probes (``plan_probes``): complexity, and the link while on board."""
-        assert self.scheduler and self.executor
-        plan = plan_probes(
-            action,
-            observes_complexity=observes_complexity(self.scheduler.policy),
-            has_edge=self.client is not None,
-            now_ns=self.clock.now_ns(),
-            last_offload_ns=self.executor.last_offload_ns,
-            tau_ns=self.scheduler.tau_ns,
-        )
+    def _probes(self, frame: CameraFrame, plan: ProbePlan) -> None:
+        """The window's probes, in the background: complexity, and the link while on board."""
         if plan.complexity:
             self._spawn(self._complexity(frame), "complexity probe")
         if plan.bandwidth:

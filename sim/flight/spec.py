@@ -36,6 +36,7 @@ from onboard.config import (
     V_MAX,
     YAW_GAIN,
 )
+from onboard.core.camera_faults import CAMERA_TIMEOUT_S
 from sim.geometric_pilot import MODEL, PilotSpec
 from sim.traces.spec import DEFAULT_TRACE
 
@@ -243,6 +244,9 @@ class FlightSpec:
         metadata=option("plain TCP to the edge (no CURVE)", group=EDGE_LINK),
     )
     extra_onboard_args: tuple[str, ...] = ()
+    # The onboard app's --camera-timeout-s (set in code, not an option of `a3d hil run`):
+    # the virtual flight's decision step uses it, the real-time runner passes it on.
+    camera_timeout_s: float = CAMERA_TIMEOUT_S
     # Every decision at 448 px on board, applied exactly this long after its capture (the
     # paper's Fig. 3 / 13a): sets policy, action and onboard profile accordingly.
     forced_latency_s: float | None = field(
@@ -312,6 +316,7 @@ class FlightSpec:
         for part, after_s in self.kills:
             kill_target(part, self.drones)
             NON_NEGATIVE_S.require(after_s, f"--kill {part}@{after_s}")
+        POSITIVE_S.require(self.camera_timeout_s, "camera_timeout_s")
 
     @property
     def onboard_profile(self) -> str:

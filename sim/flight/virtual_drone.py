@@ -2,6 +2,9 @@
 
 Every rule is the onboard app's own object, driven with the event's time:
 
+* the decision step (:class:`onboard.core.decision_step.DecisionStep`): the order of an
+  iteration (scheduler, frame or camera timeout, probes, decide, submit), as the app's
+  loop runs it, with the camera timeout of the flight's spec;
 * the scheduler runtime (:class:`onboard.core.scheduler_runtime.SchedulerRuntime`), stepped
   at the first loop iteration at or after its deadline, as the app's loop does;
 * the decision ledger and the window's probe plan (:mod:`onboard.core.decision_ledger`);
@@ -39,7 +42,6 @@ from a3d.qon import EPSILON_RAD
 from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import LatencyModel
 from a3d.scheduler.policies import Policy, observes_complexity
-from onboard.core.camera_faults import CAMERA_TIMEOUT_S, CameraFaults
 from onboard.core.command_law import Decision
 from onboard.core.decision_ledger import (
     BANDWIDTH_PROBE_ACTION,
@@ -47,7 +49,15 @@ from onboard.core.decision_ledger import (
     PROBE_HIGH_PX,
     PROBE_LOW_PX,
     DecisionLedger,
-    plan_probes,
+    ProbePlan,
+)
+from onboard.core.decision_step import (
+    DecisionStep,
+    EndFlight,
+    Instruction,
+    RunProbes,
+    StepConfig,
+    StepScheduler,
 )
 from onboard.core.edge_fallback import EdgeFallback, FallbackConfig
 from onboard.core.flight_config import FlightConfig
@@ -92,12 +102,16 @@ class VirtualDrone:
     monitor: FlightMonitor
     log: FlightLogWriter
     camera_fps: float
+    camera_timeout_s: float  # the app's --camera-timeout-s, from the flight's spec
     seed: int = 0
     log_frames: str = "none"
     trace_name: str = ""
     # Decides from the frame's pose instead of the model (``--pilot label``); None: the model.
     pilot: GeometricPilot | None = None
+    # A list to record the decision step's instructions in (tests); None: not kept.
+    transcript: list[Instruction] | None = None
     scheduler: SchedulerRuntime = field(init=False)
+    step: DecisionStep = field(init=False)
     supervisor: OffboardSupervisor = field(init=False)
     ledger: DecisionLedger = field(default_factory=DecisionLedger)
     fallback: EdgeFallback = field(init=False)
@@ -111,11 +125,9 @@ class VirtualDrone:
     pending: tuple[int, msgs.NavDecision] | None = None
     last_offload_ns: int = -(2**62)
     last_frame_seq: int = 0
-    used_seq: int = 0  # the newest frame the loop has taken
     frame: _Frame | None = None
     camera_until_ns: int = 2**62  # a killed camera sends no frame from then on
-    camera_faults: CameraFaults = field(default_factory=CameraFaults)
-    waiting_frame_since_ns: int | None = None
+    waiting_frame_since_ns: int | None = None  # the loop waits for a frame since then
     autopilot_until_ns: int = 2**62  # a killed autopilot: no heartbeat, a frozen airframe
     command: Command = field(default_factory=Command)
     next_keeper_ns: int = 0
@@ -125,6 +137,15 @@ class VirtualDrone:
 
     def __post_init__(self) -> None:
         self.scheduler = SchedulerRuntime(self.policy)
+        self.step = DecisionStep(
+            StepConfig(
+                camera_timeout_s=self.camera_timeout_s,
+                observes_complexity=observes_complexity(self.policy),
+                has_edge=True,
+                tau_ns=self.scheduler.tau_ns,
+            ),
+            self.transcript,
+        )
         self.supervisor = OffboardSupervisor(self.flight)
         self.fallback = EdgeFallback(FallbackConfig(), self.latency.local_s)
         p = self.route.pose_at(self.start_s_m)
@@ -200,27 +221,52 @@ class VirtualDrone:
 
     # -- the decision loop (OnboardApp._decision_loop) -----------------------------------
     def on_loop(self, t_ns: int) -> None:
-        """The loop is free at ``t_ns``: one iteration of the app's decision loop."""
-        if not self.supervisor.commanding:
-            self.end(t_ns, f"released: {self.supervisor.release_reason}")
-            return
+        """The loop is free at ``t_ns``: an iteration of the decision step begins."""
         sched = self.scheduler
-        if sched.due(t_ns):
+        ins = self.step.loop(
+            t_ns,
+            commanding=self.supervisor.commanding,
+            release_reason=self.supervisor.release_reason,
+            scheduler_due=sched.due(t_ns),
+        )
+        if isinstance(ins, EndFlight):
+            self.end(t_ns, ins.reason)
+            return
+        if isinstance(ins, StepScheduler):
             step = sched.step(t_ns)
             self.log.write("/scheduler/state", step.state)
             self.log.write("/scheduler/action", step.action_msg)
+            self.step.stepped(t_ns, step.action)
+        self.waiting_frame_since_ns = t_ns
+        self.on_wait(t_ns)
+
+    def on_wait(self, t_ns: int) -> None:
+        """While the loop waits for a frame: a new one is taken at once; none within the
+        camera timeout is a camera fault (three in a row end the flight, else the loop
+        begins its next iteration, as the app's does)."""
+        assert self.waiting_frame_since_ns is not None
         f = self.frame
-        if f is None or f.sequence <= self.used_seq:
-            self.loop_free_ns = None  # wait for the next frame (or a camera timeout)
-            if self.waiting_frame_since_ns is None:
-                self.waiting_frame_since_ns = t_ns
-            return
-        self.used_seq = f.sequence
-        self.waiting_frame_since_ns = None
-        self.camera_faults.on_frame()
-        assert sched.current is not None
-        action = sched.current.action
-        probe = self.ledger.probe_due(sched.current.state.timestamp_ns)
+        if f is not None and f.sequence > self.step.used_sequence:
+            self.waiting_frame_since_ns = None
+            self._take(t_ns, f)
+        elif t_ns >= self.waiting_frame_since_ns + s_to_ns(self.camera_timeout_s):
+            self.waiting_frame_since_ns = None
+            detail = f"no frame for {self.camera_timeout_s:g} s"
+            if isinstance(out := self.step.camera_timeout(t_ns, detail), EndFlight):
+                self.end(t_ns, out.reason)
+            else:
+                self.on_loop(t_ns)
+
+    def wake_ns(self) -> int | None:
+        """When the loop needs the clock next while it waits (its camera timeout)."""
+        w = self.waiting_frame_since_ns
+        return None if w is None else w + s_to_ns(self.camera_timeout_s)
+
+    def _take(self, t_ns: int, f: _Frame) -> None:
+        ins = self.step.frame(t_ns, f.sequence, last_offload_ns=self.last_offload_ns)
+        probe = isinstance(ins, RunProbes)
+        action = self.step.action
+        assert action is not None
         # The pilot decides from the pose: render only where the pixels are used (the
         # model, an offload's JPEG size, a probe, the log), which makes its flights fast.
         image = None
@@ -228,29 +274,14 @@ class VirtualDrone:
             image = self._render(f)
         if image is not None and self.log_frames != "none":
             self.log.write_frame(f.capture_ns, image, self.log_frames)
-        t_dec = t_ns
-        if probe:
+        if isinstance(ins, RunProbes):
             assert image is not None
-            t_dec = self._probes(t_ns, image, f.capture_ns, action)
-        self._decide(t_dec, f, image, action)
+            self._probes(t_ns, image, ins.plan)
+            ins = self.step.probes_started(t_ns)
+        self._decide(ins.now_ns, f, image, ins.action)
 
-    def on_camera_timeout(self, t_ns: int) -> None:
-        """No new frame for the camera timeout: a camera fault; three end the flight."""
-        self.waiting_frame_since_ns = t_ns
-        if self.camera_faults.on_timeout():
-            self.end(t_ns, f"camera: no frame for {CAMERA_TIMEOUT_S:g} s")
-
-    def _probes(self, t_ns: int, image: np.ndarray, capture_ns: int, action: Action) -> int:
-        """The window's probes (none delays the decision); returns when it can start."""
-        plan = plan_probes(
-            action,
-            observes_complexity=observes_complexity(self.policy),
-            has_edge=True,
-            now_ns=t_ns,
-            last_offload_ns=self.last_offload_ns,
-            tau_ns=self.scheduler.tau_ns,
-        )
-        start = t_ns
+    def _probes(self, t_ns: int, image: np.ndarray, plan: ProbePlan) -> None:
+        """The window's probes; none delays the decision."""
         if plan.complexity:
             hi = self.engine.infer(image, PROBE_HIGH_PX)
             lo = self.engine.infer(image, PROBE_LOW_PX)
@@ -265,7 +296,6 @@ class VirtualDrone:
             a = BANDWIDTH_PROBE_ACTION
             view = edge_view(image, a.resolution_px, a.jpeg_quality)
             self._send(t_ns, view.jpeg_bytes, a.resolution_px, 0.0, BANDWIDTH_PROBE_DEADLINE_S)
-        return start
 
     def _send(
         self, t_ns: int, nbytes: int, resolution_px: int, local_s: float, probe_s: float | None
@@ -334,12 +364,14 @@ class VirtualDrone:
         assert self.pending is not None
         _, d = self.pending
         self.pending = None
+        self.step.ready(t_ns)
         self.scheduler.on_decision(d.steering_rad, d.collision_prob)
         why = self.supervisor.submit(
             Decision(d.steering_rad, d.collision_prob, d.capture_time_ns, d.ready_time_ns), t_ns
         )
         for refused in self.ledger.on_ready(d, not why):
             self.log.write("/nav/decision", refused)
+        self.step.submitted(t_ns)
         self.next_keeper_ns = t_ns  # the keeper wakes on a decision
         self.loop_free_ns = t_ns
 

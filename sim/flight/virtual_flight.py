@@ -30,7 +30,6 @@ from groundstation.allocator import AllocatorKind
 from groundstation.regression import load_regression
 from groundstation.state_sync import AllocationPolicy, plan_round
 from onboard.config import EDGE_WARMUP_S
-from onboard.core.camera_faults import CAMERA_TIMEOUT_S
 from onboard.core.command_law import CommandLawConfig
 from onboard.core.exit_codes import exit_code_for
 from onboard.core.flight_config import FlightConfig
@@ -70,8 +69,8 @@ def _drone_events(d: VirtualDrone) -> int:
         times.append(d.pending[0])
     if d.loop_free_ns is not None:
         times.append(d.loop_free_ns)
-    if d.waiting_frame_since_ns is not None:
-        times.append(d.waiting_frame_since_ns + s_to_ns(CAMERA_TIMEOUT_S))
+    if (wake := d.wake_ns()) is not None:
+        times.append(wake)
     return min(times)
 
 
@@ -163,8 +162,6 @@ def _drone_step(d: VirtualDrone, t: int) -> None:
         return
     if d.next_frame_ns <= t:
         d.on_frame_time(t)
-        if d.loop_free_ns is None and d.pending is None:
-            d.loop_free_ns = t  # the loop was waiting for this frame
     if d.pending is not None and d.pending[0] <= t:
         d.on_ready(t)
     if d.next_keeper_ns <= t:
@@ -174,9 +171,8 @@ def _drone_step(d: VirtualDrone, t: int) -> None:
     if d.loop_free_ns is not None and d.loop_free_ns <= t:
         d.loop_free_ns = None
         d.on_loop(t)
-    w = d.waiting_frame_since_ns
-    if w is not None and t >= w + s_to_ns(CAMERA_TIMEOUT_S):
-        d.on_camera_timeout(t)
+    elif d.waiting_frame_since_ns is not None:
+        d.on_wait(t)  # a new frame, or the camera's timeout
 
 
 def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> FlightSummary:
@@ -241,6 +237,7 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
                 FlightMonitor(route, start, limit),
                 log,
                 DEFAULT_RATE_HZ,
+                spec.camera_timeout_s,
                 seed=spec.seed * 100 + i,  # the autopilot's --seed of drone i
                 log_frames=spec.log_frames or "none",
                 trace_name=trace_spec,

@@ -10,8 +10,9 @@ in real time. Code under test reads the same time through :class:`LoopClock`.
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import selectors
-from collections.abc import Coroutine
+from collections.abc import Callable, Coroutine
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -55,6 +56,24 @@ class LoopClock:
 
     def now_ns(self) -> int:
         return round(self._loop.time() * 1e9)
+
+
+class InlineExecutor(concurrent.futures.Executor):
+    """A thread pool stand-in that runs the work at once, in the caller's thread.
+
+    Work on a real thread takes real time, during which a virtual-time loop with timers
+    pending jumps on to them: the work's virtual duration would depend on the machine.
+    Run inline, it takes no virtual time (a profile's padding then sets the latency)."""
+
+    def submit(
+        self, fn: Callable[..., T], /, *args: Any, **kwargs: Any
+    ) -> concurrent.futures.Future[T]:
+        f: concurrent.futures.Future[T] = concurrent.futures.Future()
+        try:
+            f.set_result(fn(*args, **kwargs))
+        except BaseException as exc:
+            f.set_exception(exc)
+        return f
 
 
 def run_virtual(main: Coroutine[Any, Any, T], start_s: float = 1000.0) -> T:

@@ -1,17 +1,25 @@
-"""One pipeline in every harness: the real executor and the virtual-time path, fed the same
-event sequence (actions, gaps between decisions, what the link and the edge do with each
-request, when the link is down), make the same decisions, in the same state.
+"""One pipeline in every harness.
 
-The real path is ``onboard.io.executor.Executor`` with ``LocalInference`` padded to a
-profile, on an event loop in virtual time, with an offload client that plays the scripted
-edge; the virtual path is ``sim.virtual_offload.offload``, as the virtual-time flight and
-the training environment call it. Both consult the same scripted edge in request order,
-so a send one path makes and the other does not shows up at once.
+The rules: the real executor and the virtual-time path, fed the same event sequence
+(actions, gaps between decisions, what the link and the edge do with each request, when
+the link is down), make the same decisions, in the same state. The real path is
+``onboard.io.executor.Executor`` with ``LocalInference`` padded to a profile, on an event
+loop in virtual time, with an offload client that plays the scripted edge; the virtual
+path is ``sim.virtual_offload.offload``, as the virtual-time flight and the training
+environment call it. Both consult the same scripted edge in request order, so a send one
+path makes and the other does not shows up at once.
+
+The order: one scripted flight (:mod:`tests.sim.decision_order`) through the real app's
+decision loop, the virtual drone and the training environment's first window must give
+the same sequence of decision-step instructions, at the same times, and the app and the
+virtual drone the same logged decisions: a harness that reorders an iteration (or steps
+around the decision step) fails here, or in the step's own order check.
 """
 
 from __future__ import annotations
 
 import asyncio
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -23,18 +31,21 @@ from hypothesis import strategies as st
 from a3d import msgs
 from a3d.clock import NS_PER_S
 from a3d.device_profile import EdgeProfile, OnboardProfile
-from a3d.nav.edge_view import decode_gray_jpeg, edge_view
+from a3d.flight_log import FlightLogReader
+from a3d.nav.edge_view import edge_view
 from a3d.nav.engines import NavOutput
 from a3d.scheduler.actions import ACTIONS, Action
 from a3d.scheduler.latency import LatencyModel
-from onboard.core.edge_fallback import EdgeFallback, FallbackConfig, OffloadStatus, expires
+from a3d.timing import TAU_S
+from onboard.core.decision_step import Decide, Instruction, RunProbes
+from onboard.core.edge_fallback import EdgeFallback, FallbackConfig, OffloadStatus
 from onboard.core.observations import BandwidthEstimator
 from onboard.io.camera.base import CameraFrame
 from onboard.io.executor import Executor
 from onboard.io.local_inference import LocalInference
-from onboard.io.offload_client import OffloadResult
 from sim.virtual_offload import VirtualOffload, offload
 from tests.mocks.virtual_time import LoopClock, run_virtual
+from tests.sim import decision_order as order
 
 ONBOARD = OnboardProfile("test", {448: 0.6, 224: 0.25, 112: 0.1})
 LATENCY = LatencyModel(ONBOARD, EdgeProfile("test", (1.0,), {r: (0.05,) for r in (448, 224, 112)}))
@@ -93,51 +104,6 @@ class ScriptedEdge:
         return a.round_trip_s, a.edge_s, a.served
 
 
-class ScriptedClient:
-    """The real path's offload client: the network and the edge played from the script
-    (the expiry check is the client's own, from onboard.core.edge_fallback)."""
-
-    def __init__(self, script: Script, clock: LoopClock) -> None:
-        self.script = script
-        self.clock = clock
-        self.seq = 0
-
-    @property
-    def connected(self) -> bool:
-        return self.script.connected_ns(self.clock.now_ns())
-
-    async def offload(
-        self,
-        jpeg: bytes,
-        *,
-        resolution_px: int,
-        jpeg_quality: int,
-        capture_time_ns: int,
-        deadline_ns: int,
-        bandwidth_mbit_s: float = math.nan,
-    ) -> OffloadResult:
-        self.seq += 1
-        now = self.clock.now_ns()
-        if expires(deadline_ns, now, len(jpeg), bandwidth_mbit_s):
-            return OffloadResult(OffloadStatus.EXPIRED, None, self.seq, 0, 0, 0)
-        a = self.script.next()
-        if now + round(a.round_trip_s * NS_PER_S) > deadline_ns:
-            await asyncio.sleep((deadline_ns - now) / NS_PER_S)
-            return OffloadResult(OffloadStatus.TIMEOUT, None, self.seq, now, 0, len(jpeg))
-        await asyncio.sleep(a.round_trip_s)
-        reply = msgs.OffloadReply(sequence=self.seq, inference_time_ns=round(a.edge_s * NS_PER_S))
-        status = OffloadStatus.OK
-        if a.served:
-            decoded = decode_gray_jpeg(jpeg)
-            assert decoded is not None
-            out = FakeEngine().infer(decoded, resolution_px)
-            reply.steering_rad, reply.collision_prob = out.steering_rad, out.collision_prob
-        else:
-            reply.error = msgs.OffloadReply.ERROR_OVERLOADED  # a share of 0 cores
-            status = OffloadStatus.EDGE_ERROR
-        return OffloadResult(status, reply, self.seq, now, self.clock.now_ns(), len(jpeg))
-
-
 @dataclass(frozen=True)
 class Outcome:
     location: int
@@ -151,7 +117,7 @@ def real_path(events: list[tuple[int, float]], script: Script) -> tuple[list[Out
     async def main() -> tuple[list[Outcome], object]:
         clock = LoopClock(asyncio.get_running_loop())
         local = LocalInference(FakeEngine(), ONBOARD)  # type: ignore[arg-type]
-        client = ScriptedClient(script, clock)
+        client = order.EdgeClient(ScriptedEdge(script), clock, FakeEngine())
         ex = Executor(local, client, clock, FallbackConfig())  # type: ignore[arg-type]
         out = []
         t0 = clock.now_ns()
@@ -269,3 +235,100 @@ def test_every_fallback_rule_is_exercised_alike() -> None:
     assert (FB.FALLBACK_EDGE_ERROR, True) in kinds
     assert (FB.FALLBACK_EDGE_LATE, True) in kinds
     assert (FB.FALLBACK_EDGE_ABSENT, False) in kinds  # backing off, link down or expired
+
+
+# -- the order of an iteration: one scripted flight through every harness ----------------
+
+TIME_TOL_NS = 1_000  # the harnesses' clocks round differently at the nanosecond
+
+
+def _assert_same_sequence(got: list[tuple[object, ...]], want: list[tuple[object, ...]]) -> None:
+    """The same instructions with the same arguments, at the same times (to TIME_TOL_NS)."""
+    for i, (a, b) in enumerate(zip(got, want, strict=False)):
+        same = a[0] == b[0] and a[2:] == b[2:] and abs(int(a[1]) - int(b[1])) <= TIME_TOL_NS  # type: ignore[call-overload]
+        assert same, f"instruction {i} differs: {a} != {b}; before: {got[max(0, i - 4) : i]}"
+    assert len(got) == len(want), (len(got), len(want), got[len(want) :][:4], want[len(got) :][:4])
+
+
+@pytest.fixture(scope="module")
+def order_runs(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> tuple[order.VirtualRun, order.AppRun, list[Instruction]]:
+    virtual = order.virtual_flight(tmp_path_factory.mktemp("order"))
+    return virtual, order.app_flight(virtual), order.env_first_window(virtual.edge_cores)
+
+
+def test_the_app_and_the_virtual_drone_run_one_iteration_order(
+    order_runs: tuple[order.VirtualRun, order.AppRun, list[Instruction]],
+) -> None:
+    virtual, app, _ = order_runs
+    virt = order.normal(virtual.transcript, virtual.start_ns)
+    real = order.normal(app.transcript, app.start_ns)
+    _assert_same_sequence(real, virt)
+    # The script met every branch of the step: it would not test the order otherwise.
+    kinds = [x[0] for x in virt]
+    probes = [x[3] for x in virt if x[0] == "RunProbes"]
+    assert any(p.complexity for p in probes) and any(p.bandwidth for p in probes)
+    assert kinds.count("StepScheduler") == len(order.WINDOWS)
+    waits = [
+        (w[1], d[1]) for w, d in itertools.pairwise(virt) if (w[0], d[0]) == ("WaitFrame", "Decide")
+    ]
+    assert any(t_decide > t_wait for t_wait, t_decide in waits)  # waited for a frame
+    timeouts = [
+        i for i, x in enumerate(virt) if x[0] == "NextIteration" and virt[i - 1][0] == "WaitFrame"
+    ]
+    assert len(timeouts) == 2 and virt[timeouts[-1] + 1][0] == "StepScheduler"
+    assert virt[-1][0] == "EndFlight" and virt[-1][2] == "camera"
+    assert all(x[3] == order.CAMERA_TIMEOUT_S for x in virt if x[0] == "WaitFrame")
+    # What the harnesses did on those instructions: the same decisions logged, applied
+    # by the keeper at the same times; the same scheduler steps.
+    log = FlightLogReader(str(virtual.log_path))
+    for topic, record in (("/nav/decision", _decision), ("/scheduler/action", _action)):
+        want = [record(r.msg, virtual.start_ns) for r in log.messages(topic)]
+        got = [record(m, app.start_ns) for t, m in app.log if t == topic]
+        assert len(got) == len(want) > 0, topic
+        for a, b in zip(got, want, strict=True):
+            assert a[0] == b[0] and _close(a[1], b[1]), (topic, a, b)
+
+
+def _close(a: tuple[int, ...], b: tuple[int, ...]) -> bool:
+    return all(abs(x - y) <= TIME_TOL_NS for x, y in zip(a, b, strict=True))
+
+
+def _rel(t_ns: int, start_ns: int) -> int:
+    return t_ns - start_ns if t_ns else 0
+
+
+def _decision(m: object, start_ns: int) -> tuple[tuple[object, ...], tuple[int, ...]]:
+    """A logged decision: (what it is, its times after the start)."""
+    assert isinstance(m, msgs.NavDecision)
+    what = (m.frame_sequence, m.location, m.fallback, m.action.resolution_px, m.action.jpeg_quality)
+    times = (m.capture_time_ns, m.sent_time_ns, m.ready_time_ns, m.applied_time_ns)
+    return what, tuple(_rel(t, start_ns) for t in times)
+
+
+def _action(m: object, start_ns: int) -> tuple[tuple[object, ...], tuple[int, ...]]:
+    assert isinstance(m, msgs.SchedulerAction)
+    return (m.resolution_px, m.location, m.jpeg_quality), (_rel(m.timestamp_ns, start_ns),)
+
+
+def test_the_environment_runs_its_window_in_the_same_order(
+    order_runs: tuple[order.VirtualRun, order.AppRun, list[Instruction]],
+) -> None:
+    """Where its simplifications allow: the first window (its windows are self-contained;
+    a decision still in flight at the window's end is dropped, so up to the window's end;
+    it has no camera timeout)."""
+    virtual, _, env = order_runs
+    window_ns = round(TAU_S * NS_PER_S)
+
+    def first_window(transcript: list[Instruction], start_ns: int) -> list[tuple[object, ...]]:
+        first = next(i.sequence for i in transcript if isinstance(i, Decide | RunProbes))
+        return [
+            x[:3] if x[0] == "WaitFrame" else x  # the env has no camera timeout
+            for x in order.normal(transcript, start_ns, first_sequence=first)
+            if int(x[1]) < window_ns  # type: ignore[call-overload]
+        ]
+
+    got, want = first_window(env, 0), first_window(virtual.transcript, virtual.start_ns)
+    _assert_same_sequence(got, want)
+    assert [x[0] for x in got].count("Submit") > 20  # it decided the whole window

@@ -4,9 +4,13 @@ The rules are the drone's own: each offload is decided by
 :func:`sim.virtual_offload.offload` with the onboard executor's
 :class:`~onboard.core.edge_fallback.EdgeFallback` (deadline, expiry at the current bandwidth
 estimate, back-off after failures) and the drone's
-:class:`~onboard.core.observations.BandwidthEstimator`; the window's probes follow
-:func:`onboard.core.decision_ledger.plan_probes`. What the table cannot be is a camera and
-a model: those are the recorded frames and the model's predictions on them.
+:class:`~onboard.core.observations.BandwidthEstimator`; each window's first iteration goes
+through the drone's :class:`~onboard.core.decision_step.DecisionStep` (the scheduler's
+step, the first frame, the window's probe plan), and the window's further iterations are
+the step's steady ones (a frame, a decision), run here in a tight loop
+(``check_order`` reports each to the step as well: the tests' order check). What the
+table cannot be is a camera and a model: those are the recorded frames and the model's
+predictions on them.
 
 Within each scheduler step (a window of tau = 5 s) the navigation pipeline runs back to
 back, as on board:
@@ -55,14 +59,21 @@ from a3d.scheduler.observation import SchedulerObservation
 from onboard.core.decision_ledger import (
     BANDWIDTH_PROBE_ACTION,
     BANDWIDTH_PROBE_DEADLINE_S,
-    plan_probes,
+    ProbePlan,
 )
+from onboard.core.decision_step import DecisionStep, Instruction, RunProbes, StepConfig
 from onboard.core.edge_fallback import EdgeFallback, FallbackConfig, OffloadStatus
 from onboard.core.observations import BandwidthEstimator
 from onboard.core.scheduler_runtime import WindowMemory
 from sim.traces.trace import BandwidthTrace
 from sim.virtual_offload import TraceEdge, offload
 from train.scheduler.prediction_table import TRUTH_ACTION, PredictionTable
+
+_NO_PROBES = ProbePlan(complexity=False, bandwidth=False)
+
+
+def _ns(t_s: float) -> int:
+    return round(t_s * NS_PER_S) if math.isfinite(t_s) else -(2**62)
 
 
 @dataclass(frozen=True)
@@ -139,6 +150,17 @@ class DroneSim:
         self._bandwidth = BandwidthEstimator()
         self._memory = WindowMemory()
         self._last_offload_s = -math.inf
+        # The decision step of each window (no camera outage here: no timeout).
+        self._step_config = StepConfig(
+            camera_timeout_s=math.inf,
+            observes_complexity=config.probe_complexity,
+            has_edge=True,
+            tau_ns=round(config.window_s * NS_PER_S),
+        )
+        # Tests: report every iteration to the decision step (it refuses a reordered one)
+        # and record its instructions here.
+        self.check_order = False
+        self.transcript: list[Instruction] | None = None
 
     def reset(
         self, start_frame: int, trace: BandwidthTrace, trace_offset_s: float, warmup: bool = True
@@ -233,14 +255,14 @@ class DroneSim:
         edge = TraceEdge(trace, cfg.latency, self._trace_offset_s)
         edge.cores = edge_cores
         fb = EdgeFallback(cfg.fallback, cfg.latency.local_s)
-        plan = plan_probes(
-            act,
-            observes_complexity=cfg.probe_complexity,
-            has_edge=True,
-            now_ns=round(t0_s * NS_PER_S),
-            last_offload_ns=round(last_off * NS_PER_S) if math.isfinite(last_off) else -(2**62),
-            tau_ns=round(cfg.window_s * NS_PER_S),
-        )
+        # The window's first iteration, as the decision step orders it: the scheduler's
+        # step at the window's start, its first frame, the probes; then decide.
+        t0_ns = round(t0_s * NS_PER_S)
+        step = DecisionStep(self._step_config, self.transcript)
+        step.loop(t0_ns, commanding=True, release_reason="", scheduler_due=True)
+        step.stepped(t0_ns, act)
+        first = step.frame(t0_ns, a0, last_offload_ns=_ns(last_off))
+        plan = first.plan if isinstance(first, RunProbes) else _NO_PROBES
         res.probed_complexity = plan.complexity
         if plan.bandwidth:
             probe = BANDWIDTH_PROBE_ACTION
@@ -257,6 +279,8 @@ class DroneSim:
             )
             if p.status is not None:
                 last_off = t0_s + p.waited_s
+        if isinstance(first, RunProbes):
+            step.probes_started(t0_ns)
         truth = self._truth[a0:a1].tolist()
         pred = self.table.steering_rad[a0:a1, action].tolist()
         coll = self.table.collision_prob[a0:a1, action].tolist()
@@ -274,12 +298,20 @@ class DroneSim:
         inv = 1.0 / fps
         t = t0_s
         last_k = k0 - 1
+        # The iterations after the first are the step's steady ones (no scheduler step
+        # inside the window, probes once a window): the frame, then the decision. The
+        # loop runs them itself; ``check_order`` reports each to the step (tests).
+        check = self.check_order
+        t_free = t0_s
         while True:
             k = math.floor(t * fps + 1e-9)
             if k <= last_k:
                 k = last_k + 1
                 t = max(t, k * inv)
             i = k - k0
+            if check and i:
+                step.loop(_ns(t_free), commanding=True, release_reason="", scheduler_due=False)
+                step.frame(_ns(t), self._f0 + k, last_offload_ns=_ns(last_off))
             if act.offload:
                 r = offload(t, nbytes_k[i], r_px, local, fb, bw, edge)
                 done = r.ready_s
@@ -295,6 +327,10 @@ class DroneSim:
                 done, s, p = t + local, pred[i], coll[i]
             if done >= end - 1e-9:  # lands on or after the boundary: dropped
                 break
+            if check:
+                step.ready(_ns(done))
+                step.submitted(_ns(done))
+                t_free = done
             fallbacks += fell_back
             g = truth[math.floor(done * fps + 0.5) - k0]
             applied.append(s)
