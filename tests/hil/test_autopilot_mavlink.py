@@ -220,8 +220,10 @@ def test_link_loss_silences_the_link(mock: MockAutopilotProcess, gcs: PymavlinkG
             "hil",
             "fault",
             "link_loss",
+            # Long enough that the silence outlasts the CLI's own exit on a loaded
+            # machine (the window below starts only once the subprocess has returned).
             "--duration-s",
-            "1.0",
+            "3.0",
             "--control",
             mock.control_endpoint,
         ],
@@ -232,7 +234,7 @@ def test_link_loss_silences_the_link(mock: MockAutopilotProcess, gcs: PymavlinkG
     assert out.returncode == 0, out.stdout + out.stderr
     gcs.recv("NONE", 0.2)  # drain what was in flight
     assert gcs.recv("HEARTBEAT", 0.6) is None
-    gcs.wait_heartbeat(3.0)
+    gcs.wait_heartbeat(10.0)
 
 
 def test_two_instances_fly_side_by_side() -> None:
