@@ -74,6 +74,11 @@ def _swept(study: str, help_text: str, flag: str, kind: Callable[[str], Any]) ->
     )
 
 
+def default_out_dir(study: str) -> Path:
+    """Where a study writes its rows, summary, figure and report unless told (--out)."""
+    return Path("logs") / "studies" / study
+
+
 @dataclass(frozen=True)
 class StudySettings:
     """The options of the ``a3d study`` commands (and keys of their ``--config``)."""
@@ -210,7 +215,7 @@ class StudySettings:
         return tuple(getattr(self, name)) if name else ()
 
     def out_dir(self, study: StudyDef) -> Path:
-        return self.out or Path("studies") / study.name
+        return self.out or default_out_dir(study.name)
 
     def options(self, study: StudyDef) -> StudyOptions:
         """The grid's inputs: the study's defaults where nothing was given."""

@@ -23,8 +23,8 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         "set. Without --data this is a recipe of train.nav.recipe (--preset): frames "
         "rendered as training goes, then DAgger rounds that fly the candidate in virtual "
         "time and train on where it went; the shipped one fine-tunes model v2's weights "
-        "(--from-weights). Checkpoints after every epoch, --resume goes on after an "
-        "interruption.",
+        "(train/nav/weights/v2, or --from-weights). Checkpoints after every epoch, "
+        "--resume goes on after an interruption.",
     )
     add_options(tr, TrainSettings)
     add_config_options(tr, example="epochs = 30")

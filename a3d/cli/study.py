@@ -14,7 +14,7 @@ from typing import Any
 
 from a3d.options.settings import add_config_options, add_options, build
 from studies.grid import STUDIES, StudyDef
-from studies.settings import StudySettings, study_fields
+from studies.settings import StudySettings, default_out_dir, study_fields
 
 
 def _add_study(sub: argparse._SubParsersAction[Any], s: StudyDef) -> None:
@@ -33,7 +33,7 @@ def _add_study(sub: argparse._SubParsersAction[Any], s: StudyDef) -> None:
         helps={"policies": "a scheduler policy, the drones'; repeatable"}
         if s.name == "multi-drone"
         else {},
-        shown_defaults={"policies": s.default_policies, "out": f"studies/{s.name}"},
+        shown_defaults={"policies": s.default_policies, "out": str(default_out_dir(s.name))},
     )
     add_config_options(p, example="seeds = 20")
     p.set_defaults(func=_cmd_study, study=s.name)

@@ -52,8 +52,8 @@ CURVY_ROUTES = option("generated curvy paths (tight, sharp bends)", type=COUNT_O
 VAL_ROUTES = option("validation routes of each family", type=COUNT)
 LABEL_M = Number(lo=0.5, hi=100.0)
 LABEL_OPTIONS_NOTE = (
-    "nearer points centre harder and weave at long latencies (docs/studies.md, 'What "
-    "error the loop tolerates')"
+    "nearer points centre harder and weave at long latencies "
+    "(experiments/2026-12-24-imperfect-perceiver.md)"
 )
 
 

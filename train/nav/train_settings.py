@@ -82,7 +82,9 @@ class TrainSettings:
     from_weights: Path | None = field(
         default=None,
         metadata=option(
-            "skip round 0: the DAgger rounds fine-tune this weight set (the shipped one, say)",
+            "skip round 0: the DAgger rounds fine-tune this weight set (default: the "
+            "recipe's parent, model v2 in train/nav/weights/v2 for --preset shipped; none for "
+            "scratch and short)",
             type=WEIGHTS,
         ),
     )
