@@ -7,3 +7,6 @@ building the ``a3d`` parser must not import the engines (``a3d --help`` stays fa
 from __future__ import annotations
 
 ENGINE_KINDS: tuple[str, ...] = ("onnx", "torchscript", "fastest")
+# Every command's default: times ONNX Runtime and TorchScript once at load and runs the
+# faster of the two at each resolution.
+DEFAULT_ENGINE_KIND = "fastest"

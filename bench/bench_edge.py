@@ -75,7 +75,7 @@ def start_server(tmp: Path, containers: str, drones: int) -> tuple[subprocess.Po
             "even",
             "--containers",
             containers,
-            "--max-rate",
+            "--max-rate-hz",
             "10000",
             "--burst",
             "1000",

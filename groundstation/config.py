@@ -6,7 +6,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from a3d.engine_kinds import ENGINE_KINDS
+from a3d.engine_kinds import DEFAULT_ENGINE_KIND, ENGINE_KINDS
 from a3d.errors import ConfigError
 from a3d.options.settings import check_fields, option
 from a3d.options.types import (
@@ -185,11 +185,11 @@ class EdgeServerConfig:
         ),
     )
     engine: str = field(
-        default="fastest",
+        default=DEFAULT_ENGINE_KIND,
         metadata=option("inference engine of the workers", choices=ENGINE_KINDS, group=CONTAINERS),
     )
     # The edge profile to pad inference to.
-    device_profile: str | None = field(
+    edge_profile: str | None = field(
         default=None,
         metadata=option(
             "edge device profile (name or .json): pad each inference up to its latency at "
@@ -320,7 +320,7 @@ class ProfileSettings:
         default="this_edge", metadata=option("profile name", type=non_empty("profile name"))
     )
     engine: str = field(
-        default="fastest", metadata=option("inference engine", choices=ENGINE_KINDS)
+        default=DEFAULT_ENGINE_KIND, metadata=option("inference engine", choices=ENGINE_KINDS)
     )
     cores_min: float = field(default=0.5, metadata=option("fewest cores measured", type=CORES))
     # None: this machine's cores

@@ -27,8 +27,10 @@ import zmq.asyncio
 from a3d.errors import A3DError
 from a3d.msgs import OffloadReply, OffloadRequest
 from a3d.msgs.edge_pb2 import EdgeWorkerConfig, EdgeWorkerStatus
+from a3d.options.settings import default_of
+from groundstation.config import EdgeServerConfig
 from groundstation.controller import Container, ContainerController
-from groundstation.worker import KIND_CONFIG, KIND_JOB, KIND_RESULT, KIND_STATUS
+from groundstation.worker import KIND_CONFIG, KIND_JOB, KIND_RESULT, KIND_STATUS, WorkerArgs
 
 log = logging.getLogger(__name__)
 
@@ -67,9 +69,10 @@ def threads_for(host_cores: float, max_threads: int) -> int:
 
 @dataclass(frozen=True)
 class WorkerOptions:
-    engine: str = "fastest"
-    device_profile: str | None = None
-    start_timeout_s: float = 60.0
+    # The edge server's settings (their defaults declared there, once).
+    engine: str = default_of(EdgeServerConfig, "engine")
+    edge_profile: str | None = default_of(EdgeServerConfig, "edge_profile")
+    start_timeout_s: float = default_of(EdgeServerConfig, "start_timeout_s")
     stop_timeout_s: float = 2.0
 
 
@@ -156,21 +159,14 @@ class ServingContainer:
         sock.setsockopt(zmq.LINGER, 0)
         sock.bind(endpoint)
         self._sock = sock
-        argv = [
-            sys.executable,
-            "-m",
-            "groundstation.worker",
-            "--endpoint",
-            endpoint,
-            "--drone-id",
-            self.drone_id,
-            "--engine",
-            self.engine,
-            "--parent-pid",
-            str(self._parent_pid),
-        ]
-        if self._options.device_profile:
-            argv += ["--device-profile", self._options.device_profile]
+        args = WorkerArgs(
+            endpoint=endpoint,
+            drone_id=self.drone_id,
+            engine=self.engine,
+            edge_profile=self._options.edge_profile,
+            parent_pid=self._parent_pid,
+        )
+        argv = [sys.executable, "-m", "groundstation.worker", *args.argv()]
         self._container = await self._controller.launch(self.name, argv, self.share.host_cores)
         if self._container.cores != self.share.host_cores:
             # The share changed while the process was being spawned.

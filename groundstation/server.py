@@ -79,8 +79,8 @@ class EdgeServer:
             step_cores=config.step_cores,
             unknown_bandwidth_mbit_s=config.unknown_bandwidth_mbit_s,
         )
-        if config.device_profile:
-            load_edge_profile(config.device_profile)  # fail now, not in every worker
+        if config.edge_profile:
+            load_edge_profile(config.edge_profile)  # fail now, not in every worker
         self._allowlist_keys: dict[bytes, str] = {}
         if not config.insecure:
             assert config.server_key is not None and config.allow_keys is not None
@@ -332,7 +332,7 @@ class EdgeServer:
             self.controller,
             self._ctx,
             self._ipc_dir,
-            WorkerOptions(cfg.engine, cfg.device_profile, cfg.start_timeout_s),
+            WorkerOptions(cfg.engine, cfg.edge_profile, cfg.start_timeout_s),
             self._share(0.0),
             os.getpid(),
             self.clock.now_ns,
@@ -385,7 +385,7 @@ class EdgeServer:
             enforced_cores=enforced_cores,
             host_cores=max(host, _IDLE_HOST_CORES),
             threads=threads_for(host, max(1, int(self._policy.host_cores))),
-            profile_cores=enforced_cores if self.config.device_profile else math.nan,
+            profile_cores=enforced_cores if self.config.edge_profile else math.nan,
         )
 
     def _reallocate(self, now: int) -> None:

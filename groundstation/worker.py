@@ -22,7 +22,6 @@ most one line per :data:`CORRUPT_LOG_INTERVAL_S` saying how many there were sinc
 
 from __future__ import annotations
 
-import argparse
 import ctypes
 import logging
 import math
@@ -31,16 +30,20 @@ import signal
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import TypeVar
 
 import cv2
 
 from a3d.device_profile import EdgeProfile, load_edge_profile
+from a3d.engine_kinds import ENGINE_KINDS
 from a3d.errors import A3DError
 from a3d.msgs import OffloadReply, OffloadRequest
 from a3d.msgs.edge_pb2 import EdgeWorkerConfig, EdgeWorkerStatus
 from a3d.nav.edge_view import decode_gray_jpeg
 from a3d.nav.engines import FastestEngine, NavEngine, load_engine
+from a3d.options.settings import add_options, build, option
+from a3d.options.types import COUNT, A3DArgumentParser
 from a3d.wire import PROTOCOL_VERSION
 
 log = logging.getLogger("groundstation.worker")
@@ -269,23 +272,51 @@ def serve(endpoint: str, core: WorkerCore, parent_pid: int) -> int:
         ctx.term()
 
 
+@dataclass(frozen=True, kw_only=True)
+class WorkerArgs:
+    """The worker's command line, as the edge server's container starts it
+    (:meth:`argv`; the values are the server's settings, declared there)."""
+
+    endpoint: str = field(metadata=option("the front end's ipc:// PAIR endpoint"))
+    drone_id: str = field(metadata=option("the drone this container serves"))
+    engine: str = field(metadata=option("inference engine", choices=ENGINE_KINDS))
+    edge_profile: str | None = field(
+        default=None, metadata=option("edge device profile to pad inference to (name or .json)")
+    )
+    parent_pid: int = field(metadata=option("the front end's pid: die with it", type=COUNT))
+
+    def argv(self) -> list[str]:
+        out = [
+            *("--endpoint", self.endpoint),
+            *("--drone-id", self.drone_id),
+            *("--engine", self.engine),
+            *("--parent-pid", str(self.parent_pid)),
+        ]
+        if self.edge_profile:
+            out += ["--edge-profile", self.edge_profile]
+        return out
+
+
+def parse_worker_args(argv: list[str] | None = None) -> WorkerArgs:
+    parser = A3DArgumentParser(
+        prog="groundstation.worker", description="A drone's serving container (internal)."
+    )
+    add_options(parser, WorkerArgs)
+    args: WorkerArgs = build(WorkerArgs, parser.parse_args(argv))
+    return args
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="A drone's serving container (internal).")
-    parser.add_argument("--endpoint", required=True, help="front end's ipc:// PAIR endpoint")
-    parser.add_argument("--drone-id", required=True)
-    parser.add_argument("--engine", default="fastest")
-    parser.add_argument("--device-profile", default=None)
-    parser.add_argument("--parent-pid", type=int, required=True)
-    ns = parser.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format=f"worker[{ns.drone_id}] %(message)s")
-    _die_with_parent(ns.parent_pid)
+    args = parse_worker_args(argv)
+    logging.basicConfig(level=logging.WARNING, format=f"worker[{args.drone_id}] %(message)s")
+    _die_with_parent(args.parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the front end decides when we stop
     try:
-        profile = load_edge_profile(ns.device_profile) if ns.device_profile else None
+        profile = load_edge_profile(args.edge_profile) if args.edge_profile else None
     except A3DError as exc:
         log.error("%s", exc)
         return 2
-    return serve(ns.endpoint, WorkerCore(ns.engine, profile), ns.parent_pid)
+    return serve(args.endpoint, WorkerCore(args.engine, profile), args.parent_pid)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from a3d.engine_kinds import DEFAULT_ENGINE_KIND
 from a3d.engine_kinds import ENGINE_KINDS as ENGINE_KINDS  # re-exported
 from a3d.errors import ConfigError, InputError
 from a3d.nav.artifacts import TORCHSCRIPT_NAME, WeightSet, load_weight_set, onnx_name
@@ -302,7 +303,7 @@ class FastestEngine(NavEngine):
 
 
 def load_engine(
-    kind: str = "fastest",
+    kind: str = DEFAULT_ENGINE_KIND,
     threads: int = 1,
     weights_dir: str | Path | None = None,
     resolutions_px: tuple[int, ...] = RESOLUTIONS_PX,

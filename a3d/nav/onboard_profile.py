@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from a3d.engine_kinds import ENGINE_KINDS
+from a3d.engine_kinds import DEFAULT_ENGINE_KIND, ENGINE_KINDS
 from a3d.options.settings import option
 from a3d.options.types import COUNT, count, non_empty, output_file
 
@@ -22,7 +22,7 @@ class OnboardProfileSettings:
         default="this_machine", metadata=option("profile name", type=non_empty("name"))
     )
     engine: str = field(
-        default="fastest", metadata=option("inference engine", choices=ENGINE_KINDS)
+        default=DEFAULT_ENGINE_KIND, metadata=option("inference engine", choices=ENGINE_KINDS)
     )
     threads: int = field(default=1, metadata=option("inference threads", type=COUNT))
     runs: int = field(default=50, metadata=option("timed runs each", type=count(3)))

@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from a3d.engine_kinds import ENGINE_KINDS
+from a3d.engine_kinds import DEFAULT_ENGINE_KIND, ENGINE_KINDS
 from a3d.options.settings import option
 from a3d.options.types import NON_NEGATIVE, input_file
 from onboard.config import SPEED_M_S, YAW_GAIN_PER_S
@@ -37,7 +37,7 @@ class ReplaySettings:
         ),
     )
     engine: str = field(
-        default="fastest", metadata=option("inference engine", choices=ENGINE_KINDS)
+        default=DEFAULT_ENGINE_KIND, metadata=option("inference engine", choices=ENGINE_KINDS)
     )
     v_max: float | None = field(
         default=None,

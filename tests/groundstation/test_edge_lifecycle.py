@@ -89,11 +89,11 @@ def test_sigterm_finishes_in_flight_and_frees_everything(
     stats = tmp_path / "stats.json"
     proc, ready = start_server(
         tmp_path,
-        "--device-profile",
+        "--edge-profile",
         slow_profile(tmp_path, 0.5),
         "--stats-json",
         str(stats),
-        "--shutdown-timeout",
+        "--shutdown-timeout-s",
         "3",
     )
     procs.append(proc)
@@ -210,7 +210,7 @@ def test_bad_options_are_clear_errors(tmp_path: Path) -> None:
     assert "a3d: error: CURVE needs --server-key" in run.stderr
     assert "Traceback" not in run.stderr
     run = subprocess.run(
-        [*A3D, "edge", "serve", "--insecure", "--device-profile", "nope"],
+        [*A3D, "edge", "serve", "--insecure", "--edge-profile", "nope"],
         cwd=REPO,
         capture_output=True,
         text=True,

@@ -48,7 +48,7 @@ def test_profile_command_writes_a_loadable_profile(tmp_path: Path) -> None:
             "0.9",
             "--step",
             "0.6",
-            "--seconds-per-point",
+            "--per-point-s",
             "0.6",
         ],
         cwd=REPO,

@@ -62,7 +62,7 @@ def test_latest_wins_and_deadlines(tmp_path: Path) -> None:
 
     async def run() -> None:
         profile = slow_profile(tmp_path, 0.3)
-        async with running_server(device_profile=profile) as server:
+        async with running_server(edge_profile=profile) as server:
             ctx = zmq.asyncio.Context.instance()
             drone = RawDrone(ctx, server.endpoint)
             try:
@@ -103,7 +103,7 @@ def test_latest_wins_and_deadlines(tmp_path: Path) -> None:
 def test_client_deadline_falls_back_in_time(tmp_path: Path) -> None:
     async def run() -> None:
         async with (
-            running_server(device_profile=slow_profile(tmp_path, 0.5)) as server,
+            running_server(edge_profile=slow_profile(tmp_path, 0.5)) as server,
             client(server) as c,
         ):
             assert (await offload(c, jpeg(), deadline_s=30)).ok  # worker up
@@ -211,7 +211,7 @@ def flood(endpoint: str, drone_id: str, n: int) -> list[OffloadReply]:
 def test_a_worker_killed_with_sigkill_is_replaced(tmp_path: Path) -> None:
     async def run() -> None:
         async with (
-            running_server(device_profile=slow_profile(tmp_path, 0.4)) as server,
+            running_server(edge_profile=slow_profile(tmp_path, 0.4)) as server,
             client(server) as c,
         ):
             assert (await offload(c, jpeg(), deadline_s=30)).ok

@@ -21,8 +21,15 @@ from a3d.msgs import OffloadReply, OffloadRequest
 from a3d.msgs.edge_pb2 import EdgeWorkerConfig
 from a3d.nav.edge_view import decode_gray_jpeg
 from a3d.nav.engines import load_engine
+from groundstation.config import EdgeServerConfig
 from groundstation.container import ServingContainer, Share, WorkerOptions
-from groundstation.worker import LogThrottle, WorkerCore, resolved_kind
+from groundstation.worker import (
+    LogThrottle,
+    WorkerArgs,
+    WorkerCore,
+    parse_worker_args,
+    resolved_kind,
+)
 from tests.groundstation.edge_harness import jpeg
 
 
@@ -179,3 +186,24 @@ def test_a_share_of_zero_keeps_the_threads_and_waits_for_the_running_request() -
         assert rec.cores == [0.01, 1.0] and c.share.threads == 1  # the newer share stands
 
     asyncio.run(scenario())
+
+
+@pytest.mark.parametrize("profile", [None, "paper_workstation"])
+def test_the_worker_reads_back_the_command_line_its_container_writes(profile: str | None) -> None:
+    args = WorkerArgs(
+        endpoint="ipc:///tmp/x.ipc",
+        drone_id="d1",
+        engine="onnx",
+        edge_profile=profile,
+        parent_pid=7,
+    )
+    assert parse_worker_args(args.argv()) == args
+
+
+def test_a_worker_is_started_with_the_edge_servers_defaults() -> None:
+    cfg, opts = EdgeServerConfig(), WorkerOptions()
+    assert (opts.engine, opts.edge_profile, opts.start_timeout_s) == (
+        cfg.engine,
+        cfg.edge_profile,
+        cfg.start_timeout_s,
+    )

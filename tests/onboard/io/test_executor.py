@@ -86,7 +86,7 @@ def test_late_edge_falls_back_by_the_deadline_then_backs_off(
 ) -> None:
     async def run() -> None:
         async with (
-            running_server(device_profile=slow_profile(tmp_path, 2.0)) as server,
+            running_server(edge_profile=slow_profile(tmp_path, 2.0)) as server,
             client(server) as c,
         ):
             cfg = FallbackConfig(offload_deadline_s=0.2, edge_backoff_s=30.0)
