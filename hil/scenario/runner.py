@@ -122,10 +122,10 @@ class HilFlight:
                 bind=f"tcp://{host}:*",
                 pub_bind=f"tcp://{host}:*",
                 allocator=s.allocator,
-                cores=s.edge_cores,
-                device_profile=s.edge_profile,
+                edge_cores=s.edge_cores,
+                edge_profile=s.edge_profile,
                 ready_file=ready,
-                stats_interval=30,
+                stats_interval_s=30,
             ),
         ]
         fds: list[int] = []
@@ -294,7 +294,7 @@ class HilFlight:
                 v_max=s.v_max_m_s,
                 yaw_gain=s.yaw_gain_per_s,
                 altitude=s.altitude_m,
-                device_profile=s.device_profile,
+                onboard_profile=s.device_profile,
                 edge_profile=s.edge_profile,
                 log=d.raw_log,
                 record=f"/sim/vehicle_pose@{net.pose_local}",
