@@ -1,10 +1,10 @@
-"""Benchmark: the study engines side by side, flights per minute and per-flight overhead.
+"""Benchmark: the study executors side by side, flights per minute and per-flight overhead.
 
     .venv/bin/python bench/bench_study.py [--flights 6] [--time-limit 15] [--rounds 1]
                                           [--route campus] [--json out.json]
 
 The same grid (the latency study at L = 0.3 s on the route, one flight per seed, each
-cut at ``--time-limit`` s of flight) is flown by each engine into its own results
+cut at ``--time-limit`` s of flight) is flown by each executor into its own results
 directory, through the study's own driver (``studies.run.fly_missing``: rows written,
 progress counted):
 
@@ -13,12 +13,12 @@ progress counted):
 * ``ray x2``: Ray tasks on a local 2-CPU head node (``ray start --head``, started before
   and not timed: Ray runs on an existing cluster).
 
-Per engine: flights per minute (flights / wall time from the first hand-over to the last
+Per executor: flights per minute (flights / wall time from the first hand-over to the last
 result, worker start-up included); the overhead per flight (a flight's round trip in the
 driver minus its time inside the worker: IPC, JSON, scheduling), over the flights after
 each worker's first; and the worker start-up (the round trip of a worker's first flight
 minus that flight: spawning, imports, loading and timing the model). With ``--rounds R`` the
-engines take turns R times and the medians are reported. The machine's load moves every
+executors take turns R times and the medians are reported. The machine's load moves every
 number: compare within one run, on a quiet machine.
 """
 
@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from sim.flight.spec import FlightSpec
-from studies.executors import Engine, LocalEngine, RayEngine
+from studies.executors import Executor, LocalExecutor, RayExecutor
 from studies.grid import STUDIES, StudyOptions, expand
 from studies.run import fly_missing
 from studies.store import ResultStore
@@ -45,18 +45,18 @@ from studies.worker import cpu_model
 LATENCY_S = 0.3
 
 
-def run_engine(engine: Engine, trials: list[Any], out: Path) -> dict[str, float]:
+def run_executor(executor: Executor, trials: list[Any], out: Path) -> dict[str, float]:
     store = ResultStore(out)
     store.prepare()
     t0 = time.monotonic()
-    flown = fly_missing(trials, store, engine, desc=engine.name, quiet=True)
+    flown = fly_missing(trials, store, executor, desc=executor.name, quiet=True)
     wall = time.monotonic() - t0
     rows = list(flown.rows.values())  # in the order the flights ended
     bad = [r for r in rows if r["status"] != "ok"]
     if bad:
-        raise SystemExit(f"{engine.name}: {len(bad)} flights failed: {bad[0]['error']}")
+        raise SystemExit(f"{executor.name}: {len(bad)} flights failed: {bad[0]['error']}")
     # A worker's first flight also pays its start-up (spawn, imports, the model); the
-    # flights after it show what the engine costs per flight.
+    # flights after it show what the executor costs per flight.
     seen: set[tuple[str, int]] = set()
     steady, startup = [], []
     for r in rows:
@@ -81,10 +81,10 @@ def run_engine(engine: Engine, trials: list[Any], out: Path) -> dict[str, float]
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--route", default="campus")
-    ap.add_argument("--flights", type=int, default=6, help="flights per engine (seeds)")
+    ap.add_argument("--flights", type=int, default=6, help="flights per executor (seeds)")
     ap.add_argument("--time-limit", type=float, default=15.0, help="seconds of flight each")
     ap.add_argument("--rounds", type=int, default=1)
-    ap.add_argument("--no-ray", action="store_true", help="leave the Ray engine out")
+    ap.add_argument("--no-ray", action="store_true", help="leave the Ray executor out")
     ap.add_argument("--json", type=Path, default=None)
     ns = ap.parse_args()
 
@@ -96,9 +96,9 @@ def main() -> int:
     ray_start_s = float("nan")
     with contextlib.ExitStack() as stack:
         tmp = stack.enter_context(tempfile.TemporaryDirectory(prefix="a3d-bench-study-"))
-        engines: list[tuple[str, Callable[[], Engine]]] = [
-            ("local x1", lambda: LocalEngine(1)),
-            ("local x2", lambda: LocalEngine(2)),
+        executors: list[tuple[str, Callable[[], Executor]]] = [
+            ("local x1", lambda: LocalExecutor(1)),
+            ("local x2", lambda: LocalExecutor(2)),
         ]
         if not ns.no_ray:
             from studies.local_ray import local_ray_head
@@ -106,11 +106,11 @@ def main() -> int:
             t = time.monotonic()
             address = stack.enter_context(local_ray_head(cpus=2))
             ray_start_s = time.monotonic() - t
-            engines.append(("ray x2", lambda: RayEngine(address)))
+            executors.append(("ray x2", lambda: RayExecutor(address)))
         for r in range(ns.rounds):
-            for name, make in engines:
+            for name, make in executors:
                 out = Path(tmp) / f"{name.replace(' ', '_')}_{r}"
-                res = run_engine(make(), trials, out)
+                res = run_executor(make(), trials, out)
                 results.setdefault(name, []).append(res)
                 rounded = {k: round(v, 3) for k, v in res.items()}
                 print(f"round {r} {name}: {json.dumps(rounded)}", flush=True)
@@ -128,12 +128,12 @@ def main() -> int:
         "time_limit_s": ns.time_limit,
         "rounds": ns.rounds,
         "ray_head_start_s": ray_start_s,
-        "engines": summary,
+        "executors": summary,
     }
     print(json.dumps(report, indent=1))
     print()
     print(
-        "| engine | flights/min | vs local x1 | flight wall (median, s) | "
+        "| executor | flights/min | vs local x1 | flight wall (median, s) | "
         "overhead per flight (median / max, ms) | worker start-up (median, s) |"
     )
     print("|---|---|---|---|---|---|")

@@ -1,16 +1,16 @@
 """Where a study's flights run: local worker processes, or tasks on a Ray cluster.
 
-Both engines take the flights as :class:`FlightTask` s and yield events as they go: a
+Both executors take the flights as :class:`FlightTask` s and yield events as they go: a
 flight handed to a worker (:class:`Started`) and a flight's result (:class:`Finished`).
 Each keeps exactly as many flights in the air as it has worker slots, so "running" is
 what runs, and a flight's round trip (hand-over to result) minus its own wall time is
-the engine's overhead for it.
+the executor's overhead for it.
 
-* :class:`LocalEngine`: ``workers`` processes started with *spawn* (a fresh interpreter,
+* :class:`LocalExecutor`: ``workers`` processes started with *spawn* (a fresh interpreter,
   no forked torch or OpenCV state), each flying one flight at a time on one thread with
   its own model. A worker that dies (killed, out of memory, a segfault) fails only the
   flight it was flying; a new worker takes its place.
-* :class:`RayEngine`: each flight a Ray task (1 CPU, no retries) on an existing cluster
+* :class:`RayExecutor`: each flight a Ray task (1 CPU, no retries) on an existing cluster
   (``ray start --head`` on one machine, ``ray start --address`` on the others, the
   project installed on every node). Ray is imported here only, when it is asked for.
 """
@@ -45,13 +45,13 @@ class Finished:
     round_trip_s: float  # from hand-over to result, as the driver sees it
 
 
-EngineEvent = Started | Finished
+ExecutorEvent = Started | Finished
 
 
-class Engine(Protocol):
+class Executor(Protocol):
     name: str
 
-    def run(self, tasks: Sequence[FlightTask]) -> Generator[EngineEvent, None, None]: ...
+    def run(self, tasks: Sequence[FlightTask]) -> Generator[ExecutorEvent, None, None]: ...
 
 
 def died_result(task: FlightTask, why: str) -> dict[str, Any]:
@@ -86,7 +86,7 @@ class _Worker:
 
 
 @dataclass
-class LocalEngine:
+class LocalExecutor:
     workers: int
     name: str = "local"
     _ctx: Any = field(default_factory=lambda: mp.get_context("spawn"))
@@ -102,7 +102,7 @@ class LocalEngine:
         child.close()
         return _Worker(p, parent)
 
-    def run(self, tasks: Sequence[FlightTask]) -> Generator[EngineEvent, None, None]:
+    def run(self, tasks: Sequence[FlightTask]) -> Generator[ExecutorEvent, None, None]:
         queue = deque(tasks)
         pool = [self._spawn() for _ in range(min(self.workers, len(queue)))]
         dead: list[int] = []
@@ -177,7 +177,7 @@ def parse_ray_address(address: str) -> str:
 
 
 @dataclass
-class RayEngine:
+class RayExecutor:
     address: str
     name: str = "ray"
 
@@ -186,7 +186,7 @@ class RayEngine:
             import ray
         except ImportError:
             raise ConfigError(
-                "--engine ray needs Ray: pip install -e '.[ray]' (on every node)"
+                "--executor ray needs Ray: pip install -e '.[ray]' (on every node)"
             ) from None
         try:
             ray.init(address=parse_ray_address(self.address), log_to_driver=False)
@@ -197,7 +197,7 @@ class RayEngine:
             ) from None
         return ray
 
-    def run(self, tasks: Sequence[FlightTask]) -> Generator[EngineEvent, None, None]:
+    def run(self, tasks: Sequence[FlightTask]) -> Generator[ExecutorEvent, None, None]:
         ray = self._connect()
         remote = ray.remote(num_cpus=1, max_retries=0)(fly_task)
         slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -224,18 +224,20 @@ class RayEngine:
             ray.shutdown()
 
 
-def make_engine(kind: str, workers: int | None, ray_address: str | None) -> Engine:
+def make_executor(kind: str, workers: int | None, ray_address: str | None) -> Executor:
     import os
 
     if kind == "local":
         if ray_address:
-            raise ConfigError("--ray-address needs --engine ray")
+            raise ConfigError("--ray-address needs --executor ray")
         n = workers if workers is not None else len(os.sched_getaffinity(0))
-        return LocalEngine(n)
+        return LocalExecutor(n)
     if kind == "ray":
         if not ray_address:
-            raise ConfigError("--engine ray needs --ray-address HOST:PORT of a running cluster")
+            raise ConfigError("--executor ray needs --ray-address HOST:PORT of a running cluster")
         if workers is not None:
-            raise ConfigError("--workers is for --engine local: Ray runs a flight per cluster CPU")
-        return RayEngine(ray_address)
-    raise ConfigError(f"--engine must be local or ray, got {kind!r}")
+            raise ConfigError(
+                "--workers is for --executor local: Ray runs a flight per cluster CPU"
+            )
+        return RayExecutor(ray_address)
+    raise ConfigError(f"--executor must be local or ray, got {kind!r}")

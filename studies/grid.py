@@ -187,13 +187,13 @@ def expand(study: StudyDef, opts: StudyOptions) -> list[Trial]:
     if opts.seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {opts.seeds}")
     if not opts.routes:
-        raise ConfigError("--routes: at least one route")
+        raise ConfigError("--route: at least one route")
     base = dataclasses.replace(opts.base, clock="virtual")
     values = _or(opts.values, study.default_values)
     policies = _or(opts.policies, study.default_policies)
     traces = _or(opts.traces, base.traces)
     if opts.traces and not study.sweeps_traces:
-        raise ConfigError(f"the {study.name} study sets the traces itself: no --traces")
+        raise ConfigError(f"the {study.name} study sets the traces itself: no --trace")
     seeds = range(opts.seeds)
     out: list[Trial] = []
 
@@ -205,7 +205,7 @@ def expand(study: StudyDef, opts: StudyOptions) -> list[Trial]:
     if name == "latency":
         if opts.policies:
             raise ConfigError(
-                "the latency study flies 448 px on board at the forced latency: no --policies"
+                "the latency study flies 448 px on board at the forced latency: no --policy"
             )
         for route, lat, trace, seed in itertools.product(opts.routes, values, traces, seeds):
             add(route, "fixed", study.x_name, lat, seed, forced_latency_s=lat, traces=(trace,))
@@ -222,7 +222,7 @@ def expand(study: StudyDef, opts: StudyOptions) -> list[Trial]:
             add(route, pol, study.x_name, x, seed, **kw)
     elif name == "multi-drone":
         if len(policies) != 1:
-            raise ConfigError("the multi-drone study compares allocators: one --policies at most")
+            raise ConfigError("the multi-drone study compares allocators: one --policy at most")
         allocators = _or(opts.allocators, ALLOCATORS)
         bad = sorted(set(allocators) - set(ALLOCATORS))
         if bad:

@@ -1,5 +1,5 @@
-"""A Ray head node on this machine, on loopback: for the Ray engine's test and benchmark,
-or to try ``a3d study --engine ray`` on one computer.
+"""A Ray head node on this machine, on loopback: for the Ray executor's test and benchmark,
+or to try ``a3d study --executor ray`` on one computer.
 
 It runs ``ray start --head --block`` from this interpreter's environment (so its workers
 import this installation of a3d) in a session of its own, every port picked free, and is

@@ -1,7 +1,7 @@
-"""Running a study: fly the grid's missing flights on an engine, then summarise.
+"""Running a study: fly the grid's missing flights on an executor, then summarise.
 
 The shell around the pure parts (grid, summary, report): it reads and appends the
-results store, drives the engine and its progress bar, reads the logs the epsilon and
+results store, drives the executor and its progress bar, reads the logs the epsilon and
 multi-drone studies need, and writes the summary, figure and report.
 """
 
@@ -20,7 +20,7 @@ import numpy as np
 from a3d.errors import InputError
 from a3d.extras import missing
 from a3d.progress import progress_bar
-from studies.executors import Engine, Finished, Started
+from studies.executors import Executor, Finished, Started
 from studies.figure import study_figure
 from studies.grid import StudyDef, StudyOptions, Trial, expand, spec_dict
 from studies.logs import pooled_decisions, qon_at_epsilons
@@ -45,7 +45,7 @@ class StudyResult:
     skipped: int  # finished before this run
 
 
-def make_row(trial: Trial, ev: Finished, engine: str) -> dict[str, Any]:
+def make_row(trial: Trial, ev: Finished, executor: str) -> dict[str, Any]:
     """The results store's row of a flight: its cell, its spec and its result."""
     return {
         **ev.result,
@@ -57,7 +57,7 @@ def make_row(trial: Trial, ev: Finished, engine: str) -> dict[str, Any]:
         "x": trial.x,
         "seed": trial.seed,
         "spec": spec_dict(trial.spec),
-        "engine": engine,
+        "executor": executor,
         "round_trip_s": round(ev.round_trip_s, 3),
     }
 
@@ -71,7 +71,7 @@ class Flown:
 
 
 def fly_missing(
-    trials: list[Trial], store: ResultStore, engine: Engine, *, desc: str, quiet: bool = False
+    trials: list[Trial], store: ResultStore, executor: Executor, *, desc: str, quiet: bool = False
 ) -> Flown:
     """Fly every trial without a finished row, appending each result as it comes."""
     rows = store.load()
@@ -84,7 +84,7 @@ def fly_missing(
         progress_bar(
             len(trials), desc, unit="flight", quiet=quiet, initial=len(trials) - len(todo)
         ) as bar,
-        contextlib.closing(engine.run(tasks)) as events,
+        contextlib.closing(executor.run(tasks)) as events,
     ):
         bar.set_postfix(running=0, failed=0)
         for ev in events:
@@ -93,7 +93,7 @@ def fly_missing(
             else:
                 running -= 1
                 flown += 1
-                row = make_row(todo[ev.key], ev, engine.name)
+                row = make_row(todo[ev.key], ev, executor.name)
                 store.append(row)
                 rows[ev.key] = row
                 if row["status"] != "ok":
@@ -129,7 +129,7 @@ def run_study(
     study: StudyDef,
     opts: StudyOptions,
     out_dir: Path,
-    engine: Engine,
+    executor: Executor,
     *,
     epsilons: tuple[float, ...] = (),
     command: str = "",
@@ -144,7 +144,7 @@ def run_study(
         json.dumps({"study": study.name, "command": command, "flights": len(trials)}, indent=1)
         + "\n"
     )
-    flown = fly_missing(trials, store, engine, desc=f"study {study.name}", quiet=quiet)
+    flown = fly_missing(trials, store, executor, desc=f"study {study.name}", quiet=quiet)
     rows = flown.rows
     ok = [t for t in trials if rows.get(t.key, {}).get("status") == "ok"]
     qon_at = None

@@ -53,7 +53,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 
 
 def _cmd_study(ns: argparse.Namespace) -> int:
-    from studies.executors import make_engine
+    from studies.executors import make_executor
     from studies.run import result_text, run_study
     from studies.settings import check_grid
 
@@ -61,13 +61,13 @@ def _cmd_study(ns: argparse.Namespace) -> int:
     settings: StudySettings = build(StudySettings, ns)
     opts = settings.options(study)
     check_grid(opts)
-    engine = make_engine(settings.executor, settings.workers, settings.ray_address)
+    executor = make_executor(settings.executor, settings.workers, settings.ray_address)
     out = settings.out_dir(study)
     result = run_study(
         study,
         opts,
         out,
-        engine,
+        executor,
         epsilons=settings.epsilons(study),
         command="a3d " + shlex.join(sys.argv[1:]),
         quiet=settings.quiet,

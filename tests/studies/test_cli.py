@@ -15,7 +15,7 @@ from tests.hil.test_flight import ROUTE
 
 pytestmark = pytest.mark.slow
 
-COMMON = ["--seeds", "2", "--time-limit", "6", "--workers", "2", "--quiet", "--json"]
+COMMON = ["--seeds", "2", "--time-limit-s", "6", "--workers", "2", "--quiet", "--json"]
 
 
 @pytest.fixture(scope="module")
@@ -29,11 +29,11 @@ def route_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     ("study", "args", "cells"),
     [
         ("latency", ["--latency-s", "0.1,0.6"], 2),
-        ("vmax", ["--policies", "a3d,local", "--v-max", "1.5,4.5"], 4),
-        ("bandwidth", ["--policies", "offload", "--bandwidth-mbit", "2.3,0.3"], 2),
-        ("epsilon", ["--policies", "a3d", "--epsilon", "0.05,0.13,0.3"], 3),
-        ("multi-drone", ["--edge-cores", "2,4", "--drones", "2", "--allocators", "a3d,even"], 4),
-        ("policies", ["--policies", "a3d,dynamic"], 2),
+        ("vmax", ["--policy", "a3d,local", "--v-max", "1.5,4.5"], 4),
+        ("bandwidth", ["--policy", "offload", "--bandwidth-mbit", "2.3,0.3"], 2),
+        ("epsilon", ["--policy", "a3d", "--epsilon", "0.05,0.13,0.3"], 3),
+        ("multi-drone", ["--edge-cores", "2,4", "--drones", "2", "--allocator", "a3d,even"], 4),
+        ("policies", ["--policy", "a3d,dynamic"], 2),
     ],
 )
 def test_each_study_writes_rows_summary_figure_and_report(
@@ -45,7 +45,7 @@ def test_each_study_writes_rows_summary_figure_and_report(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     out = tmp_path / study
-    argv = ["study", study, "--routes", str(route_file), *args, *COMMON, "--out", str(out)]
+    argv = ["study", study, "--route", str(route_file), *args, *COMMON, "--out", str(out)]
     assert main(argv) == 0
     printed = json.loads(capsys.readouterr().out)
     assert len(printed) == cells and all(tuple(r) == JSON_KEYS for r in printed)

@@ -1,5 +1,5 @@
-"""Studies flown for real on a tiny grid: the local engine, resuming, crashed flights, and
-the Ray engine against a local head node giving the same rows.
+"""Studies flown for real on a tiny grid: the local executor, resuming, crashed flights, and
+the Ray executor against a local head node giving the same rows.
 
 The grid is the latency study on the short test route (two latencies, one seed, flights
 cut at a few seconds), so each flight takes seconds.
@@ -19,7 +19,7 @@ from typing import Any
 import pytest
 
 from a3d.cli import main
-from studies.executors import Finished, LocalEngine, Started
+from studies.executors import Finished, LocalExecutor, Started
 from studies.grid import STUDIES, StudyOptions, expand, spec_dict
 from studies.logs import flight_qon, read_decisions
 from studies.run import run_study
@@ -50,7 +50,7 @@ def _opts(routes: tuple[str, ...]) -> StudyOptions:
 
 @pytest.fixture(scope="module")
 def local(route_file: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
-    """The tiny grid on the local engine, plus a route that does not exist (its flights
+    """The tiny grid on the local executor, plus a route that does not exist (its flights
     fail) so that failures sit among good flights."""
     out = tmp_path_factory.mktemp("study") / "latency"
     missing = str(route_file.with_name("no_such_route.json"))
@@ -58,7 +58,7 @@ def local(route_file: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[P
         STUDIES["latency"],
         _opts((str(route_file), missing)),
         out,
-        LocalEngine(2),
+        LocalExecutor(2),
         quiet=True,
     )
     return out, result
@@ -68,7 +68,7 @@ def _flight(row: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in row["summary"].items() if k not in RUN_FIELDS}
 
 
-def test_local_engine_flies_the_grid(local: tuple[Path, Any], route_file: Path) -> None:
+def test_local_executor_flies_the_grid(local: tuple[Path, Any], route_file: Path) -> None:
     out, result = local
     assert (result.flown, result.failed, result.skipped) == (4, 2, 0)
     rows = ResultStore(out).load()
@@ -76,7 +76,7 @@ def test_local_engine_flies_the_grid(local: tuple[Path, Any], route_file: Path) 
     assert sorted(r["x"] for r in good) == list(LATENCIES)
     for r in good:
         s = r["summary"]
-        assert r["status"] == "ok" and r["engine"] == "local" and r["cpu"]
+        assert r["status"] == "ok" and r["executor"] == "local" and r["cpu"]
         assert s["spec"]["forced_latency_s"] == r["x"] and s["decisions"] > 0
         assert r["x"] * 1e3 <= s["latency_ms_p50"] <= r["x"] * 1e3 + 40  # applied L after capture
         assert Path(s["log_path"]) == out / "logs" / f"{r['key']}.mcap"
@@ -109,13 +109,13 @@ def test_a_rerun_skips_finished_flights_and_a_killed_study_resumes(
     shutil.copytree(src, out)
     before = ResultStore(out).load()
     # The same grid without the failing route: everything is finished already.
-    again = run_study(STUDIES["latency"], _opts((str(route_file),)), out, LocalEngine(1))
+    again = run_study(STUDIES["latency"], _opts((str(route_file),)), out, LocalExecutor(1))
     assert (again.flown, again.skipped) == (0, 2)
     # Killed while writing: the last good row half written, the other flights not at all.
     rows_path = out / ROWS_FILE
     lines = [ln for ln in rows_path.read_text().splitlines() if json.loads(ln)["status"] == "ok"]
     rows_path.write_text(lines[0] + "\n" + lines[1][: len(lines[1]) // 2])
-    resumed = run_study(STUDIES["latency"], _opts((str(route_file),)), out, LocalEngine(1))
+    resumed = run_study(STUDIES["latency"], _opts((str(route_file),)), out, LocalExecutor(1))
     assert (resumed.flown, resumed.failed, resumed.skipped) == (1, 0, 1)
     after = ResultStore(out).load()
     for key, row in after.items():
@@ -133,7 +133,7 @@ def test_a_worker_that_dies_fails_only_its_flight(route_file: Path, tmp_path: Pa
     tasks[1] = dataclasses.replace(tasks[1], spec={**tasks[1].spec, "weights": "/no/weights"})
     finished: dict[str, dict[str, Any]] = {}
     killed: list[int] = []
-    for ev in LocalEngine(1).run(tasks):
+    for ev in LocalExecutor(1).run(tasks):
         if isinstance(ev, Started) and not killed:
             pid = int(ev.where.split()[1])
             os.kill(pid, signal.SIGKILL)
@@ -146,7 +146,7 @@ def test_a_worker_that_dies_fails_only_its_flight(route_file: Path, tmp_path: Pa
     assert second["pid"] != killed[0]
 
 
-def test_ray_engine_on_a_local_head_gives_the_same_rows(
+def test_ray_executor_on_a_local_head_gives_the_same_rows(
     local: tuple[Path, Any], route_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     if importlib.util.find_spec("ray") is None:  # not imported: the head comes first
@@ -157,9 +157,9 @@ def test_ray_engine_on_a_local_head_gives_the_same_rows(
     out = tmp_path / "ray"
     with local_ray_head(cpus=2) as address:
         code = main(
-            ["study", "latency", "--routes", str(route_file), "--seeds", "1", "--latency-s",
-             ",".join(map(str, LATENCIES)), "--time-limit", str(TIME_LIMIT_S), "--out",
-             str(out), "--engine", "ray", "--ray-address", address, "--json", "--quiet"]
+            ["study", "latency", "--route", str(route_file), "--seeds", "1", "--latency-s",
+             ",".join(map(str, LATENCIES)), "--time-limit-s", str(TIME_LIMIT_S), "--out",
+             str(out), "--executor", "ray", "--ray-address", address, "--json", "--quiet"]
         )  # fmt: skip
     assert code == 0
     printed = json.loads(capsys.readouterr().out)
@@ -169,5 +169,5 @@ def test_ray_engine_on_a_local_head_gives_the_same_rows(
     ray_rows, local_rows = ResultStore(out).load(), ResultStore(src).load()
     assert len(ray_rows) == 2
     for key, row in ray_rows.items():
-        assert row["engine"] == "ray" and row["status"] == "ok"
+        assert row["executor"] == "ray" and row["status"] == "ok"
         assert _flight(row) == _flight(local_rows[key])

@@ -24,7 +24,7 @@ def test_eval_json_rows(table_path: Path, capsys: pytest.CaptureFixture[str]) ->
     rc = main(
         [
             *("scheduler", "eval", "--table", str(table_path)),
-            *("--policies", "local,dynamic,oracle", "--json"),
+            *("--policy", "local,dynamic,oracle", "--json"),
         ]
     )
     assert rc == 0
@@ -54,7 +54,7 @@ def test_train_then_eval_a_trained_policy(
     rc = main(
         [
             *("scheduler", "eval", "--table", str(table_path)),
-            *("--policies", "a3d,local", "--policy-dir", str(out)),
+            *("--policy", "a3d,local", "--policy-dir", str(out)),
         ]
     )
     assert rc == 0
@@ -75,10 +75,10 @@ def test_user_errors_are_messages(
 ) -> None:
     assert main(["scheduler", "eval", "--table", str(tmp_path / "none.npz")]) == 2
     assert "prediction table" in capsys.readouterr().err
-    assert main(["scheduler", "eval", "--table", str(table_path), "--policies", "best"]) == 2
+    assert main(["scheduler", "eval", "--table", str(table_path), "--policy", "best"]) == 2
     assert "unknown policy 'best'" in capsys.readouterr().err
     bad = tmp_path / "traces"
     bad.mkdir()
     (bad / "t").write_text("0 1\n1 x\n")
-    assert main(["scheduler", "eval", "--table", str(table_path), "--traces", str(bad)]) == 2
+    assert main(["scheduler", "eval", "--table", str(table_path), "--trace-dir", str(bad)]) == 2
     assert "t:2: throughput_mbit_s 'x' is not a number" in capsys.readouterr().err
