@@ -97,7 +97,7 @@ def test_multi_drone_grid_and_its_x() -> None:
 
 
 def test_grid_rejects_what_does_not_apply() -> None:
-    with pytest.raises(ConfigError, match="policies"):
+    with pytest.raises(ConfigError, match="no --policy"):
         expand(STUDIES["latency"], _opts(policies=("a3d",)))
     with pytest.raises(ConfigError, match="seeds"):
         expand(STUDIES["policies"], _opts(seeds=0))
