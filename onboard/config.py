@@ -7,7 +7,7 @@ import argparse
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from a3d.engine_kinds import ENGINE_KINDS
+from a3d.engine_kinds import DEFAULT_ENGINE_KIND, ENGINE_KINDS
 from a3d.errors import ConfigError
 from a3d.options.settings import check_fields, option
 from a3d.options.types import (
@@ -171,7 +171,7 @@ class OnboardConfig:
         ),
     )
     engine: str = field(
-        default="fastest",
+        default=DEFAULT_ENGINE_KIND,
         metadata=option("inference engine", choices=ENGINE_KINDS, group=CAMERA),
     )
     weights: Path | None = field(

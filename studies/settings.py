@@ -84,7 +84,7 @@ class StudySettings:
     """The options of the ``a3d study`` commands (and keys of their ``--config``)."""
 
     routes: tuple[str, ...] = field(
-        default=("campus",),
+        default=default_of(StudyOptions, "routes"),
         metadata=_listed(
             "a route, name or file", ROUTE_FILE, flag="--route", aliases=("--routes",)
         ),
@@ -99,7 +99,10 @@ class StudySettings:
             aliases=("--policies",),
         ),
     )
-    seeds: int = field(default=10, metadata=option("seeds 0..N-1 per cell", type=COUNT))
+    seeds: int = field(
+        default=default_of(StudyOptions, "seeds"),
+        metadata=option("seeds 0..N-1 per cell", type=COUNT),
+    )
     # The swept values, one field per study (the flag names the quantity).
     latencies_s: tuple[float, ...] = _swept(
         "latency", "forced end-to-end latencies L [s]", "--latency-s", POSITIVE

@@ -40,13 +40,14 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 
 
 def _cmd_fly(ns: argparse.Namespace) -> int:
-    from a3d.options.settings import build
+    from a3d.options.settings import build, default_of
     from onboard.config import OnboardConfig
     from onboard.io.app import run_app
 
+    drone_id = default_of(OnboardConfig, "drone_id")
     cfg = build(
         OnboardConfig,
         ns,
-        derived={"log_path": lambda kw: default_log_path(kw.get("drone_id", "drone1"))},
+        derived={"log_path": lambda kw: default_log_path(kw.get("drone_id", drone_id))},
     )
     return run_app(cfg)

@@ -8,11 +8,15 @@ import zmq
 
 from a3d.errors import A3DError, InputError
 from a3d.msgs.vehicle_pb2 import AutopilotFault, AutopilotFaultReply
+from a3d.options.settings import default_of
 from hil.autopilot.settings import FaultSettings
 
 
 def send_fault(
-    endpoint: str, fault: AutopilotFault, *, timeout_s: float = 3.0
+    endpoint: str,
+    fault: AutopilotFault,
+    *,
+    timeout_s: float = default_of(FaultSettings, "timeout_s"),
 ) -> AutopilotFaultReply:
     """Inject ``fault`` into the mock listening at ``endpoint``; raises if it does not answer."""
     ctx = zmq.Context()

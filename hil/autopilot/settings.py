@@ -36,7 +36,7 @@ from a3d.options.types import (
     seconds,
 )
 from hil.autopilot.battery import BatteryConfig
-from hil.autopilot.faults import parse_fault_spec
+from hil.autopilot.faults import DEFAULT_LOW_BATTERY_FRAC, parse_fault_spec
 from hil.autopilot.geo import GeoOrigin
 from sim.dynamics import MultirotorConfig
 
@@ -377,7 +377,7 @@ class FaultSettings:
         ),
     )
     battery_frac: float = field(
-        default=0.06,
+        default=DEFAULT_LOW_BATTERY_FRAC,
         metadata=option("low_battery: the remaining charge, 0..1", type=FRACTION),
     )
     link: str = field(

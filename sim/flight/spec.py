@@ -25,6 +25,7 @@ from a3d.options.types import (
     seconds,
 )
 from a3d.scheduler.actions import Action
+from a3d.scheduler.latency import DEFAULT_EDGE_PROFILE, DEFAULT_ONBOARD_PROFILE
 from a3d.scheduler.policies import POLICY_NAMES
 from groundstation.defaults import ALLOCATOR_NAMES
 from onboard.config import (
@@ -145,7 +146,7 @@ class FlightSpec:
     yaw_gain_per_s: float = field(default=DEFAULT_YAW_GAIN_PER_S, metadata=YAW_GAIN)
     altitude_m: float = field(default=DEFAULT_ALTITUDE_M, metadata=ALTITUDE)
     device_profile: str = field(
-        default="up_core",
+        default=DEFAULT_ONBOARD_PROFILE,
         metadata=option(
             "onboard device profile (name or .json) the drone's computer is padded to",
             flag="--onboard-profile",
@@ -155,7 +156,7 @@ class FlightSpec:
         ),
     )
     edge_profile: str = field(
-        default="paper_workstation",
+        default=DEFAULT_EDGE_PROFILE,
         metadata=option(
             "edge device profile (name or .json) the edge's inference is padded to",
             type=EDGE_PROFILE,

@@ -28,13 +28,13 @@ from a3d.scheduler.actions import N_ACTIONS
 from a3d.scheduler.observation import Encoding, encode, observation_bounds
 from sim.traces.trace import BandwidthTrace
 from train.scheduler.drone_sim import DroneSim, SimConfig, WindowResult
-from train.scheduler.policy_config import Reward
+from train.scheduler.policy_config import DEFAULT_EPISODE_S, Reward
 from train.scheduler.prediction_table import PredictionTable
 
 
 @dataclass(frozen=True)
 class EpisodeConfig:
-    episode_s: float = 100.0
+    episode_s: float = DEFAULT_EPISODE_S
     split: str = "train"  # which flights of the table
     zero_cores_prob: float = 0.2  # an allocation that gives this drone nothing
     cores_min: float = 0.5

@@ -28,8 +28,9 @@ from a3d.scheduler.policies import Policy, observes_complexity
 from sim.traces.trace import BandwidthTrace
 from train.scheduler.drone_sim import DroneSim, SimConfig, WindowResult
 from train.scheduler.env import valid_starts
+from train.scheduler.policy_config import DEFAULT_EPISODE_S
 from train.scheduler.prediction_table import PredictionTable
-from train.scheduler.settings import DEFAULT_EPISODE_S, DEFAULT_EVAL_CORES
+from train.scheduler.settings import DEFAULT_EVAL_CORES
 
 ORACLE = "oracle"
 

@@ -27,6 +27,7 @@ from groundstation.state_sync import AllocationPolicy, plan_round
 from sim.traces.trace import BandwidthTrace
 from train.scheduler.drone_sim import DroneSim, SimConfig, WindowResult
 from train.scheduler.env import valid_starts
+from train.scheduler.policy_config import DEFAULT_EPISODE_S
 from train.scheduler.prediction_table import PredictionTable
 
 ALLOCATORS: tuple[str, ...] = tuple(k.value for k in AllocatorKind)
@@ -98,7 +99,7 @@ def fleet_study(
     allocator: str,
     regression: OffloadRegression,
     episodes: int = 3,
-    episode_s: float = 100.0,
+    episode_s: float = DEFAULT_EPISODE_S,
     split: str = "eval",
 ) -> FleetResult:
     """``episodes`` fleet episodes of ``drones`` drones, deterministic, pooled.

@@ -20,6 +20,7 @@ from a3d.scheduler.policies import Policy
 from sim.traces.trace import BandwidthTrace
 from train.scheduler.drone_sim import DroneSim, SimConfig
 from train.scheduler.evaluate import run_episode, scenarios_for_trace
+from train.scheduler.policy_config import DEFAULT_EPISODE_S
 from train.scheduler.prediction_table import PredictionTable
 
 # sqrt(2) steps from 0.25 to 11.3 Mbit/s, the grid of the shipped stand-in CSV
@@ -46,7 +47,7 @@ def offload_ratio_rows(
     traces: Sequence[BandwidthTrace],
     cores: Sequence[float] = (1.0, 2.0, 4.0),
     bandwidths: Sequence[float] = BANDWIDTH_GRID_MBIT_S,
-    episode_s: float = 100.0,
+    episode_s: float = DEFAULT_EPISODE_S,
 ) -> list[dict[str, object]]:
     drone = DroneSim(table, sim)
     rows: list[dict[str, object]] = []

@@ -15,6 +15,9 @@ from a3d.scheduler.observation import Encoding
 
 Reward = Literal["qon", "latency"]
 
+# One episode: the flight a policy is trained and evaluated on, its trace window [s].
+DEFAULT_EPISODE_S = 100.0
+
 Algo = Literal["a2c", "dqn", "oracle"]
 
 

@@ -32,7 +32,7 @@ from a3d.options.types import (
 )
 from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import DEFAULT_EDGE_PROFILE, DEFAULT_ONBOARD_PROFILE, DEFAULT_RTT_S
-from train.scheduler.policy_config import PolicyTrainConfig
+from train.scheduler.policy_config import DEFAULT_EPISODE_S, PolicyTrainConfig
 
 DEFAULT_OUT = Path("artifacts/scheduler")
 EVAL_POLICIES = (
@@ -48,7 +48,6 @@ EVAL_POLICIES = (
 )
 # The paper's allocator never gives one drone more than h = 4 cores.
 DEFAULT_EVAL_CORES = 4.0
-DEFAULT_EPISODE_S = 100.0
 SIM_HARDWARE = "simulated hardware"
 
 
@@ -124,9 +123,10 @@ class SimSettings:
         )
 
 
-def _recipe(help_text: str, kind: Any) -> Any:
-    """An oracle variant's recipe setting; None: PolicyTrainConfig's."""
-    return field(default=None, metadata=option(help_text, type=kind))
+def _recipe(name: str, help_text: str, kind: Any) -> Any:
+    """An oracle variant's recipe setting ``name``; None: PolicyTrainConfig's (shown)."""
+    shown = default_of(PolicyTrainConfig, name)
+    return field(default=None, metadata=option(help_text, type=kind, shown_default=shown))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -154,16 +154,13 @@ class PolicyTrainSettings:
         metadata=option("training seed", type=SEED),
     )
     label_episodes: int | None = _recipe(
-        "oracle variants: labelled episodes before the first fit (default: PolicyTrainConfig's)",
-        COUNT,
+        "label_episodes", "oracle variants: labelled episodes before the first fit", COUNT
     )
     dagger_rounds: int | None = _recipe(
-        "oracle variants: refits on the windows the policy reaches (default: PolicyTrainConfig's)",
-        COUNT_OR_ZERO,
+        "dagger_rounds", "oracle variants: refits on the windows the policy reaches", COUNT_OR_ZERO
     )
     dagger_episodes: int | None = _recipe(
-        "oracle variants: labelled episodes per DAgger round (default: PolicyTrainConfig's)",
-        COUNT,
+        "dagger_episodes", "oracle variants: labelled episodes per DAgger round", COUNT
     )
     workers: int = field(
         default=default_of(PolicyTrainConfig, "workers"),

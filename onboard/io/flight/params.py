@@ -62,14 +62,14 @@ async def read_params(
 
 
 async def check(
-    vehicle: MavsdkVehicle, expected: list[Param], timeout_s: float = 60.0
+    vehicle: MavsdkVehicle, expected: list[Param], timeout_s: float
 ) -> list[Mismatch]:
     ints, floats = await read_params(vehicle, timeout_s)
     return compare(expected, ints, floats)
 
 
 async def apply(
-    vehicle: MavsdkVehicle, expected: list[Param], timeout_s: float = 60.0
+    vehicle: MavsdkVehicle, expected: list[Param], timeout_s: float
 ) -> tuple[list[Mismatch], list[Mismatch]]:
     """Write every differing parameter; returns (what was written, what still differs)."""
     ints, floats = await read_params(vehicle, timeout_s)
