@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -24,9 +24,8 @@ from a3d.nav.preprocess import resize_gray
 from a3d.scheduler.actions import ACTIONS, JPEG_QUALITIES, N_ACTIONS, RESOLUTIONS_PX, Action
 from train.scheduler.prediction_table import PredictionTable
 
-
-class Engine(Protocol):
-    def infer_resized(self, image: np.ndarray) -> Any: ...
+if TYPE_CHECKING:
+    from a3d.nav.engines import NavEngine
 
 
 @dataclass(frozen=True)
@@ -40,7 +39,7 @@ class RecordedFlight:
 
 
 def frame_predictions(
-    engine: Engine, frame: npt.NDArray[np.uint8]
+    engine: NavEngine, frame: npt.NDArray[np.uint8]
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.uint32]]:
     """(steering, collision, JPEG bytes) of one frame for the 12 actions, in action order."""
     steer = np.zeros(N_ACTIONS, np.float32)
@@ -60,7 +59,7 @@ def frame_predictions(
 
 
 def build_table(
-    engine: Engine,
+    engine: NavEngine,
     flights: Iterable[RecordedFlight],
     fps: float,
     meta: dict[str, Any],
