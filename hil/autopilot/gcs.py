@@ -10,13 +10,14 @@ client that is not MAVSDK; run it by hand to watch a mock (or a real vehicle)::
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
+from a3d.options.settings import add_options, build, option
+from a3d.options.types import A3DArgumentParser, Number
 from firmware_params import ParamType
 from hil.autopilot.mavlink import mav
 from hil.autopilot.params import decode_value
@@ -222,13 +223,26 @@ def mode_of(hb: Any) -> Mode | None:
     return mode_from_main_sub(*decode_custom_mode(hb.custom_mode))
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        description="A minimal pymavlink GCS: parameters, then mode changes."
+@dataclass(frozen=True, kw_only=True)
+class GcsArgs:
+    url: str = field(
+        metadata=option("pymavlink connection, e.g. udpin:127.0.0.1:14550", positional=True)
     )
-    ap.add_argument("url", help="pymavlink connection, e.g. udpin:127.0.0.1:14550")
-    ap.add_argument("--watch-s", type=float, default=math.inf, help="watch mode changes this long")
-    ns = ap.parse_args(argv)
+    watch_s: float = field(
+        default=math.inf,
+        metadata=option(
+            "watch mode changes this long", type=Number(lo=0.0, unit="s", allow_inf=True)
+        ),
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = A3DArgumentParser(
+        prog="python -m hil.autopilot.gcs",
+        description="A minimal pymavlink GCS: parameters, then mode changes.",
+    )
+    add_options(ap, GcsArgs)
+    ns: GcsArgs = build(GcsArgs, ap.parse_args(argv))
     gcs = PymavlinkGcs(ns.url)
     try:
         hb = gcs.wait_heartbeat()
