@@ -1,6 +1,6 @@
 """``a3d model train``: the recipe (or shards) to a weight set, with the command line's
 overrides of the recipe (:mod:`train.nav.recipe`). The options are the fields of
-:class:`~train.nav.train_settings.TrainSettings`; the training is
+:class:`~train.nav.train_settings.NavTrainSettings`; the training is
 :func:`train.nav.commands.train`.
 """
 
@@ -10,7 +10,7 @@ import argparse
 from typing import Any
 
 from a3d.options.settings import add_config_options, add_options, build
-from train.nav.train_settings import TrainSettings
+from train.nav.train_settings import NavTrainSettings
 
 
 def register_train(msub: argparse._SubParsersAction[Any]) -> None:
@@ -26,7 +26,7 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         "(train/nav/weights/v2, or --from-weights). Checkpoints after every epoch, "
         "--resume goes on after an interruption.",
     )
-    add_options(tr, TrainSettings)
+    add_options(tr, NavTrainSettings)
     add_config_options(tr, example="epochs = 30")
     tr.set_defaults(func=_train)
 
@@ -34,5 +34,5 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
 def _train(ns: argparse.Namespace) -> int:
     from train.nav.commands import train
 
-    train(build(TrainSettings, ns))
+    train(build(NavTrainSettings, ns))
     return 0

@@ -171,18 +171,18 @@ def test_a_study_config_file_and_the_flight_defaults(tmp_path: Path) -> None:
 
 def test_a_model_train_config_overrides_the_recipe(tmp_path: Path) -> None:
     from train.nav.recipe import PRESETS
-    from train.nav.train_settings import TrainSettings
+    from train.nav.train_settings import NavTrainSettings
 
     cfg = tmp_path / "recipe.toml"
     cfg.write_text('preset = "short"\nepochs = 3\nlabel_near_m = 5.0\nresume = true\n')
-    s = build(TrainSettings, _ns("model", "train", "--config", str(cfg), "--epochs", "2"))
+    s = build(NavTrainSettings, _ns("model", "train", "--config", str(cfg), "--epochs", "2"))
     assert (s.preset, s.epochs, s.resume, s.training_seed) == ("short", 2, True, 0)
     recipe = s.recipe()
     assert recipe.first.epochs == 2 and recipe.labels.lookahead_m == 5.0
     assert recipe.finetune == PRESETS["short"].finetune  # --epochs is round 0's
     cfg.write_text("teacher_weight = 0.5\n")
     with pytest.raises(ConfigError, match="needs at least one --teacher"):
-        build(TrainSettings, _ns("model", "train", "--config", str(cfg))).recipe()
+        build(NavTrainSettings, _ns("model", "train", "--config", str(cfg))).recipe()
 
 
 def test_a_scheduler_config_sets_the_command_and_its_simulated_hardware(tmp_path: Path) -> None:

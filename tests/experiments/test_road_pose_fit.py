@@ -11,7 +11,7 @@ import pytest
 from sim.world.generator import training_routes
 from tests.script_module import load_script
 from train.nav.checkpoint import save_checkpoint
-from train.nav.loop import TrainConfig, TrainState, train
+from train.nav.loop import NavTrainConfig, TrainState, train
 from train.nav.recipe import RenderedFrames
 
 
@@ -21,7 +21,7 @@ def _script():  # type: ignore[no-untyped-def]
 
 def _round(tmp_path: Path, road_pose_weight: float) -> Path:
     """A few steps on rendered frames, checkpointed as a recipe round is."""
-    cfg = TrainConfig(epochs=1, steps_per_epoch=3, batch_size=8, pool_size=16, pool_refresh=2,
+    cfg = NavTrainConfig(epochs=1, steps_per_epoch=3, batch_size=8, pool_size=16, pool_refresh=2,
                       resolutions_px=(112,), resolution_weights=(1.0,), threads=1,
                       road_pose_weight=road_pose_weight)  # fmt: skip
     out = tmp_path / f"round-w{road_pose_weight:g}"

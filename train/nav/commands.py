@@ -29,7 +29,7 @@ from train.nav.splits import (
     split_shards,
     warn_if_trained_to_other_labels,
 )
-from train.nav.train_settings import TrainSettings
+from train.nav.train_settings import NavTrainSettings
 
 
 def info(s: InfoSettings) -> None:
@@ -163,7 +163,7 @@ def flight_check(s: FlightCheckSettings) -> None:
             print(f"{s_m:7.1f}  {lat:+9.2f}  {lab_v:+6.2f}  {pred:+6.2f}")
 
 
-def train(s: TrainSettings) -> None:
+def train(s: NavTrainSettings) -> None:
     """The recipe on frames rendered as training goes, or round 0's configuration on
     the shards of ``--data``."""
     from train.nav.pipeline import train_and_export
@@ -189,7 +189,7 @@ def train(s: TrainSettings) -> None:
     )
 
 
-def train_rendered(s: TrainSettings) -> dict[str, Any]:
+def train_rendered(s: NavTrainSettings) -> dict[str, Any]:
     """The recipe on frames rendered as training goes; validation frames rendered once."""
     from train.nav.dataset import sample_frames
     from train.nav.recipe import frames_to_dataset, run_recipe

@@ -111,7 +111,7 @@ def hard_mined_bce(logit: Tensor, label: Tensor, k: int, mask: Tensor | None = N
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class NavTrainConfig:
     epochs: int = 16
     steps_per_epoch: int = 225
     batch_size: int = 32
@@ -282,18 +282,18 @@ def _l2_penalty(model: DroNetSPP) -> Tensor:
     return total
 
 
-def _lr(cfg: TrainConfig, step: int, total: int) -> float:
+def _lr(cfg: NavTrainConfig, step: int, total: int) -> float:
     cosine = 0.5 * (1 + math.cos(math.pi * step / total))
     return cfg.lr * (cfg.lr_final_fraction + (1 - cfg.lr_final_fraction) * cosine)
 
 
-def _dronet_epoch(cfg: TrainConfig, step: int, total: int) -> float:
+def _dronet_epoch(cfg: NavTrainConfig, step: int, total: int) -> float:
     e0 = cfg.dronet_epoch_start
     return e0 + (DRONET_EPOCHS - e0) * step / total
 
 
 def train(
-    cfg: TrainConfig,
+    cfg: NavTrainConfig,
     train_data: NavDataset | FrameSource,
     val_data: NavDataset | None = None,
     on_epoch: Callable[[EpochRecord], None] | None = None,

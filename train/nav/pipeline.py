@@ -25,7 +25,7 @@ from train.nav.checkpoint import save_checkpoint, save_road_pose_head
 from train.nav.curves import CURVE_PNG, plot, write_csv
 from train.nav.data import NavDataset, downscale, jpeg_roundtrip, load_shards
 from train.nav.export import export_weight_set
-from train.nav.loop import EpochRecord, StepRecord, TrainConfig, TrainState, train
+from train.nav.loop import EpochRecord, NavTrainConfig, StepRecord, TrainState, train
 from train.nav.metrics import NavMetrics, nav_metrics
 from train.nav.stream import FrameSource
 
@@ -33,7 +33,7 @@ EVAL_QUALITIES: tuple[int, ...] = (0, 95, 60, 10)  # 0 = raw
 
 
 def train_and_export(
-    cfg: TrainConfig,
+    cfg: NavTrainConfig,
     train_data: Sequence[str | Path] | NavDataset | FrameSource,
     val_data: Sequence[str | Path] | NavDataset | None,
     out_dir: str | Path,

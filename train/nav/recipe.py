@@ -19,7 +19,7 @@ weight set and the curve of all rounds are copied to ``out``. ``from_weights`` s
 0: the given weight set (by default the recipe's named ``parent``) is copied in as round 0
 and the DAgger rounds fine-tune it.
 ``teachers`` distil trained weight sets into every round's targets (their mean
-prediction, ``TrainConfig.teacher_weight`` of the way from the labels).
+prediction, ``NavTrainConfig.teacher_weight`` of the way from the labels).
 
 The presets: ``shipped`` is how the shipped weights (v3) were made, one DAgger round
 that fine-tunes model v2 on v2's own sampling (its ``parent``, the weight set kept in
@@ -48,7 +48,7 @@ from train.nav.checkpoint import load_road_pose_head, save_road_pose_head
 from train.nav.curves import CURVE_PNG, STEPS_CSV, plot, read_csv, write_csv
 from train.nav.data import NavDataset
 from train.nav.dataset import SampleConfig, stream_frames
-from train.nav.loop import EpochRecord, TrainConfig, TrainHistory, TrainState
+from train.nav.loop import EpochRecord, NavTrainConfig, TrainHistory, TrainState
 from train.nav.rollouts import (
     VISITED_NAME,
     RolloutPlan,
@@ -64,8 +64,8 @@ TRAIN_SAMPLE = SampleConfig(random_look_frac=0.5, appearance_strength=1.5)
 
 @dataclass(frozen=True)
 class Recipe:
-    first: TrainConfig  # round 0, from scratch
-    finetune: TrainConfig  # each DAgger round, from the previous round's weights
+    first: NavTrainConfig  # round 0, from scratch
+    finetune: NavTrainConfig  # each DAgger round, from the previous round's weights
     rounds: int  # DAgger rounds after round 0
     rollouts: RolloutPlan = field(default_factory=RolloutPlan)
     visited_frac: float = 0.3  # share of a DAgger round's frames at visited poses
@@ -76,7 +76,7 @@ class Recipe:
     # fine-tunes), or None when round 0 trains from scratch.
     parent: Path | None = None
     # Weight sets whose mean prediction every round distils into its targets
-    # (TrainConfig.teacher_weight of the way); none: the labels alone.
+    # (NavTrainConfig.teacher_weight of the way); none: the labels alone.
     teachers: tuple[Path, ...] = ()
     # The geometric labels every round trains to (look-ahead points); the validation
     # frames must use the same ones, while `a3d model eval` scores against the default
@@ -106,7 +106,7 @@ class Recipe:
 
 # Steering: plain MSE on label-balanced batches (strength 0.5); collision: DroNet's hard
 # mining. Resolutions weighted a little towards 224 px (448 px steps cost ~4x more).
-_V3 = TrainConfig(
+_V3 = NavTrainConfig(
     epochs=20,
     steps_per_epoch=250,
     label_balance=0.5,
@@ -131,7 +131,7 @@ SHIPPED = Recipe(
     parent=V2_WEIGHTS,
 )
 # Minutes, for tests: a few steps of a few frames, one DAgger round of one short flight.
-_TINY = TrainConfig(
+_TINY = NavTrainConfig(
     epochs=1,
     steps_per_epoch=3,
     batch_size=8,
@@ -206,7 +206,7 @@ def frames_to_dataset(frames: list[Any], where: str) -> NavDataset:
     )
 
 
-def _round_config(recipe: Recipe, k: int, threads: int, seed: int) -> TrainConfig:
+def _round_config(recipe: Recipe, k: int, threads: int, seed: int) -> NavTrainConfig:
     base = recipe.first if k == 0 else recipe.finetune
     return replace(base, threads=threads, seed=seed + k)
 

@@ -1,4 +1,4 @@
-"""The options of ``a3d model train`` as the fields of :class:`TrainSettings` (the
+"""The options of ``a3d model train`` as the fields of :class:`NavTrainSettings` (the
 recipe's own values are the defaults of :mod:`train.nav.recipe`; a field left at None
 keeps the recipe's), and the recipe they make.
 
@@ -33,7 +33,7 @@ from train.nav.settings import (
 )
 
 if TYPE_CHECKING:
-    from train.nav.loop import TrainConfig
+    from train.nav.loop import NavTrainConfig
     from train.nav.recipe import Recipe
 
 PRESET_NAMES = ("shipped", "scratch", "short")
@@ -45,7 +45,7 @@ def _recipe_s(help_text: str, kind: Any) -> Any:
 
 
 @dataclass(frozen=True, kw_only=True)
-class TrainSettings:
+class NavTrainSettings:
     data: Path | None = field(
         default=None,
         metadata=option(
@@ -182,7 +182,7 @@ class TrainSettings:
         if self.data is None:
             self.recipe().check_start(self.from_weights)
 
-    def train_config(self) -> TrainConfig:
+    def train_config(self) -> NavTrainConfig:
         """Round 0's training configuration of the chosen recipe, with the overrides."""
         from train.nav.recipe import PRESETS
 

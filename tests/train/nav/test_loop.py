@@ -14,7 +14,7 @@ import torch
 from a3d.errors import ConfigError, InputError
 from train.nav.data import AugmentConfig, NavDataset, jpeg_roundtrip, load_shards, make_batch
 from train.nav.loop import (
-    TrainConfig,
+    NavTrainConfig,
     distilled_targets,
     dronet_beta,
     dronet_k,
@@ -166,7 +166,7 @@ def test_batches_downscale_and_compress_as_at_run_time() -> None:
 
 def test_training_is_seeded_and_learns_a_visible_rule() -> None:
     d = synthetic(64)
-    cfg = TrainConfig(
+    cfg = NavTrainConfig(
         epochs=2,
         steps_per_epoch=20,
         batch_size=16,
@@ -188,9 +188,9 @@ def test_training_is_seeded_and_learns_a_visible_rule() -> None:
     assert h1.steps[0].k_mse == 16 and h1.steps[-1].k_mse < 16
 
 
-def tiny(**changes: Any) -> TrainConfig:
+def tiny(**changes: Any) -> NavTrainConfig:
     """A few steps of batch 8 at 112 px on one thread."""
-    base = TrainConfig(batch_size=8, resolutions_px=(112,), resolution_weights=(1.0,), threads=1)
+    base = NavTrainConfig(batch_size=8, resolutions_px=(112,), resolution_weights=(1.0,), threads=1)
     return replace(base, **changes)
 
 
