@@ -61,9 +61,7 @@ async def read_params(
     return ints, floats
 
 
-async def check(
-    vehicle: MavsdkVehicle, expected: list[Param], timeout_s: float
-) -> list[Mismatch]:
+async def check(vehicle: MavsdkVehicle, expected: list[Param], timeout_s: float) -> list[Mismatch]:
     ints, floats = await read_params(vehicle, timeout_s)
     return compare(expected, ints, floats)
 
