@@ -31,6 +31,7 @@ from a3d.scheduler.latency import DEFAULT_EDGE_PROFILE
 from a3d.scheduler.policies import POLICY_NAMES
 from a3d.timing import TAU_S
 from onboard.core.camera_faults import CAMERA_TIMEOUT_S
+from onboard.core.command_law import COMMAND_LAWS, PURSUIT
 
 # The vehicle's numbers, shared with ``a3d hil run`` (sim.flight.spec).
 #: Take-off and cruise altitude: the flight controller's bring-up bound (1..120 m).
@@ -46,7 +47,18 @@ DEFAULT_V_MAX_M_S, DEFAULT_ALTITUDE_M, DEFAULT_YAW_GAIN_PER_S = 3.0, 2.5, 1.0
 V_MAX = option("v_max [m/s]: v = v_max (1 - p)", flag="--v-max", type=SPEED_M_S, group=VEHICLE)
 ALTITUDE = option("flight altitude [m]", flag="--altitude", type=ALTITUDE_M, group=VEHICLE)
 YAW_GAIN = option(
-    "yaw rate per radian of steering [1/s]", flag="--yaw-gain", type=YAW_GAIN_PER_S, group=VEHICLE
+    "dronet law: yaw rate per radian of steering [1/s]",
+    flag="--yaw-gain",
+    type=YAW_GAIN_PER_S,
+    group=VEHICLE,
+)
+DEFAULT_COMMAND_LAW = PURSUIT
+COMMAND_LAW = option(
+    "steering to yaw rate: pursuit (a curvature from the steering and its look-ahead, "
+    "yaw rate = curvature x the forward speed commanded: the same path at any speed) or "
+    "dronet (the paper's yaw rate = yaw gain x steering)",
+    choices=COMMAND_LAWS,
+    group=VEHICLE,
 )
 
 
@@ -148,6 +160,7 @@ class OnboardConfig:
     v_max_m_s: float = field(default=DEFAULT_V_MAX_M_S, metadata=V_MAX)
     altitude_m: float = field(default=DEFAULT_ALTITUDE_M, metadata=ALTITUDE)
     yaw_gain_per_s: float = field(default=DEFAULT_YAW_GAIN_PER_S, metadata=YAW_GAIN)
+    command_law: str = field(default=DEFAULT_COMMAND_LAW, metadata=COMMAND_LAW)
     # The onboard profile to pad local inference to.
     device_profile: str | None = field(
         default=None,

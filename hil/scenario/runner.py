@@ -293,6 +293,7 @@ class HilFlight:
                 policy=s.policy,
                 v_max=s.v_max_m_s,
                 yaw_gain=s.yaw_gain_per_s,
+                command_law=s.command_law,
                 altitude=s.altitude_m,
                 device_profile=s.device_profile,
                 edge_profile=s.edge_profile,

@@ -1,4 +1,4 @@
-"""From a navigation decision to a body-velocity setpoint: DroNet's control law, pure.
+"""From a navigation decision to a body-velocity setpoint: the command law, pure.
 
 A decision carries a steering angle ``theta`` (rad, right positive) and a collision
 probability ``p``. As DroNet does, the forward speed is ``v = v_max (1 - p)`` and both
@@ -7,9 +7,33 @@ outputs are low-pass filtered per decision::
     v_k     = (1 - alpha) v_{k-1}     + alpha v_max (1 - p_k)        alpha = 0.3
     theta_k = (1 - beta)  theta_{k-1} + beta  theta_k(measured)      beta  = 0.5
 
-and the yaw rate is ``gain * theta_k``, clipped to ``yaw_rate_max``. A small altitude hold
-(``down = k (altitude - target)``, clipped) keeps the flight level, since a zero vertical
-velocity setpoint lets the altitude drift.
+Two laws turn the filtered outputs into a yaw rate (``CommandLawConfig.law``):
+
+* ``pursuit`` (the default): pursuit of the look-ahead point the steering encodes. The
+  steering label is a blend of the bearings to centreline points ``L_near`` and
+  ``L_far`` down the road (``sim.world.labels``); on an arc of radius R each bearing is
+  half the angle its point subtends, ``s / 2R``, so the blend is ``theta = L / 2R`` with
+  ``L = (1 - w) L_near + w L_far`` (12 m: the label's ``lookahead_m``). The curvature the
+  steering asks for is ``kappa = gain * 2 theta / L``, and the yaw rate is
+  ``kappa * v``, v the forward speed the law commands (after the filter, the collision
+  slow-down and the limits): the path's radius follows the perceived road at any
+  speed, and a drone slowed by a collision probability turns on the same arc, slower.
+  ``gain`` > 1 steers more than the bare geometry (see ``pursuit_gain``).
+* ``dronet``: the paper's, ``yaw_rate = yaw_gain * theta_k`` whatever the speed (the same
+  steering gives half the turn radius at half the speed).
+
+Limits (the shipped PX4 parameters, ``firmware_params/px4_vision_a3d.params``): the
+yaw rate never exceeds ``yaw_rate_max_rad_s`` (60 deg/s, below ``MC_YAWRATE_MAX``). The
+pursuit law also keeps the forward speed at ``forward_speed_max_m_s`` (5 m/s,
+``MPC_XY_VEL_MAX``, which PX4 would clip it to anyway, so the yaw rate is computed from
+the speed the drone really flies), and where ``kappa * v`` would exceed the yaw-rate
+limit it slows down to ``yaw_rate_max / kappa`` rather than clip the yaw rate: the
+drone keeps the curvature and takes the bend slower instead of running wide. DroNet's
+law clips the yaw rate and sends ``v`` up to ``v_max`` unchanged, as it always did (a
+PX4 with the shipped parameters clips it to 5 m/s, the virtual drone does not).
+
+A small altitude hold (``down = k (altitude - target)``, clipped) keeps the flight level,
+since a zero vertical velocity setpoint lets the altitude drift.
 
 Everything here takes time as an argument. :meth:`CommandLaw.setpoint` is what the
 setpoint keeper sends at ``now_ns``; when the newest decision is older than
@@ -25,13 +49,30 @@ from dataclasses import dataclass
 
 from a3d.errors import ConfigError
 
+PURSUIT, DRONET = "pursuit", "dronet"
+COMMAND_LAWS: tuple[str, ...] = (PURSUIT, DRONET)
+# What a flight log without a ``command_law`` key flew (every log before the key existed).
+LEGACY_COMMAND_LAW = DRONET
+# The steering label's look-ahead: (1 - w) L_near + w L_far of sim.world.labels.LabelConfig
+# (8 and 16 m, w = 0.5); a test keeps the two equal.
+LABEL_LOOKAHEAD_M = 12.0
+# The shipped parameter file's MPC_XY_VEL_MAX and MC_YAWRATE_MAX (a test reads the file).
+PX4_XY_VEL_MAX_M_S = 5.0
+PX4_YAWRATE_MAX_RAD_S = math.radians(200.0)
+
 
 @dataclass(frozen=True)
 class CommandLawConfig:
-    v_max_m_s: float = 3.0  # the paper's prototype speed; <= MPC_XY_VEL_MAX
+    law: str = PURSUIT  # pursuit | dronet (module docstring)
+    v_max_m_s: float = 3.0  # the paper's prototype speed
     alpha_velocity: float = 0.3  # DroNet's low-pass on the forward speed
     beta_yaw: float = 0.5  # DroNet's low-pass on the steering angle
-    yaw_gain_per_s: float = 1.0  # yaw rate per radian of steering
+    yaw_gain_per_s: float = 1.0  # dronet: yaw rate per radian of steering
+    # pursuit: the distance the steering's bearing is to (the label's look-ahead), and
+    # the steering gain over the bare geometry (kappa = gain * 2 theta / lookahead).
+    lookahead_m: float = LABEL_LOOKAHEAD_M
+    pursuit_gain: float = 1.0
+    forward_speed_max_m_s: float = PX4_XY_VEL_MAX_M_S  # pursuit: <= MPC_XY_VEL_MAX
     yaw_rate_max_rad_s: float = math.radians(60.0)  # <= MC_YAWRATE_MAX
     # Newest decision older (since it was ready) than this: hover. The slowest onboard
     # pipeline of the paper (448 px on a Jetson Nano) takes ~0.7 s a decision.
@@ -41,12 +82,17 @@ class CommandLawConfig:
     vertical_speed_max_m_s: float = 1.0  # <= MPC_Z_VEL_MAX_DN
 
     def __post_init__(self) -> None:
+        if self.law not in COMMAND_LAWS:
+            raise ConfigError(f"command law: {self.law!r} is not one of {', '.join(COMMAND_LAWS)}")
         checks = {
             "v_max_m_s": 0.0 <= self.v_max_m_s <= 20.0,
             "alpha_velocity": 0.0 < self.alpha_velocity <= 1.0,
             "beta_yaw": 0.0 < self.beta_yaw <= 1.0,
             "yaw_gain_per_s": 0.0 <= self.yaw_gain_per_s <= 20.0,
-            "yaw_rate_max_rad_s": 0.0 <= self.yaw_rate_max_rad_s <= math.radians(360.0),
+            "lookahead_m": 0.5 <= self.lookahead_m <= 100.0,
+            "pursuit_gain": 0.0 < self.pursuit_gain <= 10.0,
+            "forward_speed_max_m_s": 0.0 < self.forward_speed_max_m_s <= 20.0,
+            "yaw_rate_max_rad_s": 0.0 <= self.yaw_rate_max_rad_s <= PX4_YAWRATE_MAX_RAD_S,
             "decision_timeout_s": 0.0 < self.decision_timeout_s <= 60.0,
             "max_capture_age_s": 0.0 < self.max_capture_age_s <= 60.0,
             "altitude_gain_per_s": 0.0 <= self.altitude_gain_per_s <= 10.0,
@@ -151,11 +197,26 @@ class CommandLaw:
             self.reset()
             return BodySetpoint(0.0, 0.0, down, 0.0, True, 0)
         assert self._newest is not None
-        yaw_rate = _clip(
-            c.yaw_gain_per_s * self._theta, -c.yaw_rate_max_rad_s, c.yaw_rate_max_rad_s
-        )
-        forward = _clip(self._v, 0.0, c.v_max_m_s)
+        forward, yaw_rate = self._turn()
         return BodySetpoint(forward, 0.0, down, yaw_rate, False, self._newest.capture_time_ns)
+
+    def _turn(self) -> tuple[float, float]:
+        """(forward speed, yaw rate) of the filtered outputs under the configured law."""
+        c = self.cfg
+        rmax = c.yaw_rate_max_rad_s
+        if c.law == DRONET:
+            yaw_rate = _clip(c.yaw_gain_per_s * self._theta, -rmax, rmax)
+            return _clip(self._v, 0.0, c.v_max_m_s), yaw_rate
+        kappa = self.curvature_per_m()
+        forward = _clip(self._v, 0.0, min(c.v_max_m_s, c.forward_speed_max_m_s))
+        if abs(kappa) * forward > rmax:  # keep the curvature: slower, not wider
+            return rmax / abs(kappa), math.copysign(rmax, kappa)
+        return forward, kappa * forward
+
+    def curvature_per_m(self) -> float:
+        """The path curvature the filtered steering asks for (1/m, right positive) under
+        the pursuit law (what a setpoint flies: ``yaw_rate / forward``)."""
+        return self.cfg.pursuit_gain * 2.0 * self._theta / self.cfg.lookahead_m
 
 
 def from_nav_decision(msg: object) -> Decision:

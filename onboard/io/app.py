@@ -156,6 +156,7 @@ class OnboardApp:
             "camera": cfg.camera,
             "v_max_m_s": str(cfg.v_max_m_s),
             # the command law's settings, so replay can run the same law
+            "command_law": cfg.command_law,
             "yaw_gain_per_s": str(cfg.yaw_gain_per_s),
             "altitude_m": str(cfg.altitude_m),
             "device_profile": cfg.device_profile or "",
@@ -204,7 +205,9 @@ class OnboardApp:
             self._spawn(self._record(topic_name, endpoint), f"record {topic_name}")
         self.camera = open_camera(cfg.camera)
         await self.camera.start()
-        law = CommandLawConfig(v_max_m_s=cfg.v_max_m_s, yaw_gain_per_s=cfg.yaw_gain_per_s)
+        law = CommandLawConfig(
+            law=cfg.command_law, v_max_m_s=cfg.v_max_m_s, yaw_gain_per_s=cfg.yaw_gain_per_s
+        )
         self.fc = FlightController(FlightConfig(law=law, stall_action=cfg.on_exit))  # type: ignore[arg-type]
         self.fc.on_setpoint.append(self._on_setpoint)
         self.fc.on_mode_change.append(self._on_mode_change)

@@ -29,7 +29,9 @@ from a3d.scheduler.policies import POLICY_NAMES
 from groundstation.defaults import ALLOCATOR_NAMES
 from onboard.config import (
     ALTITUDE,
+    COMMAND_LAW,
     DEFAULT_ALTITUDE_M,
+    DEFAULT_COMMAND_LAW,
     DEFAULT_V_MAX_M_S,
     DEFAULT_YAW_GAIN_PER_S,
     LINK_DELAY_MS,
@@ -142,6 +144,7 @@ class FlightSpec:
     )
     v_max_m_s: float = field(default=DEFAULT_V_MAX_M_S, metadata=V_MAX)
     yaw_gain_per_s: float = field(default=DEFAULT_YAW_GAIN_PER_S, metadata=YAW_GAIN)
+    command_law: str = field(default=DEFAULT_COMMAND_LAW, metadata=COMMAND_LAW)
     altitude_m: float = field(default=DEFAULT_ALTITUDE_M, metadata=ALTITUDE)
     device_profile: str = field(
         default="up_core",
@@ -379,6 +382,7 @@ class FlightSummary:
     spec: dict[str, Any] = field(default_factory=dict)
     # non-zero: a part crashed or a drone's flight ended on a fault (`a3d hil run`'s exit)
     exit_code: int = 0
+    command_law: str = ""  # the command law every drone flew (pursuit | dronet)
 
     @staticmethod
     def of(spec: FlightSpec, drones: list[DroneSummary]) -> FlightSummary:
@@ -407,6 +411,7 @@ class FlightSummary:
             drones=drones if len(drones) > 1 else [],
             spec={k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(spec).items()},
             exit_code=1 if any(d.exit_code for d in drones) else 0,
+            command_law=spec.command_law,
         )
 
     def to_json(self) -> str:
@@ -423,8 +428,8 @@ class FlightSummary:
 
     def text(self) -> str:
         lines = [
-            f"route {self.route}, policy {self.policy}, clock {self.clock}: "
-            + ("completed" if self.completed else "did not complete"),
+            f"route {self.route}, policy {self.policy}, {self.command_law} law, "
+            f"clock {self.clock}: " + ("completed" if self.completed else "did not complete"),
             f"  distance {self.distance_m:.1f} m in {self.duration_s:.1f} s, "
             f"{self.decisions} decisions, QoN {self.qon:.3f}",
             f"  end-to-end latency p50 {self.latency_ms_p50:.0f} ms, p95 "

@@ -192,7 +192,11 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
     renderer, appearance, model = ground_truth_world(route, spec, engine)
     t_wall = time.monotonic()
     flight = FlightConfig(
-        law=CommandLawConfig(v_max_m_s=spec.v_max_m_s, yaw_gain_per_s=spec.yaw_gain_per_s),
+        law=CommandLawConfig(
+            law=spec.command_law,
+            v_max_m_s=spec.v_max_m_s,
+            yaw_gain_per_s=spec.yaw_gain_per_s,
+        ),
         stall_action="land",  # the onboard app's --on-exit default
     )
     for i in range(spec.drones):
@@ -212,6 +216,7 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
                 "clock": "virtual",
                 "trace": trace_spec,
                 "v_max_m_s": str(spec.v_max_m_s),
+                "command_law": spec.command_law,
                 "yaw_gain_per_s": str(spec.yaw_gain_per_s),
                 "altitude_m": str(spec.altitude_m),
                 "seed": str(spec.seed),

@@ -44,6 +44,21 @@ def test_a_toml_config_under_the_command_line(tmp_path: Path) -> None:
     assert again.traces == ("const:1",)  # a list on the command line replaces the file's
 
 
+def test_the_command_law_from_a_config_and_the_command_line(tmp_path: Path) -> None:
+    cfg = tmp_path / "law.toml"
+    cfg.write_text('command_law = "dronet"\nyaw_gain = 0.8\n')
+    spec = build(FlightSpec, _ns("hil", "run", "--config", str(cfg)))
+    assert (spec.command_law, spec.yaw_gain_per_s) == ("dronet", 0.8)
+    assert build(FlightSpec, _ns("hil", "run")).command_law == "pursuit"  # the default
+    onboard = build(OnboardConfig, _ns("onboard", "fly", "--config", str(cfg)))
+    assert onboard.command_law == "dronet"
+    flown = build(OnboardConfig, _ns("onboard", "fly", "--command-law", "pursuit"))
+    assert flown.command_law == "pursuit"
+    cfg.write_text('command_law = "carrot"\n')
+    with pytest.raises(ConfigError, match="command_law"):
+        build(FlightSpec, _ns("hil", "run", "--config", str(cfg)))
+
+
 def _summary(spec: FlightSpec, tmp: Path) -> Path:
     d = DroneSummary("d0", spec.route, spec.policy, spec.traces[0], True, "ok", "end", 1.0,
                      2.0, 3, 0.9, 1.0, 2.0, 0.5, 0, str(tmp / "x.mcap"))  # fmt: skip

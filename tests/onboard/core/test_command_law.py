@@ -12,7 +12,13 @@ from hypothesis import strategies as st
 
 from a3d import msgs
 from a3d.errors import ConfigError
-from onboard.core.command_law import CommandLaw, CommandLawConfig, Decision, from_nav_decision
+from onboard.core.command_law import (
+    DRONET,
+    CommandLaw,
+    CommandLawConfig,
+    Decision,
+    from_nav_decision,
+)
 from onboard.io.flight.controller import FlightConfig
 from onboard.io.flight.stall_guard import LoopStallGuard
 
@@ -34,8 +40,8 @@ def test_speed_is_v_max_one_minus_p_low_passed_as_dronet() -> None:
     assert law.setpoint(round(4.9 * S)).forward_m_s == pytest.approx(3.0 * 0.8, rel=1e-3)
 
 
-def test_yaw_rate_is_gain_times_filtered_steering_and_clipped() -> None:
-    cfg = CommandLawConfig(yaw_gain_per_s=1.0, yaw_rate_max_rad_s=1.0)
+def test_dronet_yaw_rate_is_gain_times_filtered_steering_and_clipped() -> None:
+    cfg = CommandLawConfig(law=DRONET, yaw_gain_per_s=1.0, yaw_rate_max_rad_s=1.0)
     law = CommandLaw(cfg)
     law.update(dec(1.0, steering=0.4), S)
     assert law.setpoint(S).yaw_rate_rad_s == pytest.approx(0.5 * 0.4)  # beta 0.5
@@ -88,8 +94,11 @@ def test_altitude_hold() -> None:
     st.lists(st.tuples(st.floats(-10, 10), st.floats(-2, 3)), min_size=1, max_size=50),
     st.floats(0.1, 10.0),
 )
-def test_setpoints_stay_within_limits(seq: list[tuple[float, float]], v_max: float) -> None:
-    cfg = CommandLawConfig(v_max_m_s=v_max)
+@pytest.mark.parametrize("name", ["pursuit", "dronet"])
+def test_setpoints_stay_within_limits(
+    name: str, seq: list[tuple[float, float]], v_max: float
+) -> None:
+    cfg = CommandLawConfig(law=name, v_max_m_s=v_max)
     law = CommandLaw(cfg)
     for i, (steer, p) in enumerate(seq):
         t = (i + 1) * S // 10
@@ -106,6 +115,10 @@ def test_from_nav_decision_and_config_checks() -> None:
     assert from_nav_decision(m) == Decision(0.2, 0.1, 5, 9)
     with pytest.raises(ConfigError, match="alpha_velocity"):
         CommandLawConfig(alpha_velocity=0.0)
+    with pytest.raises(ConfigError, match="'carrot' is not one of pursuit, dronet"):
+        CommandLawConfig(law="carrot")
+    with pytest.raises(ConfigError, match="yaw_rate_max_rad_s"):  # above MC_YAWRATE_MAX
+        CommandLawConfig(yaw_rate_max_rad_s=math.radians(250.0))
     with pytest.raises(ConfigError, match="setpoint_rate_hz"):
         FlightConfig(setpoint_rate_hz=10.0)
     with pytest.raises(ConfigError, match="stall_action"):
