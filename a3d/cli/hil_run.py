@@ -9,6 +9,7 @@ from a3d.engine_kinds import ENGINE_KINDS
 from a3d.options.settings import add_config_options, add_options, build
 from a3d.options.types import NON_NEGATIVE, input_file
 from onboard.config import SPEED_M_S, YAW_GAIN_PER_S
+from onboard.core.command_law import COMMAND_LAWS
 
 
 def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
@@ -67,6 +68,13 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
         default=None,
         help="replay the command law with this yaw gain [1/s] instead of the flight's",
     )
+    r.add_argument(
+        "--command-law",
+        choices=COMMAND_LAWS,
+        default=None,
+        help="replay the setpoints with this command law instead of the one the log names "
+        "(a log without one flew dronet)",
+    )
     r.add_argument("--json", action="store_true", help="print the report as JSON")
     r.set_defaults(func=_cmd_replay)
 
@@ -100,7 +108,7 @@ def _cmd_replay(ns: argparse.Namespace) -> int:
             law["v_max_m_s"] = ns.v_max
         if ns.yaw_gain is not None:
             law["yaw_gain_per_s"] = ns.yaw_gain
-        report = replay(ns.log, engine, ns.steering_tol, ns.collision_tol, **law)
+        report = replay(ns.log, engine, ns.steering_tol, ns.collision_tol, ns.command_law, **law)
     if ns.json:
         print(json.dumps({**dataclasses.asdict(report), "ok": report.ok}, indent=2))
     else:

@@ -56,6 +56,7 @@ class ReplayReport:
     setpoint_max_diff: float = 0.0
     setpoint_mismatches: list[str] = field(default_factory=list)
     lossy_frames: bool = False
+    command_law: str = ""  # the law the setpoints were replayed with
 
     @property
     def ok(self) -> bool:
@@ -77,7 +78,7 @@ class ReplayReport:
             f"  scheduler: {self.windows} windows re-run, "
             f"{len(self.action_mismatches)} differ, max relative state difference "
             f"{self.state_max_diff:.2e}",
-            f"  control: {self.setpoints} setpoints re-run, "
+            f"  control ({self.command_law} law): {self.setpoints} setpoints re-run, "
             f"{len(self.setpoint_mismatches)} differ, max |d| {self.setpoint_max_diff:.2e}",
         ]
         if self.lossy_frames:
@@ -100,10 +101,12 @@ def replay(
     engine: NavEngine,
     steering_tol_rad: float | None = None,
     collision_tol: float | None = None,
+    command_law: str | None = None,
     **law_override: float,
 ) -> ReplayReport:
-    """Replay a flight log; ``law_override`` (``v_max_m_s``, ``yaw_gain_per_s``,
-    ``altitude_m``) replaces what the log's metadata says the law flew with."""
+    """Replay a flight log; ``command_law`` and ``law_override`` (``v_max_m_s``,
+    ``yaw_gain_per_s``, ``altitude_m``) replace what the log's metadata says the law
+    flew with."""
     reader = FlightLogReader(log_path)
     report = ReplayReport(str(log_path))
     frames = {r.time_ns: r.msg for r in reader.messages("/camera/image")}
@@ -156,7 +159,8 @@ def replay(
     )
     report.windows, report.action_mismatches = sched.windows, sched.mismatches
     report.dynamics_max_diff, report.state_max_diff = sched.dynamics_max_diff, sched.state_max_diff
-    law, altitude = law_from_metadata(reader.flight_metadata(), **law_override)
+    law, altitude = law_from_metadata(reader.flight_metadata(), command_law, **law_override)
+    report.command_law = law.law
     control = replay_control(
         decisions, _msgs(reader, "/control/setpoint", msgs.VelocitySetpoint), law, altitude
     )

@@ -1,12 +1,13 @@
 """Replay of the flight controller: the logged decisions through the offboard supervisor
-(DroneNet's command law, the stale-decision hover), compared with the logged setpoints.
+(the command law the log names, the stale-decision hover), compared with the logged setpoints.
 
 Inputs from the log, in time order: every ``/nav/decision`` (submitted when it was
 ready, as the app submits it) and, at each ``/control/setpoint``, the altitude the law
 held with (``altitude_m``). Output: the setpoint the supervisor gives at that moment, field
 by field against the logged one. The law's settings come from the log's metadata
-(``v_max_m_s``, ``yaw_gain_per_s``, ``altitude_m``) unless the caller overrides them, so a
-changed command law shows as setpoints that differ.
+(``command_law``, ``v_max_m_s``, ``yaw_gain_per_s``, ``altitude_m``; a log from before the
+``command_law`` key flew DroNet's law) unless the caller overrides them, so a changed
+command law shows as setpoints that differ.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ import math
 from dataclasses import dataclass, field
 
 from a3d import msgs
-from onboard.core.command_law import CommandLawConfig, Decision
+from a3d.errors import ConfigError
+from onboard.core.command_law import COMMAND_LAWS, LEGACY_COMMAND_LAW, CommandLawConfig, Decision
 from onboard.core.flight_config import FlightConfig
 from onboard.core.supervisor import OffboardSupervisor
 
@@ -33,8 +35,12 @@ class ControlReplay:
     mismatches: list[str] = field(default_factory=list)
 
 
-def law_from_metadata(meta: dict[str, str], **override: float) -> tuple[CommandLawConfig, float]:
-    """The command law a flight flew with (and its target altitude), from its metadata."""
+def law_from_metadata(
+    meta: dict[str, str], law: str | None = None, **override: float
+) -> tuple[CommandLawConfig, float]:
+    """The command law a flight flew with (and its target altitude), from its metadata:
+    the law the log names (``command_law``; a log from before the key is DroNet's), or
+    ``law`` instead."""
 
     def num(key: str, default: float) -> float:
         if key in override:
@@ -44,10 +50,16 @@ def law_from_metadata(meta: dict[str, str], **override: float) -> tuple[CommandL
         except ValueError:
             return default
 
-    law = CommandLawConfig(
-        v_max_m_s=num("v_max_m_s", 3.0), yaw_gain_per_s=num("yaw_gain_per_s", 1.0)
+    name = law or meta.get("command_law") or LEGACY_COMMAND_LAW
+    if name not in COMMAND_LAWS:
+        raise ConfigError(
+            f"the log names command law {name!r}, which this a3d does not know "
+            f"({', '.join(COMMAND_LAWS)}): replay it with --command-law"
+        )
+    cfg = CommandLawConfig(
+        law=name, v_max_m_s=num("v_max_m_s", 3.0), yaw_gain_per_s=num("yaw_gain_per_s", 1.0)
     )
-    return law, num("altitude_m", 2.5)
+    return cfg, num("altitude_m", 2.5)
 
 
 def replay_control(

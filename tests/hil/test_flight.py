@@ -110,6 +110,7 @@ def test_local_flight(route_file: Path, tmp_path: Path) -> None:
     assert _setpoint_gaps_s(log).max() < MAX_SETPOINT_GAP_S
     assert log.count("/analysis/truth") == len(ds) and log.count("/analysis/qon") >= 1
     assert log.flight_metadata()["outcome"] == "finished"
+    assert log.flight_metadata()["command_law"] == "pursuit"  # the default, in the log
     assert float(log.metadata["a3d.onboard"]["framework_overhead_ms_p95"]) < 50
 
     # the regression test of the decision core: replay reproduces every decision, every
@@ -121,8 +122,9 @@ def test_local_flight(route_file: Path, tmp_path: Path) -> None:
     assert report["setpoints"] == log.count("/control/setpoint")
     assert report["setpoint_max_diff"] < 1e-6
     # ... and fails loudly on a changed command law
-    res = _replay(s.log_path, "--yaw-gain", "1.3")
+    res = _replay(s.log_path, "--command-law", "dronet")
     assert res.returncode == 1 and json.loads(res.stdout)["setpoint_max_diff"] > 1e-3
+    assert json.loads(res.stdout)["command_law"] == "dronet"
 
     # Foxglove finds the poses, the scene and the image with its own schemas alone
     res = subprocess.run(
