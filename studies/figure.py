@@ -58,10 +58,13 @@ def study_figure(
     fig, axes = plt.subplots(1, panels, figsize=(4.2 * panels, 3.4))
     ax_d, ax_q = axes[0], axes[1]
     lines: dict[tuple[str, str, str], list[CellSummary]] = {}
+    multi_law = len({c.command_law for c in cells}) > 1
     for c in cells:
-        lines.setdefault((c.route, c.policy, c.x_name.partition("@")[2]), []).append(c)
+        # with several command laws a line is a policy under one law
+        policy = f"{c.policy} ({c.command_law})" if multi_law else c.policy
+        lines.setdefault((c.route, policy, c.x_name.partition("@")[2]), []).append(c)
     multi_route = len({c.route for c in cells}) > 1
-    multi_policy = len({c.policy for c in cells}) > 1
+    multi_policy = len({p for (_, p, _) in lines}) > 1
     if study == "policies":
         labels = [f"{route_label(r)}\n{p}" if multi_route else p for (r, p, _) in lines]
         flat = [cs[0] for cs in lines.values()]

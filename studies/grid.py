@@ -54,12 +54,15 @@ def spec_from_dict(data: dict[str, Any], log: Path | None = None) -> FlightSpec:
     unknown = sorted(set(data) - names)
     if unknown:
         raise ConfigError(f"a study row's spec has unknown fields {unknown}: a newer a3d wrote it")
+    # a spec written before a field existed flew that field's old value, not its default
+    data = {**KEY_OMITTED_AT, **data}
     return FlightSpec(**{k: tupled(v) for k, v in data.items()}, log=log)
 
 
 # Spec fields added after results directories existed, left out of the key at these
-# values (what every older flight was), so an upgrade does not orphan their rows.
-KEY_OMITTED_AT = {"pilot": "model"}
+# values (what every older flight was), so an upgrade does not orphan their rows. The
+# command law became pursuit by default later: a row without it flew dronet.
+KEY_OMITTED_AT = {"pilot": "model", "command_law": "dronet"}
 
 
 def flight_key(spec: FlightSpec) -> str:
@@ -85,6 +88,10 @@ class Trial:
     def __post_init__(self) -> None:
         object.__setattr__(self, "key", flight_key(self.spec))
 
+    @property
+    def command_law(self) -> str:
+        return self.spec.command_law
+
 
 @dataclass(frozen=True)
 class StudyOptions:
@@ -97,6 +104,7 @@ class StudyOptions:
     traces: tuple[str, ...] = ()  # pooled into each cell (vmax, latency, epsilon, policies)
     allocators: tuple[str, ...] = ()  # multi-drone
     drones: tuple[int, ...] = ()  # multi-drone: N
+    command_laws: tuple[str, ...] = ()  # each cell flown under each (default: base's)
     base: FlightSpec = field(default_factory=lambda: FlightSpec(clock="virtual"))
 
 
@@ -195,11 +203,13 @@ def expand(study: StudyDef, opts: StudyOptions) -> list[Trial]:
     if opts.traces and not study.sweeps_traces:
         raise ConfigError(f"the {study.name} study sets the traces itself: no --traces")
     seeds = range(opts.seeds)
+    laws = _or(opts.command_laws, (base.command_law,))
     out: list[Trial] = []
 
     def add(route: str, label: str, x_name: str, x: float | None, seed: int, **kw: Any) -> None:
-        spec = dataclasses.replace(base, route=route, seed=seed, **kw)
-        out.append(Trial(study.name, route, label, x_name, x, seed, spec))
+        for law in laws:
+            spec = dataclasses.replace(base, route=route, seed=seed, command_law=law, **kw)
+            out.append(Trial(study.name, route, label, x_name, x, seed, spec))
 
     name = study.name
     if name == "latency":

@@ -82,13 +82,14 @@ def report_markdown(
         "Student-t interval; completed is the fraction of flights (of drones, in a "
         "multi-drone cell) that reached the route's end.",
         "",
-        f"| route | policy | {x_name} | n | completed | distance (m) | 95% CI | QoN | "
-        "p50 latency (ms) | offload | failed |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        f"| route | policy | command law | {x_name} | n | completed | distance (m) | 95% CI "
+        "| QoN | p50 latency (ms) | offload | failed |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in cells:
         out.append(
-            f"| {c.route} | {c.policy} | {_x(c)} | {c.n} | {fmt_num(c.completed_frac, 2)} | "
+            f"| {c.route} | {c.policy} | {c.command_law} | {_x(c)} | {c.n} | "
+            f"{fmt_num(c.completed_frac, 2)} | "
             f"{fmt_num(c.distance_m_mean)} | {fmt_num(c.distance_m_ci95_lo)} .. "
             f"{fmt_num(c.distance_m_ci95_hi)} | {fmt_num(c.qon_mean, 3)} | "
             f"{fmt_num(c.latency_ms_p50_mean, 0)} | {fmt_num(c.offload_ratio_mean, 2)} | "
@@ -102,13 +103,14 @@ def report_markdown(
             "not independent: a pilot flies a route on every seed or on none); flown: the "
             f"routes completed on >= {ROUTE_FLOWN_SHARE:.0%} of their flights.",
             "",
-            f"| policy | {x_name} | routes | flights | completed | 95% CI (routes) | flown |",
-            "|---|---|---|---|---|---|---|",
+            f"| policy | command law | {x_name} | routes | flights | completed | "
+            "95% CI (routes) | flown |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for rs in route_sets:
             x = "-" if rs.x is None else f"{rs.x:g}"
             out.append(
-                f"| {rs.policy} | {x} | {rs.routes} | {rs.flights} | "
+                f"| {rs.policy} | {rs.command_law} | {x} | {rs.routes} | {rs.flights} | "
                 f"{fmt_num(rs.completed_frac, 2)} | {fmt_num(rs.completed_ci95_lo, 2)} .. "
                 f"{fmt_num(rs.completed_ci95_hi, 2)} | {rs.routes_flown} of {rs.routes} |"
             )

@@ -52,6 +52,7 @@ def make_row(trial: Trial, ev: Finished, engine: str) -> dict[str, Any]:
         "study": trial.study,
         "route": trial.route,
         "policy": trial.policy,
+        "command_law": trial.command_law,
         "x_name": trial.x_name,
         "x": trial.x,
         "seed": trial.seed,

@@ -25,6 +25,7 @@ JSON_KEYS = (
     "study",
     "route",
     "policy",
+    "command_law",
     "x_name",
     "x",
     "n",
@@ -42,6 +43,7 @@ class CellSummary:
     study: str
     route: str
     policy: str
+    command_law: str
     x_name: str
     x: float | None
     n: int  # flights that flew (status ok)
@@ -80,8 +82,8 @@ def completion(summary: Mapping[str, Any]) -> tuple[int, int]:
     return int(bool(summary["completed"])), 1
 
 
-def cell_of(t: Trial, x: float | None) -> tuple[str, str, str, float | None]:
-    return (t.route, t.policy, t.x_name, x)
+def cell_of(t: Trial, x: float | None) -> tuple[str, str, str, str, float | None]:
+    return (t.route, t.policy, t.command_law, t.x_name, x)
 
 
 def summarise(
@@ -98,12 +100,12 @@ def summarise(
     epsilon, its QoN at that epsilon taken from ``qon_at[key][epsilon]`` (recomputed from
     its log); everything else about a flight is the same at every epsilon.
     """
-    cells: dict[tuple[str, str, str, float | None], list[Trial]] = {}
+    cells: dict[tuple[str, str, str, str, float | None], list[Trial]] = {}
     for t in trials:
         for x in epsilons or (t.x,):
             cells.setdefault(cell_of(t, x), []).append(t)
     out: list[CellSummary] = []
-    for (route, policy, x_name, x), members in cells.items():
+    for (route, policy, law, x_name, x), members in cells.items():
         ok = [(t, rows[t.key]) for t in members if rows.get(t.key, {}).get("status") == "ok"]
         failed = sum(rows.get(t.key, {}).get("status") == "failed" for t in members)
         sums = [r["summary"] for _, r in ok]
@@ -121,6 +123,7 @@ def summarise(
                 study=study,
                 route=route,
                 policy=policy,
+                command_law=law,
                 x_name=x_name,
                 x=x,
                 n=len(ok),
@@ -146,6 +149,7 @@ class DroneCell:
 
     route: str
     policy: str
+    command_law: str
     x_name: str
     x: float | None
     drone_id: str
@@ -167,11 +171,12 @@ def per_drone(trials: Sequence[Trial], rows: Mapping[str, Mapping[str, Any]]) ->
         for d in row["summary"].get("drones") or []:
             groups.setdefault((*cell_of(t, t.x), d["drone_id"], d["trace"]), []).append(d)
     out = []
-    for (route, policy, x_name, x, drone_id, trace), ds in groups.items():
+    for (route, policy, law, x_name, x, drone_id, trace), ds in groups.items():
         out.append(
             DroneCell(
                 route,
                 policy,
+                law,
                 x_name,
                 x,
                 drone_id,
@@ -191,6 +196,7 @@ class RouteSetSummary:
     """One (policy, x) over every route of the study: each route weighs the same."""
 
     policy: str
+    command_law: str
     x_name: str
     x: float | None
     routes: int  # routes with flown flights
@@ -204,12 +210,12 @@ class RouteSetSummary:
 def over_routes(cells: Sequence[CellSummary]) -> list[RouteSetSummary]:
     """Each (policy, x) of a study of two or more routes, pooled over its routes, in the
     order the cells come; none for a one-route study."""
-    groups: dict[tuple[str, str, float | None], list[CellSummary]] = {}
+    groups: dict[tuple[str, str, str, float | None], list[CellSummary]] = {}
     for c in cells:
         if c.n > 0 and math.isfinite(c.completed_frac):
-            groups.setdefault((c.policy, c.x_name, c.x), []).append(c)
+            groups.setdefault((c.policy, c.command_law, c.x_name, c.x), []).append(c)
     out: list[RouteSetSummary] = []
-    for (policy, x_name, x), members in groups.items():
+    for (policy, law, x_name, x), members in groups.items():
         if len({c.route for c in members}) < 2:
             continue
         shares = [c.completed_frac for c in members]
@@ -217,6 +223,7 @@ def over_routes(cells: Sequence[CellSummary]) -> list[RouteSetSummary]:
         out.append(
             RouteSetSummary(
                 policy=policy,
+                command_law=law,
                 x_name=x_name,
                 x=x,
                 routes=len(members),

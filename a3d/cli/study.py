@@ -28,7 +28,8 @@ from a3d.options.types import (
     output_path,
     parsed_by,
 )
-from onboard.config import SPEED_M_S
+from onboard.config import DEFAULT_COMMAND_LAW, SPEED_M_S
+from onboard.core.command_law import COMMAND_LAWS
 from studies.grid import ALLOCATORS, STUDIES, StudyDef, StudyOptions
 
 
@@ -164,6 +165,15 @@ def _add_study(sub: argparse._SubParsersAction[Any], s: StudyDef) -> None:
         help="flight time at most (default: 3x the route at v_max + 60)",
     )
     add("--weights", default=None, type=input_dir("weight set"), help="the weight set folder")
+    _add_list(
+        p,
+        "--command-law",
+        None,
+        "command_laws",
+        _comma_list(_choice(COMMAND_LAWS, "command law")),
+        "a command law (pursuit, dronet), each cell flown under each",
+        (DEFAULT_COMMAND_LAW,),
+    )
     add(
         "--pilot",
         default="model",
@@ -259,6 +269,7 @@ def _options(ns: argparse.Namespace) -> StudyOptions:
         if study.name == "multi-drone"
         else (),
         drones=tuple(getattr(ns, "drones", None) or (4,)) if study.name == "multi-drone" else (),
+        command_laws=tuple(ns.command_laws or (DEFAULT_COMMAND_LAW,)),
         base=base,
     )
 

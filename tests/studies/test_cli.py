@@ -66,3 +66,18 @@ def test_each_study_writes_rows_summary_figure_and_report(
     # one command again: nothing left to fly, the same summary
     assert main(argv) == 0
     assert json.loads(capsys.readouterr().out) == printed
+
+
+def test_vmax_rows_carry_the_command_law_each_cell_flown_under_each(
+    route_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "laws"
+    argv = ["study", "vmax", "--routes", str(route_file), "--policies", "local", "--v-max", "2",
+            "--command-law", "pursuit,dronet", *COMMON, "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert sorted(r["command_law"] for r in printed) == ["dronet", "pursuit"]
+    rows = ResultStore(out).load().values()
+    assert sorted(r["command_law"] for r in rows) == ["dronet"] * 2 + ["pursuit"] * 2
+    assert {r["summary"]["command_law"] for r in rows} == {"dronet", "pursuit"}
+    assert "| local | pursuit |" in (out / "report.md").read_text()

@@ -287,7 +287,7 @@ def test_over_routes_weighs_each_route_the_same() -> None:
     facts = StudyFacts("latency", "a3d study latency", 12, 12, 0, 0, {"Test CPU": 12}, 1, None,
                        None)  # fmt: skip
     md = report_markdown(facts, cells, route_sets=over_routes(cells))
-    assert "| fixed | 0.1 | 3 | 6 | 0.50 |" in md and "| 1 of 3 |" in md
+    assert "| fixed | pursuit | 0.1 | 3 | 6 | 0.50 |" in md and "| 1 of 3 |" in md
     one_route = expand(STUDIES["latency"], _opts(values=(0.1,), seeds=2))
     one = summarise("latency", one_route, _rows(one_route, [_summary(1, True)] * 2))
     assert over_routes(one) == []
@@ -301,10 +301,11 @@ def test_report_and_csv_name_every_cell_and_failure() -> None:
                        "matplotlib is not installed")  # fmt: skip
     failed = [dict(rows[trials[1].key], route="campus", seed=1, x=0.1)]
     md = report_markdown(facts, cells, failures=failed)
-    assert "| campus | fixed | 0.1 | 1 |" in md and "| campus | fixed | 0.5 | 2 |" in md
+    assert "| campus | fixed | pursuit | 0.1 | 1 |" in md
+    assert "| campus | fixed | pursuit | 0.5 | 2 |" in md
     assert "Test CPU (4 flights)" in md and "boom" in md and "No figure" in md
     csv_text = summary_csv(cells)
-    assert csv_text.splitlines()[0].startswith("study,route,policy,x_name,x,n,")
+    assert csv_text.splitlines()[0].startswith("study,route,policy,command_law,x_name,x,n,")
     assert len(csv_text.splitlines()) == 3
 
 
