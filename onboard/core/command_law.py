@@ -18,7 +18,10 @@ Two laws turn the filtered outputs into a yaw rate (``CommandLawConfig.law``):
   ``kappa * v``, v the forward speed the law commands (after the filter, the collision
   slow-down and the limits): the path's radius follows the perceived road at any
   speed, and a drone slowed by a collision probability turns on the same arc, slower.
-  ``gain`` > 1 steers more than the bare geometry (see ``pursuit_gain``).
+  ``gain`` > 1 steers more than the bare geometry (``pursuit_gain``, 3: the model's
+  steering is smaller than its label and the filters and the latency lag the bend, so
+  the bare geometry runs wide; tuned on campus at 0.1 s latency, seeds 100-101 at
+  1-6 m/s, experiments/2026-12-25-command-law.md).
 * ``dronet``: the paper's, ``yaw_rate = yaw_gain * theta_k`` whatever the speed (the same
   steering gives half the turn radius at half the speed).
 
@@ -71,7 +74,7 @@ class CommandLawConfig:
     # pursuit: the distance the steering's bearing is to (the label's look-ahead), and
     # the steering gain over the bare geometry (kappa = gain * 2 theta / lookahead).
     lookahead_m: float = LABEL_LOOKAHEAD_M
-    pursuit_gain: float = 1.0
+    pursuit_gain: float = 3.0  # tuned (module docstring): 1 runs wide at 3 m/s, 2.4 at 6
     forward_speed_max_m_s: float = PX4_XY_VEL_MAX_M_S  # pursuit: <= MPC_XY_VEL_MAX
     yaw_rate_max_rad_s: float = math.radians(60.0)  # <= MC_YAWRATE_MAX
     # Newest decision older (since it was ready) than this: hover. The slowest onboard

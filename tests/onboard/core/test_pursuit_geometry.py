@@ -65,7 +65,8 @@ def steady_radius(cfg: CommandLawConfig, steering: float, p: float = 0.0) -> flo
 
 
 def test_a_constant_steering_flies_the_same_radius_at_1_3_and_6_m_s() -> None:
-    steering = 0.3
+    # a 20 m bend (the steering the label gives there, times the law's gain)
+    steering = LABEL_LOOKAHEAD_M / (2 * CommandLawConfig().pursuit_gain * 20.0)
     radii = [steady_radius(CommandLawConfig(v_max_m_s=v), steering) for v in (1.0, 3.0, 6.0)]
     # kappa = gain * 2 theta / L: the radius the steering asks for, whatever the speed
     asked = LABEL_LOOKAHEAD_M / (2 * CommandLawConfig().pursuit_gain * steering)
