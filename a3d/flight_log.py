@@ -11,14 +11,18 @@ times, so the writer records one (unix, monotonic) pair when it opens the file a
 each message at ``timestamp_ns + offset``; the offset is in the file's metadata, so a
 reader gets the monotonic time back exactly.
 
-Crash safety: chunks are closed and the file flushed at least every ``flush_interval_s``
-of log time, so a crash loses at most that much; a reader stops cleanly at a truncated
-tail and says so (``FlightLogReader.truncated``).
+Crash safety: a log is written as ``NAME.partial`` and gets its name when it is closed
+whole (:mod:`a3d.safe_output`), so a file under the asked-for name is always a complete
+log, and an existing one is never replaced unless asked (``overwrite``). Chunks are
+closed and the file flushed at least every ``flush_interval_s`` of log time, so a crash
+loses at most that much and leaves ``NAME.partial`` readable; a reader stops cleanly at
+a truncated tail or at damage and says where (``FlightLogReader.damage``).
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import struct
 import threading
@@ -41,6 +45,7 @@ from mcap_protobuf.schema import register_schema
 
 from a3d.errors import ConfigError
 from a3d.log_channels import Deriver, timestamp
+from a3d.safe_output import OutputExists, check_new_output, partial_path, publish
 from a3d.topics import TOPICS, topic
 
 log = logging.getLogger(__name__)
@@ -62,6 +67,10 @@ class FlightLogWriter:
     metadata record together with the clock offset. ``rates_hz`` overrides a channel's
     ``rate_hz`` metadata (by default the topic's nominal rate), e.g. with the rate
     measured when a whole flight is rewritten.
+
+    The file is written as ``writing`` (default ``PATH.partial``) and moved to ``path``
+    by :meth:`close`; an existing ``path`` (or leftover ``PATH.partial``) is an error
+    unless ``overwrite``.
     """
 
     def __init__(
@@ -74,11 +83,22 @@ class FlightLogWriter:
         monotonic_ns: int | None = None,
         unix_ns: int | None = None,
         rates_hz: Mapping[str, float] | None = None,
+        overwrite: bool = False,
+        writing: str | Path | None = None,
     ) -> None:
         self.path = Path(path)
+        self.overwrite = overwrite
+        self.writing = Path(writing) if writing is not None else partial_path(self.path)
+        check_new_output(self.path, "flight log", overwrite=overwrite, live=writing is None)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+            # "xb" unless overwrite: two writers never share a file
+            mode = "wb" if overwrite else "xb"
+            self._file: IO[bytes] = open(self.writing, mode)  # noqa: SIM115 - closed in close()
+        except FileExistsError:
+            raise OutputExists(
+                f"flight log {self.writing} is being written by another writer"
+            ) from None
         except OSError as exc:
             raise ConfigError(f"cannot create flight log {self.path}: {exc.strerror}") from None
         mono = time.monotonic_ns() if monotonic_ns is None else monotonic_ns
@@ -186,13 +206,17 @@ class FlightLogWriter:
         self._writer.flush()
 
     def close(self) -> None:
+        """Finish the file and give it its name (a failure leaves ``writing`` as it is)."""
         if self._closed:
             return
         self._closed = True
         try:
             self._writer.finish()
+            self._file.flush()
+            os.fsync(self._file.fileno())
         finally:
             self._file.close()
+        publish(self.writing, self.path, overwrite=self.overwrite)
 
 
 def _rate_text(rate_hz: float) -> str:

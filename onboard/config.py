@@ -204,6 +204,10 @@ class OnboardConfig:
             group=LOG,
         ),
     )
+    overwrite: bool = field(
+        default=False,
+        metadata=option("replace an existing --log file (default: refuse it)", group=LOG),
+    )
     # png (lossless: exact replay), jpeg, none
     log_frames: str = field(
         default="png",

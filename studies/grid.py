@@ -23,7 +23,7 @@ from a3d.errors import ConfigError
 from sim.flight.spec import FlightSpec
 
 # The fields of a spec that say where the flight's outputs go, not what it flies.
-OUTPUT_FIELDS = frozenset({"log"})
+OUTPUT_FIELDS = frozenset({"log", "overwrite"})
 KEY_HEX_DIGITS = 16
 
 
@@ -44,8 +44,11 @@ def spec_dict(spec: FlightSpec) -> dict[str, Any]:
     }
 
 
-def spec_from_dict(data: dict[str, Any], log: Path | None = None) -> FlightSpec:
-    """The inverse of :func:`spec_dict` (lists back to tuples), with the log path."""
+def spec_from_dict(
+    data: dict[str, Any], log: Path | None = None, *, overwrite: bool = False
+) -> FlightSpec:
+    """The inverse of :func:`spec_dict` (lists back to tuples), with the log path (and
+    whether an earlier log there, e.g. a failed try's, is replaced)."""
 
     def tupled(x: Any) -> Any:
         return tuple(tupled(v) for v in x) if isinstance(x, list) else x
@@ -54,7 +57,7 @@ def spec_from_dict(data: dict[str, Any], log: Path | None = None) -> FlightSpec:
     unknown = sorted(set(data) - names)
     if unknown:
         raise ConfigError(f"a study row's spec has unknown fields {unknown}: a newer a3d wrote it")
-    return FlightSpec(**{k: tupled(v) for k, v in data.items()}, log=log)
+    return FlightSpec(**{k: tupled(v) for k, v in data.items()}, log=log, overwrite=overwrite)
 
 
 # Spec fields added after results directories existed, left out of the key at these
@@ -67,6 +70,20 @@ def flight_key(spec: FlightSpec) -> str:
     d = {k: v for k, v in spec_dict(spec).items() if KEY_OMITTED_AT.get(k, object()) != v}
     text = json.dumps(d, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:KEY_HEX_DIGITS]
+
+
+# The fields a study sets per flight (its grid's axes, which may grow between runs into
+# one results folder); every other field of the base spec is the grid's identity.
+AXIS_FIELDS = frozenset(
+    {"route", "seed", "policy", "traces", "allocator", "drones", "forced_latency_s", "clock"}
+)
+SWEPT_FIELD = {"vmax": "v_max_m_s", "multi-drone": "edge_cores"}
+
+
+def grid_identity(study: StudyDef, opts: StudyOptions) -> dict[str, Any]:
+    """The settings every flight of the grid shares: a results folder holds one such."""
+    swept = SWEPT_FIELD.get(study.name)
+    return {k: v for k, v in spec_dict(opts.base).items() if k not in AXIS_FIELDS and k != swept}
 
 
 @dataclass(frozen=True)

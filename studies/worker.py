@@ -96,7 +96,8 @@ def fly_task(task_json: str) -> str:
     t_flight = t0
     result: dict[str, Any]
     try:
-        spec = spec_from_dict(task.spec, log=Path(task.log_path))
+        # the flight's own log: a failed or killed try's is replaced
+        spec = spec_from_dict(task.spec, log=Path(task.log_path), overwrite=True)
         Path(task.log_path).parent.mkdir(parents=True, exist_ok=True)
         engine = worker_engine(spec.weights)
         t_flight = time.monotonic()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from a3d.engine_kinds import ENGINE_KINDS
@@ -81,8 +82,12 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     spec = build(FlightSpec, ns)
     if spec.log is None:  # one name for the whole run (it carries the start time)
         spec = dataclasses.replace(spec, log=spec.log_path())
-    print(f"a3d hil run: flight log {spec.log}", file=sys.stderr, flush=True)
-    summary = run_flight(spec)
+    spec.check_logs(spec.log_path(), inputs=[ns.config, getattr(ns, "from_spec", None)])
+
+    def announce(log: Path) -> None:  # once every input is checked
+        print(f"a3d hil run: flight log {log}", file=sys.stderr, flush=True)
+
+    summary = run_flight(spec, announce)
     print(summary.to_json() if ns.json else summary.text(), flush=True)
     return summary.exit_code
 

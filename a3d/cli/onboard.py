@@ -40,7 +40,9 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 
 
 def _cmd_fly(ns: argparse.Namespace) -> int:
+    from a3d.device_profile import load_edge_profile, load_onboard_profile
     from a3d.options.settings import build
+    from a3d.safe_output import check_new_output
     from onboard.config import OnboardConfig
     from onboard.io.app import run_app
 
@@ -48,5 +50,17 @@ def _cmd_fly(ns: argparse.Namespace) -> int:
         OnboardConfig,
         ns,
         derived={"log_path": lambda kw: default_log_path(kw.get("drone_id", "drone1"))},
+    )
+    # The files the app reads, before its start-up opens a log and the vehicle link.
+    if cfg.device_profile:
+        load_onboard_profile(cfg.device_profile)
+    load_edge_profile(cfg.edge_profile)
+    check_new_output(
+        cfg.log_path,
+        "flight log",
+        overwrite=cfg.overwrite,
+        inputs=[ns.config, *cfg.attachments],
+        flag="--log",
+        live=True,
     )
     return run_app(cfg)

@@ -10,6 +10,7 @@ Rerun's web viewer (``--web``, for a ground station reached over SSH), or only w
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +19,7 @@ from typing import Any
 from a3d.flight_log import FlightLogReader
 from a3d.log_channels import MAP_ATTACHMENT
 from a3d.review.recording import FlightRecording, blueprint, record_flight
+from a3d.safe_output import check_new_output, publish, temp_name
 
 DEFAULT_BIND = "127.0.0.1"
 DEFAULT_PORT = 9090
@@ -35,24 +37,34 @@ class ReviewResult:
         return sum(self.found.counts.values())
 
 
-def record(log_path: str | Path, out: str | Path, *, quiet: bool = False) -> ReviewResult:
-    """Write the review recording of ``log_path`` to the ``.rrd`` file ``out``."""
+def record(
+    log_path: str | Path, out: str | Path, *, quiet: bool = False, overwrite: bool = False
+) -> ReviewResult:
+    """Write the review recording of ``log_path`` to the ``.rrd`` file ``out``: never onto
+    the log itself, onto an existing file only with ``overwrite``, and whole or not at
+    all (through a temporary file beside it)."""
     import rerun as rr
 
+    out = check_new_output(out, "recording", overwrite=overwrite, inputs=[log_path], flag="--save")
     reader = FlightLogReader(log_path)
     rec = rr.RecordingStream("a3d_review", recording_id=Path(log_path).stem)
     # Everything is logged before the file sink exists (Rerun buffers it), because the
     # layout depends on what the log holds.
     found = record_flight(rec, rr, reader, quiet=quiet)
-    out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    rec.save(str(out), default_blueprint=blueprint(found))
-    rec.flush()
-    rec.disconnect()
+    temp = temp_name(out, f"{os.getpid()}.rrd")
+    try:
+        rec.save(str(temp), default_blueprint=blueprint(found))
+        rec.flush()
+        rec.disconnect()
+        publish(temp, out, overwrite=overwrite)
+    finally:
+        temp.unlink(missing_ok=True)
     return ReviewResult(out, found)
 
 
 def _scratch(log: Path) -> Path:
+    """Our own file for a recording only shown (replaced by the next review of the log)."""
     return Path(tempfile.gettempdir()) / f"a3d-review-{log.stem}.rrd"
 
 
@@ -61,8 +73,9 @@ def _cmd_review(ns: argparse.Namespace) -> int:
 
     if not ns.web and ns.save is None:
         rerun_viewer.viewer_executable()  # before the conversion: fail fast, no traceback
-    out = ns.save if ns.save is not None else _scratch(ns.log)
-    res = record(ns.log, out, quiet=ns.quiet)
+    scratch = ns.save is None
+    out = _scratch(ns.log) if scratch else ns.save
+    res = record(ns.log, out, quiet=ns.quiet, overwrite=scratch or ns.overwrite)
     version = rerun_viewer.rerun_version()
     head = f"{ns.log}: {res.messages} messages on {len(res.found.counts)} topics"
     if ns.web:
@@ -110,6 +123,11 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         type=output_file("recording"),
         metavar="OUT.rrd",
         help="write the Rerun recording here (alone: instead of opening a viewer)",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="with --save: replace an existing file (never the log itself)",
     )
     p.add_argument(
         "--web",

@@ -3,7 +3,6 @@ endpoints while it flies, and after it has landed its final log and summary."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -11,6 +10,7 @@ from pathlib import Path
 from a3d import msgs
 from a3d.bus import Subscriber
 from a3d.errors import A3DError
+from a3d.safe_output import partial_path
 from hil.scenario.processes import Child
 from sim.flight.monitor import FlightMonitor
 from sim.flight.spec import DroneSummary, FlightSpec
@@ -46,20 +46,21 @@ def finish_drone(
 
     m = d.monitor
     end_reason = m.reason
-    app_reason = onboard_exit_reason(d.raw_log)
-    if end_reason.startswith("the onboard app exited") and app_reason:
-        end_reason = f"{end_reason}: {app_reason}"
-    if not d.raw_log.exists():
+    # An app that was killed (or crashed) left its log as NAME.partial, never closed.
+    raw = d.raw_log if d.raw_log.exists() else partial_path(d.raw_log)
+    if not raw.exists():
         raise A3DError(
             f"{d.drone_id}: the onboard app wrote no flight log; see "
             f"{proc_dir / (d.drone_id + '-onboard.log')}"
         )
+    app_reason = onboard_exit_reason(raw)
+    if end_reason.startswith("the onboard app exited") and app_reason:
+        end_reason = f"{end_reason}: {app_reason}"
     d.final_log.parent.mkdir(parents=True, exist_ok=True)
     renderer, appearance, engine = ground_truth_world(route, spec)
-    part = d.final_log.with_name(d.final_log.name + ".part")
     res = analyse_flight(
-        d.raw_log,
-        part,
+        raw,
+        d.final_log,
         renderer,
         appearance,
         engine,
@@ -71,7 +72,8 @@ def finish_drone(
         },
     )
     engine.close()
-    os.replace(part, d.final_log)  # atomic: the log is always one whole file
+    if raw != d.final_log:  # everything readable in it is in the final log now
+        raw.unlink()
     code = d.onboard.returncode if d.onboard is not None else None
     return drone_summary(
         m,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import json
 import logging
 import math
@@ -44,6 +45,7 @@ from sim.flight.spec import (
 )
 from sim.traces.spec import resolve_trace
 from sim.traces.trace import BandwidthTrace
+from sim.world.route import Route
 from sim.world.route_io import load_route
 
 log = logging.getLogger(__name__)
@@ -70,11 +72,12 @@ def _opts(**kw: object) -> list[str]:
 
 
 class HilFlight:
-    def __init__(self, spec: FlightSpec) -> None:
+    def __init__(self, spec: FlightSpec, route: Route | None = None) -> None:
         self.spec = spec
-        self.route = load_route(spec.route)
-        self.work = Path(tempfile.mkdtemp(prefix="a3d-hil-"))
+        self.route = route if route is not None else load_route(spec.route)
         final = spec.log_path()
+        spec.check_logs(final)  # before anything starts
+        self.work = Path(tempfile.mkdtemp(prefix="a3d-hil-"))
         self.proc_dir = final.with_suffix("").with_name(final.stem + ".processes")
         self.group = ProcessGroup(self.proc_dir)
         self.final_log = final
@@ -140,15 +143,12 @@ class HilFlight:
 
     def _plan_drones(self) -> None:
         s = self.spec
-        stem = self.final_log.stem
         self.final_log.parent.mkdir(parents=True, exist_ok=True)
         for i in range(s.drones):
             start = min(i * START_SPACING_M, max(0.0, self.route.length_m - 50.0))
             trace, offset = s.trace_for(i)
             name = f"d{i}"
-            final = (
-                self.final_log if s.drones == 1 else self.final_log.with_name(f"{stem}-{name}.mcap")
-            )
+            final = s.drone_log(self.final_log, i)
             self.drones.append(
                 DroneRun(
                     index=i,
@@ -317,6 +317,8 @@ class HilFlight:
             args += _opts(weights=s.weights)
         if s.log_frames:
             args += _opts(log_frames=s.log_frames)
+        if s.overwrite:
+            args.append("--overwrite")
         fds: list[int] = []
         if not s.insecure:
             args += _opts(
@@ -417,15 +419,37 @@ class HilFlight:
         return summary
 
 
-def run_flight(spec: FlightSpec) -> FlightSummary:
-    if spec.clock == "virtual":
-        from sim.flight.virtual_flight import run_virtual_flight
+def check_flight(spec: FlightSpec) -> Route:
+    """Everything the flight reads, checked before anything starts (a bad trace is one
+    line now, not a dead link process after the edge and the autopilot are up): its
+    route, its traces, its device profiles and where its logs go."""
+    from a3d.device_profile import load_edge_profile, load_onboard_profile
 
-        return run_virtual_flight(spec)
-    if spec.netem:
+    route = load_route(spec.route)
+    for i in range(spec.drones):
+        resolve_trace(spec.trace_for(i)[0])
+    load_onboard_profile(spec.device_profile)
+    load_edge_profile(spec.edge_profile)
+    spec.check_logs(spec.log_path())
+    if spec.netem and spec.clock != "virtual":
         from hil.link.netns_link import kernel_link_features
 
         why = kernel_link_features().unavailable
         if why is not None:
             raise ConfigError(f"--netem needs network namespaces and tc: {why}")
-    return HilFlight(spec).run()
+    return route
+
+
+def run_flight(spec: FlightSpec, announce: Callable[[Path], None] | None = None) -> FlightSummary:
+    """Fly ``spec`` in its clock; ``announce(log)`` once every input is checked, before
+    the flight starts."""
+    if spec.log is None:  # one name for the whole run (it carries the start time)
+        spec = dataclasses.replace(spec, log=spec.log_path())
+    route = check_flight(spec)
+    if announce is not None:
+        announce(spec.log_path())
+    if spec.clock == "virtual":
+        from sim.flight.virtual_flight import run_virtual_flight
+
+        return run_virtual_flight(spec, route=route)
+    return HilFlight(spec, route).run()

@@ -161,7 +161,9 @@ class OnboardApp:
             "device_profile": cfg.device_profile or "",
             **dict(cfg.metadata),
         }
-        self.log = BackgroundFlightLog(FlightLogWriter(cfg.log_path, metadata=meta))
+        self.log = BackgroundFlightLog(
+            FlightLogWriter(cfg.log_path, metadata=meta, overwrite=cfg.overwrite)
+        )
         for path in cfg.attachments:
             try:
                 data = path.read_bytes()

@@ -29,6 +29,7 @@ from a3d.flight_log import FLIGHT_METADATA, SUMMARY_METADATA, FlightLogReader, F
 from a3d.nav.edge_view import TRUTH_RESOLUTION_PX, truth_view
 from a3d.nav.engines import NavEngine
 from a3d.qon import EPSILON_RAD, WINDOW_S, windowed_qon
+from a3d.safe_output import temp_name
 from a3d.topics import TOPICS
 from sim.flight.monitor import FlightMonitor
 from sim.flight.spec import DroneSummary, FlightSpec
@@ -346,7 +347,16 @@ def _write_final(
         [(r.topic, r.time_ns) for r in records] + [(name, t) for name, t, _ in extra]
     )
     # Same clock offset as the raw log, so every time stays exactly what it was.
-    w = FlightLogWriter(path, metadata=meta, monotonic_ns=0, unix_ns=offset, rates_hz=rates)
+    # Replaces the raw log (read whole above) in one rename once it is complete.
+    w = FlightLogWriter(
+        path,
+        metadata=meta,
+        monotonic_ns=0,
+        unix_ns=offset,
+        rates_hz=rates,
+        overwrite=True,
+        writing=temp_name(path, "analysis"),
+    )
     try:
         for name, record in reader.metadata.items():
             if name not in (FLIGHT_METADATA, SUMMARY_METADATA):  # e.g. the app's statistics

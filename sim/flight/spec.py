@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -24,6 +25,7 @@ from a3d.options.types import (
     parsed_by,
     seconds,
 )
+from a3d.safe_output import check_new_output
 from a3d.scheduler.actions import Action
 from a3d.scheduler.policies import POLICY_NAMES
 from groundstation.defaults import ALLOCATOR_NAMES
@@ -184,6 +186,10 @@ class FlightSpec:
             group=RUN,
         ),
     )
+    overwrite: bool = field(
+        default=False,
+        metadata=option("replace existing flight logs at --log (default: refuse them)", group=RUN),
+    )
     drones: int = field(
         default=1, metadata=option("drones flying at once", type=count(1, 15), group=RUN)
     )
@@ -336,7 +342,32 @@ class FlightSpec:
         if self.log is not None:
             return self.log
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-        return Path("logs") / f"{stamp}-{self.route}-{self.policy}.mcap"
+        route = Path(self.route).stem  # a route file's name, not its folders
+        return Path("logs") / f"{stamp}-{route}-{self.policy}.mcap"
+
+    def drone_log(self, final: Path, index: int) -> Path:
+        """Drone ``index``'s log of a flight logged at ``final`` (``STEM-dN.mcap`` when
+        several fly)."""
+        return final if self.drones == 1 else final.with_name(f"{final.stem}-d{index}.mcap")
+
+    def input_files(self) -> list[Path]:
+        """The files this flight reads (its route, traces, profiles, weights' manifest):
+        never a place for its log."""
+        named = [self.route, *self.traces, self.device_profile, self.edge_profile]
+        return [Path(n) for n in named if Path(n).is_file()]
+
+    def check_logs(self, final: Path, inputs: Sequence[Path | None] = ()) -> None:
+        """Refuse before anything starts: a log that exists (unless ``overwrite``), or
+        one that is a file the flight reads (the route, a config file ...)."""
+        for i in range(self.drones):
+            check_new_output(
+                self.drone_log(final, i),
+                "flight log",
+                overwrite=self.overwrite,
+                inputs=[*self.input_files(), *inputs],
+                flag="--log",
+                live=True,
+            )
 
 
 @dataclass

@@ -56,6 +56,7 @@ from sim.flight.world_view import ground_truth_world
 from sim.geometric_pilot import pilot_for
 from sim.traces.spec import resolve_trace
 from sim.virtual_offload import TraceEdge
+from sim.world.route import Route
 from sim.world.route_io import load_route
 
 logger = logging.getLogger(__name__)
@@ -179,14 +180,18 @@ def _drone_step(d: VirtualDrone, t: int) -> None:
         d.on_camera_timeout(t)
 
 
-def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> FlightSummary:
+def run_virtual_flight(
+    spec: FlightSpec, engine: NavEngine | None = None, route: Route | None = None
+) -> FlightSummary:
     """``engine``: a navigation model loaded with ``spec.weights`` that the flight borrows
-    and leaves open (a study's worker keeps one per process); default: its own."""
-    route = load_route(spec.route)
+    and leaves open (a study's worker keeps one per process); default: its own.
+    ``route``: ``spec.route`` loaded already."""
+    route = route if route is not None else load_route(spec.route)
+    final = spec.log_path()
+    spec.check_logs(final)
     latency = LatencyModel(
         load_onboard_profile(spec.device_profile), load_edge_profile(spec.edge_profile)
     )
-    final = spec.log_path()
     limit = spec.time_limit(route.length_m)
     drones: list[VirtualDrone] = []
     renderer, appearance, model = ground_truth_world(route, spec, engine)
@@ -200,9 +205,9 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
         trace = resolve_trace(trace_spec).shifted(offset)
         start = min(i * START_SPACING_M, max(0.0, route.length_m - 50.0))
         name = f"d{i}"
-        path = final if spec.drones == 1 else final.with_name(f"{final.stem}-{name}.mcap")
         log = FlightLogWriter(
-            path,
+            spec.drone_log(final, i),
+            overwrite=spec.overwrite,
             monotonic_ns=0,
             rates_hz={"/sim/vehicle_pose": POSE_HZ, "/sim/pose": POSE_HZ},
             metadata={

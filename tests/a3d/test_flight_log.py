@@ -76,8 +76,9 @@ def test_third_party_readers_decode_every_channel(tmp_path: Path) -> None:
 def test_a_crashed_log_reads_up_to_its_last_chunk(tmp_path: Path) -> None:
     path = tmp_path / "crash.mcap"
     w = _write_flight(path, finish=False)  # no footer: as if the process died
+    assert not path.exists()  # the name is a whole log's: until then, PATH.partial
     crashed = tmp_path / "copy.mcap"
-    shutil.copy(path, crashed)
+    shutil.copy(w.writing, crashed)
     with open(crashed, "ab") as f:
         f.write(b"\x05\x00\x00")  # a half-written record
     r = FlightLogReader(crashed)
