@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from a3d.safe_output import atomic_output
 from studies.summary import CellSummary
 
 
@@ -102,6 +103,7 @@ def study_figure(
             ax.legend(fontsize=7)
     fig.suptitle(f"a3d study {study}", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_output(path) as f:  # a killed study keeps its last whole figure
+        fig.savefig(f, dpi=110, format="png")
     plt.close(fig)
     return path

@@ -19,12 +19,13 @@ import numpy as np
 
 from a3d.errors import InputError
 from a3d.progress import progress_bar
+from a3d.safe_output import write_atomic
 from studies.executors import Engine, Finished, Started
 from studies.figure import matplotlib_missing, study_figure
-from studies.grid import StudyDef, StudyOptions, Trial, expand, spec_dict
+from studies.grid import StudyDef, StudyOptions, Trial, expand, grid_identity, spec_dict
 from studies.logs import pooled_decisions, qon_at_epsilons
 from studies.report import StudyFacts, report_markdown, summary_csv
-from studies.store import ResultStore
+from studies.store import FolderIdentity, ResultStore
 from studies.summary import CellSummary, over_routes, per_drone, summarise
 from studies.worker import FlightTask
 
@@ -138,12 +139,21 @@ def run_study(
     if study.name == "epsilon":
         epsilons = epsilons or study.default_values
     store = ResultStore(out_dir)
-    store.prepare()
-    (out_dir / "study.json").write_text(
-        json.dumps({"study": study.name, "command": command, "flights": len(trials)}, indent=1)
-        + "\n"
-    )
-    flown = fly_missing(trials, store, engine, desc=f"study {study.name}", quiet=quiet)
+    identity = FolderIdentity(study.name, grid_identity(study, opts))
+    with store.opened(identity, {"command": command, "flights": len(trials)}):
+        flown = fly_missing(trials, store, engine, desc=f"study {study.name}", quiet=quiet)
+        return _summarise(study, trials, flown, out_dir, epsilons, command)
+
+
+def _summarise(
+    study: StudyDef,
+    trials: list[Trial],
+    flown: Flown,
+    out_dir: Path,
+    epsilons: tuple[float, ...],
+    command: str,
+) -> StudyResult:
+    """The summary, figure and report of the flown grid (each file replaced whole)."""
     rows = flown.rows
     ok = [t for t in trials if rows.get(t.key, {}).get("status") == "ok"]
     qon_at = None
@@ -152,8 +162,8 @@ def run_study(
             t.key: _read_logs(t.key, qon_at_epsilons, rows[t.key]["summary"], epsilons) for t in ok
         }
     cells = summarise(study.name, trials, rows, epsilons=epsilons, qon_at=qon_at)
-    (out_dir / SUMMARY_JSON).write_text(json.dumps([c.json_row() for c in cells], indent=1) + "\n")
-    (out_dir / SUMMARY_CSV).write_text(summary_csv(cells))
+    write_atomic(out_dir / SUMMARY_JSON, json.dumps([c.json_row() for c in cells], indent=1) + "\n")
+    write_atomic(out_dir / SUMMARY_CSV, summary_csv(cells))
     drones = per_drone(trials, rows) if study.name == "multi-drone" else []
     figure_note = matplotlib_missing()
     figure = None
@@ -178,7 +188,7 @@ def run_study(
     notes = [STUDY_NOTES[study.name]] if study.name in STUDY_NOTES else []
     failures = [r for r in flown_rows if r["status"] == "failed"]
     report = report_markdown(facts, cells, drones, failures, notes, over_routes(cells))
-    (out_dir / REPORT_MD).write_text(report)
+    write_atomic(out_dir / REPORT_MD, report)
     return StudyResult(cells, out_dir, flown.flown, flown.failed, flown.skipped)
 
 
