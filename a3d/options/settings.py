@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import difflib
-import json
 import tomllib
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -26,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from a3d.errors import ConfigError
+from a3d.json_files import check_bounds, parse_json_text, read_text_bounded
 from a3d.options.types import add_aliased, flag_action, input_file
 
 _KEY = "a3d_option"
@@ -138,13 +138,11 @@ def add_config_options(parser: argparse.ArgumentParser, spec: bool = False) -> N
 
 def read_config(path: Path) -> dict[str, Any]:
     """A config file's table: TOML, or JSON by its ``.json`` suffix."""
-    text = path.read_text(encoding="utf-8")
+    text = read_text_bounded(path, "config file")
     if path.suffix.lower() == ".json":
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ConfigError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+        data = parse_json_text(text, str(path))
     else:
+        check_bounds(text, str(path), toml=True)
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
@@ -216,10 +214,7 @@ def config_values(cls: type, data: dict[str, Any], source: str) -> dict[str, Any
 def spec_values(cls: type, path: Path, drop: Iterable[str] = ()) -> dict[str, Any]:
     """Option values from the ``spec`` of a ``--json`` summary (keyed by field name;
     result keys that are no option are left out, and so are the ``drop`` fields)."""
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    data = parse_json_text(read_text_bounded(path, "summary"), str(path))
     spec = data.get("spec", data) if isinstance(data, dict) else None
     if not isinstance(spec, dict) or not spec:
         raise ConfigError(f"{path}: no spec object (give the output of a --json run)")
@@ -245,7 +240,8 @@ def build(
     values: dict[str, Any] = {}
     spec = getattr(ns, "from_spec", None)
     if spec is not None:
-        values.update(spec_values(cls, spec, drop=("log", "log_path")))
+        # where the repeated flight's log goes is this run's to say
+        values.update(spec_values(cls, spec, drop=("log", "log_path", "overwrite")))
     config = getattr(ns, "config", None)
     if config is not None:
         values.update(config_values(cls, read_config(config), str(config)))

@@ -27,8 +27,17 @@ _NOT_TRACES = ("readme", "license", "licence", "copying", "notice")
 _DOC_SUFFIXES = (".md", ".json", ".rst", ".html", ".pdf", ".png")
 
 
+#: The largest trace file read: days of samples at 10 Hz (the HSDPA logs are ~100 kB).
+MAX_TRACE_BYTES = 64 << 20
+
+
 def _data_lines(path: Path) -> Iterator[tuple[int, list[str]]]:
     try:
+        size = path.stat().st_size
+        if size > MAX_TRACE_BYTES:  # checked before reading it
+            raise InputError(
+                f"trace {path}: {size:,} bytes, more than a3d reads ({MAX_TRACE_BYTES:,})"
+            )
         text = path.read_text(encoding="utf-8", errors="strict")
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not a text trace file ({exc.reason})") from None

@@ -71,7 +71,8 @@ class Fields:
             raise self.error(f"expected one of {', '.join(choices)}; got {v!r}", key)
         return v
 
-    def items(self, key: str, required: bool = False) -> list[Any]:
+    def items(self, key: str, required: bool = False, most: int | None = None) -> list[Any]:
+        """The list at ``key``, of at most ``most`` items (checked before any is used)."""
         if key not in self.obj:
             if required:
                 raise self.error("missing (a list is required)", key)
@@ -79,4 +80,6 @@ class Fields:
         v = self.obj[key]
         if not isinstance(v, list):
             raise self.error(f"expected a list, got {type(v).__name__}", key)
+        if most is not None and len(v) > most:
+            raise self.error(f"at most {most:,} items, got {len(v):,}", key)
         return v

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from a3d.errors import ConfigError
+from a3d.json_files import check_bounds, read_text_bounded
 from sim.world.geometry import Centreline, Pose2D
 from sim.world.json_fields import Fields
 from sim.world.route import (
@@ -35,6 +36,15 @@ from sim.world.route import (
 
 SCHEMA = "a3d.route/1"
 _ROUTES_PACKAGE = "sim.world.routes"
+
+# Bounds of a route, checked before anything is built from it: far beyond a flight on
+# one battery (a PX4 Vision flies ~20 min), far below what exhausts a desk's memory (the
+# world is built along the whole road: ~5 MB per km, and time per km to check it).
+MAX_ROUTE_LENGTH_M = 50_000.0
+MAX_SEGMENTS = 10_000
+MAX_OBSTACLES = 20_000
+MAX_SPANS = 1_000  # tunnels, shadows, roadside bands: each list
+MAX_ROUTE_FILE_BYTES = 16 << 20
 
 # Sizes an obstacle kind gets when the file does not give them (metres).
 OBSTACLE_DEFAULTS: dict[str, dict[str, float]] = {
@@ -118,16 +128,23 @@ def _segments(origin: str, raw: list[Any]) -> list[tuple[float, float]]:
         kind = seg.get("type")
         if kind == "straight":
             f = Fields(origin, path, seg, {"type", "length_m"})
-            out.append((f.num("length_m", lo=0.0, lo_open=True), 0.0))
+            length = f.num("length_m", lo=0.0, lo_open=True, hi=MAX_ROUTE_LENGTH_M)
+            out.append((length, 0.0))
         elif kind == "arc":
             f = Fields(origin, path, seg, {"type", "radius_m", "angle_deg"})
-            radius = f.num("radius_m", lo=0.0, lo_open=True)
+            radius = f.num("radius_m", lo=0.0, lo_open=True, hi=MAX_ROUTE_LENGTH_M)
             angle = f.num("angle_deg", lo=-359.0, hi=359.0)
             if angle == 0.0:
                 raise f.error("an arc needs a non-zero angle (use a straight)", "angle_deg")
             out.append((radius * math.radians(abs(angle)), math.radians(angle)))
         else:
             raise ConfigError(f"{origin}: {path}.type: expected 'straight' or 'arc', got {kind!r}")
+    total = sum(length for length, _ in out)
+    if total > MAX_ROUTE_LENGTH_M:
+        raise ConfigError(
+            f"{origin}: centreline: {total:,.0f} m long; a route is at most "
+            f"{MAX_ROUTE_LENGTH_M:,.0f} m"
+        )
     return out
 
 
@@ -210,18 +227,72 @@ def _check_self_clearance(origin: str, cl: Centreline, clearance_m: float) -> No
     # Two points count as "the same stretch" when they are closer along the road than
     # a half circle around the clearance; anything else must stay apart.
     gap_s = math.pi * clearance_m + 2.0 * step
-    for i in range(0, len(s), 64):
-        block = ne[i : i + 64]
-        d = np.hypot(block[:, None, 0] - ne[None, :, 0], block[:, None, 1] - ne[None, :, 1])
-        far_along = np.abs(s[i : i + 64, None] - s[None, :]) > gap_s
-        bad = (d < clearance_m) & far_along
-        if bad.any():
-            a, b = np.argwhere(bad)[0]
-            raise ConfigError(
-                f"{origin}: centreline: the road passes within {d[a, b]:.1f} m of itself "
-                f"(s = {s[i + a]:.0f} m and s = {s[b]:.0f} m); keep stretches at least "
-                f"{clearance_m:.1f} m apart (road plus roadside bands)"
-            )
+    bad = first_close_pair(s, ne, clearance_m, gap_s)
+    if bad is not None:
+        a, b = bad
+        d = math.hypot(*(ne[a] - ne[b]))
+        raise ConfigError(
+            f"{origin}: centreline: the road passes within {d:.1f} m of itself "
+            f"(s = {s[a]:.0f} m and s = {s[b]:.0f} m); keep stretches at least "
+            f"{clearance_m:.1f} m apart (road plus roadside bands)"
+        )
+
+
+def first_close_pair(
+    s: np.ndarray, ne: np.ndarray, within_m: float, apart_s: float
+) -> tuple[int, int] | None:
+    """The first (i, j), by i then j, of points closer than ``within_m`` whose ``s``
+    differ by more than ``apart_s``; None if there is none.
+
+    Points are binned into square cells of side ``within_m``, so a close pair is in the
+    same or a neighbouring cell: the work grows with the points and their neighbours,
+    not with the square of the points (a 50 km route is 50,000 points).
+    """
+    n = len(s)
+    if n == 0:
+        return None
+    cell = np.floor(ne / within_m).astype(np.int64)
+    cell -= cell.min(axis=0) - 1  # >= 1, so a neighbour (-1) is >= 0
+    width = int(cell[:, 1].max()) + 2
+    key = cell[:, 0] * width + cell[:, 1]
+    order = np.argsort(key, kind="stable")  # within a cell: ascending i
+    sorted_key = key[order]
+    offsets = [dn * width + de for dn in (-1, 0, 1) for de in (-1, 0, 1)]
+    spans = []  # per neighbour cell: where its points start in ``order``, and how many
+    for off in offsets:
+        lo = np.searchsorted(sorted_key, key + off, "left")
+        spans.append((lo, np.searchsorted(sorted_key, key + off, "right") - lo))
+    # Chunks of i with at most MAX_PAIRS candidate pairs, so that even a road wound
+    # into one spot (every point in a few cells: n^2 pairs) never holds them all.
+    per_point = np.sum([c for _, c in spans], axis=0)
+    done = np.cumsum(per_point)
+    i0 = 0
+    while i0 < n:
+        base = done[i0 - 1] if i0 else 0
+        i1 = max(i0 + 1, int(np.searchsorted(done, base + _MAX_PAIRS, "right")))
+        ii, jj = [], []
+        for lo, counts in spans:
+            c = counts[i0:i1]
+            total = int(c.sum())
+            if total:
+                ii.append(np.repeat(np.arange(i0, i1), c))
+                start = np.repeat(lo[i0:i1] - (np.cumsum(c) - c), c)
+                jj.append(order[start + np.arange(total)])
+        i0 = i1
+        if not ii:
+            continue
+        i, j = np.concatenate(ii), np.concatenate(jj)
+        close = (np.abs(s[i] - s[j]) > apart_s) & (
+            np.hypot(ne[i, 0] - ne[j, 0], ne[i, 1] - ne[j, 1]) < within_m
+        )
+        if close.any():
+            i, j = i[close], j[close]
+            k = int(np.lexsort((j, i))[0])
+            return int(i[k]), int(j[k])
+    return None
+
+
+_MAX_PAIRS = 2_000_000
 
 
 def parse_route(data: Any, origin: str = "<route>") -> Route:
@@ -259,7 +330,9 @@ def parse_route(data: Any, origin: str = "<route>") -> Route:
         start_f.num("east_m", 0.0),
         math.radians(start_f.num("heading_deg", 0.0, lo=-360.0, hi=360.0)),
     )
-    cl = Centreline(start, _segments(origin, top.items("centreline", required=True)))
+    cl = Centreline(
+        start, _segments(origin, top.items("centreline", required=True, most=MAX_SEGMENTS))
+    )
 
     if not top.has("road"):
         raise top.error("missing (an object with width_m and surface)", "road")
@@ -287,7 +360,7 @@ def parse_route(data: Any, origin: str = "<route>") -> Route:
     bands: dict[str, tuple[Band, ...]] = {}
     for key in ("left", "right"):
         out = []
-        for i, b in enumerate(side.items(key)):
+        for i, b in enumerate(side.items(key, most=MAX_SPANS)):
             bf = Fields(origin, f"roadside.{key}[{i}]", b, {"width_m", "texture"})
             if not bf.has("texture"):
                 raise bf.error("missing (a texture object)", "texture")
@@ -303,10 +376,11 @@ def parse_route(data: Any, origin: str = "<route>") -> Route:
     )
 
     obstacles = tuple(
-        _obstacle(origin, f"obstacles[{i}]", o, cl) for i, o in enumerate(top.items("obstacles"))
+        _obstacle(origin, f"obstacles[{i}]", o, cl)
+        for i, o in enumerate(top.items("obstacles", most=MAX_OBSTACLES))
     )
     tunnels = []
-    for i, t in enumerate(top.items("tunnels")):
+    for i, t in enumerate(top.items("tunnels", most=MAX_SPANS)):
         tf = Fields(
             origin,
             f"tunnels[{i}]",
@@ -324,7 +398,7 @@ def parse_route(data: Any, origin: str = "<route>") -> Route:
             )
         )
     shadows = []
-    for i, sh in enumerate(top.items("shadows")):
+    for i, sh in enumerate(top.items("shadows", most=MAX_SPANS)):
         sf = Fields(
             origin, f"shadows[{i}]", sh, {"s_start_m", "s_end_m", "darkness", "left_m", "right_m"}
         )
@@ -377,14 +451,11 @@ def load_route(name_or_path: str | Path) -> Route:
             )
         return _parse_text(res.read_text(encoding="utf-8"), f"{text_name}.json")
     path = Path(name_or_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read route file: {exc.strerror}") from None
-    return _parse_text(text, str(path))
+    return _parse_text(read_text_bounded(path, "route file", MAX_ROUTE_FILE_BYTES), str(path))
 
 
 def _parse_text(text: str, origin: str) -> Route:
+    check_bounds(text, origin)
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

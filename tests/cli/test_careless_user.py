@@ -1,0 +1,132 @@
+"""The red-team cases of issue 34, typed as a careless or hostile user would: each is
+refused with one line and exit 2 before anything starts, and no file is lost (every
+file the command was not made for comes out byte for byte as it went in). The case
+number of the issue is the first column of each table."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import pytest
+
+from a3d import msgs
+from a3d.cli import main
+from a3d.flight_log import FlightLogReader, FlightLogWriter
+from a3d.safe_output import partial_path
+from tests.hil.test_flight import ROUTE
+
+FAST = "--clock virtual --time-limit-s 3 --route {route}"
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("careless")
+    out = {"dir": d}
+    out["route"] = d / "straight.json"
+    out["route"].write_text(json.dumps(ROUTE))
+    out["log"] = d / "X.mcap"
+    w = FlightLogWriter(out["log"], metadata={"route": "test"}, monotonic_ns=0)
+    for i in range(20):
+        w.write("/control/setpoint", msgs.VelocitySetpoint(timestamp_ns=i * 10**8))
+    w.close()
+    out["toml"] = d / "settings.toml"
+    out["toml"].write_text("altitude = 3.0\n")
+    out["rrd"] = d / "earlier.rrd"
+    out["rrd"].write_bytes(b"an earlier recording")
+    out["crashed"] = d / "crashed.mcap"
+    partial_path(out["crashed"]).write_bytes(out["log"].read_bytes()[:300])
+    out["fleet"] = d / "fleet.mcap"
+    (d / "fleet-d1.mcap").write_bytes(b"drone 1 of an earlier flight")
+    for name, length, n in (("long", 2e4, 3), ("longest", 1e5, 1), ("huge", 1e12, 1)):
+        out[name] = d / f"{name}.json"
+        out[name].write_text(json.dumps({**ROUTE, "centreline": [
+            {"type": "straight", "length_m": length}] * n}))  # fmt: skip
+    out["many"] = d / "many.json"
+    out["many"].write_text(json.dumps({**ROUTE, "centreline": [
+        {"type": "straight", "length_m": 4.0}] * 20_000}))  # fmt: skip
+    out["deep"] = d / "deep.json"
+    out["deep"].write_text("[" * 100_000)
+    out["deep_toml"] = d / "deep.toml"
+    out["deep_toml"].write_text("route = " + "[" * 100_000)
+    out["latency_dir"] = d / "latency"
+    _study_folder(out["latency_dir"], "latency --latency-s 0.2")
+    return out
+
+
+def _study_folder(out: Path, study_args: str) -> None:
+    """A results folder as ``a3d study STUDY_ARGS`` leaves it (its identity and a row)."""
+    from a3d.cli import build_parser
+    from a3d.cli.study import _options
+    from studies.grid import STUDIES, grid_identity
+    from studies.store import FolderIdentity, ResultStore
+
+    ns = build_parser().parse_args(["study", *study_args.split(), "--out", str(out)])
+    store = ResultStore(out)
+    with store.opened(FolderIdentity(ns.study, grid_identity(STUDIES[ns.study], _options(ns)))):
+        store.append({"key": "k", "status": "failed", "summary": None, "error": "x"})
+
+
+def _digest(files: dict[str, Path]) -> dict[str, str]:
+    return {
+        str(p.relative_to(files["dir"])): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(files["dir"].rglob("*"))
+        if p.is_file()
+    }
+
+
+# (case, argv with {name} placeholders, what the one line must say)
+REFUSED: list[tuple[int, str, str]] = [
+    (1, "review {log} --save {log}", "own input"),
+    (1, "review {log} --save {log} --overwrite", "own input"),
+    (1, "review {log} --save {dir}/./X.mcap --overwrite", "own input"),
+    (1, "review {log} --save {rrd}", "already exists"),
+    (2, f"hil run {FAST} --log {{toml}}", "settings.toml already exists"),
+    (2, f"hil run {FAST} --log {{toml}} --config {{toml}} --overwrite", "own input"),
+    (2, f"hil run {FAST} --log {{route}} --overwrite", "own input"),
+    (2, f"hil run {FAST} --log {{log}}", "X.mcap already exists"),
+    (2, f"hil run {FAST} --log {{crashed}}", "crashed.mcap.partial exists"),
+    (2, f"hil run {FAST} --drones 2 --log {{fleet}}", "fleet-d1.mcap already exists"),
+    (2, "hil run --log {log}", "X.mcap already exists"),
+    (2, "onboard fly --log {log}", "X.mcap already exists"),
+    (2, "onboard fly --log {toml} --config {toml} --overwrite", "own input"),
+    (6, f"hil run {FAST} --route {{long}}", "60,000 m long; a route is at most 50,000 m"),
+    (6, f"hil run {FAST} --route {{longest}}", "length_m: expected a number <= 50000"),
+    (6, f"hil run {FAST} --route {{huge}}", "length_m: expected a number <= 50000"),
+    (6, f"hil run {FAST} --route {{many}}", "centreline: at most 10,000 items, got 20,000"),
+    (6, f"hil run {FAST} --route {{deep}}", "nested 100,000 levels deep"),
+    (6, "hil run --clock virtual --config {deep_toml}", "nested 100,000 levels deep"),
+    (6, "hil run --clock virtual --from-spec {deep}", "nested 100,000 levels deep"),
+    (6, "onboard fly --onboard-profile {deep}", "nested 100,000 levels deep"),
+    (6, "study latency --route {long}", "a route is at most 50,000 m"),
+    (5, "study policies --out {latency_dir}", "holds the latency study's flights"),
+    (5, "study latency --v-max 4.5 --out {latency_dir}", "v_max_m_s=3.0 there, 4.5 now"),
+    (5, "study latency --out {dir}", "not a study's results folder"),
+]
+
+
+@pytest.mark.parametrize(("case", "template", "says"), REFUSED, ids=[t for _, t, _ in REFUSED])
+def test_refused_at_once_and_nothing_lost(
+    case: int, template: str, says: str, files: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    before = _digest(files)
+    argv = [a.format(**{k: str(v) for k, v in files.items()}) for a in template.split()]
+    rc = main(argv)
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert rc == 2, f"case {case}: {err}"
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert says in lines[0], lines[0]
+    assert _digest(files) == before  # nothing written, nothing replaced
+
+
+def test_overwrite_replaces_an_earlier_log_whole(tmp_path: Path) -> None:
+    route = tmp_path / "straight.json"
+    route.write_text(json.dumps(ROUTE))
+    log = tmp_path / "f.mcap"
+    log.write_bytes(b"an earlier flight's log")
+    argv = ["hil", "run", *FAST.format(route=route).split(), "--log", str(log), "--overwrite"]
+    assert main(argv) == 0
+    assert FlightLogReader(log).count("/sim/vehicle_pose") > 10
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.mcap", "straight.json"]
