@@ -218,6 +218,16 @@ def spec_values(cls: type, path: Path, drop: Iterable[str] = ()) -> dict[str, An
     spec = data.get("spec", data) if isinstance(data, dict) else None
     if not isinstance(spec, dict) or not spec:
         raise ConfigError(f"{path}: no spec object (give the output of a --json run)")
+    # As strict as a config file: every key is a field (or a result the run added to
+    # the spec), so a misspelt setting is an error, not a flight with the default.
+    known = {f.name for f in dataclasses.fields(cls)} | set(getattr(cls, "SPEC_RESULT_KEYS", ()))
+    where = "spec." if "spec" in data else ""
+    for key in spec:
+        if key not in known:
+            near = difflib.get_close_matches(str(key), sorted(known), n=1)
+            hint = f"; did you mean {near[0]}?" if near else ""
+            what = "setting" if where else "setting (no spec object: is this a --json summary?)"
+            raise ConfigError(f"{path}: unknown {what} {where}{key}{hint}")
     dropped = set(drop)
     out: dict[str, Any] = {}
     for b in _bound(cls):

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from a3d.errors import ConfigError
 from a3d.options.settings import check_fields, option
@@ -114,6 +114,9 @@ SCHEDULING, EDGE_LINK, RUN, FAULTS = (
 class FlightSpec:
     """A HIL flight's settings; each field marked :func:`option` is an option of
     ``a3d hil run`` (and a key of its ``--config`` file)."""
+
+    # What a virtual flight adds to its summary's spec (``--from-spec`` accepts them).
+    SPEC_RESULT_KEYS: ClassVar[tuple[str, ...]] = ("virtual_time_s", "wall_time_s", "speed_up")
 
     route: str = field(
         default="campus", metadata=option("shipped route name or route file", type=ROUTE_FILE)

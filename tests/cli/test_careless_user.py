@@ -50,6 +50,10 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out["deep"].write_text("[" * 100_000)
     out["deep_toml"] = d / "deep.toml"
     out["deep_toml"].write_text("route = " + "[" * 100_000)
+    out["nospec"] = d / "nospec.json"
+    out["nospec"].write_text('{"nospec": 1}')
+    out["misspelt"] = d / "misspelt.json"
+    out["misspelt"].write_text(json.dumps({"spec": {"route": "campus", "v_maxx_m_s": 5.0}}))
     out["latency_dir"] = d / "latency"
     _study_folder(out["latency_dir"], "latency --latency-s 0.2")
     return out
@@ -100,6 +104,8 @@ REFUSED: list[tuple[int, str, str]] = [
     (6, "hil run --clock virtual --from-spec {deep}", "nested 100,000 levels deep"),
     (6, "onboard fly --onboard-profile {deep}", "nested 100,000 levels deep"),
     (6, "study latency --route {long}", "a route is at most 50,000 m"),
+    (7, "hil run --from-spec {nospec}", "unknown setting (no spec object"),
+    (7, "hil run --from-spec {misspelt}", "spec.v_maxx_m_s; did you mean v_max_m_s?"),
     (5, "study policies --out {latency_dir}", "holds the latency study's flights"),
     (5, "study latency --v-max 4.5 --out {latency_dir}", "v_max_m_s=3.0 there, 4.5 now"),
     (5, "study latency --out {dir}", "not a study's results folder"),
