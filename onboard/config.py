@@ -305,3 +305,8 @@ class OnboardConfig:
         check_fields(self)
         if self.policy == "fixed" and self.fixed_action is None:
             raise ConfigError("--policy fixed needs --action, e.g. --action 224/edge-q60")
+        if self.fixed_action is not None and self.policy != "fixed":
+            raise ConfigError(
+                f"--action {self.fixed_action} is the action of --policy fixed; policy "
+                f"{self.policy} picks its own (add --policy fixed, or drop --action)"
+            )

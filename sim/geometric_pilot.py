@@ -121,6 +121,11 @@ class PilotSpec:
         for what, v in (("near", self.lookahead_m), ("far", self.far_lookahead_m)):
             if not (math.isfinite(v) and 0.0 < v <= MAX_LOOKAHEAD_M):
                 raise bad(what, v, f"(0, {MAX_LOOKAHEAD_M:g}] m")
+        if self.lookahead_m >= self.far_lookahead_m:  # the far point would come first
+            raise ConfigError(
+                f"pilot {text!r}: near ({self.lookahead_m:g} m) must be closer than far "
+                f"({self.far_lookahead_m:g} m)"
+            )
 
     @property
     def is_model(self) -> bool:

@@ -83,7 +83,9 @@ SWEPT_FIELD = {"vmax": "v_max_m_s", "multi-drone": "edge_cores"}
 def grid_identity(study: StudyDef, opts: StudyOptions) -> dict[str, Any]:
     """The settings every flight of the grid shares: a results folder holds one such."""
     swept = SWEPT_FIELD.get(study.name)
-    return {k: v for k, v in spec_dict(opts.base).items() if k not in AXIS_FIELDS and k != swept}
+    grid = {k: v for k, v in spec_dict(opts.base).items() if k not in AXIS_FIELDS and k != swept}
+    grid["action"] = opts.action
+    return grid
 
 
 @dataclass(frozen=True)
@@ -115,6 +117,7 @@ class StudyOptions:
     allocators: tuple[str, ...] = ()  # multi-drone
     drones: tuple[int, ...] = ()  # multi-drone: N
     base: FlightSpec = field(default_factory=lambda: FlightSpec(clock="virtual"))
+    action: str | None = None  # the action of policy fixed (its flights only)
 
 
 @dataclass(frozen=True)
@@ -232,6 +235,8 @@ def expand(study: StudyDef, opts: StudyOptions) -> list[Trial]:
             opts.routes, policies, swept, traces, seeds
         ):
             kw: dict[str, Any] = {"policy": pol, "traces": (trace,)}
+            if pol == "fixed":
+                kw["action"] = opts.action
             if name == "vmax":
                 kw["v_max_m_s"] = x
             elif name == "bandwidth":

@@ -101,7 +101,7 @@ def fly_task(task_json: str) -> str:
         Path(task.log_path).parent.mkdir(parents=True, exist_ok=True)
         engine = worker_engine(spec.weights)
         t_flight = time.monotonic()
-        summary = run_virtual_flight(spec, engine)
+        summary = run_virtual_flight(spec, engine, interruptible=False)
         result = {"status": "ok", "error": None, "summary": json.loads(summary.to_json())}
     except Exception as exc:
         result = {

@@ -76,6 +76,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     import dataclasses
     import sys
 
+    from a3d.signals import sigterm_as_interrupt
     from hil.scenario.runner import run_flight
     from sim.flight.spec import FlightSpec
 
@@ -87,7 +88,8 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     def announce(log: Path) -> None:  # once every input is checked
         print(f"a3d hil run: flight log {log}", file=sys.stderr, flush=True)
 
-    summary = run_flight(spec, announce)
+    with sigterm_as_interrupt():  # SIGTERM lands and ends the flight as Ctrl-C does
+        summary = run_flight(spec, announce)
     print(summary.to_json() if ns.json else summary.text(), flush=True)
     return summary.exit_code
 

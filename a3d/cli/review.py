@@ -70,6 +70,7 @@ def _scratch(log: Path) -> Path:
 
 def _cmd_review(ns: argparse.Namespace) -> int:
     from a3d.review import viewer as rerun_viewer
+    from a3d.signals import sigterm_as_interrupt
 
     if not ns.web and ns.save is None:
         rerun_viewer.viewer_executable()  # before the conversion: fail fast, no traceback
@@ -79,7 +80,7 @@ def _cmd_review(ns: argparse.Namespace) -> int:
     version = rerun_viewer.rerun_version()
     head = f"{ns.log}: {res.messages} messages on {len(res.found.counts)} topics"
     if ns.web:
-        with rerun_viewer.sigterm_as_interrupt():
+        with sigterm_as_interrupt():
             with rerun_viewer.serve_web(out, ns.bind, ns.port, ns.port + 1) as web:
                 print(f"{head}; serving it with Rerun {version}'s web viewer:", flush=True)
                 print(f"  open {web.url}", flush=True)

@@ -246,7 +246,6 @@ def _options(ns: argparse.Namespace) -> StudyOptions:
         **{"v_max_m_s": ns.v_max} if study.name != "vmax" else {},
         **{"edge_cores": ns.edge_cores} if study.name != "multi-drone" else {},
         **{"device_profile": ns.device_profile} if study.name != "latency" else {},
-        **{"action": ns.action} if getattr(ns, "action", None) else {},
     )
     values = tuple(ns.values or study.default_values) if study.name in SWEPT_OPTION else ()
     return StudyOptions(
@@ -260,6 +259,7 @@ def _options(ns: argparse.Namespace) -> StudyOptions:
         else (),
         drones=tuple(getattr(ns, "drones", None) or (4,)) if study.name == "multi-drone" else (),
         base=base,
+        action=getattr(ns, "action", None),
     )
 
 
@@ -276,8 +276,13 @@ def check_grid(opts: StudyOptions) -> None:
     for p in opts.policies:
         if p not in POLICY_NAMES:
             raise ConfigError(f"--policy: unknown policy {p!r}; known: {', '.join(POLICY_NAMES)}")
-        if p == "fixed" and not opts.base.action:
+        if p == "fixed" and not opts.action:
             raise ConfigError("--policy fixed needs --action (e.g. 448/edge-q60)")
+    if opts.action and "fixed" not in opts.policies:
+        raise ConfigError(
+            f"--action {opts.action} is the action of policy fixed, which this study does not "
+            "fly (add --policy fixed, or drop --action)"
+        )
     for trace in opts.traces:
         resolve_trace(trace)
 

@@ -211,20 +211,6 @@ def _stop_group(proc: subprocess.Popen[bytes]) -> None:
             time.sleep(0.05)
 
 
-@contextlib.contextmanager
-def sigterm_as_interrupt() -> Iterator[None]:
-    """Inside: SIGTERM stops the program as Ctrl-C does (so a served viewer is stopped)."""
-
-    def stop(_sig: int, _frame: object) -> None:
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, stop)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def wait_for_interrupt(proc: subprocess.Popen[bytes]) -> bool:
     """Block until Ctrl-C (True) or until the viewer exits by itself (False)."""
     try:

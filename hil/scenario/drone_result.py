@@ -35,6 +35,11 @@ class DroneRun:
     subscriber: Subscriber[msgs.VehicleState] | None = None
     stop_sent_ns: int = 0
 
+    @property
+    def flew(self) -> bool:
+        """Its onboard app left a flight log to analyse (whole, or cut as NAME.partial)."""
+        return self.raw_log.exists() or partial_path(self.raw_log).exists()
+
 
 def finish_drone(
     d: DroneRun, route: Route, spec: FlightSpec, proc_dir: Path, killed: Mapping[str, int]

@@ -84,6 +84,15 @@ class Child:
         return "\n".join(text[-lines:])
 
 
+def crash_line(c: Child, rc: int) -> str:
+    """``NAME exited with code RC: LAST LINE (its output: PATH)``: one line, since a
+    summary's end reason and an error message are one line each."""
+    last = next((line.strip() for line in reversed(c.tail().splitlines()) if line.strip()), "")
+    said = f": {last}" if last else " without a word"
+    where = f" (its output: {c.log_path})" if c.log_path is not None else ""
+    return f"{c.name} exited with code {rc}{said}{where}"
+
+
 class ProcessGroup:
     """Starts, watches and stops the processes of one flight."""
 
@@ -144,14 +153,12 @@ class ProcessGroup:
             raise ProcessFailed(crash)
 
     def crash_except(self, names: set[str]) -> str | None:
-        """What the first critical child not in ``names`` that has exited said, or None."""
+        """The first critical child not in ``names`` that has exited, in one line (its
+        name, exit code, last line of output and where the rest is), or None."""
         for c in self.children:
             rc = c.returncode
             if rc is not None and c.critical and c.name not in names:
-                tail = c.tail()
-                return f"{c.name} exited with code {rc}" + (
-                    f"; its last output ({c.log_path}):\n{tail}" if tail else ""
-                )
+                return crash_line(c, rc)
         return None
 
     def signal(self, child: Child, sig: int = signal.SIGTERM) -> None:

@@ -18,7 +18,6 @@ import json
 import logging
 import math
 import shutil
-import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -31,13 +30,16 @@ from a3d.bus import Subscriber, wait_any
 from a3d.clock import NS_PER_S
 from a3d.curve_keys import KeyPair, new_keypair, secret_pipe, write_public_key
 from a3d.errors import A3DError, ConfigError
+from a3d.signals import interrupt_name
 from a3d.topics import topic
 from hil.link.netns_link import NetnsLink
 from hil.scenario.drone_result import DroneRun, finish_drone
 from hil.scenario.processes import Child, ProcessGroup, a3d_command, free_port, wait_until
+from hil.scenario.work_dirs import new_work_dir, remove_dead_work_dirs
 from sim.flight.monitor import FlightMonitor
 from sim.flight.route_map import route_map_json
 from sim.flight.spec import (
+    ONBOARD_KILLED,
     START_SPACING_M,
     FlightSpec,
     FlightSummary,
@@ -77,7 +79,8 @@ class HilFlight:
         self.route = route if route is not None else load_route(spec.route)
         final = spec.log_path()
         spec.check_logs(final)  # before anything starts
-        self.work = Path(tempfile.mkdtemp(prefix="a3d-hil-"))
+        remove_dead_work_dirs()  # a SIGKILLed runner's
+        self.work = new_work_dir()
         self.proc_dir = final.with_suffix("").with_name(final.stem + ".processes")
         self.group = ProcessGroup(self.proc_dir)
         self.final_log = final
@@ -346,9 +349,10 @@ class HilFlight:
             )
             if crash is not None and not self.crash:
                 self.crash = crash
-                log.error("%s: the flight ends", crash.splitlines()[0])
+                if any(d.monitor.airborne for d in self.drones):  # landing takes a while
+                    log.error("%s: landing", crash)  # (else the end says it, at once)
                 for d in self.drones:
-                    d.monitor.stop(crash.splitlines()[0], now)
+                    d.monitor.stop(crash, now)
             for d in self.drones:
                 assert d.subscriber is not None and d.onboard is not None
                 while (state := d.subscriber.recv(timeout_s=0)) is not None:
@@ -356,8 +360,7 @@ class HilFlight:
                         log.warning("%s: %s", d.drone_id, d.monitor.reason)
                 if d.monitor.on_time(now):  # also when no pose comes any more
                     log.warning("%s: %s", d.drone_id, d.monitor.reason)
-                if d.onboard.returncode is not None and not d.monitor.ended:
-                    d.monitor.stop(f"the onboard app exited (code {d.onboard.returncode})", now)
+                self._on_onboard_exit(d, now)
                 if d.monitor.ended and not d.stop_sent_ns:
                     d.stop_sent_ns = now
                     self.group.signal(d.onboard)  # SIGTERM: it lands and closes its log
@@ -368,12 +371,32 @@ class HilFlight:
                 self.killed[name] = time.monotonic_ns()
                 self.group.kill(by_name[name])
             if all(d.onboard is not None and d.onboard.returncode is not None for d in self.drones):
+                for d in self.drones:  # e.g. killed just now: its flight ends here
+                    self._on_onboard_exit(d, time.monotonic_ns())
                 return
             # the next pose wakes the loop at once; process exits and time limits are
             # checked at least every WATCH_TICK_S
             wait_any([d.subscriber for d in self.drones if d.subscriber is not None], WATCH_TICK_S)
 
+    def _on_onboard_exit(self, d: DroneRun, now_ns: int) -> None:
+        """A drone whose app has exited has ended its flight, and says why."""
+        assert d.onboard is not None
+        code = d.onboard.returncode
+        if code is None or d.monitor.ended:
+            return
+        killed = d.onboard.name in self.killed
+        d.monitor.stop(
+            ONBOARD_KILLED if killed else f"the onboard app exited (code {code})", now_ns
+        )
+
     def run(self) -> FlightSummary:
+        """Fly, then end everything; the work folder goes however the flight ends."""
+        try:
+            return self._fly()
+        finally:
+            shutil.rmtree(self.work, ignore_errors=True)
+
+    def _fly(self) -> FlightSummary:
         s = self.spec
         t_start = time.monotonic()
         try:
@@ -386,9 +409,9 @@ class HilFlight:
             for d in self.drones:
                 self._start_drone(d, edge_ep, edge_pub, keys, t0, map_path)
             self._watch()
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (a3d.signals)
             for d in self.drones:
-                d.monitor.stop("interrupted (Ctrl-C)", time.monotonic_ns())
+                d.monitor.stop(f"interrupted ({interrupt_name(exc)})", time.monotonic_ns())
             for d in self.drones:
                 if d.onboard is not None:
                     self.group.stop(d.onboard, grace_s=60.0)  # let it land
@@ -405,13 +428,16 @@ class HilFlight:
                     d.subscriber.close()
             self._zctx.term()
         log.info("processes ended: %s", codes)
+        if self.crash and not all(d.flew for d in self.drones):
+            # died before a drone had a log to analyse: the crash is the whole story
+            raise A3DError(f"{self.crash}; the flight ended before it began")
         summaries = [
             finish_drone(d, self.route, self.spec, self.proc_dir, self.killed) for d in self.drones
         ]
-        shutil.rmtree(self.work, ignore_errors=True)
         summary = FlightSummary.of(s, summaries)
-        if self.crash:
-            summary.end_reason = f"{self.crash.splitlines()[0]}; {summary.end_reason}"
+        if self.crash:  # named once: each drone's own reason is that same crash
+            reasons = summary.end_reason
+            summary.end_reason = self.crash if self.crash in reasons else f"{self.crash}; {reasons}"
             summary.exit_code = 1
         summary.duration_s = (
             summary.duration_s if math.isfinite(summary.duration_s) else time.monotonic() - t_start

@@ -51,6 +51,7 @@ MULTI_DRONE_TRACES = (
 )
 START_SPACING_M = 12.0  # drones start this far apart along the route
 FORCED_LATENCY_ACTION = "448/onboard"
+DEFAULT_LINK_DELAY_MS = 10.0
 
 
 ROUTE_FILE = name_or_text_file("route file")
@@ -61,6 +62,12 @@ MAX_DRONES = 15
 # What --kill may name: the edge (shared), or one drone's part as dN-PART (PART alone is
 # the first drone's).
 DRONE_PARTS: tuple[str, ...] = ("link", "camera", "autopilot", "onboard")
+
+
+#: The end of a flight whose onboard app was killed (``--kill onboard@S``), in both
+#: clocks; its drone's exit code is the killed process's (-SIGKILL), a fault.
+ONBOARD_KILLED = "the onboard app was killed"
+KILLED_EXIT_CODE = -9
 
 
 def kill_target(part: str, drones: int) -> tuple[int | None, str]:
@@ -221,7 +228,7 @@ class FlightSpec:
         ),
     )
     delay_ms: float = field(
-        default=10.0,
+        default=DEFAULT_LINK_DELAY_MS,
         metadata=option("one-way link delay", type=LINK_DELAY_MS, group=EDGE_LINK),
     )
     appearance: str = field(
@@ -311,6 +318,21 @@ class FlightSpec:
             object.__setattr__(self, "device_profile", f"const:{L:g}")
         if self.policy == "fixed" and self.action is None:
             raise ConfigError("--policy fixed needs --action, e.g. --action 224/edge-q60")
+        if self.action is not None and self.policy != "fixed":
+            raise ConfigError(
+                f"--action {self.action} is the action of --policy fixed; policy "
+                f"{self.policy} picks its own (add --policy fixed, or drop --action)"
+            )
+        if self.clock == "virtual" and self.netem:
+            raise ConfigError(
+                "--netem shapes a real link in the kernel; in virtual time the link is "
+                "simulated from the trace (drop --netem, or fly --clock real)"
+            )
+        if self.clock == "virtual" and self.delay_ms != DEFAULT_LINK_DELAY_MS:
+            raise ConfigError(
+                "--delay-ms sets the real-time link's delay; in virtual time the link's "
+                "latency comes from the trace and the profiles (drop it, or --clock real)"
+            )
         if not self.traces:
             raise ConfigError("at least one trace")
         if not PilotSpec.parse(self.pilot).is_model and self.clock != "virtual":

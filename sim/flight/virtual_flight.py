@@ -13,9 +13,11 @@ sleeps: a 100 s flight takes seconds, and the same spec gives the same flight.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import time
+from pathlib import Path
 
 from a3d.clock import ns_to_s, s_to_ns
 from a3d.device_profile import load_edge_profile, load_onboard_profile
@@ -25,6 +27,7 @@ from a3d.qon import EPSILON_RAD
 from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import LatencyModel
 from a3d.scheduler.policies import make_policy, profile_mismatch
+from a3d.signals import StopRequest, stop_requests
 from a3d.timing import TAU_S
 from groundstation.allocator import AllocatorKind
 from groundstation.regression import load_regression
@@ -45,6 +48,8 @@ from sim.flight.analysis import (
 from sim.flight.monitor import FlightMonitor
 from sim.flight.route_map import route_map_json
 from sim.flight.spec import (
+    KILLED_EXIT_CODE,
+    ONBOARD_KILLED,
     START_SPACING_M,
     DroneSummary,
     FlightSpec,
@@ -91,16 +96,23 @@ def _kill(drones: list[VirtualDrone], part: str, t_ns: int) -> None:
     elif kind == "autopilot":
         d.autopilot_until_ns = min(d.autopilot_until_ns, t_ns)
     else:  # the onboard app: nothing commands this drone any more
-        d.end(t_ns, "the onboard app was killed")
+        d.end(t_ns, ONBOARD_KILLED)
 
 
-def fly(drones: list[VirtualDrone], spec: FlightSpec) -> float:
-    """Advance every drone in virtual time until each flight has ended; returns the time."""
+def fly(drones: list[VirtualDrone], spec: FlightSpec, stop: StopRequest | None = None) -> float:
+    """Advance every drone in virtual time until each flight has ended; returns the time.
+    ``stop``: a user's Ctrl-C or SIGTERM ends every flight there, as in real time."""
     rounds = AllocationPolicy(
         AllocatorKind(spec.allocator), spec.edge_cores, load_regression(), spec.edge_cores
     )
     ids = [d.name for d in drones]
+    # (seconds after the first drone's take-off, part), as the real-time runner kills
     kills = sorted(((s_to_ns(after), part) for part, after in spec.kills), reverse=True)
+    first = drones[0].monitor
+
+    def next_kill_ns() -> int:
+        return first.airborne_ns + kills[-1][0] if kills and first.airborne else NEVER
+
     tau_ns = s_to_ns(TAU_S)
     t = 0
     next_pose = next_state = 0
@@ -122,18 +134,21 @@ def fly(drones: list[VirtualDrone], spec: FlightSpec) -> float:
     next_alloc = tau_ns
     start_at = {d.name: d.warm_up(0, EDGE_WARMUP_S) for d in drones}
     while True:
+        if stop is not None and stop.why is not None:
+            for d in drones:
+                d.end(t, f"interrupted ({stop.why})")
         waiting = [d for d in drones if d.started_ns is None and not d.ended]
         active = [d for d in drones if d.started_ns is not None and not d.ended]
         if not active and not waiting:
             return ns_to_s(t)
         t = min(
-            [next_alloc, next_pose, next_state, kills[-1][0] if kills else NEVER]
+            [next_alloc, next_pose, next_state, next_kill_ns()]
             + [_drone_events(d) for d in active]
             + [start_at[d.name] for d in waiting]
         )
         for d in active + waiting:
             d.advance(t)
-        while kills and kills[-1][0] <= t:
+        while next_kill_ns() <= t:
             _kill(drones, kills.pop()[1], t)
         if t >= next_alloc:  # the edge's allocation round, every tau
             allocate(t)
@@ -181,14 +196,29 @@ def _drone_step(d: VirtualDrone, t: int) -> None:
 
 
 def run_virtual_flight(
-    spec: FlightSpec, engine: NavEngine | None = None, route: Route | None = None
+    spec: FlightSpec,
+    engine: NavEngine | None = None,
+    route: Route | None = None,
+    *,
+    interruptible: bool = True,
 ) -> FlightSummary:
     """``engine``: a navigation model loaded with ``spec.weights`` that the flight borrows
     and leaves open (a study's worker keeps one per process); default: its own.
-    ``route``: ``spec.route`` loaded already."""
+    ``route``: ``spec.route`` loaded already. ``interruptible``: Ctrl-C and SIGTERM end
+    the flight with a summary, as in real time (a study's worker: they are not the
+    flight's end, its flight is flown again)."""
     route = route if route is not None else load_route(spec.route)
     final = spec.log_path()
     spec.check_logs(final)
+    # from before the first log is opened: a SIGTERM while the world loads ends the
+    # flight at its start, with its logs closed and its summary, never half-written
+    with stop_requests() if interruptible else contextlib.nullcontext() as stop:
+        return _run(spec, engine, route, final, stop)
+
+
+def _run(
+    spec: FlightSpec, engine: NavEngine | None, route: Route, final: Path, stop: StopRequest | None
+) -> FlightSummary:
     latency = LatencyModel(
         load_onboard_profile(spec.device_profile), load_edge_profile(spec.edge_profile)
     )
@@ -253,7 +283,7 @@ def run_virtual_flight(
             )
         )
     try:
-        t_end = fly(drones, spec)
+        t_end = fly(drones, spec, stop)
     finally:
         summaries = [_finish(d, spec) for d in drones]
         if engine is None:
@@ -279,7 +309,8 @@ def _finish(d: VirtualDrone, spec: FlightSpec) -> DroneSummary:
         spec=spec,
         trace=d.trace_name,
         log_path=d.log.path,
-        exit_code=exit_code_for(m.reason),
+        # as the real-time runner sees a killed app: its process's exit code
+        exit_code=KILLED_EXIT_CODE if m.reason == ONBOARD_KILLED else exit_code_for(m.reason),
     )
     # the verdict in the log itself, as the real-time runner's analysis writes it
     d.log.add_metadata(SUMMARY_METADATA, summary_metadata_of(summary))

@@ -21,7 +21,8 @@ def test_a_crashed_critical_child_fails_the_flight_with_its_output(tmp_path: Pat
     with ProcessGroup(tmp_path) as g:
         g.start("steady", [PY, "-c", "import time; time.sleep(60)"])
         g.start("crasher", [PY, "-c", "print('edge: cannot bind'); raise SystemExit(3)"])
-        with pytest.raises(ProcessFailed, match=r"crasher exited with code 3(.|\n)*cannot bind"):
+        said = r"crasher exited with code 3: edge: cannot bind \(its output: "  # one line
+        with pytest.raises(ProcessFailed, match=said):
             wait_until(lambda: False, 10, "the crash", g)
 
 
