@@ -24,7 +24,6 @@ from __future__ import annotations
 import logging
 import os
 import queue
-import struct
 import threading
 import time
 from collections.abc import Iterator, Mapping
@@ -34,10 +33,8 @@ from typing import IO, Any
 
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from google.protobuf.message import DecodeError, Message
-from mcap.exceptions import McapError
-from mcap.records import Attachment, Channel, Metadata, Schema
+from mcap.records import Attachment, Channel, Metadata
 from mcap.records import Message as McapMessage
-from mcap.stream_reader import StreamReader
 from mcap.well_known import MessageEncoding
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
@@ -45,6 +42,7 @@ from mcap_protobuf.schema import register_schema
 
 from a3d.errors import ConfigError
 from a3d.log_channels import Deriver, timestamp
+from a3d.mcap_salvage import Damage, Salvage, salvage
 from a3d.safe_output import OutputExists, check_new_output, partial_path, publish
 from a3d.topics import TOPICS, topic
 
@@ -325,6 +323,37 @@ class LogRecord:
     msg: Message
 
 
+def describe_damage(found: Salvage) -> str:
+    """One line: where a log is damaged or cut (byte offset, flight time), what was
+    skipped, and that the rest is read."""
+    times = [t for _, t in found.message_times]
+    times += [d.start_ns for d in found.damage if d.start_ns is not None]
+    t0 = min(times, default=0)  # the log's first time, read or lost
+
+    def at(ns: int) -> str:
+        return f"{(ns - t0) / 1e9:.1f}"
+
+    if not found.damage:  # every record whole, but no data section end: still written?
+        return "ends without its closing records (cut short?); reading all of it"
+    first = found.damage[0]
+    if first.start_ns is not None and first.end_ns is not None:
+        when = f"t = {at(first.start_ns)}-{at(first.end_ns)} s"
+    else:
+        last = found.last_time_before(first.offset)
+        when = f"after t = {at(last)} s" if last is not None else "before the first message"
+    if first.cut and len(found.damage) == 1:
+        return (
+            f"ends early at byte {first.offset:,} ({when}): cut off ({first.cause}), "
+            "as a crash leaves a log; reading what is complete"
+        )
+    skipped = sum(d.length for d in found.damage)
+    more = f" and {len(found.damage) - 1} more places" if len(found.damage) > 1 else ""
+    return (
+        f"damaged at byte {first.offset:,} ({when}): {first.cause}{more}; "
+        f"{skipped:,} bytes skipped, reading what is readable"
+    )
+
+
 class FlightLogReader:
     """Reads a flight log written by :class:`FlightLogWriter`, also a truncated one.
 
@@ -343,7 +372,9 @@ class FlightLogReader:
             raise ConfigError(f"{self.path} is not an MCAP file (bad magic bytes)")
         self.metadata: dict[str, dict[str, str]] = {}
         self.attachments: dict[str, bytes] = {}
-        self.truncated = False
+        self.truncated = False  # damaged, or cut short (a crash): read what is whole
+        self.damage: list[Damage] = []
+        self.damage_note = ""  # where it is damaged or cut, in one line (when truncated)
         self.skipped: dict[str, int] = {}
         self._records: list[LogRecord] | None = None
         self._load()
@@ -358,27 +389,28 @@ class FlightLogReader:
             return self._records
         records: list[LogRecord] = []
         channels: dict[int, Channel] = {}
-        schemas: dict[int, Schema] = {}
         raw: list[tuple[str, int, bytes]] = []
-        with open(self.path, "rb") as f:
-            try:
-                for rec in StreamReader(f, validate_crcs=True).records:
-                    if isinstance(rec, Schema):
-                        schemas[rec.id] = rec
-                    elif isinstance(rec, Channel):
-                        channels[rec.id] = rec
-                    elif isinstance(rec, McapMessage):
-                        ch = channels.get(rec.channel_id)
-                        if ch is not None:
-                            raw.append((ch.topic, rec.log_time, rec.data))
-                    elif isinstance(rec, Metadata):
-                        self.metadata[rec.name] = dict(rec.metadata)
-                    elif isinstance(rec, Attachment):
-                        self.attachments[rec.name] = bytes(rec.data)
-            except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
-                # A crash leaves a tail without footer (or a half chunk): keep what is whole.
-                self.truncated = True
-                log.warning("%s: log ends early (%s); reading what is complete", self.path, exc)
+        try:
+            found = salvage(self.path.read_bytes())
+        except OSError as exc:
+            raise ConfigError(f"cannot read flight log {self.path}: {exc.strerror}") from None
+        for rec in [*found.summary, *found.records]:  # every channel before its messages
+            if isinstance(rec, Channel):
+                channels[rec.id] = rec
+        for rec in found.records:
+            if isinstance(rec, McapMessage):
+                ch = channels.get(rec.channel_id)
+                if ch is not None:
+                    raw.append((ch.topic, rec.log_time, rec.data))
+            elif isinstance(rec, Metadata):
+                self.metadata[rec.name] = dict(rec.metadata)
+            elif isinstance(rec, Attachment):
+                self.attachments[rec.name] = bytes(rec.data)
+        self.damage = found.damage
+        self.truncated = bool(found.damage) or not found.complete
+        if self.truncated:
+            self.damage_note = describe_damage(found)
+            log.warning("%s: %s", self.path, self.damage_note)
         offset = int(self.metadata.get(FLIGHT_METADATA, {}).get(OFFSET_KEY, "0"))
         for topic_name, log_time, data in raw:
             t = TOPICS.get(topic_name)

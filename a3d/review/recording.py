@@ -185,7 +185,7 @@ def summary_text(reader: FlightLogReader) -> tuple[str, bool]:
     if extra:
         lines += ["", " · ".join(f"{k} `{v}`" for k, v in extra)]
     if reader.truncated:
-        lines += ["", "**The log ends early (crash?): showing what is complete.**"]
+        lines += ["", f"**Log {reader.damage_note}: showing that.**"]
     return "\n".join(lines), bool(verdict)
 
 
@@ -357,7 +357,7 @@ def record_flight(
                 cols.add("steering/band_lower_rad", t, m.truth_steering_rad - epsilon)
                 cols.add("qon/error_rad", t, m.error_rad)
     if reader.truncated:
-        timed.add("/events", 0.0, ("the log ends early (crash?): showing what is complete", "WARN"))
+        timed.add("/events", 0.0, (f"log {reader.damage_note}", "WARN"))
     _send_timed(rec, rr, timed, image_size)
     duration = (records[-1].time_ns - t0) / 1e9
     has_frames = counts.get("/camera/image", 0) > 0

@@ -56,6 +56,7 @@ class ReplayReport:
     setpoint_max_diff: float = 0.0
     setpoint_mismatches: list[str] = field(default_factory=list)
     lossy_frames: bool = False
+    damage_note: str = ""  # the log is damaged there: records lost, replay goes on
 
     @property
     def ok(self) -> bool:
@@ -82,6 +83,11 @@ class ReplayReport:
         ]
         if self.lossy_frames:
             lines.append("  note: frames were logged as JPEG, so small differences are expected")
+        if self.damage_note:
+            lines.append(
+                f"  note: log {self.damage_note}; "
+                "what follows the lost records may differ for that alone"
+            )
         found = self.decision_mismatches + self.action_mismatches + self.setpoint_mismatches
         lines += [f"  - {m}" for m in found[:20]]
         return "\n".join(lines)
@@ -108,10 +114,15 @@ def replay(
     report = ReplayReport(str(log_path))
     frames = {r.time_ns: r.msg for r in reader.messages("/camera/image")}
     if not frames:
-        raise ConfigError(
-            f"{log_path}: no recorded frames (/camera/image): nothing to replay "
-            "(the flight was logged with --log-frames none?)"
+        why = (
+            f"log {reader.damage_note}"  # the real cause, not a guess
+            if reader.damage
+            else "the flight was logged with --log-frames none?"
         )
+        raise ConfigError(
+            f"{log_path}: no readable frames (/camera/image): nothing to replay ({why})"
+        )
+    report.damage_note = reader.damage_note
     report.lossy_frames = any(getattr(f, "format", "") != "png" for f in frames.values())
 
     def frame_at(capture_time_ns: int) -> np.ndarray | None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -145,3 +146,78 @@ def test_overwrite_replaces_an_earlier_log_whole(tmp_path: Path) -> None:
     assert main(argv) == 0
     assert FlightLogReader(log).count("/sim/vehicle_pose") > 10
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.mcap", "straight.json"]
+
+
+def _chunk_middles(b: bytes) -> list[int]:
+    """The middle byte of each chunk of a whole MCAP file (walking its records)."""
+    out, pos = [], 8
+    while pos + 9 <= len(b) and b[pos] != 0x0F:  # up to the data section's end
+        length = int.from_bytes(b[pos + 1 : pos + 9], "little")
+        if b[pos] == 0x06:
+            out.append(pos + 9 + length // 2)
+        pos += 9 + length
+    return out
+
+
+@pytest.fixture(scope="module")
+def damaged(files: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """A flight log with frames, then copies of it: 4 KiB zeroed mid-file, bits flipped
+    in one chunk, and bits flipped in every chunk (no frame left)."""
+    d = tmp_path_factory.mktemp("damaged")
+    flown = d / "flown.mcap"
+    argv = f"hil run {FAST} --log-frames png --log {flown}".format(route=files["route"]).split()
+    assert main(argv) == 0
+    whole = flown.read_bytes()
+    chunks = _chunk_middles(whole)
+    assert len(chunks) >= 4, chunks
+    out = {"dir": d, "route": files["route"]}
+    mid = len(whole) // 2
+    out["zeroed"] = d / "zeroed.mcap"
+    out["zeroed"].write_bytes(whole[:mid] + bytes(4096) + whole[mid + 4096 :])
+    flipped = bytearray(whole)
+    flipped[chunks[len(chunks) // 2]] ^= 0xFF
+    out["flipped"] = d / "flipped.mcap"
+    out["flipped"].write_bytes(bytes(flipped))
+    ruined = bytearray(whole)
+    for at in chunks:
+        ruined[at] ^= 0xFF
+    out["ruined"] = d / "ruined.mcap"
+    out["ruined"].write_bytes(bytes(ruined))
+    return out
+
+
+# (case, argv, exit code, what the one line about the damage says)
+DAMAGED: list[tuple[int, str, int, str]] = [
+    (10, "review {zeroed} --save {dir}/zeroed.rrd", 0, "damaged at byte"),
+    (10, "review {flipped} --save {dir}/flipped.rrd", 0, "its checksum fails"),
+    (10, "model flight-check {zeroed} --route {route}", 0, "damaged at byte"),
+    (10, "model flight-check {flipped} --route {route}", 0, "its checksum fails"),
+    (10, "hil replay {flipped}", 1, "its checksum fails"),  # goes on; the lost part differs
+    (10, "hil replay {ruined}", 2, "no readable frames (/camera/image): nothing to replay (log "),
+]
+
+
+@pytest.mark.parametrize(
+    ("case", "template", "code", "says"), DAMAGED, ids=[t for _, t, _, _ in DAMAGED]
+)
+def test_a_damaged_log_is_read_up_to_the_damage_and_on(
+    case: int,
+    template: str,
+    code: int,
+    says: str,
+    damaged: dict[str, Path],
+    capsys: pytest.CaptureFixture[str],
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    argv = [a.format(**{k: str(v) for k, v in damaged.items()}) for a in template.split()]
+    rc = main(argv)
+    out, err = capsys.readouterr()
+    warned = [r.getMessage() for r in caplog.records if "damaged at byte" in r.getMessage()]
+    said = warned + err.splitlines()
+    assert rc == code, f"case {case}: {err}"
+    assert "Traceback" not in err, err
+    assert len(warned) == 1, warned  # said once, in one line: where (byte, time) and why
+    assert re.search(r"damaged at byte [\d,]+ \((after )?t = [\d.]+", warned[0]), warned[0]
+    assert any(says in line for line in said), said
+    if code == 0:
+        assert out.strip()  # and went on with what is readable
