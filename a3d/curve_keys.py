@@ -52,15 +52,22 @@ def check_key_name(name: str) -> None:
         raise ConfigError(f"key name {name!r} must be 1-64 of [A-Za-z0-9_.-] (it is the id)")
 
 
-def generate_keypair(directory: str | Path, name: str, *, overwrite: bool = False) -> KeyFiles:
-    """Make a new key pair ``directory/name.key`` + ``name.key_secret``."""
-    import zmq.auth
-
+def check_new_keypair(directory: str | Path, name: str, *, overwrite: bool = False) -> KeyFiles:
+    """The files a new pair ``name`` would be; ConfigError if they exist (not ``overwrite``)."""
     check_key_name(name)
     d = Path(directory)
     files = KeyFiles(d / f"{name}.key", d / f"{name}.key_secret")
     if not overwrite and (files.public.exists() or files.secret.exists()):
         raise ConfigError(f"{files.public} or {files.secret} exists; pass --force to replace")
+    return files
+
+
+def generate_keypair(directory: str | Path, name: str, *, overwrite: bool = False) -> KeyFiles:
+    """Make a new key pair ``directory/name.key`` + ``name.key_secret``."""
+    import zmq.auth
+
+    files = check_new_keypair(directory, name, overwrite=overwrite)
+    d = Path(directory)
     try:
         d.mkdir(parents=True, exist_ok=True)
         old = os.umask(0o077)

@@ -62,6 +62,14 @@ def record_spec(text: str) -> tuple[str, str]:
 EDGE_WARMUP_S = 20.0
 
 
+def _edge_or_none(text: str) -> str | None:
+    """An edge endpoint, or ``none`` (no edge: everything on board), as the help says."""
+    return None if text.strip().lower() == "none" else CONNECT_ENDPOINT(text)
+
+
+_edge_or_none.__name__ = "endpoint"
+
+
 @dataclass(frozen=True)
 class OnboardConfig:
     drone_id: str = field(
@@ -91,7 +99,7 @@ class OnboardConfig:
         metadata=option(
             "edge ROUTER endpoint, e.g. tcp://edge:5570 (none: everything on board)",
             flag="--edge",
-            type=CONNECT_ENDPOINT,
+            type=_edge_or_none,
             group=EDGE,
         ),
     )

@@ -169,6 +169,9 @@ def _json(text: str) -> dict[str, Any]:
     return out
 
 
+RAY_INSTALL = "pip install -e '.[ray]' (on every node)"
+
+
 def parse_ray_address(address: str) -> str:
     host, sep, port = address.rpartition(":")
     if not (sep and host and port.isdigit()):
@@ -185,9 +188,7 @@ class RayEngine:
         try:
             import ray
         except ImportError:
-            raise ConfigError(
-                "--engine ray needs Ray: pip install -e '.[ray]' (on every node)"
-            ) from None
+            raise ConfigError(f"--executor ray needs Ray: {RAY_INSTALL}") from None
         try:
             ray.init(address=parse_ray_address(self.address), log_to_driver=False)
         except ConnectionError as exc:
@@ -229,13 +230,20 @@ def make_engine(kind: str, workers: int | None, ray_address: str | None) -> Engi
 
     if kind == "local":
         if ray_address:
-            raise ConfigError("--ray-address needs --engine ray")
+            raise ConfigError("--ray-address needs --executor ray")
         n = workers if workers is not None else len(os.sched_getaffinity(0))
         return LocalEngine(n)
     if kind == "ray":
         if not ray_address:
-            raise ConfigError("--engine ray needs --ray-address HOST:PORT of a running cluster")
+            raise ConfigError("--executor ray needs --ray-address HOST:PORT of a running cluster")
         if workers is not None:
-            raise ConfigError("--workers is for --engine local: Ray runs a flight per cluster CPU")
+            raise ConfigError(
+                "--workers is for --executor local: Ray runs a flight per cluster CPU"
+            )
+        parse_ray_address(ray_address)
+        import importlib.util
+
+        if importlib.util.find_spec("ray") is None:  # now, before the results folder is made
+            raise ConfigError(f"--executor ray needs Ray: {RAY_INSTALL}")
         return RayEngine(ray_address)
-    raise ConfigError(f"--engine must be local or ray, got {kind!r}")
+    raise ConfigError(f"--executor must be local or ray, got {kind!r}")

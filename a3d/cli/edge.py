@@ -139,8 +139,14 @@ def _profile(ns: argparse.Namespace) -> int:
 
 
 def _keys_gen(ns: argparse.Namespace) -> int:
-    from a3d.curve_keys import generate_keypair
+    from a3d.curve_keys import check_new_keypair, generate_keypair
+    from a3d.errors import ConfigError
 
+    twice = sorted({n for n in ns.names if ns.names.count(n) > 1})
+    if twice:  # the second pair would replace the first one just written
+        raise ConfigError(f"key name {twice[0]!r} given twice: one pair per name")
+    for name in ns.names:  # all checked before any is written: nothing half done
+        check_new_keypair(ns.out, name, overwrite=ns.force)
     for name in ns.names:
         files = generate_keypair(ns.out, name, overwrite=ns.force)
         print(f"{files.public}  (public)\n{files.secret}  (secret, keep it here)")

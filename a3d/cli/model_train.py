@@ -268,6 +268,19 @@ def train_rendered(ns: argparse.Namespace, out: Path) -> dict[str, Any]:
     )
 
 
+def check_resumable(out: Path) -> None:
+    """``--resume`` needs a run to go on from: a round's checkpoint or weight set in
+    ``out`` (else it would start from scratch without a word)."""
+    from a3d.nav.artifacts import MANIFEST_NAME
+    from train.nav.checkpoint import CHECKPOINT_NAME
+
+    if not any(any(out.glob(f"round-*/{name}")) for name in (CHECKPOINT_NAME, MANIFEST_NAME)):
+        raise ConfigError(
+            f"--resume: nothing to resume in {out} (no round-K/{CHECKPOINT_NAME} or "
+            f"{MANIFEST_NAME}); drop --resume to start a run there"
+        )
+
+
 def _train(ns: argparse.Namespace) -> int:
     from train.nav.pipeline import train_and_export
     from train.nav.recipe import PRESETS
@@ -285,6 +298,8 @@ def _train(ns: argparse.Namespace) -> int:
         raise ConfigError("--teacher distils into the rendered recipe, not --data")
     if ns.data is None:
         recipe_of(ns).check_start(ns.from_weights)  # before the validation frames render
+        if ns.resume:
+            check_resumable(ns.out)
         train_rendered(ns, ns.out)
         return 0
     cfg = train_config(ns)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -69,6 +70,7 @@ def _scratch(log: Path) -> Path:
 
 
 def _cmd_review(ns: argparse.Namespace) -> int:
+    from a3d.options.types import is_loopback_address
     from a3d.review import viewer as rerun_viewer
     from a3d.signals import sigterm_as_interrupt
 
@@ -80,6 +82,14 @@ def _cmd_review(ns: argparse.Namespace) -> int:
     version = rerun_viewer.rerun_version()
     head = f"{ns.log}: {res.messages} messages on {len(res.found.counts)} topics"
     if ns.web:
+        if not is_loopback_address(ns.bind):  # as the edge's --insecure on a network warns
+            print(
+                f"a3d review: WARNING: serving on {ns.bind}, which is not loopback: anyone "
+                "who can reach this machine can read this flight log; --bind 127.0.0.1 "
+                "and ssh -L keep it to you",
+                file=sys.stderr,
+                flush=True,
+            )
         with sigterm_as_interrupt():
             with rerun_viewer.serve_web(out, ns.bind, ns.port, ns.port + 1) as web:
                 print(f"{head}; serving it with Rerun {version}'s web viewer:", flush=True)
@@ -116,7 +126,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         "changes). Without --web or --save it opens the native viewer, which needs a "
         "display.",
     )
-    from a3d.options.types import Number, input_file, non_empty, output_file
+    from a3d.options.types import Number, bind_address, input_file, output_file
 
     p.add_argument("log", type=input_file("flight log"), help="the flight's .mcap file")
     p.add_argument(
@@ -138,8 +148,9 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p.add_argument(
         "--bind",
         default=DEFAULT_BIND,
-        type=non_empty("address"),
-        help="with --web: the address to listen on (0.0.0.0 for every interface)",
+        type=bind_address,
+        help="with --web: the address to listen on (0.0.0.0 for every interface: anyone "
+        "who reaches this machine can then read the flight log)",
     )
     p.add_argument(
         "--port",

@@ -176,7 +176,9 @@ class Number:
             raise argparse.ArgumentTypeError(f"expected an integer {self._range()}, got {value}")
         v: float | int = int(value) if self.integer else float(value)
         if math.isnan(v) or (math.isinf(v) and not self.allow_inf):
-            raise argparse.ArgumentTypeError(f"must be {self._range()}, got {value}")
+            bounds = self._range()
+            also = "" if bounds == "finite" else f" and {bounds}"  # inf may be > 0: say why
+            raise argparse.ArgumentTypeError(f"must be a finite number{also}, got {value}")
         low_bad = self.lo is not None and (v <= self.lo if self.lo_open else v < self.lo)
         high_bad = self.hi is not None and v > self.hi
         if low_bad or high_bad:
@@ -419,6 +421,40 @@ def host_port(value: str) -> tuple[str, int]:
     except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(f"port of {value!r} must be 0-65535") from None
     return host or "127.0.0.1", number
+
+
+_LABEL = r"[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
+_HOST_NAME = re.compile(rf"(?=.{{1,253}}$){_LABEL}(\.{_LABEL})*\.?")
+
+
+def bind_address(value: str) -> str:
+    """An address to listen on: an IPv4 or IPv6 address or a host name (so a typo is
+    refused as one, not reported later as a port that is taken)."""
+    import ipaddress
+
+    text = value.strip()
+    try:
+        return str(ipaddress.ip_address(text.strip("[]")))
+    except ValueError:
+        pass
+    if _HOST_NAME.fullmatch(text) is None:
+        raise argparse.ArgumentTypeError(
+            f"expected an IP address (127.0.0.1, 0.0.0.0, ::1) or a host name, got {value!r}"
+        )
+    return text
+
+
+bind_address.__name__ = "address"
+
+
+def is_loopback_address(host: str) -> bool:
+    """Whether listening on ``host`` is reachable from this machine only."""
+    import ipaddress
+
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return host.rstrip(".").lower() == "localhost"
 
 
 def key_value(value: str) -> tuple[str, str]:

@@ -34,6 +34,7 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     w.close()
     out["toml"] = d / "settings.toml"
     out["toml"].write_text("altitude = 3.0\n")
+    (d / "settings.key").write_text("an earlier public key")
     out["rrd"] = d / "earlier.rrd"
     out["rrd"].write_bytes(b"an earlier recording")
     out["crashed"] = d / "crashed.mcap"
@@ -116,6 +117,13 @@ REFUSED: list[tuple[int, str, str]] = [
     (9, "hil run --clock virtual --pilot label:near=20", "than far (16 m)"),
     (11, "hil run --trace const:-5", "bandwidth must be >= 0"),
     (11, "hil run --drones 2 --trace const:2 --trace const:-5", "bandwidth must be >= 0"),
+    (12, "review {log} --web --bind not_an_address", "expected an IP address"),
+    (12, "study latency --executor ray --out {dir}/ray", "--executor ray needs --ray-address"),
+    (12, "study latency --workers 2 --executor ray --ray-address h:1", "--workers is for"),
+    (12, "hil run --clock virtual --time-limit-s inf", "a finite number and > 0 s, got inf"),
+    (12, "keys gen a b a --out {dir}/keys", "key name 'a' given twice"),
+    (12, "keys gen new settings --out {dir}", "settings.key or"),  # all checked first
+    (12, "model train --resume --preset scratch --out {dir}", "nothing to resume in"),
     (5, "study policies --out {latency_dir}", "holds the latency study's flights"),
     (5, "study latency --v-max 4.5 --out {latency_dir}", "v_max_m_s=3.0 there, 4.5 now"),
     (5, "study latency --out {dir}", "not a study's results folder"),
@@ -221,3 +229,65 @@ def test_a_damaged_log_is_read_up_to_the_damage_and_on(
     assert any(says in line for line in said), said
     if code == 0:
         assert out.strip()  # and went on with what is readable
+
+
+def test_a_missing_ray_is_refused_before_the_results_folder_is_made(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Case 12: no logs/ or study.json of a study that cannot run."""
+    import importlib.util
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "ray" else find_spec(name, *a)
+    )
+    out = tmp_path / "study"
+    argv = ["study", "latency", "--executor", "ray", "--ray-address", "127.0.0.1:6379"]
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("a3d: error: --executor ray needs Ray: pip install") and "\n" not in err
+    assert not out.exists()
+
+
+def test_edge_none_means_everything_on_board() -> None:
+    """Case 12: the help offers ``--edge none``; it is taken, as no edge."""
+    from a3d.cli import build_parser
+    from a3d.options.settings import build
+    from onboard.config import OnboardConfig
+
+    ns = build_parser().parse_args(["onboard", "fly", "--edge", "none"])
+    assert (
+        build(OnboardConfig, ns, derived={"log_path": lambda kw: Path("x.mcap")}).edge_endpoint
+        is None
+    )
+
+
+@pytest.mark.parametrize(
+    ("bind", "warns"), [("0.0.0.0", True), ("::", True), ("127.0.0.1", False), ("localhost", False)]
+)
+def test_review_web_on_a_network_address_warns(
+    bind: str,
+    warns: bool,
+    files: dict[str, Path],
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    tmp_path: Path,
+) -> None:
+    """Case 12: serving a flight log beyond loopback says so, in one line, as the edge's
+    --insecure does (the viewer itself is not started here)."""
+    import contextlib
+
+    from a3d.review import viewer
+
+    @contextlib.contextmanager
+    def serve(rrd: Path, bind: str, web: int, grpc: int):  # type: ignore[no-untyped-def]
+        yield viewer.WebViewer(viewer.viewer_url(bind, web, grpc), web, grpc, None)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(viewer, "serve_web", serve)
+    monkeypatch.setattr(viewer, "wait_for_interrupt", lambda proc: True)
+    argv = ["review", str(files["log"]), "--web", "--bind", bind, "--save", str(tmp_path / "r.rrd")]
+    assert main(argv) == 0
+    err = [line for line in capsys.readouterr().err.splitlines() if "WARNING" in line]
+    assert len(err) == (1 if warns else 0), err
+    if warns:
+        assert "not loopback" in err[0] and "anyone who can reach this machine" in err[0]
