@@ -333,6 +333,11 @@ class FlightSpec:
                 "--delay-ms sets the real-time link's delay; in virtual time the link's "
                 "latency comes from the trace and the profiles (drop it, or --clock real)"
             )
+        if self.clock == "virtual" and self.insecure:
+            raise ConfigError(
+                "--insecure turns off the real link's CURVE encryption; in virtual time "
+                "there is no link to secure (drop it, or --clock real)"
+            )
         if not self.traces:
             raise ConfigError("at least one trace")
         if not PilotSpec.parse(self.pilot).is_model and self.clock != "virtual":

@@ -113,6 +113,7 @@ REFUSED: list[tuple[int, str, str]] = [
     (9, "study policies --policy a3d --action 448/edge-q60", "this study does not fly"),
     (9, "hil run --clock virtual --netem", "--netem shapes a real link"),
     (9, "hil run --clock virtual --delay-ms 50", "--delay-ms sets the real-time link"),
+    (9, "hil run --clock virtual --insecure", "in virtual time there is no link to secure"),
     (9, "hil run --clock virtual --pilot label:near=20,far=5", "near (20 m) must be closer"),
     (9, "hil run --clock virtual --pilot label:near=20", "than far (16 m)"),
     (11, "hil run --trace const:-5", "bandwidth must be >= 0"),
