@@ -60,7 +60,7 @@ def test_from_spec_repeats_a_flight_and_the_command_line_overrides(tmp_path: Pat
         traces=("const:3", "synthetic:7x0.5"),
         v_max_m_s=2.0,
         drones=2,
-        clock="virtual",
+        clock="real",  # --insecure is a real link's
         time_limit_s=50.0,
         kills=(("edge", 20.0), ("d1-camera", 5.0)),
         insecure=True,
