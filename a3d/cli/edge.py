@@ -110,6 +110,7 @@ def _register_profile(esub: Any) -> None:
         help="profile .json to write",
     )
     add_options(p, ProfileSettings)
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     p.add_argument("--json", action="store_true", help="print the written profile as JSON")
     p.set_defaults(func=_profile)
 
@@ -123,14 +124,16 @@ def _serve(ns: argparse.Namespace) -> int:
 
 def _profile(ns: argparse.Namespace) -> int:
     from a3d.device_profile import parse_profile, profile_to_json
+    from a3d.safe_output import check_new_output, write_atomic
     from groundstation.config import ProfileSettings
     from groundstation.latency_profile import run_profile
 
     logging.getLogger("groundstation").setLevel(logging.INFO)
+    check_new_output(ns.out, "profile", overwrite=ns.overwrite, flag="--out")  # before timing
     prof = run_profile(build(ProfileSettings, ns))
     data = profile_to_json(prof)
     parse_profile(data, str(ns.out))  # what we write must load
-    ns.out.write_text(json.dumps(data, indent=2) + "\n")
+    write_atomic(ns.out, json.dumps(data, indent=2) + "\n", overwrite=ns.overwrite)
     if ns.json:
         print(json.dumps({"out": str(ns.out), "profile": data}, indent=2))
     else:

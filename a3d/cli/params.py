@@ -63,17 +63,20 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     ex.add_argument("out", type=output_file("parameter file"), help="the .params file to write")
     ex.add_argument("--file", type=PARAMS_FILE, help="the .params file (default: the shipped one)")
     ex.add_argument("--vehicle-id", type=int, default=1, help="the vehicle's MAV_SYS_ID, 1..250")
+    ex.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
     ex.set_defaults(func=_export)
 
 
 def _export(ns: argparse.Namespace) -> int:
+    from a3d.safe_output import check_new_output, write_atomic
     from firmware_params import format_params, load_params, shipped_path, with_vehicle_id
 
     path = ns.file or shipped_path()
+    check_new_output(ns.out, "parameter file", overwrite=ns.overwrite, inputs=[path])
     params = with_vehicle_id(load_params(path), ns.vehicle_id)
     text = format_params(params, f"{path.name} for vehicle {ns.vehicle_id}")
     try:
-        ns.out.write_text(text)
+        write_atomic(ns.out, text, overwrite=ns.overwrite)
     except OSError as exc:
         from a3d.errors import ConfigError
 

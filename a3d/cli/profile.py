@@ -29,6 +29,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     pr.add_argument("--engine", default="fastest", choices=_engines(), help="inference engine")
     pr.add_argument("--threads", type=COUNT, default=1, help="inference threads")
     pr.add_argument("--runs", type=count(3), default=50, help="timed runs each")
+    pr.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     pr.set_defaults(func=_profile)
 
 
@@ -46,7 +47,9 @@ def _profile(ns: argparse.Namespace) -> int:
 
     from a3d.device_profile import OnboardProfile, profile_to_json
     from a3d.nav import load_engine
+    from a3d.safe_output import check_new_output, write_atomic
 
+    check_new_output(ns.out, "profile", overwrite=ns.overwrite, flag="--out")  # before timing
     rng = np.random.default_rng(0)
     frame = rng.integers(0, 256, size=(448, 448, 3), dtype=np.uint8)
     lat: dict[int, float] = {}
@@ -68,6 +71,6 @@ def _profile(ns: argparse.Namespace) -> int:
         f"{ns.runs} runs of resize + inference on a 448x448 frame"
     )
     prof = OnboardProfile(ns.name, lat, source)
-    ns.out.write_text(json.dumps(profile_to_json(prof), indent=2) + "\n")
+    write_atomic(ns.out, json.dumps(profile_to_json(prof), indent=2) + "\n", overwrite=ns.overwrite)
     print(f"wrote {ns.out}")
     return 0

@@ -122,6 +122,9 @@ REFUSED: list[tuple[int, str, str]] = [
     (12, "study latency --executor ray --out {dir}/ray", "--executor ray needs --ray-address"),
     (12, "study latency --workers 2 --executor ray --ray-address h:1", "--workers is for"),
     (12, "hil run --clock virtual --time-limit-s inf", "a finite number and > 0 s, got inf"),
+    (2, "profile --out {toml}", "settings.toml already exists"),
+    (2, "edge profile --out {toml}", "settings.toml already exists"),
+    (2, "params export {toml}", "settings.toml already exists"),
     (12, "keys gen a b a --out {dir}/keys", "key name 'a' given twice"),
     (12, "keys gen new settings --out {dir}", "settings.key or"),  # all checked first
     (12, "model train --resume --preset scratch --out {dir}", "nothing to resume in"),
