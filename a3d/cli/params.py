@@ -72,8 +72,8 @@ def _export(ns: argparse.Namespace) -> int:
     from firmware_params import format_params, load_params, shipped_path, with_vehicle_id
 
     path = ns.file or shipped_path()
-    check_new_output(ns.out, "parameter file", overwrite=ns.overwrite, inputs=[path])
     params = with_vehicle_id(load_params(path), ns.vehicle_id)
+    check_new_output(ns.out, "parameter file", overwrite=ns.overwrite, inputs=[path])
     text = format_params(params, f"{path.name} for vehicle {ns.vehicle_id}")
     try:
         write_atomic(ns.out, text, overwrite=ns.overwrite)
