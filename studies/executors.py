@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from a3d.errors import ConfigError
+from a3d.extras import install_hint
 from studies.worker import FlightTask, fly_task
 
 
@@ -169,9 +170,6 @@ def _json(text: str) -> dict[str, Any]:
     return out
 
 
-RAY_INSTALL = "pip install -e '.[ray]' (on every node)"
-
-
 def parse_ray_address(address: str) -> str:
     host, sep, port = address.rpartition(":")
     if not (sep and host and port.isdigit()):
@@ -188,7 +186,9 @@ class RayEngine:
         try:
             import ray
         except ImportError:
-            raise ConfigError(f"--executor ray needs Ray: {RAY_INSTALL}") from None
+            raise ConfigError(
+                f"--executor ray needs Ray: {install_hint('ray')} on every node"
+            ) from None
         try:
             ray.init(address=parse_ray_address(self.address), log_to_driver=False)
         except ConnectionError as exc:
@@ -241,9 +241,9 @@ def make_engine(kind: str, workers: int | None, ray_address: str | None) -> Engi
                 "--workers is for --executor local: Ray runs a flight per cluster CPU"
             )
         parse_ray_address(ray_address)
-        import importlib.util
+        from a3d.extras import missing
 
-        if importlib.util.find_spec("ray") is None:  # now, before the results folder is made
-            raise ConfigError(f"--executor ray needs Ray: {RAY_INSTALL}")
+        if why := missing("ray"):  # now, before the results folder is made
+            raise ConfigError(f"--executor ray needs Ray: {why} on every node")
         return RayEngine(ray_address)
     raise ConfigError(f"--executor must be local or ray, got {kind!r}")

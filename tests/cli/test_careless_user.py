@@ -249,7 +249,10 @@ def test_a_missing_ray_is_refused_before_the_results_folder_is_made(
     argv = ["study", "latency", "--executor", "ray", "--ray-address", "127.0.0.1:6379"]
     assert main([*argv, "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("a3d: error: --executor ray needs Ray: pip install") and "\n" not in err
+    assert (
+        err.startswith("a3d: error: --executor ray needs Ray: ray is not installed")
+        and "\n" not in err
+    )
     assert not out.exists()
 
 
