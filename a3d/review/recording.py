@@ -185,7 +185,7 @@ def summary_text(reader: FlightLogReader) -> tuple[str, bool]:
     if extra:
         lines += ["", " · ".join(f"{k} `{v}`" for k, v in extra)]
     if reader.truncated:
-        lines += ["", f"**Log {reader.damage_note}: showing that.**"]
+        lines += ["", f"**Log {reader.damage_note}.**"]
     return "\n".join(lines), bool(verdict)
 
 
