@@ -99,3 +99,25 @@ def test_the_damaged_chunk_says_which_times_it_held(whole: bytes) -> None:
     (d,) = found.damage
     assert d.offset == at and d.start_ns is not None and d.end_ns is not None
     assert d.start_ns < d.end_ns
+
+
+def test_damage_anywhere_never_raises_nor_invents_a_message(whole: bytes, tmp_path: Path) -> None:
+    """100 random damages (a zeroed stretch, a flipped byte, a cut), seeded: the reader
+    always returns, and every setpoint it gives back is one that was written, once."""
+    import random
+
+    rng = random.Random(34)
+    written = {T0 + i * 50_000_000 for i in range(N)}
+    path = tmp_path / "d.mcap"
+    for _ in range(100):
+        at = rng.randrange(8, len(whole))
+        kind = rng.choice(["zero", "flip", "cut"])
+        if kind == "zero":
+            data = _zero(whole, at, rng.choice([1, 16, 4096]))
+        elif kind == "flip":
+            data = _flip(whole, at)
+        else:
+            data = whole[:at]
+        path.write_bytes(data)
+        got = [m.time_ns for m in FlightLogReader(path).messages("/control/setpoint")]
+        assert len(got) == len(set(got)) and set(got) <= written, (kind, at)
