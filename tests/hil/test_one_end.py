@@ -93,6 +93,7 @@ def test_sigterm_ends_a_flight_as_ctrl_c_does(
         _wait_for(lambda: partial_path(log).exists() or proc.poll() is not None, 180, "the log")
         assert proc.poll() is None
         proc.send_signal(signal.SIGTERM)
+        proc.send_signal(signal.SIGTERM)  # impatient: the second does not cut the landing short
         out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
