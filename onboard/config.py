@@ -74,6 +74,14 @@ def record_spec(text: str) -> tuple[str, str]:
 EDGE_WARMUP_S = 20.0
 
 
+def _edge_or_none(text: str) -> str | None:
+    """An edge endpoint, or ``none`` (no edge: everything on board), as the help says."""
+    return None if text.strip().lower() == "none" else CONNECT_ENDPOINT(text)
+
+
+_edge_or_none.__name__ = "endpoint"
+
+
 @dataclass(frozen=True)
 class OnboardConfig:
     drone_id: str = field(
@@ -103,7 +111,7 @@ class OnboardConfig:
         metadata=option(
             "edge ROUTER endpoint, e.g. tcp://edge:5570 (none: everything on board)",
             flag="--edge",
-            type=CONNECT_ENDPOINT,
+            type=_edge_or_none,
             group=EDGE,
         ),
     )
@@ -217,6 +225,10 @@ class OnboardConfig:
             group=LOG,
         ),
     )
+    overwrite: bool = field(
+        default=False,
+        metadata=option("replace an existing --log file (default: refuse it)", group=LOG),
+    )
     # png (lossless: exact replay), jpeg, none
     log_frames: str = field(
         default="png",
@@ -314,3 +326,8 @@ class OnboardConfig:
         check_fields(self)
         if self.policy == "fixed" and self.fixed_action is None:
             raise ConfigError("--policy fixed needs --action, e.g. --action 224/edge-q60")
+        if self.fixed_action is not None and self.policy != "fixed":
+            raise ConfigError(
+                f"--action {self.fixed_action} is the action of --policy fixed; policy "
+                f"{self.policy} picks its own (add --policy fixed, or drop --action)"
+            )

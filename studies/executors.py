@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from a3d.errors import ConfigError
+from a3d.extras import install_hint
 from studies.worker import FlightTask, fly_task
 
 
@@ -186,7 +187,7 @@ class RayEngine:
             import ray
         except ImportError:
             raise ConfigError(
-                "--engine ray needs Ray: pip install -e '.[ray]' (on every node)"
+                f"--executor ray needs Ray: {install_hint('ray')} on every node"
             ) from None
         try:
             ray.init(address=parse_ray_address(self.address), log_to_driver=False)
@@ -229,13 +230,20 @@ def make_engine(kind: str, workers: int | None, ray_address: str | None) -> Engi
 
     if kind == "local":
         if ray_address:
-            raise ConfigError("--ray-address needs --engine ray")
+            raise ConfigError("--ray-address needs --executor ray")
         n = workers if workers is not None else len(os.sched_getaffinity(0))
         return LocalEngine(n)
     if kind == "ray":
         if not ray_address:
-            raise ConfigError("--engine ray needs --ray-address HOST:PORT of a running cluster")
+            raise ConfigError("--executor ray needs --ray-address HOST:PORT of a running cluster")
         if workers is not None:
-            raise ConfigError("--workers is for --engine local: Ray runs a flight per cluster CPU")
+            raise ConfigError(
+                "--workers is for --executor local: Ray runs a flight per cluster CPU"
+            )
+        parse_ray_address(ray_address)
+        from a3d.extras import missing
+
+        if why := missing("ray"):  # now, before the results folder is made
+            raise ConfigError(f"--executor ray needs Ray: {why} on every node")
         return RayEngine(ray_address)
-    raise ConfigError(f"--engine must be local or ray, got {kind!r}")
+    raise ConfigError(f"--executor must be local or ray, got {kind!r}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from a3d.engine_kinds import ENGINE_KINDS
@@ -85,6 +86,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     import dataclasses
     import sys
 
+    from a3d.signals import sigterm_as_interrupt
     from hil.scenario.runner import run_flight
     from sim.flight.spec import FlightSpec
 
@@ -94,8 +96,13 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         raise ConfigError(f"a real-time HIL flight needs the mock PX4: {why}")
     if spec.log is None:  # one name for the whole run (it carries the start time)
         spec = dataclasses.replace(spec, log=spec.log_path())
-    print(f"a3d hil run: flight log {spec.log}", file=sys.stderr, flush=True)
-    summary = run_flight(spec)
+    spec.check_logs(spec.log_path(), inputs=[ns.config, getattr(ns, "from_spec", None)])
+
+    def announce(log: Path) -> None:  # once every input is checked
+        print(f"a3d hil run: flight log {log}", file=sys.stderr, flush=True)
+
+    with sigterm_as_interrupt():  # SIGTERM lands and ends the flight as Ctrl-C does
+        summary = run_flight(spec, announce)
     print(summary.to_json() if ns.json else summary.text(), flush=True)
     return summary.exit_code
 

@@ -10,6 +10,8 @@ Rerun's web viewer (``--web``, for a ground station reached over SSH), or only w
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +20,7 @@ from typing import Any
 from a3d.flight_log import FlightLogReader
 from a3d.log_channels import MAP_ATTACHMENT
 from a3d.review.recording import FlightRecording, blueprint, record_flight
+from a3d.safe_output import check_new_output, publish, temp_name
 
 DEFAULT_BIND = "127.0.0.1"
 DEFAULT_PORT = 9090
@@ -35,38 +38,59 @@ class ReviewResult:
         return sum(self.found.counts.values())
 
 
-def record(log_path: str | Path, out: str | Path, *, quiet: bool = False) -> ReviewResult:
-    """Write the review recording of ``log_path`` to the ``.rrd`` file ``out``."""
+def record(
+    log_path: str | Path, out: str | Path, *, quiet: bool = False, overwrite: bool = False
+) -> ReviewResult:
+    """Write the review recording of ``log_path`` to the ``.rrd`` file ``out``: never onto
+    the log itself, onto an existing file only with ``overwrite``, and whole or not at
+    all (through a temporary file beside it)."""
     import rerun as rr
 
+    out = check_new_output(out, "recording", overwrite=overwrite, inputs=[log_path], flag="--save")
     reader = FlightLogReader(log_path)
     rec = rr.RecordingStream("a3d_review", recording_id=Path(log_path).stem)
     # Everything is logged before the file sink exists (Rerun buffers it), because the
     # layout depends on what the log holds.
     found = record_flight(rec, rr, reader, quiet=quiet)
-    out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    rec.save(str(out), default_blueprint=blueprint(found))
-    rec.flush()
-    rec.disconnect()
+    temp = temp_name(out, f"{os.getpid()}.rrd")
+    try:
+        rec.save(str(temp), default_blueprint=blueprint(found))
+        rec.flush()
+        rec.disconnect()
+        publish(temp, out, overwrite=overwrite)
+    finally:
+        temp.unlink(missing_ok=True)
     return ReviewResult(out, found)
 
 
 def _scratch(log: Path) -> Path:
+    """Our own file for a recording only shown (replaced by the next review of the log)."""
     return Path(tempfile.gettempdir()) / f"a3d-review-{log.stem}.rrd"
 
 
 def _cmd_review(ns: argparse.Namespace) -> int:
+    from a3d.options.types import is_loopback_address
     from a3d.review import viewer as rerun_viewer
+    from a3d.signals import sigterm_as_interrupt
 
     if not ns.web and ns.save is None:
         rerun_viewer.viewer_executable()  # before the conversion: fail fast, no traceback
-    out = ns.save if ns.save is not None else _scratch(ns.log)
-    res = record(ns.log, out, quiet=ns.quiet)
+    scratch = ns.save is None
+    out = _scratch(ns.log) if scratch else ns.save
+    res = record(ns.log, out, quiet=ns.quiet, overwrite=scratch or ns.overwrite)
     version = rerun_viewer.rerun_version()
     head = f"{ns.log}: {res.messages} messages on {len(res.found.counts)} topics"
     if ns.web:
-        with rerun_viewer.sigterm_as_interrupt():
+        if not is_loopback_address(ns.bind):  # as the edge's --insecure on a network warns
+            print(
+                f"a3d review: WARNING: serving on {ns.bind}, which is not loopback: anyone "
+                "who can reach this machine can read this flight log; --bind 127.0.0.1 "
+                "and ssh -L keep it to you",
+                file=sys.stderr,
+                flush=True,
+            )
+        with sigterm_as_interrupt():
             with rerun_viewer.serve_web(out, ns.bind, ns.port, ns.port + 1) as web:
                 print(f"{head}; serving it with Rerun {version}'s web viewer:", flush=True)
                 print(f"  open {web.url}", flush=True)
@@ -102,7 +126,7 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         "changes). Without --web or --save it opens the native viewer, which needs a "
         "display.",
     )
-    from a3d.options.types import Number, input_file, non_empty, output_file
+    from a3d.options.types import Number, bind_address, input_file, output_file
 
     p.add_argument("log", type=input_file("flight log"), help="the flight's .mcap file")
     p.add_argument(
@@ -112,6 +136,11 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         help="write the Rerun recording here (alone: instead of opening a viewer)",
     )
     p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="with --save: replace an existing file (never the log itself)",
+    )
+    p.add_argument(
         "--web",
         action="store_true",
         help="serve the recording with Rerun's web viewer and print its URL (no display needed)",
@@ -119,8 +148,9 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     p.add_argument(
         "--bind",
         default=DEFAULT_BIND,
-        type=non_empty("address"),
-        help="with --web: the address to listen on (0.0.0.0 for every interface)",
+        type=bind_address,
+        help="with --web: the address to listen on (0.0.0.0 for every interface: anyone "
+        "who reaches this machine can then read the flight log)",
     )
     p.add_argument(
         "--port",
