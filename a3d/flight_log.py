@@ -116,6 +116,7 @@ class FlightLogWriter:
         meta = dict(metadata or {})
         meta[OFFSET_KEY] = str(self.offset_ns)
         self._writer.add_metadata(FLIGHT_METADATA, meta)
+        self._flight_metadata = meta
         self._rates_hz = dict(rates_hz or {})
         self._deriver = Deriver(meta)
         self.messages_written = 0
@@ -189,6 +190,12 @@ class FlightLogWriter:
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """A metadata record (e.g. statistics known only at the end of the flight)."""
         self._writer.add_metadata(name, dict(data))
+
+    def add_flight_metadata(self, data: Mapping[str, str]) -> None:
+        """More of the flight's own record (``a3d.flight``), e.g. when a part was killed:
+        written again whole, and a reader keeps the last one."""
+        self._flight_metadata = {**self._flight_metadata, **data}
+        self._writer.add_metadata(FLIGHT_METADATA, self._flight_metadata)
 
     def attach(self, name: str, media_type: str, data: bytes, time_ns: int = 0) -> None:
         """Attach a file (e.g. the route flown) to the log."""

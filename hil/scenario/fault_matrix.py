@@ -62,7 +62,7 @@ def fly_with_fault(spec: FlightSpec, part: str, kill_s: float, clock: str) -> Fa
     log_ok = True
     decisions: list[msgs.NavDecision] = []
     gap = float("nan")
-    # the virtual clock starts at take-off; in real time the runner notes the kill's time
+    # both clocks note the kill's time in the log (S s after take-off)
     t_kill = round(kill_s * NS_PER_S)
     try:
         log = FlightLogReader(summary.log_path)

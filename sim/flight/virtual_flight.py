@@ -81,8 +81,12 @@ def _drone_events(d: VirtualDrone) -> int:
 
 
 def _kill(drones: list[VirtualDrone], part: str, t_ns: int) -> None:
-    """A part dies, as ``--kill`` SIGKILLs it in real time."""
+    """A part dies, as ``--kill`` SIGKILLs it in real time, and every drone's log says
+    when (``killed_NAME_ns``, the real-time runner's key: ``edge``, ``d0-camera`` ...)."""
     index, kind = kill_target(part, len(drones))
+    name = kind if index is None else f"d{index}-{kind}"
+    for each in drones:
+        each.log.add_flight_metadata({f"killed_{name}_ns": str(t_ns)})
     if index is None:  # the edge: every drone loses its connection
         for d in drones:
             d.edge.alive_until_s = min(d.edge.alive_until_s, ns_to_s(t_ns))

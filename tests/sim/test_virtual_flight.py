@@ -119,15 +119,6 @@ def test_forced_latency_flies_448_onboard_at_that_latency(route_file: Path, tmp_
     assert 300.0 <= s["latency_ms_p50"] <= 300.0 + 1000.0 / 30 + 1e-6
 
 
-def _kill_ns(log: FlightLogReader, part: str) -> float:
-    """When the first decision without the edge was captured (the edge or link killed)."""
-    for r in log.messages("/nav/decision"):
-        assert isinstance(r.msg, msgs.NavDecision)
-        if r.msg.fallback == msgs.NavDecision.Fallback.FALLBACK_EDGE_ABSENT:
-            return r.msg.capture_time_ns - 1
-    raise AssertionError(f"the {part} was never missed")
-
-
 @pytest.mark.parametrize(
     ("part", "ends", "reason"),
     [
@@ -144,7 +135,7 @@ def test_faults_act_in_virtual_time(
         route_file, tmp_path, part, policy="offload", traces=("const:20",), kills=((part, 5.0),)
     )
     log = FlightLogReader(str(s["log_path"]))
-    kill_ns = _kill_ns(log, part) if not ends else 5e9
+    (kill_ns,) = [int(v) for k, v in log.flight_metadata().items() if k.startswith("killed_")]
     assert 5e9 <= kill_ns < 6e9  # --kill PART@S: S seconds after take-off, as in real time
     after = [
         r.msg
