@@ -54,15 +54,22 @@ def check_key_name(name: str) -> None:
         raise ConfigError(f"key name {name!r} must be 1-64 of [A-Za-z0-9_.-] (it is the id)")
 
 
-def generate_keypair(directory: str | Path, name: str, *, overwrite: bool = False) -> KeyFiles:
-    """Make a new key pair ``directory/name.key`` + ``name.key_secret``."""
-    import zmq.auth
-
+def check_new_keypair(directory: str | Path, name: str, *, overwrite: bool = False) -> KeyFiles:
+    """The files a new pair ``name`` would be; ConfigError if they exist (not ``overwrite``)."""
     check_key_name(name)
     d = Path(directory)
     files = KeyFiles(d / f"{name}.key", d / f"{name}.key_secret")
     if not overwrite and (files.public.exists() or files.secret.exists()):
         raise ConfigError(f"{files.public} or {files.secret} exists; pass --force to replace")
+    return files
+
+
+def generate_keypair(directory: str | Path, name: str, *, overwrite: bool = False) -> KeyFiles:
+    """Make a new key pair ``directory/name.key`` + ``name.key_secret``."""
+    import zmq.auth
+
+    files = check_new_keypair(directory, name, overwrite=overwrite)
+    d = Path(directory)
     try:
         d.mkdir(parents=True, exist_ok=True)
         old = os.umask(0o077)
@@ -219,7 +226,13 @@ class KeyGenSettings:
 
 
 def generate_keys(s: KeyGenSettings) -> None:
-    """``a3d keys gen``: a pair for each name, the files printed."""
+    """``a3d keys gen``: a pair for each name, the files printed; every name is checked
+    (given twice, files that exist) before any pair is written, so nothing is half done."""
+    twice = sorted({n for n in s.names if s.names.count(n) > 1})
+    if twice:  # the second pair would replace the first one just written
+        raise ConfigError(f"key name {twice[0]!r} given twice: one pair per name")
+    for name in s.names:
+        check_new_keypair(s.out, name, overwrite=s.force)
     for name in s.names:
         files = generate_keypair(s.out, name, overwrite=s.force)
         print(f"{files.public}  (public)\n{files.secret}  (secret, keep it here)")

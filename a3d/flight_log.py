@@ -11,16 +11,19 @@ times, so the writer records one (unix, monotonic) pair when it opens the file a
 each message at ``timestamp_ns + offset``; the offset is in the file's metadata, so a
 reader gets the monotonic time back exactly.
 
-Crash safety: chunks are closed and the file flushed at least every ``flush_interval_s``
-of log time, so a crash loses at most that much; a reader stops cleanly at a truncated
-tail and says so (``FlightLogReader.truncated``).
+Crash safety: a log is written as ``NAME.partial`` and gets its name when it is closed
+whole (:mod:`a3d.safe_output`), so a file under the asked-for name is always a complete
+log, and an existing one is never replaced unless asked (``overwrite``). Chunks are
+closed and the file flushed at least every ``flush_interval_s`` of log time, so a crash
+loses at most that much and leaves ``NAME.partial`` readable; a reader stops cleanly at
+a truncated tail or at damage and says where (``FlightLogReader.damage``).
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import queue
-import struct
 import threading
 import time
 from collections.abc import Iterator, Mapping
@@ -30,10 +33,8 @@ from typing import IO, Any
 
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from google.protobuf.message import DecodeError, Message
-from mcap.exceptions import McapError
-from mcap.records import Attachment, Channel, Metadata, Schema
+from mcap.records import Attachment, Channel, Metadata
 from mcap.records import Message as McapMessage
-from mcap.stream_reader import StreamReader
 from mcap.well_known import MessageEncoding
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
@@ -41,6 +42,8 @@ from mcap_protobuf.schema import register_schema
 
 from a3d.errors import ConfigError
 from a3d.log_channels import Deriver, timestamp
+from a3d.mcap_salvage import Damage, Salvage, salvage
+from a3d.safe_output import OutputExists, check_new_output, partial_path, publish
 from a3d.topics import TOPICS, topic
 
 log = logging.getLogger(__name__)
@@ -62,6 +65,10 @@ class FlightLogWriter:
     metadata record together with the clock offset. ``rates_hz`` overrides a channel's
     ``rate_hz`` metadata (by default the topic's nominal rate), e.g. with the rate
     measured when a whole flight is rewritten.
+
+    The file is written as ``writing`` (default ``PATH.partial``) and moved to ``path``
+    by :meth:`close`; an existing ``path`` (or leftover ``PATH.partial``) is an error
+    unless ``overwrite``.
     """
 
     def __init__(
@@ -74,11 +81,22 @@ class FlightLogWriter:
         monotonic_ns: int | None = None,
         unix_ns: int | None = None,
         rates_hz: Mapping[str, float] | None = None,
+        overwrite: bool = False,
+        writing: str | Path | None = None,
     ) -> None:
         self.path = Path(path)
+        self.overwrite = overwrite
+        self.writing = Path(writing) if writing is not None else partial_path(self.path)
+        check_new_output(self.path, "flight log", overwrite=overwrite, live=writing is None)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+            # "xb" unless overwrite: two writers never share a file
+            mode = "wb" if overwrite else "xb"
+            self._file: IO[bytes] = open(self.writing, mode)  # noqa: SIM115 - closed in close()
+        except FileExistsError:
+            raise OutputExists(
+                f"flight log {self.writing} is being written by another writer"
+            ) from None
         except OSError as exc:
             raise ConfigError(f"cannot create flight log {self.path}: {exc.strerror}") from None
         mono = time.monotonic_ns() if monotonic_ns is None else monotonic_ns
@@ -98,6 +116,7 @@ class FlightLogWriter:
         meta = dict(metadata or {})
         meta[OFFSET_KEY] = str(self.offset_ns)
         self._writer.add_metadata(FLIGHT_METADATA, meta)
+        self._flight_metadata = meta
         self._rates_hz = dict(rates_hz or {})
         self._deriver = Deriver(meta)
         self.messages_written = 0
@@ -172,6 +191,12 @@ class FlightLogWriter:
         """A metadata record (e.g. statistics known only at the end of the flight)."""
         self._writer.add_metadata(name, dict(data))
 
+    def add_flight_metadata(self, data: Mapping[str, str]) -> None:
+        """More of the flight's own record (``a3d.flight``), e.g. when a part was killed:
+        written again whole, and a reader keeps the last one."""
+        self._flight_metadata = {**self._flight_metadata, **data}
+        self._writer.add_metadata(FLIGHT_METADATA, self._flight_metadata)
+
     def attach(self, name: str, media_type: str, data: bytes, time_ns: int = 0) -> None:
         """Attach a file (e.g. the route flown) to the log."""
         t = max(0, time_ns + self.offset_ns)
@@ -186,13 +211,17 @@ class FlightLogWriter:
         self._writer.flush()
 
     def close(self) -> None:
+        """Finish the file and give it its name (a failure leaves ``writing`` as it is)."""
         if self._closed:
             return
         self._closed = True
         try:
             self._writer.finish()
+            self._file.flush()
+            os.fsync(self._file.fileno())
         finally:
             self._file.close()
+        publish(self.writing, self.path, overwrite=self.overwrite)
 
 
 def _rate_text(rate_hz: float) -> str:
@@ -301,6 +330,37 @@ class LogRecord:
     msg: Message
 
 
+def describe_damage(found: Salvage) -> str:
+    """One line: where a log is damaged or cut (byte offset, flight time), what was
+    skipped, and that the rest is read."""
+    times = [t for _, t in found.message_times]
+    times += [d.start_ns for d in found.damage if d.start_ns is not None]
+    t0 = min(times, default=0)  # the log's first time, read or lost
+
+    def at(ns: int) -> str:
+        return f"{(ns - t0) / 1e9:.1f}"
+
+    if not found.damage:  # every record whole, but no data section end: still written?
+        return "ends without its closing records (cut short?); reading all of it"
+    first = found.damage[0]
+    if first.start_ns is not None and first.end_ns is not None:
+        when = f"t = {at(first.start_ns)}-{at(first.end_ns)} s"
+    else:
+        last = found.last_time_before(first.offset)
+        when = f"after t = {at(last)} s" if last is not None else "before the first message"
+    if first.cut and len(found.damage) == 1:
+        return (
+            f"ends early at byte {first.offset:,} ({when}): cut off ({first.cause}), "
+            "as a crash leaves a log; reading what is complete"
+        )
+    skipped = sum(d.length for d in found.damage)
+    more = f" and {len(found.damage) - 1} more places" if len(found.damage) > 1 else ""
+    return (
+        f"damaged at byte {first.offset:,} ({when}): {first.cause}{more}; "
+        f"{skipped:,} bytes skipped, reading what is readable"
+    )
+
+
 class FlightLogReader:
     """Reads a flight log written by :class:`FlightLogWriter`, also a truncated one.
 
@@ -319,7 +379,9 @@ class FlightLogReader:
             raise ConfigError(f"{self.path} is not an MCAP file (bad magic bytes)")
         self.metadata: dict[str, dict[str, str]] = {}
         self.attachments: dict[str, bytes] = {}
-        self.truncated = False
+        self.truncated = False  # damaged, or cut short (a crash): read what is whole
+        self.damage: list[Damage] = []
+        self.damage_note = ""  # where it is damaged or cut, in one line (when truncated)
         self.skipped: dict[str, int] = {}
         self._records: list[LogRecord] | None = None
         self._load()
@@ -334,27 +396,28 @@ class FlightLogReader:
             return self._records
         records: list[LogRecord] = []
         channels: dict[int, Channel] = {}
-        schemas: dict[int, Schema] = {}
         raw: list[tuple[str, int, bytes]] = []
-        with open(self.path, "rb") as f:
-            try:
-                for rec in StreamReader(f, validate_crcs=True).records:
-                    if isinstance(rec, Schema):
-                        schemas[rec.id] = rec
-                    elif isinstance(rec, Channel):
-                        channels[rec.id] = rec
-                    elif isinstance(rec, McapMessage):
-                        ch = channels.get(rec.channel_id)
-                        if ch is not None:
-                            raw.append((ch.topic, rec.log_time, rec.data))
-                    elif isinstance(rec, Metadata):
-                        self.metadata[rec.name] = dict(rec.metadata)
-                    elif isinstance(rec, Attachment):
-                        self.attachments[rec.name] = bytes(rec.data)
-            except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
-                # A crash leaves a tail without footer (or a half chunk): keep what is whole.
-                self.truncated = True
-                log.warning("%s: log ends early (%s); reading what is complete", self.path, exc)
+        try:
+            found = salvage(self.path.read_bytes())
+        except OSError as exc:
+            raise ConfigError(f"cannot read flight log {self.path}: {exc.strerror}") from None
+        for rec in [*found.summary, *found.records]:  # every channel before its messages
+            if isinstance(rec, Channel):
+                channels[rec.id] = rec
+        for rec in found.records:
+            if isinstance(rec, McapMessage):
+                ch = channels.get(rec.channel_id)
+                if ch is not None:
+                    raw.append((ch.topic, rec.log_time, rec.data))
+            elif isinstance(rec, Metadata):
+                self.metadata[rec.name] = dict(rec.metadata)
+            elif isinstance(rec, Attachment):
+                self.attachments[rec.name] = bytes(rec.data)
+        self.damage = found.damage
+        self.truncated = bool(found.damage) or not found.complete
+        if self.truncated:
+            self.damage_note = describe_damage(found)
+            log.warning("%s: %s", self.path, self.damage_note)
         offset = int(self.metadata.get(FLIGHT_METADATA, {}).get(OFFSET_KEY, "0"))
         for topic_name, log_time, data in raw:
             t = TOPICS.get(topic_name)

@@ -363,6 +363,9 @@ class ProfileOutput:
             "profile .json to write", aliases=("--output", "-o"), type=output_file("profile")
         )
     )
+    overwrite: bool = field(
+        default=False, metadata=option("replace an existing --out", negatable=False)
+    )
     json: bool = field(
         default=False, metadata=option("print the written profile as JSON", negatable=False)
     )

@@ -152,15 +152,18 @@ def run_profile(settings: ProfileSettings) -> EdgeProfile:
 
 
 def write_profile(s: ProfileSettings, o: ProfileOutput) -> None:
-    """``a3d edge profile``: measure, check that what is written loads, write, report."""
+    """``a3d edge profile``: measure, check that what is written loads, write (whole; an
+    existing file kept unless ``o.overwrite``, checked before the timing), report."""
     import json
 
     from a3d.device_profile import parse_profile, profile_to_json
+    from a3d.safe_output import check_new_output, write_atomic
 
+    check_new_output(o.out, "profile", overwrite=o.overwrite, flag="--out")  # before timing
     prof = run_profile(s)
     data = profile_to_json(prof)
     parse_profile(data, str(o.out))  # what we write must load
-    o.out.write_text(json.dumps(data, indent=2) + "\n")
+    write_atomic(o.out, json.dumps(data, indent=2) + "\n", overwrite=o.overwrite)
     if o.json:
         print(json.dumps({"out": str(o.out), "profile": data}, indent=2))
     else:

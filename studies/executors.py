@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from a3d.errors import ConfigError
+from a3d.extras import install_hint
 from studies.worker import FlightTask, fly_task
 
 
@@ -186,7 +187,7 @@ class RayExecutor:
             import ray
         except ImportError:
             raise ConfigError(
-                "--executor ray needs Ray: pip install -e '.[ray]' (on every node)"
+                f"--executor ray needs Ray: {install_hint('ray')} on every node"
             ) from None
         try:
             ray.init(address=parse_ray_address(self.address), log_to_driver=False)
@@ -239,5 +240,10 @@ def make_executor(kind: str, workers: int | None, ray_address: str | None) -> Ex
             raise ConfigError(
                 "--workers is for --executor local: Ray runs a flight per cluster CPU"
             )
+        parse_ray_address(ray_address)
+        from a3d.extras import missing
+
+        if why := missing("ray"):  # now, before the results folder is made
+            raise ConfigError(f"--executor ray needs Ray: {why} on every node")
         return RayExecutor(ray_address)
     raise ConfigError(f"--executor must be local or ray, got {kind!r}")

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from a3d.safe_output import atomic_output
 from studies.summary import CellSummary
 
 
@@ -49,10 +50,13 @@ def study_figure(
     fig, axes = plt.subplots(1, panels, figsize=(4.2 * panels, 3.4))
     ax_d, ax_q = axes[0], axes[1]
     lines: dict[tuple[str, str, str], list[CellSummary]] = {}
+    multi_law = len({c.command_law for c in cells}) > 1
     for c in cells:
-        lines.setdefault((c.route, c.policy, c.x_name.partition("@")[2]), []).append(c)
+        # with several command laws a line is a policy under one law
+        policy = f"{c.policy} ({c.command_law})" if multi_law else c.policy
+        lines.setdefault((c.route, policy, c.x_name.partition("@")[2]), []).append(c)
     multi_route = len({c.route for c in cells}) > 1
-    multi_policy = len({c.policy for c in cells}) > 1
+    multi_policy = len({p for (_, p, _) in lines}) > 1
     if study == "policies":
         labels = [f"{route_label(r)}\n{p}" if multi_route else p for (r, p, _) in lines]
         flat = [cs[0] for cs in lines.values()]
@@ -93,6 +97,7 @@ def study_figure(
             ax.legend(fontsize=7)
     fig.suptitle(f"a3d study {study}", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_output(path) as f:  # a killed study keeps its last whole figure
+        fig.savefig(f, dpi=110, format="png")
     plt.close(fig)
     return path

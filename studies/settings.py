@@ -30,7 +30,8 @@ from a3d.options.types import (
     parsed_by,
 )
 from a3d.scheduler.policies import POLICY_NAMES
-from onboard.config import SPEED_M_S
+from onboard.config import DEFAULT_COMMAND_LAW, SPEED_M_S
+from onboard.core.command_law import COMMAND_LAWS
 from sim.flight.spec import ACTION, EDGE_PROFILE, ONBOARD_PROFILE, ROUTE_FILE, FlightSpec
 from sim.geometric_pilot import PilotSpec
 from studies.grid import ALLOCATORS, STUDIES, StudyDef, StudyOptions
@@ -178,6 +179,14 @@ class StudySettings:
         default=None,
         metadata=option("the weight set folder", type=input_dir("weight set"), to_field=str),
     )
+    command_laws: tuple[str, ...] = field(
+        default=(DEFAULT_COMMAND_LAW,),
+        metadata=_listed(
+            "a command law (pursuit, dronet), each cell flown under each",
+            one_of(COMMAND_LAWS, "command law"),
+            flag="--command-law",
+        ),
+    )
     pilot: str = field(
         default=default_of(FlightSpec, "pilot"),
         metadata=option(
@@ -227,7 +236,7 @@ class StudySettings:
             clock="virtual", time_limit_s=self.time_limit_s, weights=self.weights, pilot=self.pilot
         )
         given: dict[str, Any] = {"edge_profile": self.edge_profile}
-        for name in ("v_max_m_s", "edge_cores", "device_profile", "action"):
+        for name in ("v_max_m_s", "edge_cores", "device_profile"):
             if name in fields and getattr(self, name) is not None:
                 given[name] = getattr(self, name)
         base = dataclasses.replace(base, **given)
@@ -240,7 +249,9 @@ class StudySettings:
             traces=self.traces if "traces" in fields else (),
             allocators=self.allocators if multi else (),
             drones=self.drones if multi else (),
+            command_laws=self.command_laws,
             base=base,
+            action=self.action if "action" in fields else None,
         )
 
     def epsilons(self, study: StudyDef) -> tuple[float, ...]:
@@ -284,7 +295,12 @@ def check_grid(opts: StudyOptions) -> None:
     for p in opts.policies:
         if p not in POLICY_NAMES:
             raise ConfigError(f"--policy: unknown policy {p!r}; known: {', '.join(POLICY_NAMES)}")
-        if p == "fixed" and not opts.base.action:
+        if p == "fixed" and not opts.action:
             raise ConfigError("--policy fixed needs --action (e.g. 448/edge-q60)")
+    if opts.action and "fixed" not in opts.policies:
+        raise ConfigError(
+            f"--action {opts.action} is the action of policy fixed, which this study does not "
+            "fly (add --policy fixed, or drop --action)"
+        )
     for trace in opts.traces:
         resolve_trace(trace)

@@ -79,7 +79,7 @@ def _register_profile(esub: Any) -> None:
         "this machine's cores, 0.1 steps with cgroups) for 448/224/112 px through the real "
         "serving container, and write an edge device profile (the paper's Fig. 12 left).",
     )
-    add_options(p, ProfileOutput, skip=("json",))
+    add_options(p, ProfileOutput, skip=("overwrite", "json"))
     add_options(p, ProfileSettings)
     add_options(p, ProfileOutput, skip=("out",))
     p.set_defaults(func=_profile)

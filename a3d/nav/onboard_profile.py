@@ -26,11 +26,15 @@ class OnboardProfileSettings:
     )
     threads: int = field(default=1, metadata=option("inference threads", type=COUNT))
     runs: int = field(default=50, metadata=option("timed runs each", type=count(3)))
+    overwrite: bool = field(
+        default=False, metadata=option("replace an existing --out", negatable=False)
+    )
 
 
 def measure_onboard_profile(s: OnboardProfileSettings) -> None:
     """Time resize + inference of a 448x448 frame at each resolution (the median of
-    ``s.runs`` after warm-up runs) and write the profile to ``s.out``."""
+    ``s.runs`` after warm-up runs) and write the profile to ``s.out`` (whole; an existing
+    one kept unless ``s.overwrite``, checked before the timing starts)."""
     import json
     import platform
     import time
@@ -39,7 +43,9 @@ def measure_onboard_profile(s: OnboardProfileSettings) -> None:
 
     from a3d.device_profile import OnboardProfile, profile_to_json
     from a3d.nav import load_engine
+    from a3d.safe_output import check_new_output, write_atomic
 
+    check_new_output(s.out, "profile", overwrite=s.overwrite, flag="--out")  # before timing
     rng = np.random.default_rng(0)
     frame = rng.integers(0, 256, size=(448, 448, 3), dtype=np.uint8)
     lat: dict[int, float] = {}
@@ -61,5 +67,5 @@ def measure_onboard_profile(s: OnboardProfileSettings) -> None:
         f"{s.runs} runs of resize + inference on a 448x448 frame"
     )
     prof = OnboardProfile(s.name, lat, source)
-    s.out.write_text(json.dumps(profile_to_json(prof), indent=2) + "\n")
+    write_atomic(s.out, json.dumps(profile_to_json(prof), indent=2) + "\n", overwrite=s.overwrite)
     print(f"wrote {s.out}")

@@ -10,14 +10,17 @@ are the fields of :class:`ReviewSettings`.
 
 from __future__ import annotations
 
+import os
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from a3d.flight_log import FlightLogReader
 from a3d.options.settings import option
-from a3d.options.types import Number, input_file, non_empty, output_file
+from a3d.options.types import Number, bind_address, input_file, output_file
 from a3d.review.recording import FlightRecording, blueprint, record_flight
+from a3d.safe_output import check_new_output, publish, temp_name
 
 DEFAULT_BIND = "127.0.0.1"
 DEFAULT_PORT = 9090
@@ -36,6 +39,12 @@ class ReviewSettings:
             metavar="OUT.rrd",
         ),
     )
+    overwrite: bool = field(
+        default=False,
+        metadata=option(
+            "with --save: replace an existing file (never the log itself)", negatable=False
+        ),
+    )
     web: bool = field(
         default=False,
         metadata=option(
@@ -46,8 +55,9 @@ class ReviewSettings:
     bind: str = field(
         default=DEFAULT_BIND,
         metadata=option(
-            "with --web: the address to listen on (0.0.0.0 for every interface)",
-            type=non_empty("address"),
+            "with --web: the address to listen on (0.0.0.0 for every interface: anyone "
+            "who reaches this machine can then read the flight log)",
+            type=bind_address,
         ),
     )
     port: int = field(
@@ -72,39 +82,60 @@ class ReviewResult:
         return sum(self.found.counts.values())
 
 
-def record(log_path: str | Path, out: str | Path, *, quiet: bool = False) -> ReviewResult:
-    """Write the review recording of ``log_path`` to the ``.rrd`` file ``out``."""
+def record(
+    log_path: str | Path, out: str | Path, *, quiet: bool = False, overwrite: bool = False
+) -> ReviewResult:
+    """Write the review recording of ``log_path`` to the ``.rrd`` file ``out``: never onto
+    the log itself, onto an existing file only with ``overwrite``, and whole or not at
+    all (through a temporary file beside it)."""
     import rerun as rr
 
+    out = check_new_output(out, "recording", overwrite=overwrite, inputs=[log_path], flag="--save")
     reader = FlightLogReader(log_path)
     rec = rr.RecordingStream("a3d_review", recording_id=Path(log_path).stem)
     # Everything is logged before the file sink exists (Rerun buffers it), because the
     # layout depends on what the log holds.
     found = record_flight(rec, rr, reader, quiet=quiet)
-    out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    rec.save(str(out), default_blueprint=blueprint(found))
-    rec.flush()
-    rec.disconnect()
+    temp = temp_name(out, f"{os.getpid()}.rrd")
+    try:
+        rec.save(str(temp), default_blueprint=blueprint(found))
+        rec.flush()
+        rec.disconnect()
+        publish(temp, out, overwrite=overwrite)
+    finally:
+        temp.unlink(missing_ok=True)
     return ReviewResult(out, found)
 
 
 def _scratch(log: Path) -> Path:
+    """Our own file for a recording only shown (replaced by the next review of the log)."""
     return Path(tempfile.gettempdir()) / f"a3d-review-{log.stem}.rrd"
 
 
 def review(s: ReviewSettings) -> int:
     """``a3d review``: the recording of ``s.log``, opened, served or only written."""
+    from a3d.options.types import is_loopback_address
     from a3d.review import viewer as rerun_viewer
+    from a3d.signals import sigterm_as_interrupt
 
     if not s.web and s.save is None:
         rerun_viewer.viewer_executable()  # before the conversion: fail fast, no traceback
-    out = s.save if s.save is not None else _scratch(s.log)
-    res = record(s.log, out, quiet=s.quiet)
+    scratch = s.save is None
+    out = _scratch(s.log) if s.save is None else s.save
+    res = record(s.log, out, quiet=s.quiet, overwrite=scratch or s.overwrite)
     version = rerun_viewer.rerun_version()
     head = f"{s.log}: {res.messages} messages on {len(res.found.counts)} topics"
     if s.web:
-        with rerun_viewer.sigterm_as_interrupt():
+        if not is_loopback_address(s.bind):  # as the edge's --insecure on a network warns
+            print(
+                f"a3d review: WARNING: serving on {s.bind}, which is not loopback: anyone "
+                "who can reach this machine can read this flight log; --bind 127.0.0.1 "
+                "and ssh -L keep it to you",
+                file=sys.stderr,
+                flush=True,
+            )
+        with sigterm_as_interrupt():
             with rerun_viewer.serve_web(out, s.bind, s.port, s.port + 1) as web:
                 print(f"{head}; serving it with Rerun {version}'s web viewer:", flush=True)
                 print(f"  open {web.url}", flush=True)

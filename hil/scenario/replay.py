@@ -56,6 +56,8 @@ class ReplayReport:
     setpoint_max_diff: float = 0.0
     setpoint_mismatches: list[str] = field(default_factory=list)
     lossy_frames: bool = False
+    command_law: str = ""  # the law the setpoints were replayed with
+    damage_note: str = ""  # the log is damaged there: records lost, replay goes on
 
     @property
     def ok(self) -> bool:
@@ -77,11 +79,16 @@ class ReplayReport:
             f"  scheduler: {self.windows} windows re-run, "
             f"{len(self.action_mismatches)} differ, max relative state difference "
             f"{self.state_max_diff:.2e}",
-            f"  control: {self.setpoints} setpoints re-run, "
+            f"  control ({self.command_law} law): {self.setpoints} setpoints re-run, "
             f"{len(self.setpoint_mismatches)} differ, max |d| {self.setpoint_max_diff:.2e}",
         ]
         if self.lossy_frames:
             lines.append("  note: frames were logged as JPEG, so small differences are expected")
+        if self.damage_note:
+            lines.append(
+                f"  note: log {self.damage_note}; "
+                "what follows the lost records may differ for that alone"
+            )
         found = self.decision_mismatches + self.action_mismatches + self.setpoint_mismatches
         lines += [f"  - {m}" for m in found[:20]]
         return "\n".join(lines)
@@ -100,18 +107,25 @@ def replay(
     engine: NavEngine,
     steering_tol_rad: float | None = None,
     collision_tol: float | None = None,
+    command_law: str | None = None,
     **law_override: float,
 ) -> ReplayReport:
-    """Replay a flight log; ``law_override`` (``v_max_m_s``, ``yaw_gain_per_s``,
-    ``altitude_m``) replaces what the log's metadata says the law flew with."""
+    """Replay a flight log; ``command_law`` and ``law_override`` (``v_max_m_s``,
+    ``yaw_gain_per_s``, ``altitude_m``) replace what the log's metadata says the law
+    flew with."""
     reader = FlightLogReader(log_path)
     report = ReplayReport(str(log_path))
     frames = {r.time_ns: r.msg for r in reader.messages("/camera/image")}
     if not frames:
-        raise ConfigError(
-            f"{log_path}: no recorded frames (/camera/image): nothing to replay "
-            "(the flight was logged with --log-frames none?)"
+        why = (
+            f"log {reader.damage_note}"  # the real cause, not a guess
+            if reader.damage
+            else "the flight was logged with --log-frames none?"
         )
+        raise ConfigError(
+            f"{log_path}: no readable frames (/camera/image): nothing to replay ({why})"
+        )
+    report.damage_note = reader.damage_note
     report.lossy_frames = any(getattr(f, "format", "") != "png" for f in frames.values())
 
     def frame_at(capture_time_ns: int) -> np.ndarray | None:
@@ -156,7 +170,8 @@ def replay(
     )
     report.windows, report.action_mismatches = sched.windows, sched.mismatches
     report.dynamics_max_diff, report.state_max_diff = sched.dynamics_max_diff, sched.state_max_diff
-    law, altitude = law_from_metadata(reader.flight_metadata(), **law_override)
+    law, altitude = law_from_metadata(reader.flight_metadata(), command_law, **law_override)
+    report.command_law = law.law
     control = replay_control(
         decisions, _msgs(reader, "/control/setpoint", msgs.VelocitySetpoint), law, altitude
     )

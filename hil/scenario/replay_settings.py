@@ -11,6 +11,7 @@ from a3d.engine_kinds import DEFAULT_ENGINE_KIND, ENGINE_KINDS
 from a3d.options.settings import option
 from a3d.options.types import NON_NEGATIVE, input_file
 from onboard.config import SPEED_M_S, YAW_GAIN_PER_S
+from onboard.core.command_law import COMMAND_LAWS
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -53,6 +54,14 @@ class ReplaySettings:
             type=YAW_GAIN_PER_S,
         ),
     )
+    command_law: str | None = field(
+        default=None,
+        metadata=option(
+            "replay the setpoints with this command law instead of the one the log names "
+            "(a log without one flew dronet)",
+            choices=COMMAND_LAWS,
+        ),
+    )
     json: bool = field(default=False, metadata=option("print the report as JSON", negatable=False))
 
 
@@ -70,7 +79,7 @@ def run_replay(s: ReplaySettings) -> int:
             law["v_max_m_s"] = s.v_max
         if s.yaw_gain is not None:
             law["yaw_gain_per_s"] = s.yaw_gain
-        report = replay(s.log, engine, s.steering_tol, s.collision_tol, **law)
+        report = replay(s.log, engine, s.steering_tol, s.collision_tol, s.command_law, **law)
     if s.json:
         print(json.dumps({**dataclasses.asdict(report), "ok": report.ok}, indent=2))
     else:

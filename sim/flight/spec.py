@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from a3d.errors import ConfigError
 from a3d.options.settings import check_fields, option
@@ -24,13 +25,16 @@ from a3d.options.types import (
     parsed_by,
     seconds,
 )
+from a3d.safe_output import check_new_output
 from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import DEFAULT_EDGE_PROFILE, DEFAULT_ONBOARD_PROFILE
 from a3d.scheduler.policies import POLICY_NAMES
 from groundstation.defaults import ALLOCATOR_NAMES
 from onboard.config import (
     ALTITUDE,
+    COMMAND_LAW,
     DEFAULT_ALTITUDE_M,
+    DEFAULT_COMMAND_LAW,
     DEFAULT_V_MAX_M_S,
     DEFAULT_YAW_GAIN_PER_S,
     LINK_DELAY_MS,
@@ -51,6 +55,7 @@ MULTI_DRONE_TRACES = (
 )
 START_SPACING_M = 12.0  # drones start this far apart along the route
 FORCED_LATENCY_ACTION = "448/onboard"
+DEFAULT_LINK_DELAY_MS = 10.0
 
 
 ROUTE_FILE = name_or_text_file("route file")
@@ -61,6 +66,12 @@ MAX_DRONES = 15
 # What --kill may name: the edge (shared), or one drone's part as dN-PART (PART alone is
 # the first drone's).
 DRONE_PARTS: tuple[str, ...] = ("link", "camera", "autopilot", "onboard")
+
+
+#: The end of a flight whose onboard app was killed (``--kill onboard@S``), in both
+#: clocks; its drone's exit code is the killed process's (-SIGKILL), a fault.
+ONBOARD_KILLED = "the onboard app was killed"
+KILLED_EXIT_CODE = -9
 
 
 def kill_target(part: str, drones: int) -> tuple[int | None, str]:
@@ -115,6 +126,9 @@ class FlightSpec:
     """A HIL flight's settings; each field marked :func:`option` is an option of
     ``a3d hil run`` (and a key of its ``--config`` file)."""
 
+    # What a virtual flight adds to its summary's spec (``--from-spec`` accepts them).
+    SPEC_RESULT_KEYS: ClassVar[tuple[str, ...]] = ("virtual_time_s", "wall_time_s", "speed_up")
+
     route: str = field(
         default="campus", metadata=option("shipped route name or route file", type=ROUTE_FILE)
     )
@@ -144,6 +158,7 @@ class FlightSpec:
     )
     v_max_m_s: float = field(default=DEFAULT_V_MAX_M_S, metadata=V_MAX)
     yaw_gain_per_s: float = field(default=DEFAULT_YAW_GAIN_PER_S, metadata=YAW_GAIN)
+    command_law: str = field(default=DEFAULT_COMMAND_LAW, metadata=COMMAND_LAW)
     altitude_m: float = field(default=DEFAULT_ALTITUDE_M, metadata=ALTITUDE)
     device_profile: str = field(
         default=DEFAULT_ONBOARD_PROFILE,
@@ -186,6 +201,10 @@ class FlightSpec:
             group=RUN,
         ),
     )
+    overwrite: bool = field(
+        default=False,
+        metadata=option("replace existing flight logs at --log (default: refuse them)", group=RUN),
+    )
     drones: int = field(
         default=1, metadata=option("drones flying at once", type=count(1, 15), group=RUN)
     )
@@ -214,7 +233,7 @@ class FlightSpec:
         ),
     )
     delay_ms: float = field(
-        default=10.0,
+        default=DEFAULT_LINK_DELAY_MS,
         metadata=option("one-way link delay", type=LINK_DELAY_MS, group=EDGE_LINK),
     )
     appearance: str = field(
@@ -307,6 +326,26 @@ class FlightSpec:
             object.__setattr__(self, "device_profile", f"const:{L:g}")
         if self.policy == "fixed" and self.action is None:
             raise ConfigError("--policy fixed needs --action, e.g. --action 224/edge-q60")
+        if self.action is not None and self.policy != "fixed":
+            raise ConfigError(
+                f"--action {self.action} is the action of --policy fixed; policy "
+                f"{self.policy} picks its own (add --policy fixed, or drop --action)"
+            )
+        if self.clock == "virtual" and self.netem:
+            raise ConfigError(
+                "--netem shapes a real link in the kernel; in virtual time the link is "
+                "simulated from the trace (drop --netem, or fly --clock real)"
+            )
+        if self.clock == "virtual" and self.delay_ms != DEFAULT_LINK_DELAY_MS:
+            raise ConfigError(
+                "--delay-ms sets the real-time link's delay; in virtual time the link's "
+                "latency comes from the trace and the profiles (drop it, or --clock real)"
+            )
+        if self.clock == "virtual" and self.insecure:
+            raise ConfigError(
+                "--insecure turns off the real link's CURVE encryption; in virtual time "
+                "there is no link to secure (drop it, or --clock real)"
+            )
         if not self.traces:
             raise ConfigError("at least one trace")
         if not PilotSpec.parse(self.pilot).is_model and self.clock != "virtual":
@@ -342,7 +381,32 @@ class FlightSpec:
         if self.log is not None:
             return self.log
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-        return Path("logs") / f"{stamp}-{self.route}-{self.policy}.mcap"
+        route = Path(self.route).stem  # a route file's name, not its folders
+        return Path("logs") / f"{stamp}-{route}-{self.policy}.mcap"
+
+    def drone_log(self, final: Path, index: int) -> Path:
+        """Drone ``index``'s log of a flight logged at ``final`` (``STEM-dN.mcap`` when
+        several fly)."""
+        return final if self.drones == 1 else final.with_name(f"{final.stem}-d{index}.mcap")
+
+    def input_files(self) -> list[Path]:
+        """The files this flight reads (its route, traces, profiles, weights' manifest):
+        never a place for its log."""
+        named = [self.route, *self.traces, self.device_profile, self.edge_profile]
+        return [Path(n) for n in named if Path(n).is_file()]
+
+    def check_logs(self, final: Path, inputs: Sequence[Path | None] = ()) -> None:
+        """Refuse before anything starts: a log that exists (unless ``overwrite``), or
+        one that is a file the flight reads (the route, a config file ...)."""
+        for i in range(self.drones):
+            check_new_output(
+                self.drone_log(final, i),
+                "flight log",
+                overwrite=self.overwrite,
+                inputs=[*self.input_files(), *inputs],
+                flag="--log",
+                live=True,
+            )
 
 
 @dataclass
@@ -385,6 +449,7 @@ class FlightSummary:
     spec: dict[str, Any] = field(default_factory=dict)
     # non-zero: a part crashed or a drone's flight ended on a fault (`a3d hil run`'s exit)
     exit_code: int = 0
+    command_law: str = ""  # the command law every drone flew (pursuit | dronet)
 
     @staticmethod
     def of(spec: FlightSpec, drones: list[DroneSummary]) -> FlightSummary:
@@ -413,6 +478,7 @@ class FlightSummary:
             drones=drones if len(drones) > 1 else [],
             spec={k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(spec).items()},
             exit_code=1 if any(d.exit_code for d in drones) else 0,
+            command_law=spec.command_law,
         )
 
     def to_json(self) -> str:
@@ -429,8 +495,8 @@ class FlightSummary:
 
     def text(self) -> str:
         lines = [
-            f"route {self.route}, policy {self.policy}, clock {self.clock}: "
-            + ("completed" if self.completed else "did not complete"),
+            f"route {self.route}, policy {self.policy}, {self.command_law} law, "
+            f"clock {self.clock}: " + ("completed" if self.completed else "did not complete"),
             f"  distance {self.distance_m:.1f} m in {self.duration_s:.1f} s, "
             f"{self.decisions} decisions, QoN {self.qon:.3f}",
             f"  end-to-end latency p50 {self.latency_ms_p50:.0f} ms, p95 "

@@ -13,9 +13,11 @@ sleeps: a 100 s flight takes seconds, and the same spec gives the same flight.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import time
+from pathlib import Path
 
 from a3d.clock import ns_to_s, s_to_ns
 from a3d.device_profile import load_edge_profile, load_onboard_profile
@@ -25,6 +27,7 @@ from a3d.qon import EPSILON_RAD
 from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import LatencyModel
 from a3d.scheduler.policies import make_policy, profile_mismatch
+from a3d.signals import StopRequest, stop_requests
 from a3d.timing import TAU_S
 from groundstation.allocator import AllocatorKind
 from groundstation.regression import load_regression
@@ -43,6 +46,8 @@ from sim.flight.analysis import (
 from sim.flight.monitor import FlightMonitor
 from sim.flight.route_map import route_map_json
 from sim.flight.spec import (
+    KILLED_EXIT_CODE,
+    ONBOARD_KILLED,
     START_SPACING_M,
     DroneSummary,
     FlightSpec,
@@ -55,6 +60,7 @@ from sim.geometric_pilot import pilot_for
 from sim.traces.spec import resolve_trace
 from sim.virtual_offload import TraceEdge
 from sim.world.camera import DEFAULT_RATE_HZ
+from sim.world.route import Route
 from sim.world.route_io import load_route
 
 logger = logging.getLogger(__name__)
@@ -75,8 +81,12 @@ def _drone_events(d: VirtualDrone) -> int:
 
 
 def _kill(drones: list[VirtualDrone], part: str, t_ns: int) -> None:
-    """A part dies, as ``--kill`` SIGKILLs it in real time."""
+    """A part dies, as ``--kill`` SIGKILLs it in real time, and every drone's log says
+    when (``killed_NAME_ns``, the real-time runner's key: ``edge``, ``d0-camera`` ...)."""
     index, kind = kill_target(part, len(drones))
+    name = kind if index is None else f"d{index}-{kind}"
+    for each in drones:
+        each.log.add_flight_metadata({f"killed_{name}_ns": str(t_ns)})
     if index is None:  # the edge: every drone loses its connection
         for d in drones:
             d.edge.alive_until_s = min(d.edge.alive_until_s, ns_to_s(t_ns))
@@ -89,16 +99,23 @@ def _kill(drones: list[VirtualDrone], part: str, t_ns: int) -> None:
     elif kind == "autopilot":
         d.autopilot_until_ns = min(d.autopilot_until_ns, t_ns)
     else:  # the onboard app: nothing commands this drone any more
-        d.end(t_ns, "the onboard app was killed")
+        d.end(t_ns, ONBOARD_KILLED)
 
 
-def fly(drones: list[VirtualDrone], spec: FlightSpec) -> float:
-    """Advance every drone in virtual time until each flight has ended; returns the time."""
+def fly(drones: list[VirtualDrone], spec: FlightSpec, stop: StopRequest | None = None) -> float:
+    """Advance every drone in virtual time until each flight has ended; returns the time.
+    ``stop``: a user's Ctrl-C or SIGTERM ends every flight there, as in real time."""
     rounds = AllocationPolicy(
         AllocatorKind(spec.allocator), spec.edge_cores, load_regression(), spec.edge_cores
     )
     ids = [d.name for d in drones]
+    # (seconds after the first drone's take-off, part), as the real-time runner kills
     kills = sorted(((s_to_ns(after), part) for part, after in spec.kills), reverse=True)
+    first = drones[0].monitor
+
+    def next_kill_ns() -> int:
+        return first.airborne_ns + kills[-1][0] if kills and first.airborne else NEVER
+
     tau_ns = s_to_ns(TAU_S)
     t = 0
     next_pose = next_state = 0
@@ -120,18 +137,21 @@ def fly(drones: list[VirtualDrone], spec: FlightSpec) -> float:
     next_alloc = tau_ns
     start_at = {d.name: d.warm_up(0, EDGE_WARMUP_S) for d in drones}
     while True:
+        if stop is not None and stop.why is not None:
+            for d in drones:
+                d.end(t, f"interrupted ({stop.why})")
         waiting = [d for d in drones if d.started_ns is None and not d.ended]
         active = [d for d in drones if d.started_ns is not None and not d.ended]
         if not active and not waiting:
             return ns_to_s(t)
         t = min(
-            [next_alloc, next_pose, next_state, kills[-1][0] if kills else NEVER]
+            [next_alloc, next_pose, next_state, next_kill_ns()]
             + [_drone_events(d) for d in active]
             + [start_at[d.name] for d in waiting]
         )
         for d in active + waiting:
             d.advance(t)
-        while kills and kills[-1][0] <= t:
+        while next_kill_ns() <= t:
             _kill(drones, kills.pop()[1], t)
         if t >= next_alloc:  # the edge's allocation round, every tau
             allocate(t)
@@ -175,20 +195,43 @@ def _drone_step(d: VirtualDrone, t: int) -> None:
         d.on_wait(t)  # a new frame, or the camera's timeout
 
 
-def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> FlightSummary:
+def run_virtual_flight(
+    spec: FlightSpec,
+    engine: NavEngine | None = None,
+    route: Route | None = None,
+    *,
+    interruptible: bool = True,
+) -> FlightSummary:
     """``engine``: a navigation model loaded with ``spec.weights`` that the flight borrows
-    and leaves open (a study's worker keeps one per process); default: its own."""
-    route = load_route(spec.route)
+    and leaves open (a study's worker keeps one per process); default: its own.
+    ``route``: ``spec.route`` loaded already. ``interruptible``: Ctrl-C and SIGTERM end
+    the flight with a summary, as in real time (a study's worker: they are not the
+    flight's end, its flight is flown again)."""
+    route = route if route is not None else load_route(spec.route)
+    final = spec.log_path()
+    spec.check_logs(final)
+    # from before the first log is opened: a SIGTERM while the world loads ends the
+    # flight at its start, with its logs closed and its summary, never half-written
+    with stop_requests() if interruptible else contextlib.nullcontext() as stop:
+        return _run(spec, engine, route, final, stop)
+
+
+def _run(
+    spec: FlightSpec, engine: NavEngine | None, route: Route, final: Path, stop: StopRequest | None
+) -> FlightSummary:
     latency = LatencyModel(
         load_onboard_profile(spec.device_profile), load_edge_profile(spec.edge_profile)
     )
-    final = spec.log_path()
     limit = spec.time_limit(route.length_m)
     drones: list[VirtualDrone] = []
     renderer, appearance, model = ground_truth_world(route, spec, engine)
     t_wall = time.monotonic()
     flight = FlightConfig(
-        law=CommandLawConfig(v_max_m_s=spec.v_max_m_s, yaw_gain_per_s=spec.yaw_gain_per_s),
+        law=CommandLawConfig(
+            law=spec.command_law,
+            v_max_m_s=spec.v_max_m_s,
+            yaw_gain_per_s=spec.yaw_gain_per_s,
+        ),
         stall_action="land",  # the onboard app's --on-exit default
     )
     for i in range(spec.drones):
@@ -196,9 +239,9 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
         trace = resolve_trace(trace_spec).shifted(offset)
         start = min(i * START_SPACING_M, max(0.0, route.length_m - 50.0))
         name = f"d{i}"
-        path = final if spec.drones == 1 else final.with_name(f"{final.stem}-{name}.mcap")
         log = FlightLogWriter(
-            path,
+            spec.drone_log(final, i),
+            overwrite=spec.overwrite,
             monotonic_ns=0,
             rates_hz={"/sim/vehicle_pose": POSE_HZ, "/sim/pose": POSE_HZ},
             metadata={
@@ -208,6 +251,7 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
                 "clock": "virtual",
                 "trace": trace_spec,
                 "v_max_m_s": str(spec.v_max_m_s),
+                "command_law": spec.command_law,
                 "yaw_gain_per_s": str(spec.yaw_gain_per_s),
                 "altitude_m": str(spec.altitude_m),
                 "seed": str(spec.seed),
@@ -245,7 +289,7 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
             )
         )
     try:
-        t_end = fly(drones, spec)
+        t_end = fly(drones, spec, stop)
     finally:
         summaries = [_finish(d, spec) for d in drones]
         if engine is None:
@@ -271,7 +315,8 @@ def _finish(d: VirtualDrone, spec: FlightSpec) -> DroneSummary:
         spec=spec,
         trace=d.trace_name,
         log_path=d.log.path,
-        exit_code=exit_code_for(m.reason),
+        # as the real-time runner sees a killed app: its process's exit code
+        exit_code=KILLED_EXIT_CODE if m.reason == ONBOARD_KILLED else exit_code_for(m.reason),
     )
     # the verdict in the log itself, as the real-time runner's analysis writes it
     d.log.add_metadata(SUMMARY_METADATA, summary_metadata_of(summary))

@@ -46,6 +46,7 @@ def test_every_part_is_started_with_current_flags(
         log=tmp_path / "flight.mcap",
         drones=2,
         insecure=insecure,
+        policy="fixed",
         action="224/edge-q60",
         log_frames="jpeg",
     )

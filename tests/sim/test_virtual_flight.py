@@ -135,15 +135,17 @@ def test_faults_act_in_virtual_time(
         route_file, tmp_path, part, policy="offload", traces=("const:20",), kills=((part, 5.0),)
     )
     log = FlightLogReader(str(s["log_path"]))
+    (kill_ns,) = [int(v) for k, v in log.flight_metadata().items() if k.startswith("killed_")]
+    assert 5e9 <= kill_ns < 6e9  # --kill PART@S: S seconds after take-off, as in real time
     after = [
         r.msg
         for r in log.messages("/nav/decision")
-        if isinstance(r.msg, msgs.NavDecision) and r.msg.capture_time_ns > 5e9
+        if isinstance(r.msg, msgs.NavDecision) and r.msg.capture_time_ns > kill_ns
     ]
     before = [
         r.msg
         for r in log.messages("/nav/decision")
-        if isinstance(r.msg, msgs.NavDecision) and r.msg.capture_time_ns < 5e9
+        if isinstance(r.msg, msgs.NavDecision) and r.msg.capture_time_ns < kill_ns
     ]
     assert any(d.location == msgs.Location.LOCATION_EDGE for d in before)  # it was serving
     if not ends:

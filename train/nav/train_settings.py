@@ -181,6 +181,8 @@ class NavTrainSettings:
             raise ConfigError("--teacher distils into the rendered recipe, not --data")
         if self.data is None:
             self.recipe().check_start(self.from_weights)
+            if self.resume:
+                check_resumable(self.out)
 
     def train_config(self) -> NavTrainConfig:
         """Round 0's training configuration of the chosen recipe, with the overrides."""
@@ -244,3 +246,16 @@ class NavTrainSettings:
                 raise ConfigError(f"--rounds must be >= 0, got {self.rounds}")
             recipe = replace(recipe, rounds=self.rounds)
         return recipe
+
+
+def check_resumable(out: Path) -> None:
+    """``--resume`` needs a run to go on from: a round's checkpoint or weight set in
+    ``out`` (else it would start from scratch without a word)."""
+    from a3d.nav.artifacts import MANIFEST_NAME
+    from train.nav.checkpoint import CHECKPOINT_NAME
+
+    if not any(any(out.glob(f"round-*/{name}")) for name in (CHECKPOINT_NAME, MANIFEST_NAME)):
+        raise ConfigError(
+            f"--resume: nothing to resume in {out} (no round-K/{CHECKPOINT_NAME} or "
+            f"{MANIFEST_NAME}); drop --resume to start a run there"
+        )

@@ -56,17 +56,24 @@ class ParamsExportSettings:
     vehicle_id: int = field(
         default=1, metadata=option("the vehicle's MAV_SYS_ID, 1..250", type=int)
     )
+    overwrite: bool = field(
+        default=False, metadata=option("replace an existing OUT", negatable=False)
+    )
 
 
 def export_params(s: ParamsExportSettings) -> None:
-    """``a3d params export``: the file for QGroundControl."""
+    """``a3d params export``: the file for QGroundControl (an existing one kept unless
+    ``overwrite``, the input never written, the file written whole)."""
+    from a3d.safe_output import check_new_output, write_atomic
     from firmware_params import format_params, load_params, shipped_path, with_vehicle_id
 
     path = s.file or shipped_path()
+    # the vehicle id is checked first: its own message, not 'already exists'
     params = with_vehicle_id(load_params(path), s.vehicle_id)
+    check_new_output(s.out, "parameter file", overwrite=s.overwrite, inputs=[path])
     text = format_params(params, f"{path.name} for vehicle {s.vehicle_id}")
     try:
-        s.out.write_text(text)
+        write_atomic(s.out, text, overwrite=s.overwrite)
     except OSError as exc:
         from a3d.errors import ConfigError
 
