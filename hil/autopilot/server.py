@@ -28,12 +28,12 @@ import zmq.asyncio
 from a3d import msgs
 from a3d.bus import Publisher
 from a3d.errors import ConfigError
+from a3d.geo import GeoOrigin
 from a3d.msgs.vehicle_pb2 import AutopilotFault, AutopilotFaultReply
 from a3d.topics import topic
 from hil.autopilot.battery import BatteryConfig
 from hil.autopilot.events import MavResult
 from hil.autopilot.faults import FaultSchedule, ScheduledFault
-from hil.autopilot.geo import GeoOrigin
 from hil.autopilot.links import Link, LinkSpec, make_link
 from hil.autopilot.mavlink import MAVLinkMessage, mav
 from hil.autopilot.params import ParamTable

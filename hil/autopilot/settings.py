@@ -11,10 +11,10 @@ import argparse
 import math
 
 from a3d.errors import ConfigError
+from a3d.geo import GeoOrigin
 from firmware_params import shipped_path
 from hil.autopilot.battery import BatteryConfig
 from hil.autopilot.faults import parse_fault_spec
-from hil.autopilot.geo import GeoOrigin
 from hil.autopilot.links import LinkSpec
 from hil.autopilot.params import ParamTable
 from hil.autopilot.server import AutopilotConfig

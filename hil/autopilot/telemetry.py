@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from a3d.geo import GeoOrigin
 from hil.autopilot.commander import Commander
-from hil.autopilot.geo import GeoOrigin
 from hil.autopilot.mavlink import MAVLinkMessage, mav
 from hil.autopilot.px4_modes import Mode
 from sim.dynamics import State

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from a3d.geo import GeoOrigin
 from a3d.msgs.vehicle_pb2 import AutopilotFault
 from hil.autopilot.battery import Battery, BatteryConfig
 from hil.autopilot.commander import Commander
@@ -22,7 +23,6 @@ from hil.autopilot.faults import (
     kind_name,
     validate,
 )
-from hil.autopilot.geo import GeoOrigin
 from hil.autopilot.params import ParamTable
 from sim.dynamics import Command, Multirotor, State
 

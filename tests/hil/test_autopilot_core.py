@@ -13,12 +13,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from a3d.errors import ConfigError
+from a3d.geo import GeoOrigin
 from a3d.msgs.vehicle_pb2 import AutopilotFault
 from firmware_params import ParamType, out_of_range, shipped_path
 from hil.autopilot.commander import Commander
 from hil.autopilot.events import LandedState, MavResult
 from hil.autopilot.faults import FaultSchedule, parse_fault_spec
-from hil.autopilot.geo import GeoOrigin
 from hil.autopilot.mavlink import MAVLink, mav
 from hil.autopilot.params import ParamTable, decode_value, encode_value
 from hil.autopilot.protocol import Protocol

@@ -1,9 +1,9 @@
 """Local NED metres <-> WGS-84 latitude/longitude, as PX4's map projection does it.
 
 PX4 projects with an azimuthal equidistant projection around a reference point (its EKF
-origin), on a sphere of the earth's mean radius (``lib/geo/geo.cpp``). The mock uses the
-same, so a ground station's map and the local frame agree to the centimetre over a
-route's few kilometres.
+origin), on a sphere of the earth's mean radius (``lib/geo/geo.cpp``). The mock autopilot
+uses the same, so a ground station's map and the local frame agree to the centimetre over
+a route's few kilometres; so do routes drawn on a map (``sim.world.route_import``).
 """
 
 from __future__ import annotations
