@@ -301,6 +301,19 @@ class LogRecord:
     msg: Message
 
 
+def check_mcap(path: str | Path) -> Path:
+    """``path`` if it is a readable MCAP file; ConfigError naming the problem if not."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as f:
+            head = f.read(len(_MCAP_MAGIC))
+    except OSError as exc:
+        raise ConfigError(f"cannot read flight log {p}: {exc.strerror}") from None
+    if head != _MCAP_MAGIC:
+        raise ConfigError(f"{p} is not an MCAP file (bad magic bytes)")
+    return p
+
+
 class FlightLogReader:
     """Reads a flight log written by :class:`FlightLogWriter`, also a truncated one.
 
@@ -309,14 +322,7 @@ class FlightLogReader:
     """
 
     def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        try:
-            with open(self.path, "rb") as f:
-                head = f.read(len(_MCAP_MAGIC))
-        except OSError as exc:
-            raise ConfigError(f"cannot read flight log {self.path}: {exc.strerror}") from None
-        if head != _MCAP_MAGIC:
-            raise ConfigError(f"{self.path} is not an MCAP file (bad magic bytes)")
+        self.path = check_mcap(path)
         self.metadata: dict[str, dict[str, str]] = {}
         self.attachments: dict[str, bytes] = {}
         self.truncated = False
