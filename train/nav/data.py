@@ -4,7 +4,11 @@ A shard holds ``images`` (uint8 ``[N, 448, 448]`` grayscale renders), ``steering
 (float32 ``[N]``, right positive) and ``collision`` (uint8 ``[N]``, 0/1), optionally
 ``road_pose`` (float32 ``[N, 2]``: the drone's lateral offset in the road's half widths
 and its heading error in radians, both right positive; an auxiliary training target),
-plus whatever metadata its writer adds (``train/nav/dataset.py``). Batches are made as
+optionally ``steering_known`` / ``collision_known`` (uint8 ``[N]``, 0/1: whether the frame
+has that label at all; absent: it has; a DroNet collision experiment has no steering, a
+flight log often no collision label, and the loss of a head is masked where its label is
+unknown), plus whatever metadata its writer adds (``train/nav/dataset.py``,
+``train/nav/log_dataset.py``). Batches are made as
 the runtime sees frames: downscaled from 448 px with the runtime's interpolation, then
 (for most samples) JPEG-compressed at a random quality, as an offloaded frame would be.
 """
@@ -12,7 +16,7 @@ the runtime sees frames: downscaled from 448 px with the runtime's interpolation
 from __future__ import annotations
 
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +32,7 @@ SOURCE_RESOLUTION_PX = 448
 REQUIRED_KEYS = ("images", "steering_rad", "collision")
 ROAD_POSE_KEY = "road_pose"
 ROAD_POSE_COLUMNS = ("lateral_offset_frac", "heading_error_rad")
+MASK_KEYS = ("steering_known", "collision_known")
 
 
 @dataclass
@@ -36,13 +41,25 @@ class NavDataset:
     steering_rad: npt.NDArray[np.float32]  # [N]
     collision: npt.NDArray[np.uint8]  # [N]
     road_pose: npt.NDArray[np.float32] | None = None  # [N, 2], ROAD_POSE_COLUMNS
+    # 0/1 per frame: whether it has a steering / collision label; None: every frame has
+    steering_known: npt.NDArray[np.uint8] | None = None
+    collision_known: npt.NDArray[np.uint8] | None = None
 
     def __len__(self) -> int:
         return int(self.images.shape[0])
 
     def subset(self, index: npt.NDArray[np.int64]) -> NavDataset:
-        pose = None if self.road_pose is None else self.road_pose[index]
-        return NavDataset(self.images[index], self.steering_rad[index], self.collision[index], pose)
+        def pick(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else a[index]
+
+        return NavDataset(
+            self.images[index],
+            self.steering_rad[index],
+            self.collision[index],
+            pick(self.road_pose),
+            pick(self.steering_known),
+            pick(self.collision_known),
+        )
 
 
 def check_arrays(
@@ -51,6 +68,8 @@ def check_arrays(
     collision: np.ndarray,
     where: str,
     road_pose: np.ndarray | None = None,
+    steering_known: np.ndarray | None = None,
+    collision_known: np.ndarray | None = None,
 ) -> NavDataset:
     if images.dtype != np.uint8 or images.ndim != 3 or images.shape[1] != images.shape[2]:
         raise InputError(
@@ -74,7 +93,21 @@ def check_arrays(
         if not np.all(np.isfinite(road_pose)):
             raise InputError(f"{where}: {ROAD_POSE_KEY} has non-finite values")
         road_pose = road_pose.astype(np.float32)
-    return NavDataset(images, steering.astype(np.float32), collision.astype(np.uint8), road_pose)
+    masks = []
+    for name, m in zip(MASK_KEYS, (steering_known, collision_known), strict=True):
+        if m is not None:
+            if m.shape != (n,) or not np.all((m == 0) | (m == 1)):
+                raise InputError(f"{where}: {name} must be {n} values of 0 or 1, got {m.shape}")
+            m = m.astype(np.uint8)
+        masks.append(m)
+    return NavDataset(
+        images,
+        steering.astype(np.float32),
+        collision.astype(np.uint8),
+        road_pose,
+        masks[0],
+        masks[1],
+    )
 
 
 def load_shards(paths: Sequence[str | Path]) -> NavDataset:
@@ -90,8 +123,11 @@ def load_shards(paths: Sequence[str | Path]) -> NavDataset:
                 if missing:
                     raise ConfigError(f"dataset shard {path}: missing arrays {missing}")
                 pose = z[ROAD_POSE_KEY] if ROAD_POSE_KEY in z.files else None
+                known = [z[k] if k in z.files else None for k in MASK_KEYS]
                 parts.append(
-                    check_arrays(z["images"], z["steering_rad"], z["collision"], str(path), pose)
+                    check_arrays(
+                        z["images"], z["steering_rad"], z["collision"], str(path), pose, *known
+                    )
                 )
         except (OSError, ValueError, zipfile.BadZipFile) as exc:
             raise ConfigError(f"dataset shard {path} cannot be read: {exc}") from exc
@@ -100,15 +136,34 @@ def load_shards(paths: Sequence[str | Path]) -> NavDataset:
     sides = {d.images.shape[1] for d in parts}
     if sides != {SOURCE_RESOLUTION_PX}:
         raise ConfigError(f"dataset shards must be {SOURCE_RESOLUTION_PX} px renders, got {sides}")
-    # A road pose for every frame or for none: a target on some batches only would weigh
-    # the shards that have it.
+    return concat_datasets(parts)
+
+
+def concat_datasets(parts: Sequence[NavDataset]) -> NavDataset:
+    """The frames of ``parts`` one after the other. A road pose is kept only when every
+    part has one (a target on some batches only would weigh the parts that have it); a
+    part without a mask has every label (its mask is all ones where another part has one)."""
+    if len(parts) == 1:
+        return parts[0]
     poses = [d.road_pose for d in parts if d.road_pose is not None]
+
+    def mask(get: Callable[[NavDataset], np.ndarray | None]) -> np.ndarray | None:
+        if all(get(d) is None for d in parts):
+            return None
+        return np.concatenate([_ones_if_none(get(d), len(d)) for d in parts])
+
     return NavDataset(
         np.concatenate([d.images for d in parts]),
         np.concatenate([d.steering_rad for d in parts]),
         np.concatenate([d.collision for d in parts]),
         np.concatenate(poses) if len(poses) == len(parts) else None,
+        mask(lambda d: d.steering_known),
+        mask(lambda d: d.collision_known),
     )
+
+
+def _ones_if_none(m: np.ndarray | None, n: int) -> np.ndarray:
+    return np.ones(n, np.uint8) if m is None else m
 
 
 def jpeg_roundtrip(gray: npt.NDArray[np.uint8], quality: int) -> npt.NDArray[np.uint8]:
@@ -145,6 +200,8 @@ class Batch:
     steering_rad: npt.NDArray[np.float32]  # [B]
     collision: npt.NDArray[np.float32]  # [B]
     road_pose: npt.NDArray[np.float32] | None  # [B, 2] when the data has it
+    steering_known: npt.NDArray[np.float32] | None = None  # [B] 0/1 when the data has it
+    collision_known: npt.NDArray[np.float32] | None = None
 
 
 def make_batch(
@@ -168,4 +225,15 @@ def make_batch(
                 pose[i] = -pose[i]
         imgs[i] = img
     x = to_unit_float(imgs)[:, None]
-    return Batch(x, steer, data.collision[index].astype(np.float32), pose)
+
+    def known(m: np.ndarray | None) -> np.ndarray | None:
+        return None if m is None else m[index].astype(np.float32)
+
+    return Batch(
+        x,
+        steer,
+        data.collision[index].astype(np.float32),
+        pose,
+        known(data.steering_known),
+        known(data.collision_known),
+    )

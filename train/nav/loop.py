@@ -232,7 +232,10 @@ def evaluate_dataset(
         [jpeg_roundtrip(downscale(im, resolution_px), jpeg_quality) for im in data.images]
     )
     steer, prob = predict(model, gray)
-    return nav_metrics(resolution_px, jpeg_quality, steer, data.steering_rad, prob, data.collision)
+    known = (data.steering_known, data.collision_known)
+    return nav_metrics(
+        resolution_px, jpeg_quality, steer, data.steering_rad, prob, data.collision, *known
+    )
 
 
 def new_road_pose_head() -> nn.Linear:
@@ -425,8 +428,9 @@ def train(
                 torch.from_numpy(batch.collision),
                 cfg.teacher_weight,
             )
-            l_mse = hard_mined_mse(steer[:, 0], y_steer, k_mse)
-            l_bce = hard_mined_bce(logit[:, 0], y_coll, k_bce)
+            # A head's loss counts only the frames that have its label (DroNet's masks).
+            l_mse = hard_mined_mse(steer[:, 0], y_steer, k_mse, _mask(batch.steering_known))
+            l_bce = hard_mined_bce(logit[:, 0], y_coll, k_bce, _mask(batch.collision_known))
             loss = l_mse + beta * l_bce + cfg.l2 * _l2_penalty(model)
             l_pose = torch.zeros(())
             if head is not None and batch.road_pose is not None:
@@ -458,7 +462,9 @@ def train(
             results = [_validate(model, val, r) for r in cfg.resolutions_px]
             val_metrics = tuple(m for m, _ in results)
             # DroNet's loss at full weight (beta = 1, k = all), averaged over resolutions.
-            val_loss = float(np.mean([m.rmse**2 + bce for m, bce in results]))
+            val_loss = float(
+                np.mean([(0.0 if math.isnan(m.rmse) else m.rmse**2) + bce for m, bce in results])
+            )
         record = EpochRecord(epoch, float(np.mean(losses)), val_loss, val_metrics)
         history.epochs.append(record)
         if pool is not None:
@@ -489,9 +495,19 @@ def train(
     return model, history
 
 
+def _mask(known: np.ndarray | None) -> Tensor | None:
+    return None if known is None else torch.from_numpy(known)
+
+
 def _validate(model: DroNetSPP, val: NavDataset, r: int) -> tuple[NavMetrics, float]:
+    """Metrics and the collision cross-entropy (0 when no frame has a collision label)."""
     steer, prob = predict(model, np.stack([downscale(im, r) for im in val.images]))
     p = np.clip(prob.astype(np.float64), 1e-7, 1 - 1e-7)
     y = val.collision.astype(np.float64)
-    bce = float(np.mean(-(y * np.log(p) + (1 - y) * np.log(1 - p))))
-    return nav_metrics(r, 0, steer, val.steering_rad, prob, val.collision), bce
+    known = np.ones(len(y), bool) if val.collision_known is None else val.collision_known > 0
+    ce = -(y * np.log(p) + (1 - y) * np.log(1 - p))
+    bce = float(np.mean(ce[known])) if known.any() else 0.0
+    m = nav_metrics(
+        r, 0, steer, val.steering_rad, prob, val.collision, val.steering_known, val.collision_known
+    )
+    return m, bce

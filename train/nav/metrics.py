@@ -152,14 +152,29 @@ def nav_metrics(
     steer_true: ArrayLike,
     coll_prob: ArrayLike,
     coll_true: ArrayLike,
+    steering_known: ArrayLike | None = None,
+    collision_known: ArrayLike | None = None,
 ) -> NavMetrics:
+    """The metrics of one cell; ``steering_known`` / ``collision_known`` (0/1 per
+    sample, None: all) restrict each head's metrics to the samples that have its label
+    (a DroNet collision experiment has no steering, a flight log often no collision
+    label); a head with no labelled sample scores NaN."""
+    sp, st = np.asarray(steer_pred, np.float64), np.asarray(steer_true, np.float64)
+    cp, ct = np.asarray(coll_prob, np.float64), np.asarray(coll_true, np.float64)
+    if steering_known is not None:
+        keep = np.asarray(steering_known).astype(bool)
+        sp, st = sp[keep], st[keep]
+    if collision_known is not None:
+        keep = np.asarray(collision_known).astype(bool)
+        cp, ct = cp[keep], ct[keep]
+    has_steer, has_coll = st.size > 0, ct.size > 0
     return NavMetrics(
         resolution=resolution,
         jpeg_quality=jpeg_quality,
-        rmse=rmse(steer_pred, steer_true),
-        eva=explained_variance(steer_pred, steer_true),
-        collision_acc=accuracy(coll_prob, coll_true),
-        collision_f1=f1_score(coll_prob, coll_true),
+        rmse=rmse(sp, st) if has_steer else math.nan,
+        eva=explained_variance(sp, st) if has_steer else math.nan,
+        collision_acc=accuracy(cp, ct) if has_coll else math.nan,
+        collision_f1=f1_score(cp, ct) if has_coll else math.nan,
         samples=int(np.asarray(steer_true).size),
-        by_angle=rmse_by_angle(steer_pred, steer_true),
+        by_angle=rmse_by_angle(sp, st) if has_steer else {},
     )

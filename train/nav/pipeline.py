@@ -210,7 +210,9 @@ def evaluate_grid(
                     out = engine.infer_resized(jpeg_roundtrip(im, q))
                     steer[i], prob[i] = out.steering_rad, out.collision_prob
                 bar.update(len(data))
-                rows.append(nav_metrics(r, q, steer, data.steering_rad, prob, data.collision))
+                known = (data.steering_known, data.collision_known)
+                metrics = nav_metrics(r, q, steer, data.steering_rad, prob, data.collision, *known)
+                rows.append(metrics)
     return rows
 
 
