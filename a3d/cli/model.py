@@ -72,9 +72,10 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 
     ds = msub.add_parser(
         "dataset",
-        help="render training/validation shards from generated routes",
+        help="training/validation shards: rendered from generated routes, or from flight logs",
         description="Render .npz shards (448 px grayscale frames + labels) from seeded "
-        "generated routes. Validation uses other seeds; the shipped routes stay held out.",
+        "generated routes. Validation uses other seeds; the shipped routes stay held out. "
+        "With --from-log, label the frames of flight logs instead.",
     )
     ds.add_argument(
         "--out",
@@ -87,6 +88,9 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     ds.add_argument(
         "--val-frames", type=COUNT, default=DEFAULT_VAL_FRAMES, help="validation frames to render"
     )
+    from a3d.cli.model_dataset import add_log_args
+
+    add_log_args(ds)
     ds.set_defaults(func=_dataset)
 
     from a3d.cli.model_train import register_train
@@ -337,6 +341,10 @@ def route_sets(n_road: int, n_curvy: int, n_val: int, seed: int) -> tuple[list[A
 def _dataset(ns: argparse.Namespace) -> int:
     from train.nav.shards import write_dataset
 
+    if ns.from_log:
+        from a3d.cli.model_dataset import dataset_from_logs
+
+        return dataset_from_logs(ns)
     out: Path = ns.out
     t0 = time.monotonic()
     train, val = route_sets(ns.train_routes, ns.curvy_routes, ns.val_routes, ns.seed)
