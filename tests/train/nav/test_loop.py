@@ -476,3 +476,24 @@ def test_a_student_learns_its_teachers_answer_instead_of_the_labels() -> None:
         train(replace(cfg, teacher_weight=1.0), d)  # a weight without a teacher
     with pytest.raises(ConfigError, match="teacher"):
         train(cfg, d, teachers=[teacher])  # a teacher with weight 0
+
+
+def test_a_head_without_labels_has_no_loss_and_no_metrics() -> None:
+    """Frames that say they have no collision label (a flight log) or no steering label
+    (a DroNet collision experiment): that head's loss is 0 and its metrics NaN."""
+    d = synthetic(32)
+    zeros, ones = np.zeros(len(d), np.uint8), np.ones(len(d), np.uint8)
+    no_coll = replace(d, collision_known=zeros)
+    cfg = tiny(epochs=1, steps_per_epoch=3, dronet_epoch_start=100.0)
+    _, h = train(cfg, no_coll, no_coll)
+    assert all(s.bce == 0.0 and s.mse > 0.0 for s in h.steps)
+    (m,) = h.epochs[-1].val
+    assert math.isnan(m.collision_f1) and math.isfinite(m.rmse)
+    no_steer = replace(d, steering_known=zeros, collision_known=ones)
+    _, h = train(cfg, no_steer, no_steer)
+    assert all(s.mse == 0.0 and s.bce > 0.0 for s in h.steps)
+    (m,) = h.epochs[-1].val
+    assert math.isnan(m.rmse) and math.isfinite(m.collision_acc)
+    half = np.arange(len(d)) % 2
+    m = nav_metrics(112, 0, d.steering_rad + 1.0, d.steering_rad, d.collision, d.collision, half)
+    assert m.samples == len(d) and m.rmse == pytest.approx(1.0)
