@@ -65,6 +65,7 @@ from train.nav.log_labels import (
     LogLabelConfig,
     PoseSample,
 )
+from train.nav.shards import ShardWriter
 
 LOG_DATASET_FORMAT = "a3d.log-dataset/1"
 FRAME_TOPIC = "/camera/image"
@@ -247,49 +248,6 @@ def read_marks(path: Path) -> dict[str, list[tuple[float, float]]]:
             raise ConfigError(f"{path}:{i}: need 0 <= start_s < end_s, got {a:g}, {b:g}")
         out.setdefault(Path(name).name, []).append((a, b))
     return out
-
-
-class ShardWriter:
-    """Frames into ``shard-NNNNN.npz`` files of ``size`` frames in ``folder``."""
-
-    def __init__(self, folder: Path, size: int) -> None:
-        self.folder, self.size = folder, size
-        self.rows: dict[str, list[Any]] = {}
-        self.paths: list[Path] = []
-        self.frames = 0
-
-    def add(self, row: dict[str, Any]) -> None:
-        for k, v in row.items():
-            self.rows.setdefault(k, []).append(v)
-        if len(self.rows["images"]) >= self.size:
-            self.flush()
-
-    def flush(self) -> None:
-        if not self.rows.get("images"):
-            return
-        self.folder.mkdir(parents=True, exist_ok=True)
-        arrays = {
-            "images": np.stack(self.rows["images"]),
-            "steering_rad": np.array(self.rows["steering_rad"], np.float32),
-            "collision": np.array(self.rows["collision"], np.uint8),
-            "collision_known": np.array(self.rows["collision_known"], np.uint8),
-            "road_pose": np.array(self.rows["road_pose"], np.float32).reshape(-1, 2),
-            "lateral_offset_m": np.array(self.rows["lateral_offset_m"], np.float32),
-            "heading_error_rad": np.array(self.rows["heading_error_rad"], np.float32),
-            "s_m": np.array(self.rows["s_m"], np.float32),
-            "altitude_m": np.array(self.rows["altitude_m"], np.float32),
-            "time_s": np.array(self.rows["time_s"], np.float64),
-            "capture_time_ns": np.array(self.rows["capture_time_ns"], np.int64),
-            "log": np.array(self.rows["log"]),
-        }
-        path = self.folder / f"shard-{len(self.paths):05d}.npz"
-        tmp = path.with_name(path.stem + ".tmp.npz")
-        save: Any = np.savez_compressed  # (the stubs cannot type **arrays)
-        save(tmp, **arrays)
-        tmp.replace(path)
-        self.paths.append(path)
-        self.frames += len(self.rows["images"])
-        self.rows = {}
 
 
 @dataclass

@@ -6,6 +6,8 @@
   ``obstacle_distance_m`` (inf = none), ``altitude_m``, ``yaw_rad``, ``pitch_rad``,
   ``roll_rad``, ``route`` (str), ``texture_variant``.
 * :func:`read_shard` - one shard back, with its shapes and dtypes checked.
+* :class:`ShardWriter` - frames one at a time into shards of a fixed size (the datasets
+  from flight logs and DroNet folders, which stream).
 """
 
 from __future__ import annotations
@@ -110,6 +112,63 @@ def write_dataset(
     }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
     return paths
+
+
+# The dtype each per-frame array of a shard is stored as (others: numpy's own choice).
+ROW_DTYPES: dict[str, Any] = {
+    "steering_rad": np.float32,
+    "collision": np.uint8,
+    "steering_known": np.uint8,
+    "collision_known": np.uint8,
+    "road_pose": np.float32,
+    "lateral_offset_m": np.float32,
+    "heading_error_rad": np.float32,
+    "s_m": np.float32,
+    "altitude_m": np.float32,
+    "time_s": np.float64,
+    "capture_time_ns": np.int64,
+    "frame_index": np.int64,
+}
+
+
+class ShardWriter:
+    """Frames (dicts of one value per key, ``images`` a 2-D uint8 frame) into
+    ``shard-NNNNN.npz`` files of ``size`` frames in ``folder``, each written to a
+    temporary name and renamed (a killed run leaves no half shard)."""
+
+    def __init__(self, folder: Path, size: int = 500) -> None:
+        if size < 1:
+            raise ConfigError(f"dataset: shard size must be >= 1, got {size}")
+        self.folder, self.size = folder, size
+        self.rows: dict[str, list[Any]] = {}
+        self.paths: list[Path] = []
+        self.frames = 0
+
+    def add(self, row: dict[str, Any]) -> None:
+        for k, v in row.items():
+            self.rows.setdefault(k, []).append(v)
+        if len(self.rows["images"]) >= self.size:
+            self.flush()
+
+    def flush(self) -> None:
+        if not self.rows.get("images"):
+            return
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(f"{self.folder}: cannot create: {exc.strerror}") from None
+        arrays = {
+            k: np.stack(v) if k == "images" else np.asarray(v, dtype=ROW_DTYPES.get(k))
+            for k, v in self.rows.items()
+        }
+        path = self.folder / f"shard-{len(self.paths):05d}.npz"
+        tmp = path.with_name(path.stem + ".tmp.npz")
+        save: Any = np.savez_compressed  # (the stubs cannot type **arrays)
+        save(tmp, **arrays)
+        tmp.replace(path)
+        self.paths.append(path)
+        self.frames += len(self.rows["images"])
+        self.rows = {}
 
 
 _SHARD_KEYS = {
