@@ -88,8 +88,9 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     ds.add_argument(
         "--val-frames", type=COUNT, default=DEFAULT_VAL_FRAMES, help="validation frames to render"
     )
-    from a3d.cli.model_dataset import add_log_args
+    from a3d.cli.model_dataset import add_format_args, add_log_args
 
+    add_format_args(ds)
     add_log_args(ds)
     ds.set_defaults(func=_dataset)
 
@@ -339,17 +340,17 @@ def route_sets(n_road: int, n_curvy: int, n_val: int, seed: int) -> tuple[list[A
 
 
 def _dataset(ns: argparse.Namespace) -> int:
+    from a3d.cli.model_dataset import run_dataset
+
+    return run_dataset(ns, lambda out: _render_dataset(ns, out))
+
+
+def _render_dataset(ns: argparse.Namespace, out: Path) -> None:
+    from train.nav.recipe import TRAIN_SAMPLE
     from train.nav.shards import write_dataset
 
-    if ns.from_log:
-        from a3d.cli.model_dataset import dataset_from_logs
-
-        return dataset_from_logs(ns)
-    out: Path = ns.out
     t0 = time.monotonic()
     train, val = route_sets(ns.train_routes, ns.curvy_routes, ns.val_routes, ns.seed)
-    from train.nav.recipe import TRAIN_SAMPLE
-
     splits = [
         ("train", train, ns.train_frames, ns.seed, TRAIN_SAMPLE),
         ("val", val, ns.val_frames, ns.seed + 1, sample_config()),
@@ -360,7 +361,6 @@ def _dataset(ns: argparse.Namespace) -> int:
             f"{out / split}: {frames} frames from {len(routes)} routes in {len(paths)} shards "
             f"({time.monotonic() - t0:.0f} s)"
         )
-    return 0
 
 
 def split_shards(folder: Path, split: str) -> list[Path]:

@@ -1,10 +1,12 @@
-"""``a3d model dataset --from-log LOG ...``: training data from flight logs (and the other
-sources that are not the simulator's renders), beside the rendered datasets of
-:mod:`a3d.cli.model`. The logic is :mod:`train.nav.log_dataset`."""
+"""``a3d model dataset --from-log LOG ...`` / ``--from-dronet DIR`` / ``--format dronet``:
+training data from flight logs and DroNet's dataset folders, and DroNet's folders as an
+output, beside the rendered datasets of :mod:`a3d.cli.model`. The logic is in
+:mod:`train.nav.log_dataset` and :mod:`train.nav.dronet_folders`."""
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 
 from a3d.errors import ConfigError
@@ -13,12 +15,32 @@ from a3d.options.types import (
     POSITIVE,
     POSITIVE_S,
     Number,
+    input_dir,
     input_file,
     name_or_text_file,
     seconds,
 )
 
 LOG = input_file("flight log")
+
+
+def add_format_args(ds: argparse.ArgumentParser) -> None:
+    ds.add_argument(
+        "--from-dronet",
+        type=input_dir("DroNet dataset folder"),
+        action="append",
+        metavar="DIR",
+        help="read DroNet's dataset folders instead (training/ validation/ testing/ of "
+        "experiments with images/ and sync_steering.txt or labels.txt; steering negated to "
+        "right positive, radians); repeatable",
+    )
+    ds.add_argument(
+        "--format",
+        choices=("a3d", "dronet"),
+        default="a3d",
+        help="write the project's .npz shards, or DroNet's folders (left-positive steering "
+        "in sync_steering.txt, 0/1 in labels.txt, 448 px grayscale png) to share",
+    )
 
 
 def add_log_args(ds: argparse.ArgumentParser) -> None:
@@ -120,7 +142,7 @@ def add_log_args(ds: argparse.ArgumentParser) -> None:
     )
 
 
-def dataset_from_logs(ns: argparse.Namespace) -> int:
+def dataset_from_logs(ns: argparse.Namespace, out: Path) -> None:
     from sim.world.labels import LabelConfig
     from sim.world.route_import import DEFAULT_DRAWN_SIGMA_M, centreline_route
     from train.nav.log_dataset import (
@@ -157,11 +179,45 @@ def dataset_from_logs(ns: argparse.Namespace) -> int:
             f"{centreline.route.length_m:.0f} m, smoothed over {sigma:g} m"
         )
     cfg = LogDatasetConfig(label=label, pose=ns.pose, collision=ns.collision, val_frac=ns.val_frac)
-    m = write_log_dataset(logs, ns.out, centreline, cfg, ns.collision_marks)
+    m = write_log_dataset(logs, out, centreline, cfg, ns.collision_marks)
     dropped = sum(sum(r["dropped"].values()) for r in m["logs"])
     print(
-        f"{ns.out}: {m['train_frames']} training and {m['val_frames']} validation frames "
+        f"{out}: {m['train_frames']} training and {m['val_frames']} validation frames "
         f"from {len(logs)} log(s) ({dropped} dropped), collision labels: "
         f"{m['collision_labels']}; {m['seconds']:.0f} s"
     )
+
+
+def run_dataset(ns: argparse.Namespace, rendered: Callable[[Path], None]) -> int:
+    """``a3d model dataset``: from logs, from DroNet folders or ``rendered`` (the
+    simulator's), into ``--out`` in the chosen ``--format``."""
+    if ns.from_log and ns.from_dronet:
+        raise ConfigError("give --from-log or --from-dronet, not both")
+    out: Path = ns.out
+
+    def make(into: Path) -> None:
+        if ns.from_log:
+            dataset_from_logs(ns, into)
+        elif ns.from_dronet:
+            from train.nav.dronet_folders import import_dronet
+
+            m = import_dronet(ns.from_dronet, into)
+            print(f"{into}: {m['frames']} frames of {len(m['experiments'])} DroNet experiments")
+        else:
+            rendered(into)
+
+    if ns.format == "a3d":
+        make(out)
+        return 0
+    import tempfile
+
+    from train.nav.dronet_folders import shards_to_dronet
+
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out, prefix=".shards-") as tmp:
+        make(Path(tmp))
+        splits = {d.name: sorted(d.glob("shard-*.npz")) for d in Path(tmp).iterdir() if d.is_dir()}
+        key = "experiment" if ns.from_dronet else ("log" if ns.from_log else "route")
+        written = shards_to_dronet(splits, out, name_key=key)
+    print(f"{out}: DroNet folders, {sum(written.values())} frames in {len(written)} experiments")
     return 0
