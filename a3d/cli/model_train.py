@@ -45,8 +45,20 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
     tr.add_argument(
         "--data",
         type=input_dir("dataset folder"),
+        action="append",
         default=None,
-        help="train on the shards of this dataset folder (train/, val/) instead",
+        help="train on the shards of this dataset folder (train/, val/) instead; "
+        "repeatable (their frames together); with --from-weights: fine-tune those weights "
+        "on them, mixed with a rendered replay share (--replay-frac)",
+    )
+    tr.add_argument(
+        "--replay-frac",
+        type=FRACTION,
+        default=None,
+        help="with --from-weights and --data: the share of the mix that is frames of the "
+        "old training distribution, rendered once on the recipe's generated routes with "
+        "the sampling the weights were trained with, so the old roads are not forgotten "
+        "(default: 0.1, train.nav.finetune.DEFAULT_REPLAY_FRAC; 0: the new frames alone)",
     )
     tr.add_argument(
         "--out",
@@ -75,10 +87,12 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
     tr.add_argument("--threads", type=COUNT, default=2, help="torch threads")
     tr.add_argument(
         "--preset",
-        default="shipped",
-        choices=("shipped", "scratch", "short"),
+        default=None,
+        choices=("shipped", "scratch", "short", "teach"),
         help="recipe: the shipped weights' (one DAgger round from model v2's, ~15 min on 2 "
-        "cores), the full one from scratch (about 80 min) or a minutes-long one (tests)",
+        "cores), the full one from scratch (about 80 min), a minutes-long one (tests) or "
+        "the fine-tune of a new road's frames, 10 x 100 steps (the default with "
+        "--from-weights and --data; about 6 min on 2 cores)",
     )
     tr.add_argument(
         "--rounds", type=COUNT_OR_ZERO, default=None, help="DAgger rounds after round 0"
@@ -87,7 +101,8 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         "--from-weights",
         type=WEIGHTS,
         default=None,
-        help="skip round 0: the DAgger rounds fine-tune this weight set (the shipped one, say)",
+        help="skip round 0: the DAgger rounds fine-tune this weight set (the shipped one, "
+        "say); with --data: fine-tune it on those frames (teach it a road)",
     )
     tr.add_argument(
         "--finetune-lr",
@@ -268,21 +283,88 @@ def train_rendered(ns: argparse.Namespace, out: Path) -> dict[str, Any]:
     )
 
 
+def finetune_config(ns: argparse.Namespace) -> Any:
+    """The preset's fine-tuning configuration with the command line's overrides (the
+    epochs of --epochs or --finetune-epochs, the learning rate of --finetune-lr)."""
+    from dataclasses import replace
+
+    from train.nav.recipe import PRESETS
+
+    cfg = replace(PRESETS[ns.preset].finetune, threads=ns.threads, seed=ns.seed)
+    for field, name in (
+        ("epochs", "epochs"),
+        ("epochs", "finetune_epochs"),
+        ("lr", "finetune_lr"),
+        ("steps_per_epoch", "steps_per_epoch"),
+        ("batch_size", "batch_size"),
+        ("label_balance", "label_balance"),
+        ("road_pose_weight", "road_pose_weight"),
+        ("dropout", "dropout"),
+    ):
+        value = getattr(ns, name, None)
+        if value is not None:
+            cfg = replace(cfg, **{field: value})
+    return cfg
+
+
+def _finetune(ns: argparse.Namespace) -> int:
+    """``--from-weights W --data DIR...``: W fine-tuned on the frames, with replay."""
+    from train.nav.finetune import (
+        DEFAULT_REPLAY_FRAC,
+        finetune,
+        replay_frames,
+        trained_sampling,
+    )
+    from train.nav.recipe import PRESETS
+
+    recipe = PRESETS[ns.preset]
+    cfg = finetune_config(ns)
+    train_shards = [p for d in ns.data for p in split_shards(d, "train")]
+    val_shards = [p for d in ns.data for p in split_shards(d, "val")]
+    frac = DEFAULT_REPLAY_FRAC if ns.replay_frac is None else ns.replay_frac
+
+    def replay(n: int) -> Any:
+        if n == 0:
+            return None
+        routes, _ = route_sets(ns.train_routes, ns.curvy_routes, ns.val_routes, ns.seed)
+        # Other frames than the recipe's own (seed + 7), on the same routes and sampling.
+        sample, labels = trained_sampling(ns.from_weights, recipe.sample, recipe.labels)
+        return replay_frames(ns.out, routes, n, ns.seed + 7, sample, labels)
+
+    finetune(
+        cfg,
+        ns.from_weights,
+        train_shards,
+        val_shards,
+        ns.out,
+        replay,
+        frac,
+        resume=ns.resume,
+        quiet=ns.quiet,
+    )
+    return 0
+
+
 def _train(ns: argparse.Namespace) -> int:
     from train.nav.pipeline import train_and_export
     from train.nav.recipe import PRESETS
 
+    if ns.preset is None:
+        ns.preset = "teach" if ns.data is not None and ns.from_weights is not None else "shipped"
     if ns.seed is None:
         ns.seed = PRESETS[ns.preset].seed
-
-    if ns.data is not None and ns.from_weights is not None:
-        raise ConfigError("--from-weights starts the rendered recipe's DAgger rounds, not --data")
+    if ns.replay_frac is not None and (ns.data is None or ns.from_weights is None):
+        raise ConfigError(
+            "--replay-frac mixes replay into a fine-tune: give --from-weights and --data"
+        )
     if ns.data is not None and labels_given(ns):
         raise ConfigError(
             "--data holds its labels; --label-near-m/--label-far-m label rendered frames"
         )
     if ns.data is not None and ns.teacher:
         raise ConfigError("--teacher distils into the rendered recipe, not --data")
+    if ns.data is not None and ns.from_weights is not None:
+        return _finetune(ns)
     if ns.data is None:
         recipe_of(ns).check_start(ns.from_weights)  # before the validation frames render
         train_rendered(ns, ns.out)
@@ -296,8 +378,8 @@ def _train(ns: argparse.Namespace) -> int:
         resume, extra = load_checkpoint(ns.out)
     train_and_export(
         cfg,
-        split_shards(ns.data, "train"),
-        split_shards(ns.data, "val"),
+        [p for d in ns.data for p in split_shards(d, "train")],
+        [p for d in ns.data for p in split_shards(d, "val")],
         ns.out,
         resume=resume,
         checkpoint_extra=extra,

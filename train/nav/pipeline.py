@@ -44,6 +44,7 @@ def train_and_export(
     checkpoint_extra: dict[str, Any] | None = None,
     quiet: bool = False,
     teachers: Sequence[nn.Module] = (),
+    info_extra: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Train (from shards, a dataset or a frame source), write curves (CSV, PNG) and the
     weight set into ``out_dir``.
@@ -55,7 +56,7 @@ def train_and_export(
     (:data:`~train.nav.checkpoint.ROAD_POSE_HEAD_NAME`, not a served file). ``teachers``
     and ``cfg.teacher_weight`` distil their mean prediction into the targets. A progress
     bar (loss, ETA) runs on a terminal unless ``quiet``; each epoch is logged with its
-    ETA either way.
+    ETA either way. ``info_extra`` joins the manifest's info (where the data came from).
     """
     out = Path(out_dir)
     t_load = time.monotonic()
@@ -167,6 +168,7 @@ def train_and_export(
         "setup_minutes": round((t0 - t_load) / 60, 2),
         "load_average_start_end": [round(load1, 2), round(_load_average(), 2)],
         "final_val": [m.as_json() for m in history.epochs[-1].val] if history.epochs else [],
+        **(info_extra or {}),
     }
     export_weight_set(model, out, trained=True, info=info)
     save_road_pose_head(last_head[0], out)

@@ -24,7 +24,8 @@ The presets: ``shipped`` is how the shipped weights (v3) were made, one DAgger r
 that fine-tunes model v2 on v2's own sampling (it needs v2's weights, ``fine_tunes``);
 ``scratch`` is the full recipe from DroNet's initialisation (label-balanced round 0 on
 random looks, two DAgger rounds), which flew worse (``docs/model_card.md``); ``short``
-is minutes long, for tests.
+is minutes long, for tests; ``teach`` is the fine-tune of a new road's frames
+(:mod:`train.nav.finetune`).
 """
 
 from __future__ import annotations
@@ -142,7 +143,16 @@ SHORT = Recipe(
     rollouts=RolloutPlan(flights=1, latencies_s=(0.2,), time_limit_s=3.0),
     frames_per_route=8,
 )
-PRESETS = {"shipped": SHIPPED, "scratch": SCRATCH, "short": SHORT}
+# Teaching a new road (`a3d model train --from-weights W --data DIR...`, train.nav.finetune):
+# the shipped DAgger round's fine-tune (lr 3e-4, no label balance, the collision loss at
+# full weight) as 10 epochs of 100 steps, the issue's measured run (6 min on 2 cores); its
+# replay share is rendered on the shipped recipe's routes with its sampling (seed 1).
+TEACH = replace(
+    SHIPPED,
+    finetune=replace(SHIPPED.finetune, epochs=10, steps_per_epoch=100),
+    fine_tunes="the weight set to fine-tune (the shipped one: a3d/nav/weights)",
+)
+PRESETS = {"shipped": SHIPPED, "scratch": SCRATCH, "short": SHORT, "teach": TEACH}
 
 
 class RenderedFrames:

@@ -276,11 +276,11 @@ def test_dagger_from_given_weights_skips_round_0(
     assert load_road_pose_head(tmp_path / "ex") is not None
 
 
-def test_from_weights_needs_a_dagger_round_and_no_shards(tmp_path: Path) -> None:
+def test_from_weights_needs_a_dagger_round_or_shards(tmp_path: Path) -> None:
     weights = str(default_weights_dir())
     base = ["model", "train", "--out", str(tmp_path / "m"), "--from-weights", weights]
     assert main([*base, "--rounds", "0", "--val-frames", "2"]) == 2
-    assert main([*base, "--data", str(tmp_path)]) == 2
+    assert main([*base, "--data", str(tmp_path)]) == 2  # a folder without shards
 
 
 def test_the_shipped_recipe_says_which_weights_it_fine_tunes(
