@@ -95,6 +95,15 @@ _TOPICS: tuple[Topic, ...] = (
         "body velocity + yaw rate setpoints as sent to the autopilot",
     ),
     Topic(
+        "/pilot/setpoint",
+        msgs.VelocitySetpoint,
+        10.0,
+        True,
+        1,
+        "a pilot's setpoint as the autopilot reports it (POSITION_TARGET_LOCAL_NED, in the "
+        "body frame), recorded by `a3d onboard record`",
+    ),
+    Topic(
         "/nav/decision",
         msgs.NavDecision,
         0.0,

@@ -37,6 +37,86 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     add_options(f, OnboardConfig)
     add_config_options(f)
     f.set_defaults(func=_cmd_fly)
+    _register_record(osub)
+
+
+def _register_record(osub: argparse._SubParsersAction[Any]) -> None:
+    from a3d.options.types import POSITIVE_S, Number, mavsdk_url, non_empty, output_path
+    from onboard.config import record_spec
+
+    r = osub.add_parser(
+        "record",
+        help="record a flight a pilot flies (a demonstration): frames, pose, mode, setpoints",
+        description="Record a flight the app does not command: a pilot flies by RC in any "
+        "mode while this logs the camera's frames, the vehicle's pose and flight mode and "
+        "the setpoints PX4 reports (POSITION_TARGET_LOCAL_NED) into one MCAP flight log, "
+        "the input of `a3d model dataset --from-log`. It arms nothing, switches no mode "
+        "and sends no setpoint. Ends on Ctrl-C/SIGTERM, at --max-s, or once the vehicle "
+        "has flown and is down and disarmed again.",
+    )
+    r.add_argument(
+        "--connect",
+        dest="connect_url",
+        type=mavsdk_url,
+        default="udpin://0.0.0.0:14540",
+        help="MAVSDK URL of the autopilot (serial:///dev/ttyACM0:921600 on a Pixhawk)",
+    )
+    r.add_argument(
+        "--camera",
+        type=non_empty("camera"),
+        default="opencv:0",
+        help="opencv:INDEX, file:PATH, gst:PIPELINE, topic:ENDPOINT or replay:LOG",
+    )
+    r.add_argument(
+        "--log",
+        dest="log_path",
+        type=output_path("flight log"),
+        default=None,
+        help="flight log (default: logs/<date>-<time>-demonstration.mcap)",
+    )
+    r.add_argument(
+        "--log-frames",
+        choices=("png", "jpeg"),
+        default="png",
+        help="how frames are logged (png: exact; jpeg: a fifth of the size)",
+    )
+    r.add_argument(
+        "--max-frame-rate-hz",
+        type=Number(lo=0.1, hi=120.0, unit="Hz"),
+        default=15.0,
+        help="log at most this many frames a second (the rest are skipped and counted)",
+    )
+    r.add_argument(
+        "--record",
+        type=record_spec,
+        action="append",
+        default=[],
+        metavar="TOPIC@ENDPOINT",
+        help="also log a topic another process publishes; repeatable",
+    )
+    r.add_argument("--max-s", type=POSITIVE_S, default=None, help="stop after this long")
+    r.add_argument(
+        "--keep-on-landing",
+        action="store_true",
+        help="keep recording after the vehicle has landed and disarmed (default: stop)",
+    )
+    r.set_defaults(func=_cmd_record)
+
+
+def _cmd_record(ns: argparse.Namespace) -> int:
+    from onboard.io.recorder import RecordConfig, run_recorder
+
+    cfg = RecordConfig(
+        connect_url=ns.connect_url,
+        camera=ns.camera,
+        log_path=ns.log_path or default_log_path("demonstration"),
+        log_frames=ns.log_frames,
+        max_frame_rate_hz=ns.max_frame_rate_hz,
+        record=tuple(ns.record),
+        max_s=ns.max_s,
+        end_on_landing=not ns.keep_on_landing,
+    )
+    return run_recorder(cfg)
 
 
 def _cmd_fly(ns: argparse.Namespace) -> int:

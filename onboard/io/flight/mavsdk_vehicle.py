@@ -179,6 +179,33 @@ class MavsdkVehicle:
             sim_time_s=math.nan,
         )
 
+    def subscribe_mavlink(
+        self, message_name: str, cb: Callable[[dict[str, Any], int], None]
+    ) -> None:
+        """``cb(fields, received_ns)`` in the loop for every ``message_name`` the autopilot
+        sends (MAVSDK's MavlinkDirect: what Telemetry does not decode, such as the
+        POSITION_TARGET_LOCAL_NED setpoint PX4 reports in any mode). Call after connect."""
+        import json
+
+        from mavsdk.plugins.mavlink_direct import MavlinkDirect
+
+        loop = self.loop
+        if loop is None or self._system is None:
+            raise VehicleError(f"subscribe to {message_name}: not connected")
+        if "mavlink_direct" not in self._plugins:
+            self._plugins["mavlink_direct"] = MavlinkDirect(self._system)
+
+        def on_message(m: Any, _ud: Any) -> None:  # a MAVSDK thread
+            try:
+                fields = json.loads(m.fields_json)
+            except ValueError:
+                return
+            with contextlib.suppress(RuntimeError):  # the loop may be closing
+                loop.call_soon_threadsafe(cb, fields, self._now_ns())
+
+        handle = self._plugins["mavlink_direct"].subscribe_message(message_name, on_message)
+        self._subs.append((self._plugins["mavlink_direct"], "message", handle))
+
     def _subscribe(self, plugin: Any, name: str, cb: Callable[[Any, Any], None]) -> None:
         handle = getattr(plugin, f"subscribe_{name}")(cb)
         self._subs.append((plugin, name, handle))
