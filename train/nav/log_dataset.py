@@ -27,9 +27,9 @@ frames (``collision_known`` = 0).
 
 Logs stream (:class:`a3d.log_stream.LogStream`): a log is never in memory, only a few
 seconds of poses and the frames waiting for them, and the shards being filled. Output:
-``OUT/train/shard-NNNNN.npz`` and ``OUT/val/...`` (every ``1/val_frac``-th block of
-``val_block_s`` seconds of each log goes to validation: neighbouring frames are near
-copies, so a random split would validate on the training frames), and
+``OUT/train/shard-NNNNN.npz`` and ``OUT/val/...`` (``val_frac`` of the blocks of
+``val_block_s`` seconds of each log go to validation, :func:`is_val_block`: neighbouring
+frames are near copies, so a random split would validate on the training frames), and
 ``OUT/manifest.json`` with every log's counts.
 """
 
@@ -277,6 +277,18 @@ def _records(stream: LogStream, source: str) -> Iterator[Any]:
     yield from stream.records(FRAME_TOPIC, *pose_topics(source))
 
 
+def is_val_block(block: int, log_index: int, val_frac: float) -> bool:
+    """Whether block ``block`` (of ``val_block_s`` seconds) of the ``log_index``-th log
+    goes to validation: ``val_frac`` of the blocks, the first one at about half the
+    period (block 4 of every 10), so a log of a minute or two has one (a demonstration
+    of 80 s is 8 blocks), and each later log's shifted back by one block, so the logs of
+    one road validate on different stretches of it."""
+    if val_frac <= 0:
+        return False
+    b = block + log_index
+    return math.floor((b + 1) * val_frac + 0.5) > math.floor(b * val_frac + 0.5)
+
+
 def label_log(
     path: Path,
     centreline: CentrelineRoute,
@@ -284,6 +296,7 @@ def label_log(
     writers: dict[str, ShardWriter],
     collision: str,
     marks: Sequence[tuple[float, float]] = (),
+    log_index: int = 0,
 ) -> LogReport:
     """Stream one log's labelled frames into the writers; its report. ConfigError (one
     line) for a log that cannot be labelled at all."""
@@ -301,7 +314,6 @@ def label_log(
         label_cfg = replace(label_cfg, drop_beyond_end=True)
     labeller: FrameLabeller[bytes] = FrameLabeller(centreline.route, label_cfg)
     report = LogReport(str(path), source)
-    every = round(1 / cfg.val_frac) if cfg.val_frac > 0 else 0
     t_first: list[int] = []
 
     def take(results: Iterator[Labelled[bytes] | Dropped[bytes]]) -> None:
@@ -323,7 +335,7 @@ def label_log(
             else:
                 coll, known = 0, 0
             block = int(t_s // cfg.val_block_s)
-            split = "val" if every and block % every == every - 1 else "train"
+            split = "val" if is_val_block(block, log_index, cfg.val_frac) else "train"
             writers[split].add(
                 {
                     "images": img,
@@ -414,8 +426,8 @@ def write_log_dataset(
     collision = collision_source(cfg, centreline, bool(marks))
     writers = {s: ShardWriter(out / s, cfg.shard_size) for s in ("train", "val")}
     reports = []
-    for path in logs:
-        r = label_log(path, centreline, cfg, writers, collision, marks.get(path.name, ()))
+    for i, path in enumerate(logs):
+        r = label_log(path, centreline, cfg, writers, collision, marks.get(path.name, ()), i)
         writers["train"].flush()  # a shard holds one log's frames: a log can be left out
         writers["val"].flush()
         log(r.line())

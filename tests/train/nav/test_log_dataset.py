@@ -271,3 +271,16 @@ def test_refusals_of_the_options(tmp_path: Path) -> None:
         ll.LogLabelConfig(max_pose_age_s=0.0)
     with pytest.raises(ConfigError, match="val-frac"):
         LogDatasetConfig(val_frac=0.9)
+
+
+def test_validation_blocks_come_early_and_differ_between_logs() -> None:
+    from train.nav.log_dataset import is_val_block
+
+    def val(log_index: int, blocks: int, frac: float = 0.1) -> list[int]:
+        return [b for b in range(blocks) if is_val_block(b, log_index, frac)]
+
+    assert val(0, 30) == [4, 14, 24]  # a tenth, the first within a minute
+    assert val(0, 8) == [4]  # an 80 s demonstration has one
+    assert val(1, 8) == [3] and val(2, 8) == [2]  # the next logs: other stretches
+    assert len(val(0, 100, 0.25)) == 25
+    assert val(0, 10, 0.0) == []
