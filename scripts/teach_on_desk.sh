@@ -42,19 +42,27 @@ resume=""
     --data "$OUT/ds" --out "$OUT/taught" --quiet $resume > "$OUT/train.txt"
 tail -3 "$OUT/train.txt"
 
-echo "$(stamp) open loop: the route's rendered frames and the demonstrations' held-out frames"
+echo "$(stamp) flights of the shipped weights on the road (before), then the fine-tuned ones"
+$A3D study latency --route "$ROUTE" --latency-s 0.1 --seeds "$SEEDS" --out "$OUT/before" \
+    --workers 1 --quiet | tail -3
+$A3D study latency --route "$ROUTE" --latency-s 0.1 --seeds "$SEEDS" --weights "$OUT/taught" \
+    --out "$OUT/after" --workers 1 --quiet | tail -3
+
+echo "$(stamp) open loop: the demonstrations' held-out frames, then the route's rendered frames"
 for w in shipped taught; do
     wdir=a3d/nav/weights
     [ $w = taught ] && wdir="$OUT/taught"
-    $A3D model eval --route "$ROUTE" --frames 600 --weights "$wdir" --json --quiet \
-        > "$OUT/eval-route-$w.json"
-    $A3D model eval --data "$OUT"/ds/val/*.npz --weights "$wdir" --json --quiet \
-        > "$OUT/eval-demo-val-$w.json"
+    [ -f "$OUT/eval-demo-val-$w.json" ] || $A3D model eval --data "$OUT"/ds/val/*.npz \
+        --weights "$wdir" --json --quiet > "$OUT/eval-demo-val-$w.json"
+done
+for w in shipped taught; do
+    wdir=a3d/nav/weights
+    [ $w = taught ] && wdir="$OUT/taught"
+    [ -f "$OUT/eval-route-$w.json" ] || $A3D model eval --route "$ROUTE" --frames 600 \
+        --weights "$wdir" --json --quiet > "$OUT/eval-route-$w.json"
 done
 
-echo "$(stamp) flights: the road, then campus and coastline (forgetting)"
-$A3D study latency --route "$ROUTE" --latency-s 0.1 --seeds "$SEEDS" --weights "$OUT/taught" \
-    --out "$OUT/after" --workers 1 --quiet | tail -3
+echo "$(stamp) flights on campus and coastline (forgetting)"
 $A3D study latency --route campus --route coastline --latency-s 0.1 --seeds "$SEEDS" \
     --weights "$OUT/taught" --out "$OUT/after-shipped-routes" --workers 1 --quiet | tail -4
 echo "$(stamp) done"
