@@ -39,8 +39,8 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         "set. Without --data this is a recipe of train.nav.recipe (--preset): frames "
         "rendered as training goes, then DAgger rounds that fly the candidate in virtual "
         "time and train on where it went; the shipped one fine-tunes model v2's weights "
-        "(--from-weights). Checkpoints after every epoch, --resume goes on after an "
-        "interruption.",
+        "(train/nav/weights/v2, or --from-weights). Checkpoints after every epoch, "
+        "--resume goes on after an interruption.",
     )
     tr.add_argument(
         "--data",
@@ -91,8 +91,8 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         choices=("shipped", "scratch", "short", "teach"),
         help="recipe: the shipped weights' (one DAgger round from model v2's, ~15 min on 2 "
         "cores), the full one from scratch (about 80 min), a minutes-long one (tests) or "
-        "the fine-tune of a new road's frames, 10 x 100 steps (the default with "
-        "--from-weights and --data; about 6 min on 2 cores)",
+        "the fine-tune of a new road's frames, 10 epochs x 100 steps of 32 frames (the "
+        "default with --from-weights and --data; docs/teach_your_road.md)",
     )
     tr.add_argument(
         "--rounds", type=COUNT_OR_ZERO, default=None, help="DAgger rounds after round 0"
@@ -101,8 +101,10 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         "--from-weights",
         type=WEIGHTS,
         default=None,
-        help="skip round 0: the DAgger rounds fine-tune this weight set (the shipped one, "
-        "say); with --data: fine-tune it on those frames (teach it a road)",
+        help="skip round 0: the DAgger rounds fine-tune this weight set (default: the "
+        "recipe's parent, model v2 in train/nav/weights/v2 for --preset shipped, the shipped "
+        "weights for teach; none for scratch and short); with --data: fine-tune it on "
+        "those frames (teach it a road)",
     )
     tr.add_argument(
         "--finetune-lr",
@@ -353,6 +355,8 @@ def _train(ns: argparse.Namespace) -> int:
         ns.preset = "teach" if ns.data is not None and ns.from_weights is not None else "shipped"
     if ns.seed is None:
         ns.seed = PRESETS[ns.preset].seed
+    if ns.data is not None and ns.preset == "teach" and ns.from_weights is None:
+        ns.from_weights = PRESETS["teach"].parent  # the shipped weights
     if ns.replay_frac is not None and (ns.data is None or ns.from_weights is None):
         raise ConfigError(
             "--replay-frac mixes replay into a fine-tune: give --from-weights and --data"

@@ -42,6 +42,7 @@ from onboard.io.telemetry_log import log_vehicle_state, record_topic
 log = logging.getLogger(__name__)
 
 PILOT_SETPOINT_TOPIC = "/pilot/setpoint"
+FIRST_FRAME_TIMEOUT_S = 30.0
 RECORD_MODE = "record"  # the log's metadata "mode": a demonstration, not an app flight
 # POSITION_TARGET_TYPEMASK: bits 3-5 set = vx, vy, vz ignored; bit 11 = yaw rate ignored.
 _IGNORE_VELOCITY = 0b111 << 3
@@ -247,8 +248,10 @@ class Recorder:
         period_ns = round(1e9 / self.cfg.max_frame_rate_hz)
         last_ns: int | None = None
         while True:
+            # The first frame may take a camera's start-up (on the ground, nothing waits).
+            timeout_s = self.cfg.camera_timeout_s if seq >= 0 else FIRST_FRAME_TIMEOUT_S
             try:
-                frame = await self.camera.next_frame(seq, self.cfg.camera_timeout_s)
+                frame = await self.camera.next_frame(seq, timeout_s)
             except CameraError as exc:
                 self.stats.camera_faults += 1
                 log.warning("%s", exc)

@@ -131,7 +131,7 @@ def test_a_scripted_pilots_flight_is_recorded_and_becomes_a_dataset(tmp_path: Pa
             *("--rate-hz", "10"),
         ],
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=(tmp_path / "camera.txt").open("w"),
     )
     log = tmp_path / "demo.mcap"
     cfg = RecordConfig(
@@ -153,7 +153,7 @@ def test_a_scripted_pilots_flight_is_recorded_and_becomes_a_dataset(tmp_path: Pa
                 and getattr(rec.vehicle, "ned", None) is not None
                 and rec.vehicle.ned.value is not None
             ),
-            30.0,
+            60.0,
             "the recorder's first frames and telemetry",
         )
         seen = await asyncio.to_thread(_fly_by_sticks, mock.gcs_port)

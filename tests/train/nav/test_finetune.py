@@ -45,6 +45,9 @@ def test_the_teach_preset_is_the_shipped_fine_tune_in_ten_short_epochs() -> None
     assert (teach.finetune.epochs, teach.finetune.steps_per_epoch) == (10, 100)
     assert (teach.finetune.lr, teach.finetune.label_balance) == (shipped.finetune.lr, 0.0)
     assert teach.sample == shipped.sample and teach.seed == shipped.seed
+    # Its parent, what --data fine-tunes without --from-weights, is the shipped weights.
+    assert teach.parent is not None
+    assert load_weight_set(teach.parent).manifest == load_weight_set().manifest
 
 
 def test_fine_tune_starts_from_the_weights_mixes_replay_and_resumes(
