@@ -85,7 +85,7 @@ def test_a_round_trip_through_dronet_folders(
     assert steer.kind == "steering" and np.allclose(steer.values, [0.1, -0.2, 0.5])
     assert found[("train", "coll_1_collision")].values == (1.0, 0.0)
     img = cv2.imread(str(steer.images[0]), cv2.IMREAD_UNCHANGED)
-    assert img.shape == (448, 448) and img.dtype == np.uint8
+    assert img is not None and img.shape == (448, 448) and img.dtype == np.uint8
     again = tmp_path / "again"
     assert main(["model", "dataset", "--from-dronet", str(shared), "--out", str(again)]) == 0
     a = load_shards(sorted((tmp_path / "again" / "train").glob("*.npz")))

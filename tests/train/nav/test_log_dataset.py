@@ -99,7 +99,7 @@ def test_labels_match_the_simulators_on_a_virtual_log(tmp_path: Path) -> None:
     assert np.ptp(z["steering_rad"]) > 0.1  # the bend is in the data
     first = frames[int(z["capture_time_ns"][0])]
     img = cv2.imdecode(np.frombuffer(first.data, np.uint8), cv2.IMREAD_GRAYSCALE)  # type: ignore[attr-defined]
-    assert np.array_equal(z["images"][0], img)  # a 448 px render, kept as it is
+    assert img is not None and np.array_equal(z["images"][0], img)  # a 448 px render, kept as it is
     data = load_shards([out / "train" / "shard-00000.npz"])
     assert data.collision_known is not None and data.collision_known.all()
 
