@@ -9,7 +9,7 @@ from pathlib import Path
 
 from a3d.engine_kinds import DEFAULT_ENGINE_KIND, ENGINE_KINDS
 from a3d.errors import ConfigError
-from a3d.options.settings import check_fields, option
+from a3d.options.settings import check_fields, default_of, option
 from a3d.options.types import (
     CONNECT_ENDPOINT,
     COUNT,
@@ -331,3 +331,68 @@ class OnboardConfig:
                 f"--action {self.fixed_action} is the action of --policy fixed; policy "
                 f"{self.policy} picks its own (add --policy fixed, or drop --action)"
             )
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecordSettings:
+    """The options of ``a3d onboard record`` (a demonstration a pilot flies); the
+    recorder's own configuration is :class:`onboard.io.recorder.RecordConfig`."""
+
+    connect_url: str = field(
+        default=default_of(OnboardConfig, "connect_url"),
+        metadata=option(
+            "MAVSDK URL of the autopilot (serial:///dev/ttyACM0:921600 on a Pixhawk)",
+            flag="--connect",
+            type=mavsdk_url,
+        ),
+    )
+    camera: str = field(
+        default=default_of(OnboardConfig, "camera"),
+        metadata=option(
+            "opencv:INDEX, file:PATH, gst:PIPELINE, topic:ENDPOINT or replay:LOG",
+            type=non_empty("camera"),
+        ),
+    )
+    # None: logs/<date>-<time>-demonstration.mcap, named by the command
+    log_path: Path | None = field(
+        default=None,
+        metadata=option(
+            "flight log (default: logs/<date>-<time>-demonstration.mcap)",
+            flag="--log",
+            type=output_path("flight log"),
+        ),
+    )
+    log_frames: str = field(
+        default="png",
+        metadata=option(
+            "how frames are logged (png: exact; jpeg: a fifth of the size)",
+            choices=("png", "jpeg"),
+        ),
+    )
+    max_frame_rate_hz: float = field(
+        default=15.0,
+        metadata=option(
+            "log at most this many frames a second (the rest are skipped and counted)",
+            type=Number(lo=0.1, hi=120.0, unit="Hz"),
+        ),
+    )
+    record: tuple[tuple[str, str], ...] = field(
+        default=(),
+        metadata=option(
+            "also log a topic another process publishes; repeatable",
+            repeat=True,
+            type=record_spec,
+            metavar="TOPIC@ENDPOINT",
+            to_field=tuple,
+        ),
+    )
+    max_s: float | None = field(
+        default=None, metadata=option("stop after this long", type=POSITIVE_S)
+    )
+    keep_on_landing: bool = field(
+        default=False,
+        metadata=option(
+            "keep recording after the vehicle has landed and disarmed (default: stop)",
+            negatable=False,
+        ),
+    )

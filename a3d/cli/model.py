@@ -41,11 +41,14 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
 
     ds = msub.add_parser(
         "dataset",
-        help="render training/validation shards from generated routes",
+        help="training/validation shards: rendered from generated routes, or from flight logs",
         description="Render .npz shards (448 px grayscale frames + labels) from seeded "
-        "generated routes. Validation uses other seeds; the shipped routes stay held out.",
+        "generated routes. Validation uses other seeds; the shipped routes stay held out. "
+        "With --from-log, label the frames of flight logs instead.",
     )
-    add_options(ds, DatasetSettings)
+    from train.nav.settings import FROM_LOGS, FROM_LOGS_NOTE
+
+    add_options(ds, DatasetSettings, {FROM_LOGS: ds.add_argument_group(FROM_LOGS, FROM_LOGS_NOTE)})
     add_config_options(ds, example="train_frames = 4000")
     ds.set_defaults(func=_dataset)
 

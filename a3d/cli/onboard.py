@@ -37,6 +37,44 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     add_options(f, OnboardConfig)
     add_config_options(f)
     f.set_defaults(func=_cmd_fly)
+    _register_record(osub)
+
+
+def _register_record(osub: argparse._SubParsersAction[Any]) -> None:
+    from a3d.options.settings import add_options
+    from onboard.config import RecordSettings
+
+    r = osub.add_parser(
+        "record",
+        help="record a flight a pilot flies (a demonstration): frames, pose, mode, setpoints",
+        description="Record a flight the app does not command: a pilot flies by RC in any "
+        "mode while this logs the camera's frames, the vehicle's pose and flight mode and "
+        "the setpoints PX4 reports (POSITION_TARGET_LOCAL_NED) into one MCAP flight log, "
+        "the input of `a3d model dataset --from-log`. It arms nothing, switches no mode "
+        "and sends no setpoint. Ends on Ctrl-C/SIGTERM, at --max-s, or once the vehicle "
+        "has flown and is down and disarmed again.",
+    )
+    add_options(r, RecordSettings)
+    r.set_defaults(func=_cmd_record)
+
+
+def _cmd_record(ns: argparse.Namespace) -> int:
+    from a3d.options.settings import build
+    from onboard.config import RecordSettings
+    from onboard.io.recorder import RecordConfig, run_recorder
+
+    s = build(RecordSettings, ns)
+    cfg = RecordConfig(
+        connect_url=s.connect_url,
+        camera=s.camera,
+        log_path=s.log_path or default_log_path("demonstration"),
+        log_frames=s.log_frames,
+        max_frame_rate_hz=s.max_frame_rate_hz,
+        record=s.record,
+        max_s=s.max_s,
+        end_on_landing=not s.keep_on_landing,
+    )
+    return run_recorder(cfg)
 
 
 def _cmd_fly(ns: argparse.Namespace) -> int:

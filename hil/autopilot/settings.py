@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from a3d.errors import ConfigError
+from a3d.geo import GeoOrigin
 from a3d.options.settings import default_of, option
 from a3d.options.types import (
     BIND_ENDPOINT,
@@ -37,7 +38,6 @@ from a3d.options.types import (
 )
 from hil.autopilot.battery import BatteryConfig
 from hil.autopilot.faults import DEFAULT_LOW_BATTERY_FRAC, parse_fault_spec
-from hil.autopilot.geo import GeoOrigin
 from sim.dynamics import MultirotorConfig
 
 if TYPE_CHECKING:

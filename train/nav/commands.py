@@ -68,6 +68,43 @@ def info(s: InfoSettings) -> None:
 
 
 def dataset(s: DatasetSettings) -> None:
+    """``a3d model dataset``: frames from flight logs (``--from-log``), from DroNet's
+    folders (``--from-dronet``) or rendered from generated routes, into ``--out`` as the
+    project's shards or (``--format dronet``) DroNet's folders."""
+    from a3d.errors import ConfigError
+
+    if s.from_log and s.from_dronet:
+        raise ConfigError("give --from-log or --from-dronet, not both")
+
+    def make(into: Path) -> None:
+        if s.from_log:
+            dataset_from_logs(s, into)
+        elif s.from_dronet:
+            from train.nav.dronet_folders import import_dronet
+
+            m = import_dronet(list(s.from_dronet), into)
+            print(f"{into}: {m['frames']} frames of {len(m['experiments'])} DroNet experiments")
+        else:
+            render_dataset(s, into)
+
+    if s.format == "a3d":
+        make(s.out)
+        return
+    import tempfile
+
+    from train.nav.dronet_folders import shards_to_dronet
+
+    s.out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=s.out, prefix=".shards-") as tmp:
+        make(Path(tmp))
+        splits = {d.name: sorted(d.glob("shard-*.npz")) for d in Path(tmp).iterdir() if d.is_dir()}
+        key = "experiment" if s.from_dronet else ("log" if s.from_log else "route")
+        written = shards_to_dronet(splits, s.out, name_key=key)
+    print(f"{s.out}: DroNet folders, {sum(written.values())} frames in {len(written)} experiments")
+
+
+def render_dataset(s: DatasetSettings, out: Path) -> None:
+    """Training and validation shards rendered from the generated routes."""
     from train.nav.recipe import TRAIN_SAMPLE
     from train.nav.shards import write_dataset
 
@@ -78,11 +115,60 @@ def dataset(s: DatasetSettings) -> None:
         ("val", val, s.val_frames, s.seed + 1, sample_config()),
     ]
     for split, routes, frames, seed, config in splits:
-        paths = write_dataset(s.out / split, routes, frames, seed, config=config)
+        paths = write_dataset(out / split, routes, frames, seed, config=config)
         print(
-            f"{s.out / split}: {frames} frames from {len(routes)} routes in {len(paths)} "
+            f"{out / split}: {frames} frames from {len(routes)} routes in {len(paths)} "
             f"shards ({time.monotonic() - t0:.0f} s)"
         )
+
+
+def dataset_from_logs(s: DatasetSettings, out: Path) -> None:
+    """The frames of ``--from-log`` labelled at their poses on the centreline (a route
+    file, a drawn road or the flown mean track)."""
+    from a3d.errors import ConfigError
+    from sim.world.labels import LabelConfig
+    from sim.world.route_import import DEFAULT_DRAWN_SIGMA_M, centreline_route
+    from train.nav.log_dataset import (
+        DEFAULT_ROAD_WIDTH_M,
+        DEFAULT_TRACK_SIGMA_M,
+        LogDatasetConfig,
+        flown_centreline,
+        write_log_dataset,
+    )
+    from train.nav.log_labels import LogLabelConfig
+
+    logs = list(s.from_log)
+    if s.log_route and s.centreline_log:
+        raise ConfigError("--centreline-log makes the centreline from flights; not with --route")
+    label = LogLabelConfig(
+        labels=LabelConfig(),
+        max_pose_age_s=s.max_pose_age_s,
+        max_offset_m=s.max_offset_m,
+        min_altitude_m=s.min_altitude_m,
+        every_s=s.every_s,
+    )
+    if s.log_route:
+        sigma = DEFAULT_DRAWN_SIGMA_M if s.centreline_sigma_m is None else s.centreline_sigma_m
+        centreline = centreline_route(s.log_route, s.road_width_m, sigma)
+        if s.road_width_m is not None and centreline.kind == "file":
+            raise ConfigError(f"{s.log_route} has its own road width; drop --road-width-m")
+    else:
+        sigma = DEFAULT_TRACK_SIGMA_M if s.centreline_sigma_m is None else s.centreline_sigma_m
+        width = DEFAULT_ROAD_WIDTH_M if s.road_width_m is None else s.road_width_m
+        sources = list(s.centreline_log) or logs
+        centreline = flown_centreline(sources, s.pose, width, sigma, s.min_altitude_m)
+        print(
+            f"centreline: the mean track of {len(sources)} flight(s), "
+            f"{centreline.route.length_m:.0f} m, smoothed over {sigma:g} m"
+        )
+    cfg = LogDatasetConfig(label=label, pose=s.pose, collision=s.collision, val_frac=s.val_frac)
+    m = write_log_dataset(logs, out, centreline, cfg, s.collision_marks)
+    dropped = sum(sum(r["dropped"].values()) for r in m["logs"])
+    print(
+        f"{out}: {m['train_frames']} training and {m['val_frames']} validation frames "
+        f"from {len(logs)} log(s) ({dropped} dropped), collision labels: "
+        f"{m['collision_labels']}; {m['seconds']:.0f} s"
+    )
 
 
 def export(s: ExportSettings) -> None:
@@ -164,12 +250,15 @@ def flight_check(s: FlightCheckSettings) -> None:
 
 
 def train(s: NavTrainSettings) -> None:
-    """The recipe on frames rendered as training goes, or round 0's configuration on
-    the shards of ``--data``."""
+    """The recipe on frames rendered as training goes, a weight set fine-tuned on the
+    shards of ``--data`` (with replay), or round 0's configuration on those shards."""
     from train.nav.pipeline import train_and_export
 
     s.check()  # before the validation frames render
-    if s.data is None:
+    if s.fine_tunes:
+        finetune_on_shards(s)
+        return
+    if not s.data:
         train_rendered(s)
         return
     resume = None
@@ -180,11 +269,45 @@ def train(s: NavTrainSettings) -> None:
         resume, extra = load_checkpoint(s.out)
     train_and_export(
         s.train_config(),
-        split_shards(s.data, "train"),
-        split_shards(s.data, "val"),
+        [p for d in s.data for p in split_shards(d, "train")],
+        [p for d in s.data for p in split_shards(d, "val")],
         s.out,
         resume=resume,
         checkpoint_extra=extra,
+        quiet=s.quiet,
+    )
+
+
+def finetune_on_shards(s: NavTrainSettings) -> None:
+    """``--from-weights W --data DIR...``: W fine-tuned on the frames, with replay."""
+    from train.nav.finetune import DEFAULT_REPLAY_FRAC, finetune, replay_frames, trained_sampling
+    from train.nav.recipe import PRESETS
+
+    start = s.start_weights
+    assert start is not None  # s.fine_tunes
+    recipe = PRESETS[s.preset_name]
+    seed = s.training_seed
+    train_shards = [p for d in s.data for p in split_shards(d, "train")]
+    val_shards = [p for d in s.data for p in split_shards(d, "val")]
+    frac = DEFAULT_REPLAY_FRAC if s.replay_frac is None else s.replay_frac
+
+    def replay(n: int) -> Any:
+        if n == 0:
+            return None
+        routes, _ = route_sets(s.train_routes, s.curvy_routes, s.val_routes, seed)
+        # Other frames than the recipe's own (seed + 7), on the same routes and sampling.
+        sample, labels = trained_sampling(start, recipe.sample, recipe.labels)
+        return replay_frames(s.out, routes, n, seed + 7, sample, labels)
+
+    finetune(
+        s.finetune_config(),
+        start,
+        train_shards,
+        val_shards,
+        s.out,
+        replay,
+        frac,
+        resume=s.resume,
         quiet=s.quiet,
     )
 

@@ -26,7 +26,8 @@ that fine-tunes model v2 on v2's own sampling (its ``parent``, the weight set ke
 ``train/nav/weights/v2``); ``scratch`` is the full recipe from DroNet's initialisation
 (label-balanced round 0 on random looks, two DAgger rounds), which flew worse
 (``experiments/2026-12-17-scratch-recipe-label-balanced.md``); ``short`` is minutes
-long, for tests.
+long, for tests; ``teach`` is the fine-tune of a new road's frames (its parent the shipped
+weights, :mod:`train.nav.finetune`).
 """
 
 from __future__ import annotations
@@ -148,7 +149,17 @@ SHORT = Recipe(
     rollouts=RolloutPlan(flights=1, latencies_s=(0.2,), time_limit_s=3.0),
     frames_per_route=8,
 )
-PRESETS = {"shipped": SHIPPED, "scratch": SCRATCH, "short": SHORT}
+SHIPPED_WEIGHTS = Path(__file__).resolve().parents[2] / "a3d" / "nav" / "weights"
+# Teaching a new road (`a3d model train --from-weights W --data DIR...`, train.nav.finetune):
+# the shipped DAgger round's fine-tune (lr 3e-4, no label balance, the collision loss at
+# full weight) as 10 epochs of 100 steps, the issue's measured run (6 min on 2 cores); its
+# replay share is rendered on the shipped recipe's routes with its sampling (seed 1).
+TEACH = replace(
+    SHIPPED,
+    finetune=replace(SHIPPED.finetune, epochs=10, steps_per_epoch=100),
+    parent=SHIPPED_WEIGHTS,
+)
+PRESETS = {"shipped": SHIPPED, "scratch": SCRATCH, "short": SHORT, "teach": TEACH}
 
 
 class RenderedFrames:

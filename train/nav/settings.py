@@ -17,6 +17,9 @@ from a3d.options.settings import option
 from a3d.options.types import (
     COUNT,
     COUNT_OR_ZERO,
+    FRACTION,
+    POSITIVE,
+    POSITIVE_S,
     SEED,
     Number,
     count,
@@ -24,6 +27,7 @@ from a3d.options.types import (
     input_file,
     name_or_text_file,
     output_path,
+    seconds,
 )
 
 if TYPE_CHECKING:
@@ -46,6 +50,13 @@ VAL_SEED_OFFSET = 500_000
 
 WEIGHTS = input_dir("weight set")
 ROUTE_FILE = name_or_text_file("route file")
+FLIGHT_LOG = input_file("flight log")
+FROM_LOGS = "from flight logs"
+#: what the ``from flight logs`` group of ``a3d model dataset`` does
+FROM_LOGS_NOTE = (
+    "label the camera frames of flight logs (recorded with --log-frames png|jpeg) with "
+    "the steering and collision labels at the pose each was captured from"
+)
 
 TRAIN_ROUTES = option("generated roads", type=COUNT_OR_ZERO)
 CURVY_ROUTES = option("generated curvy paths (tight, sharp bends)", type=COUNT_OR_ZERO)
@@ -95,6 +106,149 @@ class DatasetSettings:
     )
     val_frames: int = field(
         default=DEFAULT_VAL_FRAMES, metadata=option("validation frames to render", type=COUNT)
+    )
+    from_dronet: tuple[Path, ...] = field(
+        default=(),
+        metadata=option(
+            "read DroNet's dataset folders instead (training/ validation/ testing/ of "
+            "experiments with images/ and sync_steering.txt or labels.txt; steering negated "
+            "to right positive, radians); repeatable",
+            repeat=True,
+            type=input_dir("DroNet dataset folder"),
+            metavar="DIR",
+            to_field=tuple,
+        ),
+    )
+    format: str = field(
+        default="a3d",
+        metadata=option(
+            "write the project's .npz shards, or DroNet's folders (left-positive steering "
+            "in sync_steering.txt, 0/1 in labels.txt, 448 px grayscale png) to share",
+            choices=("a3d", "dronet"),
+        ),
+    )
+    from_log: tuple[Path, ...] = field(
+        default=(),
+        metadata=option(
+            "a flight log (.mcap) to label; repeatable",
+            repeat=True,
+            type=FLIGHT_LOG,
+            metavar="LOG",
+            to_field=tuple,
+            group=FROM_LOGS,
+        ),
+    )
+    log_route: str | None = field(
+        default=None,
+        metadata=option(
+            "the road's centreline: a route file (its obstacles give collision labels), or "
+            "a road drawn on a map, .gpx or QGroundControl .plan (default: the smoothed mean "
+            "track of the --centreline-log flights, which must have flown the road's centre)",
+            flag="--route",
+            type=ROUTE_FILE,
+            metavar="FILE",
+            group=FROM_LOGS,
+        ),
+    )
+    centreline_log: tuple[Path, ...] = field(
+        default=(),
+        metadata=option(
+            "without --route: the flights whose mean track is the centreline; repeatable "
+            "(default: every --from-log)",
+            repeat=True,
+            type=FLIGHT_LOG,
+            metavar="LOG",
+            to_field=tuple,
+            group=FROM_LOGS,
+        ),
+    )
+    centreline_sigma_m: float | None = field(
+        default=None,
+        metadata=option(
+            "the Gaussian the centreline is smoothed with along the road (default: 2 m for "
+            "a flown track, 1 m for a drawn road)",
+            type=Number(lo=0.0, hi=20.0, unit="m"),
+            group=FROM_LOGS,
+        ),
+    )
+    road_width_m: float | None = field(
+        default=None,
+        metadata=option(
+            "the road's width for a drawn or flown centreline, a route file has its own "
+            "(default: 4 m)",
+            type=Number(lo=1.0, hi=30.0, unit="m"),
+            group=FROM_LOGS,
+        ),
+    )
+    pose: str = field(
+        default="auto",
+        metadata=option(
+            "where the pose comes from: the simulator's truth (/sim/vehicle_pose), the "
+            "autopilot's local (/vehicle/state) or global position (/vehicle/location); auto: "
+            "sim when logged, gps for a drawn road, else local",
+            choices=("auto", "sim", "local", "gps"),
+            group=FROM_LOGS,
+        ),
+    )
+    collision: str = field(
+        default="auto",
+        metadata=option(
+            "collision labels from the route file's obstacles, from --collision-marks, or "
+            "none (the collision loss is masked); auto: marks if given, else route for a route "
+            "file, else none",
+            choices=("auto", "route", "marks", "none"),
+            group=FROM_LOGS,
+        ),
+    )
+    collision_marks: Path | None = field(
+        default=None,
+        metadata=option(
+            "lines log,start_s,end_s: intervals (seconds from the log's first message) "
+            "flown towards an obstacle; the frames of a marked log outside them are labelled 0",
+            type=input_file("collision marks", text=True),
+            metavar="CSV",
+            group=FROM_LOGS,
+        ),
+    )
+    max_pose_age_s: float = field(
+        default=0.2,
+        metadata=option(
+            "a frame whose nearest pose is older (or newer) than this is dropped",
+            type=POSITIVE_S,
+            group=FROM_LOGS,
+        ),
+    )
+    max_offset_m: float | None = field(
+        default=None,
+        metadata=option(
+            "frames farther from the centreline are dropped (default: half the road width)",
+            type=POSITIVE,
+            group=FROM_LOGS,
+        ),
+    )
+    min_altitude_m: float = field(
+        default=1.0,
+        metadata=option(
+            "frames lower (take-off, landing) are dropped",
+            type=Number(lo=0.0, hi=100.0, unit="m"),
+            group=FROM_LOGS,
+        ),
+    )
+    every_s: float = field(
+        default=0.0,
+        metadata=option(
+            "keep at most one frame per this many seconds (0: all)",
+            type=seconds(zero_ok=True),
+            group=FROM_LOGS,
+        ),
+    )
+    val_frac: float = field(
+        default=0.1,
+        metadata=option(
+            "share of each log (in blocks of 10 s) kept for validation",
+            type=FRACTION,
+            group=FROM_LOGS,
+        ),
     )
 
 

@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from train.nav.loop import NavTrainConfig
     from train.nav.recipe import Recipe
 
-PRESET_NAMES = ("shipped", "scratch", "short")
+PRESET_NAMES = ("shipped", "scratch", "short", "teach")
 
 
 def _recipe_s(help_text: str, kind: Any) -> Any:
@@ -46,12 +46,23 @@ def _recipe_s(help_text: str, kind: Any) -> Any:
 
 @dataclass(frozen=True, kw_only=True)
 class NavTrainSettings:
-    data: Path | None = field(
-        default=None,
+    data: tuple[Path, ...] = field(
+        default=(),
         metadata=option(
-            "train on the shards of this dataset folder (train/, val/) instead",
+            "train on the shards of this dataset folder (train/, val/) instead; "
+            "repeatable (their frames together); with --from-weights: fine-tune those weights "
+            "on them, mixed with a rendered replay share (--replay-frac)",
+            repeat=True,
             type=input_dir("dataset folder"),
+            to_field=tuple,
         ),
+    )
+    replay_frac: float | None = _recipe_s(
+        "with --from-weights and --data: the share of the mix that is frames of the "
+        "old training distribution, rendered once on the recipe's generated routes with "
+        "the sampling the weights were trained with, so the old roads are not forgotten "
+        "(default: 0.1, train.nav.finetune.DEFAULT_REPLAY_FRAC; 0: the new frames alone)",
+        FRACTION,
     )
     out: Path = field(
         default=DEFAULT_TRAIN_DIR,
@@ -70,11 +81,14 @@ class NavTrainSettings:
         default=DEFAULT_VAL_FRAMES, metadata=option("rendered validation frames", type=COUNT)
     )
     threads: int = field(default=2, metadata=option("torch threads", type=COUNT))
-    preset: str = field(
-        default="shipped",
+    # None: teach for a fine-tune of --from-weights on --data, else shipped
+    preset: str | None = field(
+        default=None,
         metadata=option(
             "recipe: the shipped weights' (one DAgger round from model v2's, ~15 min on 2 "
-            "cores), the full one from scratch (about 80 min) or a minutes-long one (tests)",
+            "cores), the full one from scratch (about 80 min), a minutes-long one (tests) or "
+            "the fine-tune of a new road's frames, 10 epochs x 100 steps of 32 frames (the "
+            "default with --from-weights and --data; docs/teach_your_road.md)",
             choices=PRESET_NAMES,
         ),
     )
@@ -83,8 +97,9 @@ class NavTrainSettings:
         default=None,
         metadata=option(
             "skip round 0: the DAgger rounds fine-tune this weight set (default: the "
-            "recipe's parent, model v2 in train/nav/weights/v2 for --preset shipped; none for "
-            "scratch and short)",
+            "recipe's parent, model v2 in train/nav/weights/v2 for --preset shipped, the "
+            "shipped weights for teach; none for scratch and short); with --data: fine-tune "
+            "it on those frames (teach it a road)",
             type=WEIGHTS,
         ),
     )
@@ -161,25 +176,47 @@ class NavTrainSettings:
     quiet: bool = field(default=False, metadata=option("no progress bar", negatable=False))
 
     @property
+    def preset_name(self) -> str:
+        """--preset, or teach for a fine-tune of --from-weights on --data, else shipped."""
+        if self.preset is not None:
+            return self.preset
+        return "teach" if self.data and self.from_weights is not None else "shipped"
+
+    @property
+    def start_weights(self) -> Path | None:
+        """--from-weights, or with --data and --preset teach its parent (the shipped
+        weights)."""
+        if self.from_weights is None and self.data and self.preset_name == "teach":
+            from train.nav.recipe import PRESETS
+
+            return PRESETS["teach"].parent
+        return self.from_weights
+
+    @property
+    def fine_tunes(self) -> bool:
+        """--from-weights (or teach's parent) fine-tuned on the frames of --data."""
+        return bool(self.data) and self.start_weights is not None
+
+    @property
     def training_seed(self) -> int:
         """--seed, or the recipe's."""
         from train.nav.recipe import PRESETS
 
-        return PRESETS[self.preset].seed if self.seed is None else self.seed
+        return PRESETS[self.preset_name].seed if self.seed is None else self.seed
 
     def check(self) -> None:
         """The combinations that cannot train, before anything is rendered."""
-        if self.data is not None and self.from_weights is not None:
+        if self.replay_frac is not None and not self.fine_tunes:
             raise ConfigError(
-                "--from-weights starts the rendered recipe's DAgger rounds, not --data"
+                "--replay-frac mixes replay into a fine-tune: give --from-weights and --data"
             )
-        if self.data is not None and labels_given(self):
+        if self.data and labels_given(self):
             raise ConfigError(
                 "--data holds its labels; --label-near-m/--label-far-m label rendered frames"
             )
-        if self.data is not None and self.teachers:
+        if self.data and self.teachers:
             raise ConfigError("--teacher distils into the rendered recipe, not --data")
-        if self.data is None:
+        if not self.data:
             self.recipe().check_start(self.from_weights)
             if self.resume:
                 check_resumable(self.out)
@@ -188,7 +225,9 @@ class NavTrainSettings:
         """Round 0's training configuration of the chosen recipe, with the overrides."""
         from train.nav.recipe import PRESETS
 
-        cfg = replace(PRESETS[self.preset].first, threads=self.threads, seed=self.training_seed)
+        cfg = replace(
+            PRESETS[self.preset_name].first, threads=self.threads, seed=self.training_seed
+        )
         for name in (
             "epochs",
             "steps_per_epoch",
@@ -204,13 +243,36 @@ class NavTrainSettings:
                 cfg = replace(cfg, **{name: value})
         return cfg
 
+    def finetune_config(self) -> NavTrainConfig:
+        """The preset's fine-tuning configuration with the overrides (the epochs of
+        --epochs or --finetune-epochs, the learning rate of --finetune-lr)."""
+        from train.nav.recipe import PRESETS
+
+        cfg = replace(
+            PRESETS[self.preset_name].finetune, threads=self.threads, seed=self.training_seed
+        )
+        overrides: tuple[tuple[str, Any], ...] = (
+            ("epochs", self.epochs),
+            ("epochs", self.finetune_epochs),
+            ("lr", self.finetune_lr),
+            ("steps_per_epoch", self.steps_per_epoch),
+            ("batch_size", self.batch_size),
+            ("label_balance", self.label_balance),
+            ("road_pose_weight", self.road_pose_weight),
+            ("dropout", self.dropout),
+        )
+        for name, given in overrides:
+            if given is not None:
+                cfg = replace(cfg, **{name: given})
+        return cfg
+
     def recipe(self) -> Recipe:
         """The chosen recipe with the overrides: round 0's, --rounds, the DAgger rounds'
         learning rate, epochs and visited share, and the balance, the road-pose weight
         and the training frames' looks, which hold for every round."""
         from train.nav.recipe import PRESETS
 
-        recipe = replace(PRESETS[self.preset], first=self.train_config())
+        recipe = replace(PRESETS[self.preset_name], first=self.train_config())
         finetune_overrides: tuple[tuple[str, Any], ...] = (
             ("label_balance", self.label_balance),
             ("road_pose_weight", self.road_pose_weight),
