@@ -96,7 +96,7 @@ def test_labels_match_the_simulators_on_a_virtual_log(tmp_path: Path) -> None:
     ]
     assert len(errors) > 40
     assert max(abs(e) for e in errors) < 2e-3  # the pose interpolated at 30 Hz, float32
-    # the bend is in the data (~0.1 rad of range under either law; a straight one is < 0.02)
+    # the bend is in the data (0.098 rad of range under the pursuit law, > 0.1 under dronet)
     assert np.ptp(z["steering_rad"]) > 0.05
     first = frames[int(z["capture_time_ns"][0])]
     img = cv2.imdecode(np.frombuffer(first.data, np.uint8), cv2.IMREAD_GRAYSCALE)  # type: ignore[attr-defined]
