@@ -1,10 +1,13 @@
 """The shipped model files and their manifest.
 
 A weight set is a folder with ``manifest.json`` naming its files (state dict,
-TorchScript, one ONNX graph per resolution) with their SHA-256. The default set lives
-inside the package (``a3d/nav/weights/``) and is read through ``importlib.resources``,
-so ``pip install`` carries it and nothing is ever downloaded. A truncated or edited
-file is caught by its checksum before any parser sees it, and reported by name.
+TorchScript, one ONNX graph per resolution) with their SHA-256, the network they hold
+(``architecture``: DroNet-SPP, or the original DroNet's flatten head) and the crop its
+input takes (``crop``: :mod:`a3d.nav.preprocess`); both default to the project's. The
+default set lives inside the package (``a3d/nav/weights/``) and is read through
+``importlib.resources``, so ``pip install`` carries it and nothing is ever downloaded. A
+truncated or edited file is caught by its checksum before any parser sees it, and
+reported by name.
 """
 
 from __future__ import annotations
@@ -17,8 +20,12 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any
 
-from a3d.errors import ConfigError
+from a3d.errors import ConfigError, InputError
+from a3d.nav.preprocess import CENTRE_SQUARE, CROPS
 
+ARCH_DRONET_SPP = "dronet-spp"
+ARCH_DRONET = "dronet"
+ARCHITECTURES: tuple[str, ...] = (ARCH_DRONET_SPP, ARCH_DRONET)
 MANIFEST_NAME = "manifest.json"
 MANIFEST_FORMAT = 1
 STATE_DICT_NAME = "dronet_spp.state.pt"
@@ -51,6 +58,30 @@ class WeightSet:
     @property
     def resolutions_px(self) -> tuple[int, ...]:
         return tuple(int(r) for r in self.manifest["resolutions_px"])
+
+    @property
+    def architecture(self) -> str:
+        return str(self.manifest.get("architecture", ARCH_DRONET_SPP))
+
+    @property
+    def crop(self) -> str:
+        return str(self.manifest.get("crop", CENTRE_SQUARE))
+
+    def served_resolution_px(self, requested_px: int) -> int:
+        """The resolution this set runs a request for ``requested_px`` at (see
+        :func:`served_resolution_px`)."""
+        return served_resolution_px(requested_px, self.resolutions_px, str(self.root))
+
+    def resolution_note(self) -> str | None:
+        """One line for a single-resolution set: what the scheduler's actions become."""
+        if len(self.resolutions_px) != 1:
+            return None
+        (r,) = self.resolutions_px
+        return (
+            f"weight set {self.root} serves {r} px only ({self.crop} crop): every "
+            f"scheduler action runs at {r} px; an action's resolution chooses nothing, its "
+            "place (onboard/edge) and JPEG quality still hold"
+        )
 
     def describe(self) -> str:
         return f"{self.root} ({'trained' if self.trained else 'UNTRAINED'} weights)"
@@ -99,6 +130,20 @@ class WeightSet:
         return self._read(onnx_name(resolution_px))
 
 
+def served_resolution_px(requested_px: int, offered_px: tuple[int, ...], name: str = "") -> int:
+    """The resolution a weight set offering ``offered_px`` runs a request at: the one
+    asked for when offered; a single-resolution set's own for any request (its one
+    resolution is all it can take, and a caller logs that it said so); else an
+    InputError naming what the set offers."""
+    if requested_px in offered_px:
+        return requested_px
+    if len(offered_px) == 1:
+        return offered_px[0]
+    raise InputError(
+        f"weight set {name or '?'} offers {list(offered_px)} px, not {requested_px} px"
+    )
+
+
 def write_manifest(directory: Path, manifest: dict[str, Any]) -> None:
     """A weight set's manifest into ``directory`` (the one format every writer uses)."""
     (directory / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
@@ -125,25 +170,38 @@ def load_weight_set(directory: str | Path | None = None) -> WeightSet:
     for key in ("files", "resolutions_px"):
         if key not in manifest:
             raise ConfigError(f"model manifest {manifest_path}: missing key {key!r}")
-    return WeightSet(root, manifest)
+    ws = WeightSet(root, manifest)
+    if ws.architecture not in ARCHITECTURES:
+        raise ConfigError(
+            f"model manifest {manifest_path}: architecture {ws.architecture!r} is not one of "
+            f"{list(ARCHITECTURES)}"
+        )
+    if ws.crop not in CROPS:
+        raise ConfigError(
+            f"model manifest {manifest_path}: crop {ws.crop!r} is not one of {list(CROPS)}"
+        )
+    return ws
 
 
 def load_model(directory: str | Path | None = None) -> Any:
-    """The :class:`~a3d.nav.model.DroNetSPP` of a weight set, in eval mode."""
+    """The network of a weight set (a :class:`~a3d.nav.model.DroNetSPP`, or the original
+    :class:`~a3d.nav.dronet.DroNet` for ``architecture: dronet``), in eval mode."""
     import io
 
     import torch
 
+    from a3d.nav.dronet import DroNet
     from a3d.nav.model import DroNetSPP
 
     ws = load_weight_set(directory)
     data = ws.state_dict_bytes()
+    cls = DroNet if ws.architecture == ARCH_DRONET else DroNetSPP
     try:
         state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
-        model = DroNetSPP()
+        model = cls()
         model.load_state_dict(state)
     except Exception as exc:  # torch raises many types for a bad pickle/zip
         raise ConfigError(
-            f"model file {ws.path_of(STATE_DICT_NAME)} is not a DroNetSPP state dict: {exc}"
+            f"model file {ws.path_of(STATE_DICT_NAME)} is not a {cls.__name__} state dict: {exc}"
         ) from exc
     return model.eval()

@@ -29,7 +29,6 @@ from a3d.engine_kinds import ENGINE_KINDS as ENGINE_KINDS  # re-exported
 from a3d.errors import ConfigError, InputError
 from a3d.nav.artifacts import TORCHSCRIPT_NAME, WeightSet, load_weight_set, onnx_name
 from a3d.nav.preprocess import (
-    RESOLUTIONS_PX,
     F32Array,
     Preprocessor,
     check_image,
@@ -48,23 +47,36 @@ class NavOutput:
 
 
 class NavEngine(ABC):
-    """Batch-1 inference at 112, 224 or 448 px behind one interface."""
+    """Batch-1 inference at the weight set's resolutions (112, 224 and 448 px for the
+    project's models; 200 px for the original DroNet) behind one interface."""
 
     kind: str
 
-    def __init__(self, weights: WeightSet, threads: int, resolutions_px: tuple[int, ...]) -> None:
+    def __init__(
+        self, weights: WeightSet, threads: int, resolutions_px: tuple[int, ...] | None
+    ) -> None:
         if threads < 1:
             raise ConfigError(f"threads must be >= 1, got {threads}")
+        offered = weights.resolutions_px
+        resolutions_px = offered if resolutions_px is None else resolutions_px
         for r in resolutions_px:
-            check_resolution(r)
+            check_resolution(r, offered)
         self.weights = weights
         self.threads = threads
         self.resolutions_px = tuple(resolutions_px)
-        self._pre = {r: Preprocessor(r) for r in self.resolutions_px}
+        self.crop = weights.crop
+        self._pre = {r: Preprocessor(r, self.crop, offered) for r in self.resolutions_px}
         self._lock = threading.Lock()
 
+    def served_px(self, requested_px: int) -> int:
+        """The resolution a request for ``requested_px`` (a scheduler action's) runs at:
+        itself, or a single-resolution weight set's own
+        (:meth:`~a3d.nav.artifacts.WeightSet.resolution_note` says so in words)."""
+        return self.weights.served_resolution_px(requested_px)
+
     def infer(self, image: np.ndarray, resolution_px: int) -> NavOutput:
-        """Run on a frame of any size: centre crop, grayscale, resize to ``resolution_px``."""
+        """Run on a frame of any size: the weight set's crop, grayscale, resize to
+        ``resolution_px`` (a frame already that size is taken as the model's input)."""
         r = check_resolution(resolution_px, self.resolutions_px)
         with self._lock:
             self._pre[r].prepare(image)
@@ -128,7 +140,7 @@ class OnnxEngine(NavEngine):
         self,
         weights: WeightSet,
         threads: int = 1,
-        resolutions_px: tuple[int, ...] = RESOLUTIONS_PX,
+        resolutions_px: tuple[int, ...] | None = None,
         spinning: bool = False,
     ) -> None:
         super().__init__(weights, threads, resolutions_px)
@@ -191,7 +203,7 @@ class TorchScriptEngine(NavEngine):
         self,
         weights: WeightSet,
         threads: int = 1,
-        resolutions_px: tuple[int, ...] = RESOLUTIONS_PX,
+        resolutions_px: tuple[int, ...] | None = None,
     ) -> None:
         super().__init__(weights, threads, resolutions_px)
         import torch
@@ -255,10 +267,11 @@ class FastestEngine(NavEngine):
         self,
         weights: WeightSet,
         threads: int = 1,
-        resolutions_px: tuple[int, ...] = RESOLUTIONS_PX,
+        resolutions_px: tuple[int, ...] | None = None,
         calibration_runs: int = 15,
     ) -> None:
         super().__init__(weights, threads, resolutions_px)
+        resolutions_px = self.resolutions_px
         candidates: list[NavEngine] = [OnnxEngine(weights, threads, resolutions_px)]
         try:
             import torch  # noqa: F401
@@ -305,10 +318,13 @@ def load_engine(
     kind: str = "fastest",
     threads: int = 1,
     weights_dir: str | Path | None = None,
-    resolutions_px: tuple[int, ...] = RESOLUTIONS_PX,
+    resolutions_px: tuple[int, ...] | None = None,
 ) -> NavEngine:
-    """Load the shipped model (or the weight set in ``weights_dir``) into an engine."""
+    """Load the shipped model (or the weight set in ``weights_dir``) into an engine, for
+    ``resolutions_px`` (default: every resolution the weight set offers)."""
     weights = load_weight_set(weights_dir)
+    if resolutions_px is None:
+        resolutions_px = weights.resolutions_px
     missing = [r for r in resolutions_px if r not in weights.resolutions_px]
     if missing:
         raise ConfigError(f"weight set {weights.root} has no export for {missing} px")

@@ -1,10 +1,15 @@
-"""Camera frame -> model input: validation, centre crop, grayscale, resize, scaling.
+"""Camera frame -> model input: validation, crop, grayscale, resize, scaling.
 
 The same functions serve inference and training so that a model sees at run time
-exactly the pixels it was trained on: a centre square crop (the renders are square; a
-4:3 camera loses its sides rather than being squashed), bilinear resizing
-(``cv2.INTER_LINEAR``: cheap; ``INTER_AREA`` costs more than a JPEG encode here) and
-DroNet's scaling to [0, 1].
+exactly the pixels it was trained on. Two crops, named by a weight set's manifest:
+
+* ``centre-square`` (the project's models): the largest centred square (the renders are
+  square; a 4:3 camera loses its sides rather than being squashed), resized;
+* ``dronet`` (the original DroNet, its authors' code): the frame resized to 1.6 r x 1.2 r
+  (320 x 240 for its 200 px), then an r x r cut centred across and from the bottom.
+
+Both resize bilinearly (``cv2.INTER_LINEAR``: cheap; ``INTER_AREA`` costs more than a
+JPEG encode here) and scale to [0, 1] as DroNet does.
 """
 
 from __future__ import annotations
@@ -16,6 +21,11 @@ import numpy.typing as npt
 from a3d.errors import InputError
 
 RESOLUTIONS_PX: tuple[int, ...] = (112, 224, 448)
+CENTRE_SQUARE = "centre-square"
+DRONET_CROP = "dronet"
+CROPS: tuple[str, ...] = (CENTRE_SQUARE, DRONET_CROP)
+# DroNet's frame before its crop, per pixel of the crop: 320 x 240 for 200 px.
+DRONET_FRAME_SCALE = (1.6, 1.2)
 # Smaller frames carry nothing a 112 px model could use; they are a caller's bug.
 MIN_IMAGE_SIDE_PX = 16
 INTERPOLATION = cv2.INTER_LINEAR
@@ -60,6 +70,28 @@ def check_image(image: object) -> U8Image:
     return image
 
 
+def check_crop(crop: str) -> str:
+    if crop not in CROPS:
+        raise InputError(f"unknown crop {crop!r}; one of {list(CROPS)}")
+    return crop
+
+
+def dronet_frame_size(resolution_px: int) -> tuple[int, int]:
+    """(width, height) DroNet resizes a frame to before cutting ``resolution_px``."""
+    return (
+        round(DRONET_FRAME_SCALE[0] * resolution_px),
+        round(DRONET_FRAME_SCALE[1] * resolution_px),
+    )
+
+
+def dronet_cut(frame: U8Image, resolution_px: int) -> U8Image:
+    """The ``r x r`` cut of DroNet's ``central_image_crop``: centred across, from the
+    bottom (a view)."""
+    h, w = frame.shape[:2]
+    left = w // 2 - resolution_px // 2
+    return frame[h - resolution_px : h, left : left + resolution_px]
+
+
 def center_square(image: U8Image) -> U8Image:
     """The largest centred square of the frame, as a view (no copy)."""
     h, w = image.shape[:2]
@@ -78,15 +110,26 @@ class Preprocessor:
     engines serialise calls).
     """
 
-    def __init__(self, resolution_px: int) -> None:
-        r = check_resolution(resolution_px)
+    def __init__(
+        self,
+        resolution_px: int,
+        crop: str = CENTRE_SQUARE,
+        supported: tuple[int, ...] = RESOLUTIONS_PX,
+    ) -> None:
+        r = check_resolution(resolution_px, supported)
         self.resolution_px = r
+        self.crop = check_crop(crop)
         self.gray = np.zeros((r, r), np.uint8)
         self.color = np.zeros((r, r, 3), np.uint8)
         self.input = np.zeros((1, 1, r, r), np.float32)
+        fw, fh = dronet_frame_size(r)
+        self._frame = np.zeros((fh, fw, 3), np.uint8)
+        self._frame_gray = np.zeros((fh, fw), np.uint8)
 
     def resize_into_gray(self, image: U8Image) -> U8Image:
         """Crop, resize and convert ``image`` into ``self.gray`` (no validation)."""
+        if self.crop == DRONET_CROP:
+            return self._dronet_into_gray(image)
         r = self.resolution_px
         square = center_square(image)
         if square.ndim == 3 and square.shape[2] == 3:
@@ -103,6 +146,28 @@ class Preprocessor:
                 np.copyto(self.gray, square)
             else:
                 cv2.resize(square, (r, r), dst=self.gray, interpolation=INTERPOLATION)
+        return self.gray
+
+    def _dronet_into_gray(self, image: U8Image) -> U8Image:
+        """The authors' order: resize the whole frame, convert to gray, cut. A frame
+        already ``r x r`` is taken as that cut (what the drone sends the edge)."""
+        r = self.resolution_px
+        if image.ndim == 3 and image.shape[2] == 1:
+            image = image[:, :, 0]
+        h, w = image.shape[:2]
+        if h == r and w == r:
+            if image.ndim == 3:
+                cv2.cvtColor(image, cv2.COLOR_BGR2GRAY, dst=self.gray)
+            else:
+                np.copyto(self.gray, image)
+            return self.gray
+        fh, fw = self._frame_gray.shape
+        if image.ndim == 3:
+            cv2.resize(image, (fw, fh), dst=self._frame, interpolation=INTERPOLATION)
+            cv2.cvtColor(self._frame, cv2.COLOR_BGR2GRAY, dst=self._frame_gray)
+        else:
+            cv2.resize(image, (fw, fh), dst=self._frame_gray, interpolation=INTERPOLATION)
+        np.copyto(self.gray, dronet_cut(self._frame_gray, r))
         return self.gray
 
     def scale_gray(self) -> F32Array:
@@ -126,9 +191,9 @@ class Preprocessor:
         return self.scale_gray()
 
 
-def resize_gray(image: U8Image, resolution_px: int) -> U8Image:
+def resize_gray(image: U8Image, resolution_px: int, crop: str = CENTRE_SQUARE) -> U8Image:
     """One frame, cropped, grayscale and resized as at run time (a new array)."""
-    pre = Preprocessor(resolution_px)
+    pre = Preprocessor(resolution_px, crop, supported=(resolution_px,))
     return pre.resize_into_gray(check_image(image)).copy()
 
 

@@ -1,10 +1,11 @@
-"""Export a trained :class:`DroNetSPP` into a weight set: state dict, TorchScript, ONNX.
+"""Export a trained :class:`DroNetSPP` (or the original :class:`DroNet`) into a weight
+set: state dict, TorchScript, ONNX.
 
 TorchScript keeps the adaptive SPP and so serves every resolution from one file. ONNX
 gets one static-shape graph per resolution: ONNX Runtime plans memory and picks its
 blocked (NCHWc) kernels per shape, and the SPP windows are spelled out for that shape
 (:class:`WindowedSpatialPyramidPool`), since adaptive pooling exports for one input size
-only.
+only. The original DroNet has one input size (its flatten head) and exports as it is.
 """
 
 from __future__ import annotations
@@ -17,8 +18,11 @@ from typing import Any
 
 import torch
 from torch import Tensor, nn
+from torch.jit import TracerWarning  # type: ignore[attr-defined]
 
 from a3d.nav.artifacts import (
+    ARCH_DRONET,
+    ARCH_DRONET_SPP,
     MANIFEST_FORMAT,
     STATE_DICT_NAME,
     TORCHSCRIPT_NAME,
@@ -26,8 +30,16 @@ from a3d.nav.artifacts import (
     sha256_hex,
     write_manifest,
 )
+from a3d.nav.dronet import DRONET_RESOLUTION_PX, DroNet, count_dronet_macs
 from a3d.nav.model import DroNetSPP, WindowedSpatialPyramidPool, count_macs, feature_map_size
-from a3d.nav.preprocess import RESOLUTIONS_PX
+from a3d.nav.preprocess import CENTRE_SQUARE, DRONET_CROP, RESOLUTIONS_PX, check_crop
+
+NavModel = DroNetSPP | DroNet
+MODEL_TEXT = {
+    ARCH_DRONET_SPP: "DroNet ResNet-8 + SPP(1, 2, 4), grayscale input in [0, 1]",
+    ARCH_DRONET: "DroNet ResNet-8 + flatten and dense heads (the original, 200 x 200 "
+    "grayscale input in [0, 1])",
+}
 
 ONNX_OPSET = 17
 INPUT_NAME = "image"
@@ -48,7 +60,11 @@ class FixedSizeDroNet(nn.Module):
         return out
 
 
-def state_dict_bytes(model: DroNetSPP) -> bytes:
+def architecture_of(model: NavModel) -> str:
+    return ARCH_DRONET if isinstance(model, DroNet) else ARCH_DRONET_SPP
+
+
+def state_dict_bytes(model: nn.Module) -> bytes:
     buf = io.BytesIO()
     torch.save(model.state_dict(), buf)
     return buf.getvalue()
@@ -64,7 +80,9 @@ def torchscript_bytes(model: nn.Module) -> bytes:
     return buf.getvalue()
 
 
-def onnx_bytes(model: DroNetSPP, resolution_px: int) -> bytes:
+def onnx_bytes(model: NavModel, resolution_px: int) -> bytes:
+    if isinstance(model, DroNet):
+        return fixed_onnx_bytes(copy.deepcopy(model), resolution_px)
     return fixed_onnx_bytes(FixedSizeDroNet(model, resolution_px), resolution_px)
 
 
@@ -79,6 +97,11 @@ def fixed_onnx_bytes(fixed: nn.Module, resolution_px: int) -> bytes:
         # quickly; torch marks it deprecated in favour of the dynamo exporter.
         warnings.simplefilter("ignore", DeprecationWarning)
         warnings.simplefilter("ignore", FutureWarning)
+        # The graph is for one input size: padding worked out from the input's shape
+        # (the original DroNet's Keras padding) is meant to become a constant, and its
+        # Pad node's reordered pads are folded by ONNX Runtime at load, not here.
+        warnings.simplefilter("ignore", TracerWarning)
+        warnings.filterwarnings("ignore", "Constant folding - Only steps=1", UserWarning)
         torch.onnx.export(
             fixed,
             (example,),
@@ -93,14 +116,26 @@ def fixed_onnx_bytes(fixed: nn.Module, resolution_px: int) -> bytes:
 
 
 def export_weight_set(
-    model: DroNetSPP,
+    model: NavModel,
     out_dir: str | Path,
     *,
     trained: bool,
     info: dict[str, Any] | None = None,
-    resolutions_px: tuple[int, ...] = RESOLUTIONS_PX,
+    resolutions_px: tuple[int, ...] | None = None,
+    crop: str | None = None,
 ) -> Path:
-    """Write every file of a weight set and its manifest into ``out_dir``."""
+    """Write every file of a weight set and its manifest into ``out_dir``.
+
+    ``resolutions_px`` and ``crop`` default to the network's: 112/224/448 px and the
+    centre square for DroNet-SPP, 200 px and DroNet's crop for the original.
+    """
+    arch = architecture_of(model)
+    original = arch == ARCH_DRONET
+    if resolutions_px is None:
+        resolutions_px = (DRONET_RESOLUTION_PX,) if original else RESOLUTIONS_PX
+    if original and resolutions_px != (DRONET_RESOLUTION_PX,):
+        raise ValueError(f"the original DroNet takes {DRONET_RESOLUTION_PX} px input only")
+    crop = check_crop(crop or (DRONET_CROP if original else CENTRE_SQUARE))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     model = model.eval()
@@ -114,10 +149,14 @@ def export_weight_set(
         (out / name).write_bytes(data)
     manifest: dict[str, Any] = {
         "format": MANIFEST_FORMAT,
-        "model": "DroNet ResNet-8 + SPP(1, 2, 4), grayscale input in [0, 1]",
+        "model": MODEL_TEXT[arch],
+        "architecture": arch,
+        "crop": crop,
         "trained": trained,
         "resolutions_px": list(resolutions_px),
-        "macs": {str(r): count_macs(r) for r in resolutions_px},
+        "macs": {
+            str(r): (count_dronet_macs(r) if original else count_macs(r)) for r in resolutions_px
+        },
         "parameters": sum(p.numel() for p in model.parameters()),
         "torch_version": torch.__version__,
         "onnx_opset": ONNX_OPSET,
