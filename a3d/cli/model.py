@@ -51,6 +51,7 @@ ROUTE_FILE = name_or_text_file("route file")
 
 
 def register(sub: argparse._SubParsersAction[Any]) -> None:
+    from a3d.crops import CROPS
     from a3d.engine_kinds import ENGINE_KINDS
 
     p = sub.add_parser(
@@ -69,6 +70,40 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     info.add_argument("--weights", type=WEIGHTS, help="weight-set folder (default: shipped)")
     info.add_argument("--json", action="store_true", help="print the description as JSON")
     info.set_defaults(func=_info)
+
+    imp = msub.add_parser(
+        "import-dronet",
+        help="the original DroNet's Keras weights (.h5) as a weight set (default: the "
+        "published ones, shipped)",
+        description="Port DroNet's Keras 2 HDF5 weights (Loquercio et al. 2018; the "
+        "published real-world ones ship with a3d, MIT licence) into a weight set the stack "
+        "serves: state dict, TorchScript and ONNX at 200 px, DroNet's crop, a manifest "
+        "with their hashes. The steering is negated to the project's right-positive "
+        "convention (DroNet's positive is a turn to the left).",
+    )
+    imp.add_argument(
+        "h5",
+        nargs="?",
+        type=input_file("DroNet weights"),
+        default=None,
+        metavar="H5",
+        help="Keras weights of DroNet's resnet8 (default: the published ones, shipped)",
+    )
+    imp.add_argument(
+        "--out",
+        type=output_path("weight-set folder", folder=True),
+        required=True,
+        help="destination folder",
+    )
+    imp.add_argument(
+        "--steering-scale",
+        type=Number(lo=0.01, hi=10.0),
+        default=1.0,
+        help="steering in rad = -SCALE x DroNet's output (its unit is the Udacity car's "
+        "steering-wheel angle in rad; its authors fly it as a yaw command clipped to "
+        "[-1, 1]) (default: 1)",
+    )
+    imp.set_defaults(func=_import_dronet)
 
     ds = msub.add_parser(
         "dataset",
@@ -110,8 +145,9 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     ev = msub.add_parser(
         "eval",
         help="accuracy for every resolution x JPEG quality on held-out routes",
-        description="Steering RMSE/EVA and collision accuracy/F1 for 112/224/448 px x "
-        "{raw, JPEG 95, 60, 10}. Frames are rendered on the fly from held-out routes "
+        description="Steering RMSE/EVA and collision accuracy/F1 for the weight set's "
+        "resolutions (112/224/448 px; 200 for the original DroNet) x {raw, JPEG 95, 60, "
+        "10}. Frames are rendered on the fly from held-out routes "
         "(or read from --data shards); nothing is downloaded.",
     )
     ev.add_argument(
@@ -146,6 +182,13 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
         ev,
         "score against the label a model was trained to (its manifest's "
         "info.recipe.labels; the targets are stated for the default)",
+    )
+    ev.add_argument(
+        "--crop",
+        choices=CROPS,
+        default=None,
+        help="how a frame is cut before the model: DroNet's (resized to 320 x 240, the "
+        "bottom-centre 200 x 200) or the project's centre square (default: the weight set's)",
     )
     ev.add_argument("--engine", default="onnx", choices=ENGINE_KINDS, help="inference engine")
     ev.add_argument("--threads", type=COUNT, default=1, help="inference threads")
@@ -276,12 +319,25 @@ def _flight_check(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _import_dronet(ns: argparse.Namespace) -> int:
+    from a3d.nav.artifacts import load_weight_set
+    from train.nav.dronet_import import import_dronet
+
+    out = import_dronet(ns.h5, ns.out, ns.steering_scale)
+    ws = load_weight_set(out)
+    print(f"wrote {ws.describe()}: {ws.manifest['info']['source']}")
+    print(f"  {ws.manifest['info']['steering']}")
+    print(f"  {ws.resolution_note()}")
+    return 0
+
+
 def _info(ns: argparse.Namespace) -> int:
     from a3d.nav.artifacts import load_weight_set
 
     ws = load_weight_set(ns.weights)
     checked = ws.verify()  # every file against its manifest entry: a ConfigError, exit 2
     m = ws.manifest
+    info = m.get("info", {})
     if ns.json:
         print(
             json.dumps(
@@ -289,6 +345,9 @@ def _info(ns: argparse.Namespace) -> int:
                     "weights": str(ws.root),
                     "trained": ws.trained,
                     "model": m.get("model"),
+                    "architecture": ws.architecture,
+                    "resolutions_px": list(ws.resolutions_px),
+                    "crop": ws.crop,
                     "parameters": m.get("parameters"),
                     "macs": m.get("macs", {}),
                     "info": m.get("info", {}),
@@ -301,9 +360,15 @@ def _info(ns: argparse.Namespace) -> int:
         return 0
     print(f"weight set: {ws.describe()}")
     print(f"model: {m.get('model')}; {m.get('parameters')} parameters")
+    print(f"input: {', '.join(map(str, ws.resolutions_px))} px, {ws.crop} crop")
     for r, macs in m.get("macs", {}).items():
         print(f"  {r} px: {int(macs) / 1e6:.1f} M multiply-adds")
-    info = m.get("info", {})
+    for key in ("source", "trained_on", "steering", "preprocessing"):
+        if key in info:
+            print(f"{key.replace('_', ' ')}: {info[key]}")
+    note = ws.resolution_note()
+    if note:
+        print(note)
     if "train_minutes" in info:
         print(f"trained {info['train_minutes']} min on {info['train_frames']} frames")
     for name in checked:
@@ -412,7 +477,12 @@ def _export(ns: argparse.Namespace) -> int:
 
     ws = load_weight_set(ns.weights)
     export_weight_set(
-        load_model(ns.weights), ns.out, trained=ws.trained, info=ws.manifest.get("info")
+        load_model(ns.weights),
+        ns.out,
+        trained=ws.trained,
+        info=ws.manifest.get("info"),
+        resolutions_px=ws.resolutions_px,
+        crop=ws.crop,
     )
     head = load_road_pose_head(Path(ns.weights))
     save_road_pose_head(head, Path(ns.out))  # training only: a fine-tune goes on with it
@@ -467,13 +537,14 @@ def _eval(ns: argparse.Namespace) -> int:
         )
         source += f", labels {describe_labels(labels)}"
     with load_engine(ns.engine, threads=ns.threads, weights_dir=ns.weights) as engine:
-        rows = evaluate_grid(engine, data, quiet=ns.quiet)
+        crop = ns.crop or engine.crop
+        rows = evaluate_grid(engine, data, quiet=ns.quiet, crop=crop)
         desc = engine.describe()
     if ns.json:
-        json.dump([m.as_json() for m in rows], sys.stdout, indent=2)
+        json.dump([{**m.as_json(), "crop": crop} for m in rows], sys.stdout, indent=2)
         print()
         return 0
-    print(f"{desc}\non {source}, in {time.monotonic() - t0:.0f} s\n")
+    print(f"{desc}\non {source}, {crop} crop, in {time.monotonic() - t0:.0f} s\n")
     print(format_table(rows))
     print()
     print(format_angle_table(rows))

@@ -18,12 +18,12 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from a3d.crops import CENTRE_SQUARE as CENTRE_SQUARE  # re-exported
+from a3d.crops import CROPS as CROPS
+from a3d.crops import DRONET_CROP as DRONET_CROP
 from a3d.errors import InputError
 
 RESOLUTIONS_PX: tuple[int, ...] = (112, 224, 448)
-CENTRE_SQUARE = "centre-square"
-DRONET_CROP = "dronet"
-CROPS: tuple[str, ...] = (CENTRE_SQUARE, DRONET_CROP)
 # DroNet's frame before its crop, per pixel of the crop: 320 x 240 for 200 px.
 DRONET_FRAME_SCALE = (1.6, 1.2)
 # Smaller frames carry nothing a 112 px model could use; they are a caller's bug.

@@ -19,7 +19,7 @@ from torch import Tensor, nn
 
 from a3d.extras import missing
 from a3d.nav.engines import NavEngine
-from a3d.nav.preprocess import RESOLUTIONS_PX
+from a3d.nav.preprocess import CENTRE_SQUARE, resize_gray
 from a3d.progress import progress_bar
 from train.nav.checkpoint import save_checkpoint, save_road_pose_head
 from train.nav.curves import CURVE_PNG, plot, write_csv
@@ -194,20 +194,27 @@ def _load_average() -> float:
 def evaluate_grid(
     engine: NavEngine,
     data: NavDataset,
-    resolutions: Sequence[int] = RESOLUTIONS_PX,
+    resolutions: Sequence[int] | None = None,
     qualities: Sequence[int] = EVAL_QUALITIES,
     quiet: bool = False,
+    crop: str | None = None,
 ) -> list[NavMetrics]:
-    """Metrics for every resolution x JPEG quality, through the given engine.
+    """Metrics for every resolution (default: the engine's) x JPEG quality.
 
-    Each 448 px frame is downscaled as at run time, JPEG round-tripped at the quality
-    (0 = raw) and run through ``engine.infer_resized``, i.e. the deployed path.
+    Each 448 px frame is cropped and resized as at run time (``crop``, default: the
+    weight set's), JPEG round-tripped at the quality (0 = raw) and run through
+    ``engine.infer_resized``, i.e. the deployed path.
     """
     rows: list[NavMetrics] = []
+    resolutions = engine.resolutions_px if resolutions is None else resolutions
+    crop = engine.crop if crop is None else crop
     cells = len(resolutions) * len(qualities) * len(data)
     with progress_bar(cells, "eval", unit="frame", quiet=quiet) as bar:
         for r in resolutions:
-            small = [downscale(im, r) for im in data.images]
+            if crop == CENTRE_SQUARE:
+                small = [downscale(im, r) for im in data.images]
+            else:
+                small = [resize_gray(im, r, crop) for im in data.images]
             for q in qualities:
                 steer = np.empty(len(data), np.float64)
                 prob = np.empty(len(data), np.float64)

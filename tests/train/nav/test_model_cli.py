@@ -297,3 +297,35 @@ def test_the_shipped_recipe_says_which_weights_it_fine_tunes(
     shipped = PRESETS["shipped"]
     assert (shipped.rounds, shipped.finetune.label_balance, shipped.seed) == (1, 0.0, 1)
     assert PRESETS["scratch"].fine_tunes is None
+
+
+def test_import_dronet_then_info_and_eval_describe_the_original(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "dronet"
+    assert main(["model", "import-dronet", "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "Loquercio" in said and "200 px only" in said
+    assert (out / "DRONET_LICENSE").read_text().startswith("MIT License")
+    assert main(["model", "info", "--weights", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["architecture"] == "dronet" and info["resolutions_px"] == [200]
+    assert info["crop"] == "dronet" and info["verified"]
+    assert main(["model", "info", "--weights", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "input: 200 px, dronet crop" in text and "real images" in text
+    for crop in ("dronet", "centre-square"):
+        argv = ["model", "eval", "--weights", str(out), "--route", "campus", "--frames", "4"]
+        assert main([*argv, "--crop", crop, "--json", "--quiet"]) == 0
+        rows = json.loads(capsys.readouterr().out)
+        assert {(r["resolution"], r["crop"]) for r in rows} == {(200, crop)} and len(rows) == 4
+
+
+def test_import_dronet_refuses_a_file_that_is_not_its_weights(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "x.h5"
+    bad.write_bytes(b"no")
+    assert main(["model", "import-dronet", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a Keras HDF5" in err[0]
