@@ -76,9 +76,26 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
     tr.add_argument(
         "--preset",
         default="shipped",
-        choices=("shipped", "scratch", "short"),
+        choices=("shipped", "scratch", "short", "dronet-trunk"),
         help="recipe: the shipped weights' (one DAgger round from model v2's, ~15 min on 2 "
-        "cores), the full one from scratch (about 80 min) or a minutes-long one (tests)",
+        "cores), the full one from scratch (about 80 min), a minutes-long one (tests) or "
+        "v3's way from the original DroNet's real-world trunk (v2's round 0, then the "
+        "shipped DAgger round)",
+    )
+    tr.add_argument(
+        "--init-trunk",
+        default=None,
+        metavar="published|DIR",
+        help="round 0 starts its trunk (10 convolutions, 6 batch norms) from DroNet's "
+        "published real-world weights or from a weight set, with new heads (default: the "
+        "recipe's; --preset dronet-trunk: published)",
+    )
+    tr.add_argument(
+        "--trunk-lr-scale",
+        type=FRACTION,
+        default=None,
+        help="the trunk's learning rate as a share of the heads', in every round; 0 "
+        "freezes it, its batch norms' statistics too (default: the recipe's, 1)",
     )
     tr.add_argument(
         "--rounds", type=COUNT_OR_ZERO, default=None, help="DAgger rounds after round 0"
@@ -189,6 +206,7 @@ def train_config(ns: argparse.Namespace) -> Any:
         "label_balance",
         "road_pose_weight",
         "dropout",
+        "trunk_lr_scale",
     ):
         value = getattr(ns, field, None)
         if value is not None:
@@ -209,6 +227,7 @@ def recipe_of(ns: argparse.Namespace) -> Any:
         ("label_balance", "label_balance"),
         ("road_pose_weight", "road_pose_weight"),
         ("dropout", "dropout"),
+        ("trunk_lr_scale", "trunk_lr_scale"),
         ("lr", "finetune_lr"),
         ("epochs", "finetune_epochs"),
     ):
@@ -235,11 +254,25 @@ def recipe_of(ns: argparse.Namespace) -> Any:
             finetune=replace(recipe.finetune, teacher_weight=share),
         )
     recipe = replace(recipe, labels=label_config(ns, recipe.labels))
+    if getattr(ns, "init_trunk", None) is not None:
+        recipe = replace(recipe, trunk_from=_trunk_source(ns.init_trunk))
     if ns.rounds is not None:
         if ns.rounds < 0:
             raise ConfigError(f"--rounds must be >= 0, got {ns.rounds}")
         recipe = replace(recipe, rounds=ns.rounds)
     return recipe
+
+
+def _trunk_source(text: str) -> str:
+    """``published`` or a weight set's folder (checked now, before any work)."""
+    from a3d.nav.artifacts import load_weight_set
+    from train.nav.dronet_import import PUBLISHED
+
+    if text == PUBLISHED:
+        return text
+
+    load_weight_set(text).verify()
+    return text
 
 
 def train_rendered(ns: argparse.Namespace, out: Path) -> dict[str, Any]:
@@ -283,6 +316,8 @@ def _train(ns: argparse.Namespace) -> int:
         )
     if ns.data is not None and ns.teacher:
         raise ConfigError("--teacher distils into the rendered recipe, not --data")
+    if ns.data is not None and ns.init_trunk is not None:
+        raise ConfigError("--init-trunk starts the rendered recipe's round 0, not --data")
     if ns.data is None:
         recipe_of(ns).check_start(ns.from_weights)  # before the validation frames render
         train_rendered(ns, ns.out)

@@ -225,3 +225,20 @@ def import_dronet(
         for name in ("LICENSE", "README.md"):
             (out / f"DRONET_{name}").write_bytes(shipped_dir().joinpath(name).read_bytes())
     return out
+
+
+PUBLISHED = "published"
+
+
+def trunk_state(source: str | Path) -> dict[str, Tensor]:
+    """The trunk a DroNet-SPP training starts from: ``published`` (DroNet's published
+    weights, shipped), or a weight set's folder (the original DroNet's, imported, or a
+    DroNet-SPP's)."""
+    from a3d.nav.artifacts import ARCH_DRONET, load_model, load_weight_set
+
+    if str(source) == PUBLISHED:
+        return spp_trunk_state(load_dronet()[0].state_dict())
+    state = load_model(source).state_dict()
+    if load_weight_set(source).architecture == ARCH_DRONET:
+        return spp_trunk_state(state)
+    return {k: v for k, v in state.items() if not k.startswith(("steering.", "collision."))}

@@ -36,6 +36,11 @@ of the way from the geometric labels to the teachers' mean prediction on the sam
 augmented frames (:func:`distilled_targets`), so one DroNet learns what an ensemble
 would answer (Hinton et al. 2015, knowledge distillation).
 
+A run can start from a trained trunk (``init_state`` without the heads, e.g. the original
+DroNet's, :func:`train.nav.dronet_import.trunk_state`) and train it slower than the new
+heads, ``trunk_lr_scale`` times their learning rate; at 0 the trunk is frozen, its batch
+norms' statistics too.
+
 No wall clock inside: a run is a fixed number of steps and repeats with its seed. At
 the end of every epoch ``on_checkpoint`` gets a :class:`TrainState` (weights, optimiser,
 random generators, history, the frame pool); ``train(..., resume=state)`` goes on from
@@ -139,6 +144,8 @@ class TrainConfig:
     # Share of the teachers' mean prediction in the steering and collision targets (0:
     # the labels alone); needs teachers given to train().
     teacher_weight: float = 0.0
+    # The trunk's learning rate as a share of the heads' (0: frozen, statistics too).
+    trunk_lr_scale: float = 1.0
     # Training on a FrameSource: frames held in memory, and replaced before each batch.
     pool_size: int = 3000
     pool_refresh: int = 5
@@ -273,6 +280,22 @@ def distilled_targets(
     )
 
 
+HEAD_PREFIXES = ("steering.", "collision.")
+
+
+def load_init_state(model: DroNetSPP, state: dict[str, Tensor]) -> None:
+    """Trained weights into ``model``: all of them, or a trunk without the heads."""
+    try:
+        missing, unexpected = model.load_state_dict(state, strict=False)
+    except RuntimeError as exc:  # a shape that does not fit
+        raise ConfigError(f"initial weights do not fit DroNet-SPP: {exc}") from exc
+    if unexpected or any(not k.startswith(HEAD_PREFIXES) for k in missing):
+        raise ConfigError(
+            f"initial weights do not fit DroNet-SPP: unexpected {unexpected[:3]}, missing "
+            f"{[k for k in missing if not k.startswith(HEAD_PREFIXES)][:3]}"
+        )
+
+
 def _l2_penalty(model: DroNetSPP) -> Tensor:
     total = torch.zeros(())
     for block in model.blocks:
@@ -330,15 +353,23 @@ def train(
     weights /= weights.sum()
     model = DroNetSPP(dropout=cfg.dropout).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     if init_state is not None:
-        model.load_state_dict(init_state)
+        load_init_state(model, init_state)
     head: nn.Linear | None = None
-    params = list(model.parameters())
+    whole = cfg.trunk_lr_scale == 1.0  # one group, as before the trunk had its own rate
+    trunk = [p for n, p in model.named_parameters() if not n.startswith(HEAD_PREFIXES)]
+    params = [p for n, p in model.named_parameters() if whole or n.startswith(HEAD_PREFIXES)]
     if cfg.road_pose_weight > 0:
         head = new_road_pose_head()
         if init_road_pose_head is not None:
             head.load_state_dict(init_road_pose_head)
         params += list(head.parameters())
-    opt = torch.optim.Adam(params, lr=cfg.lr)
+    groups: list[dict[str, Any]] = [{"params": params, "lr_scale": 1.0}]
+    if not whole and cfg.trunk_lr_scale > 0:
+        groups.append({"params": trunk, "lr_scale": cfg.trunk_lr_scale})
+    elif not whole:
+        for p in trunk:
+            p.requires_grad_(False)
+    opt = torch.optim.Adam(groups, lr=cfg.lr)
     total = cfg.epochs * cfg.steps_per_epoch
     history = TrainHistory()
     val = None
@@ -390,6 +421,10 @@ def train(
         first_epoch = resume.step // cfg.steps_per_epoch
     for epoch in range(first_epoch, cfg.epochs):
         model.train()
+        if cfg.trunk_lr_scale == 0:  # a frozen trunk keeps its batch norms' statistics
+            for m in model.modules():
+                if isinstance(m, nn.BatchNorm2d):
+                    m.eval()
         if head is not None:
             head.train()
         losses = []
@@ -414,7 +449,7 @@ def train(
             k_bce = dronet_k(e, b, cfg.k_bce_min) if cfg.hard_mining_bce else b
             lr = _lr(cfg, step, total)
             for group in opt.param_groups:
-                group["lr"] = lr
+                group["lr"] = lr * group.get("lr_scale", 1.0)  # a checkpoint from before
             xt = torch.from_numpy(batch.x).contiguous(memory_format=torch.channels_last)
             f = model.dropout(model.features(xt))
             steer, logit = model.heads(f)

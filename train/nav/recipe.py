@@ -24,7 +24,9 @@ The presets: ``shipped`` is how the shipped weights (v3) were made, one DAgger r
 that fine-tunes model v2 on v2's own sampling (it needs v2's weights, ``fine_tunes``);
 ``scratch`` is the full recipe from DroNet's initialisation (label-balanced round 0 on
 random looks, two DAgger rounds), which flew worse (``docs/model_card.md``); ``short``
-is minutes long, for tests.
+is minutes long, for tests; ``dronet-trunk`` starts round 0 from the original DroNet's
+real-world trunk (``trunk_from``) and then follows the way v3 was made (v2's round 0, the
+shipped DAgger round).
 """
 
 from __future__ import annotations
@@ -80,9 +82,17 @@ class Recipe:
     # frames must use the same ones, while `a3d model eval` scores against the default
     # definition unless given the same --label-near-m/--label-far-m.
     labels: LabelConfig = field(default_factory=LabelConfig)
+    # The trunk round 0 starts from (train.nav.dronet_import.trunk_state: "published",
+    # DroNet's real-world weights, or a weight set's folder); None: DroNet's He init.
+    trunk_from: str | None = None
 
     def check_start(self, from_weights: Path | None) -> None:
         """Raise ConfigError if round 0 cannot start this way (before any work is done)."""
+        if from_weights is not None and self.trunk_from is not None:
+            raise ConfigError(
+                "--from-weights skips round 0, which is what starts from --init-trunk: "
+                "give one of them"
+            )
         if from_weights is None and self.fine_tunes is not None:
             raise ConfigError(
                 f"this recipe fine-tunes a weight set; give {self.fine_tunes} "
@@ -142,7 +152,17 @@ SHORT = Recipe(
     rollouts=RolloutPlan(flights=1, latencies_s=(0.2,), time_limit_s=3.0),
     frames_per_route=8,
 )
-PRESETS = {"shipped": SHIPPED, "scratch": SCRATCH, "short": SHORT}
+# The paper's way (issue 30): the trunk (10 convolutions, 6 batch norms) from DroNet's
+# published real-world weights, new heads after the SPP, then the project's recipe:
+# round 0 as model v2 was trained (TrainConfig's defaults, v2's sampling) and the shipped
+# DAgger round.
+DRONET_TRUNK = replace(SHIPPED, first=TrainConfig(), fine_tunes=None, trunk_from="published")
+PRESETS = {
+    "shipped": SHIPPED,
+    "scratch": SCRATCH,
+    "short": SHORT,
+    "dronet-trunk": DRONET_TRUNK,
+}
 
 
 class RenderedFrames:
@@ -254,6 +274,11 @@ def train_round(
         labels=recipe.labels,
     )
     init = init_head = None
+    if k == 0 and state is None and recipe.trunk_from is not None:
+        from train.nav.dronet_import import trunk_state
+
+        log(f"round 0: the trunk from {recipe.trunk_from}, new heads")
+        init = trunk_state(recipe.trunk_from)
     if k > 0 and state is None:
         previous = out.parent / f"round-{k - 1}"
         init = load_model(previous).state_dict()
@@ -363,6 +388,7 @@ def _finish(
         "frames_per_route": recipe.frames_per_route,
         "teachers": [teacher_record(t) for t in recipe.teachers],
         "labels": asdict(recipe.labels),
+        "trunk_from": recipe.trunk_from,
     }
     info["train_minutes"] = round(sum(r["train_minutes"] or 0 for r in rounds_info), 2)
     info["train_cpu_minutes"] = round(sum(r["train_cpu_minutes"] or 0 for r in rounds_info), 2)

@@ -476,3 +476,20 @@ def test_a_student_learns_its_teachers_answer_instead_of_the_labels() -> None:
         train(replace(cfg, teacher_weight=1.0), d)  # a weight without a teacher
     with pytest.raises(ConfigError, match="teacher"):
         train(cfg, d, teachers=[teacher])  # a teacher with weight 0
+
+
+def test_a_trunk_starts_a_run_with_new_heads_and_can_stay_frozen() -> None:
+    from a3d.nav.model import DroNetSPP
+
+    torch.manual_seed(3)
+    donor = DroNetSPP().state_dict()
+    trunk = {k: v for k, v in donor.items() if not k.startswith(("steering.", "collision."))}
+    d = synthetic(32)
+    frozen, _ = train(tiny(epochs=1, steps_per_epoch=4, trunk_lr_scale=0.0), d, init_state=trunk)
+    after = frozen.state_dict()
+    assert all(torch.equal(after[k], v) for k, v in trunk.items())  # weights and BN stats
+    assert not torch.equal(after["steering.weight"], donor["steering.weight"])  # new heads
+    slow, _ = train(tiny(epochs=1, steps_per_epoch=4, trunk_lr_scale=0.1), d, init_state=trunk)
+    assert not torch.equal(slow.state_dict()["stem.weight"], trunk["stem.weight"])
+    with pytest.raises(ConfigError, match="do not fit"):
+        train(tiny(epochs=1, steps_per_epoch=1), d, init_state={"stem.weight": torch.zeros(1)})
