@@ -7,6 +7,10 @@ profiles. Two kinds:
 * ``onboard``: latency per input resolution on the drone's computer;
 * ``edge``: latency per resolution and allocated CPU cores on the edge server.
 
+A resolution between two measured ones (the original DroNet's 200 px) takes the latency
+interpolated linearly in the pixel count between them (the model's multiply-adds grow
+with it); outside the measured range there is no latency and a ConfigError says so.
+
 Profiles are JSON files (schema below); the shipped ones live in ``a3d/profiles/``.
 ``a3d edge profile`` / ``a3d profile`` measure a real machine and write the same format::
 
@@ -33,6 +37,23 @@ from a3d.json_files import read_json_file, read_shipped_json
 RESOLUTIONS_PX: tuple[int, ...] = (448, 224, 112)
 
 
+def between(measured: list[int], resolution_px: int, where: str) -> tuple[int, int, float]:
+    """The measured resolutions around ``resolution_px`` and its weight on the upper one,
+    linear in the pixel count; a ConfigError outside the measured range."""
+    ordered = sorted(measured)
+    if resolution_px in ordered:
+        return resolution_px, resolution_px, 0.0
+    above = [r for r in ordered if r > resolution_px]
+    below = [r for r in ordered if r < resolution_px]
+    if not above or not below:
+        raise ConfigError(
+            f"{where} has no latency for {resolution_px} px (it has {ordered}; a resolution "
+            "between two of them is interpolated)"
+        )
+    lo, hi = below[-1], above[0]
+    return lo, hi, (resolution_px**2 - lo**2) / (hi**2 - lo**2)
+
+
 @dataclass(frozen=True)
 class OnboardProfile:
     name: str
@@ -40,13 +61,11 @@ class OnboardProfile:
     source: str = ""
 
     def latency(self, resolution_px: int) -> float:
-        try:
+        if resolution_px in self.latency_s:
             return self.latency_s[resolution_px]
-        except KeyError:
-            raise ConfigError(
-                f"onboard profile {self.name!r} has no latency for {resolution_px} px "
-                f"(it has {sorted(self.latency_s)})"
-            ) from None
+        where = f"onboard profile {self.name!r}"
+        lo, hi, w = between(list(self.latency_s), resolution_px, where)
+        return (1 - w) * self.latency_s[lo] + w * self.latency_s[hi]
 
 
 @dataclass(frozen=True)
@@ -67,15 +86,14 @@ class EdgeProfile:
         """
         if not cores > 0:
             return math.inf
-        try:
-            lat = self.latency_s[resolution_px]
-        except KeyError:
-            raise ConfigError(
-                f"edge profile {self.name!r} has no latency for {resolution_px} px "
-                f"(it has {sorted(self.latency_s)})"
-            ) from None
+        lo, hi, w = between(list(self.latency_s), resolution_px, f"edge profile {self.name!r}")
         x = math.log(min(max(cores, self.cores[0]), self.cores[-1]))
-        return float(np.exp(np.interp(x, self._log_cores, np.log(np.asarray(lat)))))
+
+        def at(r: int) -> float:
+            lat = np.log(np.asarray(self.latency_s[r]))
+            return float(np.exp(np.interp(x, self._log_cores, lat)))
+
+        return at(lo) if w == 0.0 else (1 - w) * at(lo) + w * at(hi)
 
 
 Profile = OnboardProfile | EdgeProfile

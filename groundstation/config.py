@@ -188,6 +188,17 @@ class EdgeServerConfig:
         default="fastest",
         metadata=option("inference engine of the workers", choices=ENGINE_KINDS, group=CONTAINERS),
     )
+    weights: str | None = field(
+        default=None,
+        metadata=option(
+            "the navigation model's weight set the workers serve, a folder with "
+            "manifest.json (default: the shipped model); requests are taken at its "
+            "resolutions",
+            type=input_dir("weight set"),
+            to_field=str,
+            group=CONTAINERS,
+        ),
+    )
     # The edge profile to pad inference to.
     device_profile: str | None = field(
         default=None,

@@ -71,6 +71,7 @@ class WorkerOptions:
     device_profile: str | None = None
     start_timeout_s: float = 60.0
     stop_timeout_s: float = 2.0
+    weights: str | None = None  # the weight set's folder; None: the shipped one
 
 
 class ServingContainer:
@@ -171,6 +172,8 @@ class ServingContainer:
         ]
         if self._options.device_profile:
             argv += ["--device-profile", self._options.device_profile]
+        if self._options.weights:
+            argv += ["--weights", self._options.weights]
         self._container = await self._controller.launch(self.name, argv, self.share.host_cores)
         if self._container.cores != self.share.host_cores:
             # The share changed while the process was being spawned.

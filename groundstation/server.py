@@ -22,6 +22,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Awaitable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +35,7 @@ from a3d.device_profile import load_edge_profile
 from a3d.errors import ConfigError
 from a3d.msgs import EdgeAllocation, OffloadReply
 from a3d.msgs.edge_pb2 import EdgeStats
+from a3d.nav.artifacts import load_weight_set
 from groundstation.admission import DroneAllowlist, TokenBucket
 from groundstation.auth import DroneAuthenticator, make_curve_server
 from groundstation.config import EdgeServerConfig, host_cores
@@ -81,6 +83,10 @@ class EdgeServer:
         )
         if config.device_profile:
             load_edge_profile(config.device_profile)  # fail now, not in every worker
+        weights = load_weight_set(config.weights)
+        weights.verify()  # a bad weight set fails now, not in every worker
+        # Requests are taken at the resolutions the served weight set has.
+        self.limits = replace(config.limits, resolutions_px=weights.resolutions_px)
         self._allowlist_keys: dict[bytes, str] = {}
         if not config.insecure:
             assert config.server_key is not None and config.allow_keys is not None
@@ -263,7 +269,7 @@ class EdgeServer:
         now = self.clock.now_ns()
         self.counters.count("received")
         routing_id: bytes = msg[0].bytes
-        parsed = parse_request([f.bytes for f in msg[1:]], self.config.limits)
+        parsed = parse_request([f.bytes for f in msg[1:]], self.limits)
         if isinstance(parsed, Rejected):
             self._reject(routing_id, parsed, now)
             return
@@ -332,7 +338,7 @@ class EdgeServer:
             self.controller,
             self._ctx,
             self._ipc_dir,
-            WorkerOptions(cfg.engine, cfg.device_profile, cfg.start_timeout_s),
+            WorkerOptions(cfg.engine, cfg.device_profile, cfg.start_timeout_s, weights=cfg.weights),
             self._share(0.0),
             os.getpid(),
             self.clock.now_ns,

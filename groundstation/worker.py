@@ -275,6 +275,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--drone-id", required=True)
     parser.add_argument("--engine", default="fastest")
     parser.add_argument("--device-profile", default=None)
+    parser.add_argument("--weights", default=None, help="weight-set folder (default: shipped)")
     parser.add_argument("--parent-pid", type=int, required=True)
     ns = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format=f"worker[{ns.drone_id}] %(message)s")
@@ -285,7 +286,12 @@ def main(argv: list[str] | None = None) -> int:
     except A3DError as exc:
         log.error("%s", exc)
         return 2
-    return serve(ns.endpoint, WorkerCore(ns.engine, profile), ns.parent_pid)
+    weights = ns.weights
+
+    def loader(kind: str, threads: int) -> NavEngine:
+        return load_engine(kind, threads, weights_dir=weights)
+
+    return serve(ns.endpoint, WorkerCore(ns.engine, profile, loader), ns.parent_pid)
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ from a3d.engine_kinds import ENGINE_KINDS
 from a3d.errors import ConfigError
 from a3d.extras import missing
 from a3d.options.settings import add_config_options, add_options, build
-from a3d.options.types import NON_NEGATIVE, input_file
+from a3d.options.types import NON_NEGATIVE, input_dir, input_file
 from onboard.config import SPEED_M_S, YAW_GAIN_PER_S
 
 
@@ -58,6 +58,13 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
     )
     r.add_argument("--engine", choices=ENGINE_KINDS, default="fastest", help="inference engine")
     r.add_argument(
+        "--weights",
+        type=input_dir("weight set"),
+        default=None,
+        help="the weight set to re-run the decisions with (default: the one the log says "
+        "the flight flew)",
+    )
+    r.add_argument(
         "--v-max",
         type=SPEED_M_S,
         default=None,
@@ -87,6 +94,11 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     if spec.log is None:  # one name for the whole run (it carries the start time)
         spec = dataclasses.replace(spec, log=spec.log_path())
     print(f"a3d hil run: flight log {spec.log}", file=sys.stderr, flush=True)
+    from a3d.nav.artifacts import load_weight_set
+
+    note = load_weight_set(spec.weights).resolution_note()
+    if note:
+        print(f"a3d hil run: {note}", file=sys.stderr, flush=True)
     summary = run_flight(spec)
     print(summary.to_json() if ns.json else summary.text(), flush=True)
     return summary.exit_code
@@ -97,9 +109,10 @@ def _cmd_replay(ns: argparse.Namespace) -> int:
     import json
 
     from a3d.nav.engines import load_engine
-    from hil.scenario.replay import replay
+    from hil.scenario.replay import replay, weights_of_log
 
-    with load_engine(ns.engine, threads=1) as engine:
+    weights = ns.weights if ns.weights is not None else weights_of_log(ns.log)
+    with load_engine(ns.engine, threads=1, weights_dir=weights) as engine:
         law: dict[str, float] = {}
         if ns.v_max is not None:
             law["v_max_m_s"] = ns.v_max

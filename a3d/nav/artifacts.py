@@ -80,8 +80,21 @@ class WeightSet:
         return (
             f"weight set {self.root} serves {r} px only ({self.crop} crop): every "
             f"scheduler action runs at {r} px; an action's resolution chooses nothing, its "
-            "place (onboard/edge) and JPEG quality still hold"
+            "place (onboard/edge) and JPEG quality still hold (the decision's action keeps "
+            f"the scheduler's choice; latency is the profiles' at {r} px, interpolated "
+            "between the measured resolutions)"
         )
+
+    def log_metadata(self, named: str | Path | None) -> dict[str, str]:
+        """What a flight log records of the model it flew: the folder it was named by
+        (``shipped`` for the default) and its input (resolutions and crop, or the
+        single-resolution note), so a replay loads the same set and a reader sees at
+        which resolution the actions really ran."""
+        return {
+            "weights": str(named) if named is not None else "shipped",
+            "model_input": self.resolution_note()
+            or f"{', '.join(map(str, self.resolutions_px))} px, {self.crop} crop",
+        }
 
     def describe(self) -> str:
         return f"{self.root} ({'trained' if self.trained else 'UNTRAINED'} weights)"

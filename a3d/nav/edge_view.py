@@ -1,9 +1,10 @@
 """The image as the edge sees it: one definition for the drone, the edge, the virtual
 flight, replay, the post-flight ground truth and the prediction tables.
 
-A frame offloaded at ``(resolution, quality)`` is cropped, converted to grayscale and
-resized exactly as the onboard model input is (``a3d.nav.preprocess``), JPEG-encoded at
-``quality`` on board (OpenCV), and decoded to grayscale on the edge. Whoever needs "what
+A frame offloaded at ``(resolution, quality)`` is cropped (the weight set's crop),
+converted to grayscale and resized exactly as the onboard model input is
+(``a3d.nav.preprocess``), JPEG-encoded at ``quality`` on board (OpenCV), and decoded to
+grayscale on the edge. Whoever needs "what
 the edge's model saw" or "how many bytes crossed the link" calls this module, so a change
 here (a crop, another codec) changes every harness at once.
 """
@@ -11,13 +12,17 @@ here (a crop, another codec) changes every harness at once.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 
 from a3d.errors import InputError
-from a3d.nav.preprocess import resize_gray
+from a3d.nav.preprocess import CENTRE_SQUARE, resize_gray
+
+if TYPE_CHECKING:
+    from a3d.nav.engines import NavEngine
 
 U8Image = npt.NDArray[np.uint8]
 
@@ -38,10 +43,12 @@ def decode_gray_jpeg(jpeg: bytes) -> U8Image | None:
     return None if img is None else np.asarray(img, np.uint8)
 
 
-def encode_for_edge(image: U8Image, resolution_px: int, quality: int) -> bytes:
+def encode_for_edge(
+    image: U8Image, resolution_px: int, quality: int, crop: str = CENTRE_SQUARE
+) -> bytes:
     """A camera frame as the drone offloads it: the model's crop and resize, grayscale
     (the model's input; a third of the bytes of colour), JPEG at ``quality``."""
-    return encode_gray_jpeg(resize_gray(image, resolution_px), quality)
+    return encode_gray_jpeg(resize_gray(image, resolution_px, crop), quality)
 
 
 @dataclass(frozen=True)
@@ -59,16 +66,29 @@ def jpeg_roundtrip_gray(gray: U8Image, quality: int) -> EdgeView:
     return EdgeView(decoded, len(jpeg))
 
 
-def edge_view(image: U8Image, resolution_px: int, quality: int) -> EdgeView:
+def edge_view(
+    image: U8Image, resolution_px: int, quality: int, crop: str = CENTRE_SQUARE
+) -> EdgeView:
     """The frame as the edge's model sees it after the round trip through JPEG."""
-    return jpeg_roundtrip_gray(resize_gray(image, resolution_px), quality)
+    return jpeg_roundtrip_gray(resize_gray(image, resolution_px, crop), quality)
 
 
-# The ideal decision of QoN (paper Sec. III-A): 448 px, JPEG 95, zero latency.
+# The ideal decision of QoN (paper Sec. III-A): 448 px, JPEG 95, zero latency. A weight
+# set without 448 px serves it at its own resolution (NavEngine.served_px).
 TRUTH_RESOLUTION_PX = 448
 TRUTH_JPEG_QUALITY = 95
 
 
-def truth_view(image: U8Image) -> U8Image:
-    """The frame as the QoN ground truth sees it (448 px through JPEG 95)."""
-    return edge_view(image, TRUTH_RESOLUTION_PX, TRUTH_JPEG_QUALITY).image
+def truth_view(
+    image: U8Image, resolution_px: int = TRUTH_RESOLUTION_PX, crop: str = CENTRE_SQUARE
+) -> U8Image:
+    """The frame as the QoN ground truth sees it (448 px, or ``resolution_px``, through
+    JPEG 95)."""
+    return edge_view(image, resolution_px, TRUTH_JPEG_QUALITY, crop).image
+
+
+def truth_steering_rad(engine: NavEngine, image: U8Image) -> float:
+    """QoN's ideal decision for a camera frame: the model at 448 px (a single-resolution
+    weight set at its own) through JPEG 95, with no latency."""
+    r = engine.served_px(TRUTH_RESOLUTION_PX)
+    return engine.infer(truth_view(image, r, engine.crop), r).steering_rad

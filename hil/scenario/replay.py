@@ -87,12 +87,27 @@ class ReplayReport:
         return "\n".join(lines)
 
 
-def _as_input(image: np.ndarray, d: msgs.NavDecision) -> tuple[np.ndarray, int]:
-    """The image the model saw for decision ``d``, and at which resolution."""
-    r = d.action.resolution_px
+def _as_input(image: np.ndarray, d: msgs.NavDecision, engine: NavEngine) -> tuple[np.ndarray, int]:
+    """The image the model saw for decision ``d``, and at which resolution (the one the
+    weight set serves for the action's)."""
+    r = engine.served_px(d.action.resolution_px)
     if d.location != msgs.Location.LOCATION_EDGE:
         return image, r
-    return edge_view(image, r, d.action.jpeg_quality).image, r
+    return edge_view(image, r, d.action.jpeg_quality, engine.crop).image, r
+
+
+def weights_of_log(log_path: str | Path) -> Path | None:
+    """The weight set a flight flew, from its log's metadata (None: the shipped one). A
+    folder that is not here is a ConfigError naming it."""
+    named = FlightLogReader(log_path).flight_metadata().get("weights", "shipped")
+    if named in ("", "shipped"):
+        return None
+    if not Path(named).is_dir():
+        raise ConfigError(
+            f"{log_path} was flown with the weight set {named}, which is not here: give "
+            "--weights DIR"
+        )
+    return Path(named)
 
 
 def replay(
@@ -133,7 +148,7 @@ def replay(
         if img is None:
             report.frames_missing += 1
             continue
-        x, r = _as_input(img, d)
+        x, r = _as_input(img, d, engine)
         out = engine.infer(x, r)
         ds, dc = abs(out.steering_rad - d.steering_rad), abs(out.collision_prob - d.collision_prob)
         report.decisions += 1

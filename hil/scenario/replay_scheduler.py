@@ -123,7 +123,8 @@ def replay_scheduler(
                 first = by_start.get(starts[i]) if i < len(starts) else None
                 img = frame_at(first.capture_time_ns) if first is not None else None
                 if img is not None:
-                    hi, lo = engine.infer(img, PROBE_HIGH_PX), engine.infer(img, PROBE_LOW_PX)
+                    hi = engine.infer(img, engine.served_px(PROBE_HIGH_PX))
+                    lo = engine.infer(img, engine.served_px(PROBE_LOW_PX))
                     rt.on_complexity(
                         complexity_from_probe(
                             (hi.steering_rad, hi.collision_prob),

@@ -125,6 +125,7 @@ class HilFlight:
                 cores=s.edge_cores,
                 device_profile=s.edge_profile,
                 ready_file=ready,
+                **({"weights": s.weights} if s.weights else {}),
                 stats_interval=30,
             ),
         ]

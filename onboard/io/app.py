@@ -29,6 +29,7 @@ from a3d.clock import MonotonicClock
 from a3d.device_profile import load_edge_profile, load_onboard_profile
 from a3d.errors import A3DError, ConfigError
 from a3d.flight_log import BackgroundFlightLog, FlightLogWriter
+from a3d.nav.artifacts import load_weight_set
 from a3d.nav.engines import load_engine
 from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import DEFAULT_ONBOARD_PROFILE, LatencyModel
@@ -150,6 +151,10 @@ class OnboardApp:
 
     async def _start(self) -> None:
         cfg = self.cfg
+        weights = load_weight_set(cfg.weights)
+        note = weights.resolution_note()
+        if note:  # the scheduler's resolutions choose nothing: say so once, and log it
+            log.warning("%s", note)
         meta = {
             "drone_id": cfg.drone_id,
             "policy": cfg.policy,
@@ -159,6 +164,7 @@ class OnboardApp:
             "yaw_gain_per_s": str(cfg.yaw_gain_per_s),
             "altitude_m": str(cfg.altitude_m),
             "device_profile": cfg.device_profile or "",
+            **weights.log_metadata(cfg.weights),
             **dict(cfg.metadata),
         }
         self.log = BackgroundFlightLog(FlightLogWriter(cfg.log_path, metadata=meta))

@@ -2,9 +2,11 @@
 
 ``local``: the frame resized and run by the shipped model on board. ``offload``: resized,
 JPEG-encoded at the action's quality (``a3d.nav.edge_view``) and sent to the edge with a
-deadline. When the edge is late, answers an error, or is not there, the same frame runs
-on board at once, so a decision always comes (the setpoint keeper streams on meanwhile
-whatever happens here).
+deadline. Both at the resolution the weight set serves for the action's
+(``NavEngine.served_px``: the action's own, or a single-resolution set's only one). When
+the edge is late, answers an error, or is not there, the same frame runs on board at
+once, so a decision always comes (the setpoint keeper streams on meanwhile whatever
+happens here).
 
 This is the async shell; the rules (deadline, expiry, back-off after failures, what
 resets it) are the pure :class:`onboard.core.edge_fallback.EdgeFallback`, and what a transfer
@@ -93,7 +95,7 @@ class Executor:
             else:
                 fallback = _FB.FALLBACK_EDGE_ABSENT
         t = time.perf_counter()
-        res = await self.local.infer(frame.image, action.resolution_px)
+        res = await self.local.infer(frame.image, self.local.served_px(action.resolution_px))
         self.last_work_s += time.perf_counter() - t
         d.steering_rad = res.output.steering_rad
         d.collision_prob = res.output.collision_prob
@@ -114,12 +116,13 @@ class Executor:
         deadline_s: float | None = None,
     ) -> OffloadResult:
         assert self.client is not None
-        jpeg = encode_for_edge(image, action.resolution_px, action.jpeg_quality)
+        r = self.local.served_px(action.resolution_px)
+        jpeg = encode_for_edge(image, r, action.jpeg_quality, self.local.engine.crop)
         start = self.clock.now_ns()
-        budget = self.deadline_s(action.resolution_px) if deadline_s is None else deadline_s
+        budget = self.deadline_s(r) if deadline_s is None else deadline_s
         result = await self.client.offload(
             jpeg,
-            resolution_px=action.resolution_px,
+            resolution_px=r,
             jpeg_quality=action.jpeg_quality,
             capture_time_ns=capture_time_ns,
             deadline_ns=start + round(budget * NS_PER_S),

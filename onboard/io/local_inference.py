@@ -36,6 +36,10 @@ class LocalInference:
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="nav-model")
         self.busy = False
 
+    def served_px(self, requested_px: int) -> int:
+        """The resolution the model runs a request at (``NavEngine.served_px``)."""
+        return self.engine.served_px(requested_px)
+
     def _timed(self, image: npt.NDArray[np.uint8], resolution_px: int) -> tuple[NavOutput, float]:
         t = time.perf_counter()
         out = self.engine.infer(image, resolution_px)
@@ -62,16 +66,19 @@ class LocalInference:
         then it takes what it takes here)."""
         if self.profile is None:
             return 0.0
-        return self.profile.latency(PROBE_HIGH_PX) + self.profile.latency(PROBE_LOW_PX)
+        hi, lo = self.served_px(PROBE_HIGH_PX), self.served_px(PROBE_LOW_PX)
+        return self.profile.latency(hi) + self.profile.latency(lo)
 
     async def probe(self, image: npt.NDArray[np.uint8]) -> tuple[NavOutput, NavOutput]:
-        """The frame at 448 and at 112 px: the complexity probe, padded as two inferences
-        on the profiled computer would take."""
+        """The frame at 448 and at 112 px (as served: a single-resolution weight set runs
+        both at its own, and the complexity it gives is 0): the complexity probe, padded
+        as two inferences on the profiled computer would take."""
         loop = asyncio.get_running_loop()
         start = loop.time()
+        hi, lo = self.served_px(PROBE_HIGH_PX), self.served_px(PROBE_LOW_PX)
 
         def both() -> tuple[NavOutput, NavOutput]:
-            return self.engine.infer(image, PROBE_HIGH_PX), self.engine.infer(image, PROBE_LOW_PX)
+            return self.engine.infer(image, hi), self.engine.infer(image, lo)
 
         out = await loop.run_in_executor(self._pool, both)
         wait = start + self.probe_s() - loop.time()

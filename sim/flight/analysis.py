@@ -26,7 +26,7 @@ from google.protobuf.message import Message
 from a3d import msgs
 from a3d.clock import NS_PER_S, ns_to_s
 from a3d.flight_log import FLIGHT_METADATA, SUMMARY_METADATA, FlightLogReader, FlightLogWriter
-from a3d.nav.edge_view import TRUTH_RESOLUTION_PX, truth_view
+from a3d.nav.edge_view import truth_steering_rad
 from a3d.nav.engines import NavEngine
 from a3d.qon import EPSILON_RAD, WINDOW_S, windowed_qon
 from a3d.topics import TOPICS
@@ -207,9 +207,9 @@ def _interp_pose(times: list[int], states: list[msgs.VehicleState], t: int) -> D
 def truth_at(
     renderer: Renderer, appearance: Appearance, engine: NavEngine, pose: DronePose, seed: int
 ) -> float:
-    """The ideal decision for the scene at ``pose``: 448 px, JPEG 95, no latency."""
-    img = renderer.render(pose, appearance, frame_seed=seed)
-    return engine.infer(truth_view(img), TRUTH_RESOLUTION_PX).steering_rad
+    """The ideal decision for the scene at ``pose``: 448 px, JPEG 95, no latency
+    (:func:`~a3d.nav.edge_view.truth_steering_rad`)."""
+    return truth_steering_rad(engine, renderer.render(pose, appearance, frame_seed=seed))
 
 
 def qon_windows(

@@ -10,7 +10,8 @@ Every rule is the onboard app's own object, driven with the event's time:
 * the offboard supervisor (:class:`onboard.core.supervisor.OffboardSupervisor`): the
   setpoint stream on its deadlines, the stale-decision hover, the stall action, the
   lost vehicle link;
-* the image as the edge sees it (:mod:`a3d.nav.edge_view`) and the real model.
+* the image as the edge sees it (:mod:`a3d.nav.edge_view`) and the real model, at the
+  resolution the weight set serves for the action's (``NavEngine.served_px``).
 
 What real time would supply is simulated: the camera renders the route at its frame
 rate (a frame is the pose at its capture time); a decision takes the onboard profile's
@@ -33,7 +34,7 @@ from a3d import msgs
 from a3d.clock import NS_PER_S, ns_to_s, s_to_ns
 from a3d.flight_log import FlightLogWriter
 from a3d.mode_changes import COMMANDED
-from a3d.nav.edge_view import TRUTH_RESOLUTION_PX, edge_view, truth_view
+from a3d.nav.edge_view import EdgeView, edge_view, truth_steering_rad
 from a3d.nav.engines import NavEngine
 from a3d.qon import EPSILON_RAD
 from a3d.scheduler.actions import Action
@@ -147,10 +148,9 @@ class VirtualDrone:
         if deadline_s <= 0:
             return t_ns
         a = BANDWIDTH_PROBE_ACTION
-        view = edge_view(
-            self._render(_Frame(0, t_ns, self.pose())), a.resolution_px, a.jpeg_quality
-        )
-        r = self._send(t_ns, view.jpeg_bytes, a.resolution_px, 0.0, deadline_s)
+        r_px = self.engine.served_px(a.resolution_px)
+        view = self._view(self._render(_Frame(0, t_ns, self.pose())), r_px, a.jpeg_quality)
+        r = self._send(t_ns, view.jpeg_bytes, r_px, 0.0, deadline_s)
         return t_ns if r.status is None else t_ns + s_to_ns(r.waited_s)
 
     def start(self, t_ns: int) -> None:
@@ -198,6 +198,9 @@ class VirtualDrone:
 
     def _render(self, f: _Frame) -> np.ndarray:
         return self.renderer.render(f.pose, self.appearance, frame_seed=f.sequence)
+
+    def _view(self, image: np.ndarray, r_px: int, quality: int) -> EdgeView:
+        return edge_view(image, r_px, quality, self.engine.crop)
 
     # -- the decision loop (OnboardApp._decision_loop) -----------------------------------
     def on_loop(self, t_ns: int) -> None:
@@ -253,8 +256,8 @@ class VirtualDrone:
         )
         start = t_ns
         if plan.complexity:
-            hi = self.engine.infer(image, PROBE_HIGH_PX)
-            lo = self.engine.infer(image, PROBE_LOW_PX)
+            hi = self.engine.infer(image, self.engine.served_px(PROBE_HIGH_PX))
+            lo = self.engine.infer(image, self.engine.served_px(PROBE_LOW_PX))
             self.scheduler.on_complexity(
                 complexity_from_probe(
                     (hi.steering_rad, hi.collision_prob), (lo.steering_rad, lo.collision_prob)
@@ -264,8 +267,9 @@ class VirtualDrone:
             # In the background; in a window computed on board nothing reads its outcome
             # before it is known, so it is accounted now, stamped when it is known.
             a = BANDWIDTH_PROBE_ACTION
-            view = edge_view(image, a.resolution_px, a.jpeg_quality)
-            self._send(t_ns, view.jpeg_bytes, a.resolution_px, 0.0, BANDWIDTH_PROBE_DEADLINE_S)
+            r_px = self.engine.served_px(a.resolution_px)
+            view = self._view(image, r_px, a.jpeg_quality)
+            self._send(t_ns, view.jpeg_bytes, r_px, 0.0, BANDWIDTH_PROBE_DEADLINE_S)
         return start
 
     def _send(
@@ -301,13 +305,13 @@ class VirtualDrone:
             capture_time_ns=f.capture_ns,
             action=action.to_proto(t_ns, self.policy.name),
         )
-        r_px = action.resolution_px
+        r_px = self.engine.served_px(action.resolution_px)
         local_s = self.latency.local_s(r_px)
         ready_ns = t_ns + s_to_ns(local_s)
         on_edge = False
         if action.offload:
             assert image is not None
-            view = edge_view(image, r_px, action.jpeg_quality)
+            view = self._view(image, r_px, action.jpeg_quality)
             r = self._send(t_ns, view.jpeg_bytes, r_px, local_s, None)
             ready_ns = s_to_ns(r.ready_s)
             d.fallback = r.fallback
@@ -377,13 +381,14 @@ class VirtualDrone:
         self.end(t_ns, f"released: {reason}")
 
     def _truth(self, t_ns: int, d: msgs.NavDecision) -> None:
-        """QoN's ideal decision for the scene at the apply time (448 px, JPEG 95)."""
+        """QoN's ideal decision for the scene at the apply time (448 px, JPEG 95;
+        :func:`~a3d.nav.edge_view.truth_steering_rad`)."""
         self.applied.append(d)
         if self.pilot is not None:  # the ideal decision is the pilot's own at the apply pose
             truth = self.pilot.decide(self.pose()).steering_rad
         else:
             img = self.renderer.render(self.pose(), self.appearance, frame_seed=d.frame_sequence)
-            truth = self.engine.infer(truth_view(img), TRUTH_RESOLUTION_PX).steering_rad
+            truth = truth_steering_rad(self.engine, img)
         err = abs(d.steering_rad - truth)
         t = msgs.DecisionTruth(
             timestamp_ns=t_ns,

@@ -20,6 +20,7 @@ import time
 from a3d.clock import ns_to_s, s_to_ns
 from a3d.device_profile import load_edge_profile, load_onboard_profile
 from a3d.flight_log import SUMMARY_METADATA, FlightLogWriter
+from a3d.nav.artifacts import load_weight_set
 from a3d.nav.engines import NavEngine
 from a3d.qon import EPSILON_RAD
 from a3d.scheduler.actions import Action
@@ -190,6 +191,8 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
     limit = spec.time_limit(route.length_m)
     drones: list[VirtualDrone] = []
     renderer, appearance, model = ground_truth_world(route, spec, engine)
+    # from the manifest, not the engine: a label pilot's flight may carry no model
+    model_meta = load_weight_set(spec.weights).log_metadata(spec.weights)
     t_wall = time.monotonic()
     flight = FlightConfig(
         law=CommandLawConfig(v_max_m_s=spec.v_max_m_s, yaw_gain_per_s=spec.yaw_gain_per_s),
@@ -218,6 +221,7 @@ def run_virtual_flight(spec: FlightSpec, engine: NavEngine | None = None) -> Fli
                 "device_profile": spec.device_profile,
                 "edge_profile": spec.edge_profile,
                 "pilot": spec.pilot,
+                **model_meta,
             },
         )
         log.attach("map.json", "application/json", json.dumps(route_map_json(route)).encode())

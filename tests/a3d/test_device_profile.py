@@ -64,3 +64,22 @@ def test_const_profile_forces_one_latency_everywhere() -> None:
     for bad in ("const:0", "const:-1", "const:inf", "const:abc"):
         with pytest.raises(ConfigError, match=r"const|forced latency"):
             load_onboard_profile(bad)
+
+
+def test_a_resolution_between_measured_ones_is_interpolated_in_pixels() -> None:
+    """The original DroNet's 200 px: linear in the pixel count between 112 and 224 px
+    (its multiply-adds grow with it); outside the measured range there is no latency."""
+    w = (200**2 - 112**2) / (224**2 - 112**2)
+    up = load_onboard_profile("up_core")
+    assert up.latency(200) == pytest.approx((1 - w) * up.latency(112) + w * up.latency(224))
+    assert up.latency(112) < up.latency(200) < up.latency(224)
+    e = load_edge_profile("paper_workstation")
+    for cores in (1.0, 3.0):
+        lo, hi = e.latency(112, cores), e.latency(224, cores)
+        assert e.latency(200, cores) == pytest.approx((1 - w) * lo + w * hi)
+    assert load_onboard_profile("const:0.1").latency(200) == pytest.approx(0.1)
+    for bad in (100, 500):
+        with pytest.raises(ConfigError, match=f"no latency for {bad} px"):
+            up.latency(bad)
+        with pytest.raises(ConfigError, match=f"no latency for {bad} px"):
+            e.latency(bad, 1.0)

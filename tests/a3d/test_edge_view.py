@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,9 +12,12 @@ from a3d.nav.edge_view import (
     decode_gray_jpeg,
     edge_view,
     encode_for_edge,
+    truth_steering_rad,
     truth_view,
 )
+from a3d.nav.engines import load_engine
 from a3d.nav.preprocess import resize_gray
+from tests.mocks.single_resolution_weights import write_straight_dronet
 from train.nav.data import jpeg_roundtrip
 
 
@@ -41,3 +46,18 @@ def test_edge_view_is_the_onboard_input_through_jpeg() -> None:
 
 def test_garbage_does_not_decode() -> None:
     assert decode_gray_jpeg(b"not a jpeg") is None
+
+
+def test_the_truth_of_a_single_resolution_set_is_at_its_own_resolution_and_crop(
+    tmp_path: Path,
+) -> None:
+    """QoN's ideal decision is the model at 448 px through JPEG 95; a set with 200 px only
+    (the original DroNet) gives it at 200 px with its own crop, not a resize to 448."""
+    engine = load_engine("onnx", 1, weights_dir=write_straight_dronet(tmp_path / "d"))
+    img = np.random.default_rng(1).integers(0, 255, (480, 640), dtype=np.uint8)
+    view = truth_view(img, 200, "dronet")
+    assert view.shape == (200, 200)
+    assert np.array_equal(view, edge_view(img, 200, 95, "dronet").image)
+    assert truth_steering_rad(engine, img) == engine.infer(view, 200).steering_rad
+    centre = engine.infer(truth_view(img, 200), 200).steering_rad
+    assert truth_steering_rad(engine, img) != centre

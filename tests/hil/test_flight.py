@@ -22,6 +22,7 @@ from a3d.flight_log import FlightLogReader
 from hil.scenario.runner import run_flight
 from sim.flight.spec import FlightSpec, FlightSummary
 from tests.a3d.test_flight_log import FOXGLOVE_ONLY
+from tests.mocks.single_resolution_weights import write_straight_dronet
 
 pytestmark = pytest.mark.hil
 
@@ -175,6 +176,31 @@ def test_offload_flight(route_file: Path, tmp_path: Path) -> None:
     res = _replay(s.log_path)
     assert res.returncode == 0, res.stdout + res.stderr
     assert json.loads(res.stdout)["setpoints"] == log.count("/control/setpoint")
+
+
+def test_a_single_resolution_set_flies_in_real_time_on_board_and_on_the_edge(
+    route_file: Path, tmp_path: Path
+) -> None:
+    """A 200 px-only weight set (the original DroNet's kind) served by the onboard app and
+    by the edge's workers: every action runs at 200 px with DroNet's crop, the log says
+    so, and replay (which loads the set the log names) reproduces every decision."""
+    weights = write_straight_dronet(tmp_path / "dronet")
+    s = _fly(route_file, tmp_path, "dronet", policy="offload", weights=str(weights))
+    assert s.completed, s.text()
+    assert s.offload_ratio > OFFLOADED_UNDER_LOAD, s.text()
+    log = FlightLogReader(s.log_path)
+    meta = log.flight_metadata()
+    assert meta["weights"] == str(weights)
+    assert "serves 200 px only (dronet crop)" in meta["model_input"]
+    ds = _decisions(log)
+    edge = [d for d in ds if d.location == msgs.Location.LOCATION_EDGE]
+    assert edge
+    # replay re-runs each edge decision on the frame at 200 px, DroNet's crop, through
+    # the action's JPEG quality: it is what the edge computed
+    res = _replay(s.log_path)
+    assert res.returncode == 0, res.stdout + res.stderr
+    report = json.loads(res.stdout)
+    assert report["ok"] and report["decisions"] == len(ds)
 
 
 def test_zero_bandwidth_flight_computes_on_board(route_file: Path, tmp_path: Path) -> None:

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from a3d.errors import ConfigError
 from a3d.flight_log import FlightLogReader
+from a3d.nav.preprocess import CENTRE_SQUARE
 from sim.flight.spec import FlightSpec
 from sim.flight.virtual_flight import run_virtual_flight
 from sim.geometric_pilot import GeometricPilot, PilotSpec
@@ -165,6 +166,10 @@ class _NoModel:
     """An engine that must not be asked: with the label pilot no decision is the model's."""
 
     kind = "none"
+    crop = CENTRE_SQUARE  # what the link probe's frame is cut to
+
+    def served_px(self, requested_px: int) -> int:
+        return requested_px
 
     def infer(self, image: Any, resolution_px: int) -> Any:
         raise AssertionError("the model was asked for a decision")

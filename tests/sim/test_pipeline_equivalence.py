@@ -25,6 +25,7 @@ from a3d.clock import NS_PER_S
 from a3d.device_profile import EdgeProfile, OnboardProfile
 from a3d.nav.edge_view import decode_gray_jpeg, edge_view
 from a3d.nav.engines import NavOutput
+from a3d.nav.preprocess import CENTRE_SQUARE
 from a3d.scheduler.actions import ACTIONS, Action
 from a3d.scheduler.latency import LatencyModel
 from onboard.core.edge_fallback import EdgeFallback, FallbackConfig, OffloadStatus, expires
@@ -44,6 +45,11 @@ IMAGE = np.random.default_rng(0).integers(0, 255, (240, 320), dtype=np.uint8)
 
 class FakeEngine:
     """A deterministic stand-in for the model: outputs depend on the pixels it is given."""
+
+    crop = CENTRE_SQUARE
+
+    def served_px(self, requested_px: int) -> int:
+        return requested_px  # the project's three resolutions, each as asked
 
     def infer(self, image: np.ndarray, resolution_px: int) -> NavOutput:
         m = float(np.mean(image, dtype=np.float64))

@@ -12,6 +12,7 @@ from a3d.flight_log import FlightLogReader
 from hil.scenario.runner import run_flight
 from sim.flight.spec import FlightSpec
 from tests.hil.test_flight import ROUTE
+from tests.mocks.single_resolution_weights import write_straight_dronet
 
 SUMMARY_KEYS = {
     "route",
@@ -165,3 +166,25 @@ def test_a_bad_kill_is_refused_before_take_off(route_file: Path, tmp_path: Path)
         _fly(route_file, tmp_path, "bogus", kills=(("bogus", 5.0),))
     with pytest.raises(ConfigError, match="no drone 'd3'"):
         _fly(route_file, tmp_path, "d3", kills=(("d3-camera", 5.0),))
+
+
+def test_a_single_resolution_set_flies_and_the_log_says_at_what(
+    route_file: Path, tmp_path: Path
+) -> None:
+    """The original DroNet's kind of weight set (200 px only) flies the scheduler's
+    actions at its own resolution, on board and on the edge; the log names the set (a
+    replay loads it) and says that the actions' resolutions chose nothing."""
+    weights = write_straight_dronet(tmp_path / "dronet")
+    s = _fly(route_file, tmp_path, "dronet", policy="a3d", weights=str(weights), time_limit_s=20.0)
+    assert isinstance(s["decisions"], int) and s["decisions"] > 10, s
+    log = FlightLogReader(str(s["log_path"]))
+    meta = log.flight_metadata()
+    assert meta["weights"] == str(weights)
+    assert "serves 200 px only (dronet crop)" in meta["model_input"]
+    ds = [r.msg for r in log.messages("/nav/decision") if isinstance(r.msg, msgs.NavDecision)]
+    assert {d.location for d in ds} >= {msgs.Location.LOCATION_EDGE}
+    # the scheduler chose among its own resolutions; none of them is the set's
+    assert {d.action.resolution_px for d in ds} <= {448, 224, 112}
+    shipped = FlightLogReader(str(_fly(route_file, tmp_path, "v3", time_limit_s=3.0)["log_path"]))
+    assert shipped.flight_metadata()["weights"] == "shipped"
+    assert shipped.flight_metadata()["model_input"] == "112, 224, 448 px, centre-square crop"

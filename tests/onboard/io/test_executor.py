@@ -19,7 +19,15 @@ from onboard.io.camera.base import CameraFrame
 from onboard.io.executor import Executor
 from onboard.io.local_inference import LocalInference
 from onboard.io.offload_client import OffloadClient, OffloadClientConfig
-from tests.groundstation.edge_harness import client, frame, running_server, slow_profile
+from tests.groundstation.edge_harness import (
+    client,
+    frame,
+    jpeg,
+    offload,
+    running_server,
+    slow_profile,
+)
+from tests.mocks.single_resolution_weights import write_straight_dronet
 
 FB = msgs.NavDecision.Fallback
 EDGE = Action(224, True, 95)
@@ -118,3 +126,48 @@ def test_probe_measures_the_link(local: LocalInference) -> None:
 
     asyncio.run(run())
     assert len(samples) == 1 and samples[0].bytes > 1000
+
+
+@pytest.fixture(scope="module")
+def straight_dronet(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_straight_dronet(tmp_path_factory.mktemp("dronet"))
+
+
+def test_a_single_resolution_set_runs_every_action_at_its_own(straight_dronet: Path) -> None:
+    """The original DroNet takes 200 px only: an action at 448 or 112 px runs at 200 px
+    with DroNet's crop on board and on the edge (which refuses another resolution), so
+    nothing is resized to a resolution the network never saw."""
+    weights = str(straight_dronet)
+    local = LocalInference(load_engine("onnx", threads=1, weights_dir=weights))
+    assert local.served_px(448) == local.served_px(112) == 200
+
+    async def run() -> None:
+        async with running_server(weights=weights) as server, client(server) as c:
+            assert server.limits.resolutions_px == (200,)
+            ex = Executor(local, c, MonotonicClock(), FallbackConfig(offload_deadline_s=10.0))
+            f = _frame()
+            d = await ex.decide(f, Action(448, True, 95), "fixed")
+            assert d.location == msgs.Location.LOCATION_EDGE and d.fallback == FB.FALLBACK_NONE
+            assert d.action.resolution_px == 448  # the scheduler's choice stays on record
+            sent = encode_for_edge(f.image, 200, 95, "dronet")
+            seen = decode_gray_jpeg(sent)
+            assert seen is not None and seen.shape == (200, 200)
+            ref = local.engine.infer(seen, 200)
+            assert d.steering_rad == pytest.approx(ref.steering_rad, abs=1e-6)
+            # the project's centre crop would have given another answer
+            centre = decode_gray_jpeg(encode_for_edge(f.image, 200, 95))
+            assert centre is not None
+            other = local.engine.infer(centre, 200)
+            assert abs(other.steering_rad - ref.steering_rad) > 1e-5
+            onboard = await ex.decide(f, Action(112, False, 0))
+            assert onboard.location == msgs.Location.LOCATION_ONBOARD
+            assert onboard.steering_rad == pytest.approx(
+                local.engine.infer(f.image, 200).steering_rad, abs=1e-7
+            )
+            # a drone asking for a resolution the set has not got is told so
+            refused = await offload(c, jpeg(448, seed=3), resolution_px=448)
+            assert refused.reply is not None
+            assert "not served" in refused.reply.error_detail
+            assert "[200]" in refused.reply.error_detail
+
+    asyncio.run(run())
