@@ -39,8 +39,8 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         "set. Without --data this is a recipe of train.nav.recipe (--preset): frames "
         "rendered as training goes, then DAgger rounds that fly the candidate in virtual "
         "time and train on where it went; the shipped one fine-tunes model v2's weights "
-        "(--from-weights). Checkpoints after every epoch, --resume goes on after an "
-        "interruption.",
+        "(train/nav/weights/v2, or --from-weights). Checkpoints after every epoch, "
+        "--resume goes on after an interruption.",
     )
     tr.add_argument(
         "--data",
@@ -104,7 +104,9 @@ def register_train(msub: argparse._SubParsersAction[Any]) -> None:
         "--from-weights",
         type=WEIGHTS,
         default=None,
-        help="skip round 0: the DAgger rounds fine-tune this weight set (the shipped one, say)",
+        help="skip round 0: the DAgger rounds fine-tune this weight set (default: the "
+        "recipe's parent, model v2 in train/nav/weights/v2 for --preset shipped; none for "
+        "scratch and short)",
     )
     tr.add_argument(
         "--finetune-lr",
@@ -255,7 +257,8 @@ def recipe_of(ns: argparse.Namespace) -> Any:
         )
     recipe = replace(recipe, labels=label_config(ns, recipe.labels))
     if getattr(ns, "init_trunk", None) is not None:
-        recipe = replace(recipe, trunk_from=_trunk_source(ns.init_trunk))
+        # round 0 is trained from the trunk, so the recipe's parent (v2) is not copied in
+        recipe = replace(recipe, trunk_from=_trunk_source(ns.init_trunk), parent=None)
     if ns.rounds is not None:
         if ns.rounds < 0:
             raise ConfigError(f"--rounds must be >= 0, got {ns.rounds}")
