@@ -126,10 +126,12 @@ class Preprocessor:
         self._frame = np.zeros((fh, fw, 3), np.uint8)
         self._frame_gray = np.zeros((fh, fw), np.uint8)
 
-    def resize_into_gray(self, image: U8Image) -> U8Image:
-        """Crop, resize and convert ``image`` into ``self.gray`` (no validation)."""
+    def resize_into_gray(self, image: U8Image, camera_frame: bool = False) -> U8Image:
+        """Crop, resize and convert ``image`` into ``self.gray`` (no validation).
+        ``camera_frame``: DroNet's crop is cut from it whatever its size (else a frame
+        already ``r x r`` is taken as the cut, as the edge receives it)."""
         if self.crop == DRONET_CROP:
-            return self._dronet_into_gray(image)
+            return self._dronet_into_gray(image, taken_as_cut=not camera_frame)
         r = self.resolution_px
         square = center_square(image)
         if square.ndim == 3 and square.shape[2] == 3:
@@ -148,14 +150,15 @@ class Preprocessor:
                 cv2.resize(square, (r, r), dst=self.gray, interpolation=INTERPOLATION)
         return self.gray
 
-    def _dronet_into_gray(self, image: U8Image) -> U8Image:
+    def _dronet_into_gray(self, image: U8Image, taken_as_cut: bool = True) -> U8Image:
         """The authors' order: resize the whole frame, convert to gray, cut. A frame
-        already ``r x r`` is taken as that cut (what the drone sends the edge)."""
+        already ``r x r`` is taken as that cut (what the drone sends the edge) unless
+        ``taken_as_cut`` is False."""
         r = self.resolution_px
         if image.ndim == 3 and image.shape[2] == 1:
             image = image[:, :, 0]
         h, w = image.shape[:2]
-        if h == r and w == r:
+        if taken_as_cut and h == r and w == r:
             if image.ndim == 3:
                 cv2.cvtColor(image, cv2.COLOR_BGR2GRAY, dst=self.gray)
             else:
@@ -192,9 +195,11 @@ class Preprocessor:
 
 
 def resize_gray(image: U8Image, resolution_px: int, crop: str = CENTRE_SQUARE) -> U8Image:
-    """One frame, cropped, grayscale and resized as at run time (a new array)."""
+    """One camera frame, cropped, grayscale and resized as at run time (a new array).
+    DroNet's crop is cut even from a frame of ``resolution_px`` (the world renders
+    448 x 448: at 448 px it would otherwise be taken as already cut)."""
     pre = Preprocessor(resolution_px, crop, supported=(resolution_px,))
-    return pre.resize_into_gray(check_image(image)).copy()
+    return pre.resize_into_gray(check_image(image), camera_frame=True).copy()
 
 
 def to_unit_float(gray: npt.NDArray[np.uint8]) -> F32Array:

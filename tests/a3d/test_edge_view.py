@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -16,7 +17,7 @@ from a3d.nav.edge_view import (
     truth_view,
 )
 from a3d.nav.engines import load_engine
-from a3d.nav.preprocess import resize_gray
+from a3d.nav.preprocess import dronet_cut, dronet_frame_size, resize_gray
 from tests.mocks.single_resolution_weights import write_straight_dronet
 from train.nav.data import jpeg_roundtrip
 
@@ -61,3 +62,13 @@ def test_the_truth_of_a_single_resolution_set_is_at_its_own_resolution_and_crop(
     assert truth_steering_rad(engine, img) == engine.infer(view, 200).steering_rad
     centre = engine.infer(truth_view(img, 200), 200).steering_rad
     assert truth_steering_rad(engine, img) != centre
+
+
+def test_dronet_crop_is_cut_from_a_camera_frame_of_the_served_size() -> None:
+    """The world renders 448 x 448: at 448 px DroNet's crop is still cut from the frame
+    (a frame already at the size is the cut only where the edge receives it)."""
+    img = np.random.default_rng(2).integers(0, 255, (448, 448), dtype=np.uint8)
+    cut = resize_gray(img, 448, "dronet")
+    assert not np.array_equal(cut, img)
+    frame = cv2.resize(img, dronet_frame_size(448), interpolation=cv2.INTER_LINEAR)
+    assert np.array_equal(cut, dronet_cut(np.asarray(frame, np.uint8), 448))
