@@ -10,7 +10,7 @@ from a3d.engine_kinds import ENGINE_KINDS
 from a3d.errors import ConfigError
 from a3d.extras import missing
 from a3d.options.settings import add_config_options, add_options, build
-from a3d.options.types import NON_NEGATIVE, input_file
+from a3d.options.types import NON_NEGATIVE, input_dir, input_file
 from onboard.config import SPEED_M_S, YAW_GAIN_PER_S
 from onboard.core.command_law import COMMAND_LAWS
 
@@ -60,6 +60,13 @@ def register_hil(sub: argparse._SubParsersAction[Any]) -> None:
     )
     r.add_argument("--engine", choices=ENGINE_KINDS, default="fastest", help="inference engine")
     r.add_argument(
+        "--weights",
+        type=input_dir("weight set"),
+        default=None,
+        help="the weight set to re-run the decisions with (default: the one the log says "
+        "the flight flew)",
+    )
+    r.add_argument(
         "--v-max",
         type=SPEED_M_S,
         default=None,
@@ -97,9 +104,14 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     if spec.log is None:  # one name for the whole run (it carries the start time)
         spec = dataclasses.replace(spec, log=spec.log_path())
     spec.check_logs(spec.log_path(), inputs=[ns.config, getattr(ns, "from_spec", None)])
+    from a3d.nav.artifacts import load_weight_set
+
+    note = load_weight_set(spec.weights).resolution_note()
 
     def announce(log: Path) -> None:  # once every input is checked
         print(f"a3d hil run: flight log {log}", file=sys.stderr, flush=True)
+        if note:  # a single-resolution set: what the scheduler's actions run at
+            print(f"a3d hil run: {note}", file=sys.stderr, flush=True)
 
     with sigterm_as_interrupt():  # SIGTERM lands and ends the flight as Ctrl-C does
         summary = run_flight(spec, announce)
@@ -112,9 +124,10 @@ def _cmd_replay(ns: argparse.Namespace) -> int:
     import json
 
     from a3d.nav.engines import load_engine
-    from hil.scenario.replay import replay
+    from hil.scenario.replay import replay, weights_of_log
 
-    with load_engine(ns.engine, threads=1) as engine:
+    weights = ns.weights if ns.weights is not None else weights_of_log(ns.log)
+    with load_engine(ns.engine, threads=1, weights_dir=weights) as engine:
         law: dict[str, float] = {}
         if ns.v_max is not None:
             law["v_max_m_s"] = ns.v_max

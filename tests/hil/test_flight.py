@@ -22,6 +22,7 @@ from a3d.flight_log import FlightLogReader
 from hil.scenario.runner import run_flight
 from sim.flight.spec import FlightSpec, FlightSummary
 from tests.a3d.test_flight_log import FOXGLOVE_ONLY
+from tests.mocks.single_resolution_weights import write_straight_dronet
 
 pytestmark = pytest.mark.hil
 
@@ -177,6 +178,44 @@ def test_offload_flight(route_file: Path, tmp_path: Path) -> None:
     res = _replay(s.log_path)
     assert res.returncode == 0, res.stdout + res.stderr
     assert json.loads(res.stdout)["setpoints"] == log.count("/control/setpoint")
+
+
+def test_a_single_resolution_set_flies_in_real_time_on_board_and_on_the_edge(
+    route_file: Path, tmp_path: Path
+) -> None:
+    """A 200 px-only weight set (the original DroNet's kind) served by the onboard app and
+    by the edge's workers: every action runs at 200 px with DroNet's crop, the log says
+    so, and replay (which loads the set the log names) reproduces every decision."""
+    weights = write_straight_dronet(tmp_path / "dronet")
+    # The edge's deadline is the onboard latency at the served 200 px (0.16 s, not 448's
+    # 0.59 s): on a loaded 2-core machine most replies miss it (0.07 offloaded at a load
+    # of 7), so the deadline is the 448 px one here. Even so the share on the edge is the
+    # machine's load (0.10 at a load of 12): this test asks only that the edge serves the
+    # set (test_offload_flight holds the share).
+    spec = FlightSpec(
+        route=str(route_file),
+        log=tmp_path / "dronet.mcap",
+        time_limit_s=60.0,
+        extra_onboard_args=("--edge-warmup-s", "8", "--offload-deadline-s", "0.6"),
+        policy="offload",
+        weights=str(weights),
+    )
+    s = run_flight(spec)
+    assert s.completed, s.text()
+    assert s.offload_ratio > 0, s.text()
+    log = FlightLogReader(s.log_path)
+    meta = log.flight_metadata()
+    assert meta["weights"] == str(weights)
+    assert "serves 200 px only (dronet crop)" in meta["model_input"]
+    ds = _decisions(log)
+    edge = [d for d in ds if d.location == msgs.Location.LOCATION_EDGE]
+    assert edge
+    # replay re-runs each edge decision on the frame at 200 px, DroNet's crop, through
+    # the action's JPEG quality: it is what the edge computed
+    res = _replay(s.log_path)
+    assert res.returncode == 0, res.stdout + res.stderr
+    report = json.loads(res.stdout)
+    assert report["ok"] and report["decisions"] == len(ds)
 
 
 def test_zero_bandwidth_flight_computes_on_board(route_file: Path, tmp_path: Path) -> None:

@@ -33,6 +33,7 @@ from a3d.device_profile import EdgeProfile, OnboardProfile
 from a3d.flight_log import FlightLogWriter
 from a3d.nav.edge_view import decode_gray_jpeg, edge_view
 from a3d.nav.engines import NavEngine, NavOutput
+from a3d.nav.preprocess import CENTRE_SQUARE
 from a3d.scheduler.actions import Action
 from a3d.scheduler.latency import LatencyModel
 from a3d.scheduler.observation import SchedulerObservation
@@ -108,6 +109,11 @@ class ScriptedPolicy:
 
 class StraightEngine:
     """Straight ahead, no obstacle: the flight follows the straight route to its end."""
+
+    crop = CENTRE_SQUARE
+
+    def served_px(self, requested_px: int) -> int:
+        return requested_px  # the project's three resolutions, each as asked
 
     def infer(self, image: np.ndarray, resolution_px: int) -> NavOutput:
         return NavOutput(0.0, 0.0)

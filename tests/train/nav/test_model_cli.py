@@ -305,3 +305,56 @@ def test_the_shipped_recipe_fine_tunes_its_named_parent(
     assert not (tmp_path / "m").exists()
     with pytest.raises(ConfigError, match=r"gone is missing.*--from-weights.*--preset scratch"):
         replace(shipped, parent=tmp_path / "gone").check_start(None)
+
+
+def test_import_dronet_then_info_and_eval_describe_the_original(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "dronet"
+    assert main(["model", "import-dronet", "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "Loquercio" in said and "200 px only" in said
+    assert (out / "DRONET_LICENSE").read_text().startswith("MIT License")
+    assert main(["model", "info", "--weights", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["architecture"] == "dronet" and info["resolutions_px"] == [200]
+    assert info["crop"] == "dronet" and info["verified"]
+    assert main(["model", "info", "--weights", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "input: 200 px, dronet crop" in text and "real images" in text
+    for crop in ("dronet", "centre-square"):
+        argv = ["model", "eval", "--weights", str(out), "--route", "campus", "--frames", "4"]
+        assert main([*argv, "--crop", crop, "--json", "--quiet"]) == 0
+        rows = json.loads(capsys.readouterr().out)
+        assert {(r["resolution"], r["crop"]) for r in rows} == {(200, crop)} and len(rows) == 4
+
+
+def test_import_dronet_refuses_a_file_that_is_not_its_weights(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "x.h5"
+    bad.write_bytes(b"no")
+    assert main(["model", "import-dronet", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a Keras HDF5" in err[0]
+
+
+def test_a_run_from_dronets_trunk_trains_round_0_instead_of_copying_the_parent(
+    tmp_path: Path,
+) -> None:
+    """--preset dronet-trunk and --init-trunk on the shipped preset start round 0 from the
+    trunk: the shipped recipe's parent (v2) is not copied in over it."""
+    from a3d.cli import build_parser
+    from a3d.cli.model_train import recipe_of
+    from a3d.errors import ConfigError
+    from train.nav.recipe import PRESETS
+
+    preset = PRESETS["dronet-trunk"]
+    assert preset.trunk_from == "published" and preset.start_weights(None) is None
+    base = ["model", "train", "--out", str(tmp_path / "m")]
+    for extra in (["--preset", "dronet-trunk"], ["--init-trunk", "published"]):
+        recipe = recipe_of(build_parser().parse_args([*base, *extra]))
+        assert recipe.trunk_from == "published" and recipe.start_weights(None) is None
+        recipe.check_start(None)
+        with pytest.raises(ConfigError, match="--from-weights skips round 0"):
+            recipe.check_start(tmp_path)
