@@ -74,6 +74,7 @@ class WorkerOptions:
     edge_profile: str | None = default_of(EdgeServerConfig, "edge_profile")
     start_timeout_s: float = default_of(EdgeServerConfig, "start_timeout_s")
     stop_timeout_s: float = 2.0
+    weights: str | None = None  # the weight set's folder; None: the shipped one
 
 
 class ServingContainer:
@@ -165,6 +166,7 @@ class ServingContainer:
             engine=self.engine,
             edge_profile=self._options.edge_profile,
             parent_pid=self._parent_pid,
+            weights=self._options.weights,
         )
         argv = [sys.executable, "-m", "groundstation.worker", *args.argv()]
         self._container = await self._controller.launch(self.name, argv, self.share.host_cores)

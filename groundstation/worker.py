@@ -284,6 +284,9 @@ class WorkerArgs:
         default=None, metadata=option("edge device profile to pad inference to (name or .json)")
     )
     parent_pid: int = field(metadata=option("the front end's pid: die with it", type=COUNT))
+    weights: str | None = field(
+        default=None, metadata=option("weight-set folder (default: shipped)")
+    )
 
     def argv(self) -> list[str]:
         out = [
@@ -294,6 +297,8 @@ class WorkerArgs:
         ]
         if self.edge_profile:
             out += ["--edge-profile", self.edge_profile]
+        if self.weights:
+            out += ["--weights", self.weights]
         return out
 
 
@@ -316,7 +321,12 @@ def main(argv: list[str] | None = None) -> int:
     except A3DError as exc:
         log.error("%s", exc)
         return 2
-    return serve(args.endpoint, WorkerCore(args.engine, profile), args.parent_pid)
+    weights = args.weights
+
+    def loader(kind: str, threads: int) -> NavEngine:
+        return load_engine(kind, threads, weights_dir=weights)
+
+    return serve(args.endpoint, WorkerCore(args.engine, profile, loader), args.parent_pid)
 
 
 if __name__ == "__main__":

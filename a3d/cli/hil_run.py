@@ -60,9 +60,14 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     if spec.log is None:  # one name for the whole run (it carries the start time)
         spec = dataclasses.replace(spec, log=spec.log_path())
     spec.check_logs(spec.log_path(), inputs=[ns.config, getattr(ns, "from_spec", None)])
+    from a3d.nav.artifacts import load_weight_set
+
+    note = load_weight_set(spec.weights).resolution_note()
 
     def announce(log: Path) -> None:  # once every input is checked
         print(f"a3d hil run: flight log {log}", file=sys.stderr, flush=True)
+        if note:  # a single-resolution set: what the scheduler's actions run at
+            print(f"a3d hil run: {note}", file=sys.stderr, flush=True)
 
     with sigterm_as_interrupt():  # SIGTERM lands and ends the flight as Ctrl-C does
         summary = run_flight(spec, announce)

@@ -18,6 +18,7 @@ from train.nav.settings import (
     EvalSettings,
     ExportSettings,
     FlightCheckSettings,
+    ImportDronetSettings,
     InfoSettings,
 )
 
@@ -38,6 +39,19 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     )
     add_options(info, InfoSettings)
     info.set_defaults(func=_info)
+
+    imp = msub.add_parser(
+        "import-dronet",
+        help="the original DroNet's Keras weights (.h5) as a weight set (default: the "
+        "published ones, shipped)",
+        description="Port DroNet's Keras 2 HDF5 weights (Loquercio et al. 2018; the "
+        "published real-world ones ship with a3d, MIT licence) into a weight set the stack "
+        "serves: state dict, TorchScript and ONNX at 200 px, DroNet's crop, a manifest "
+        "with their hashes. The steering is negated to the project's right-positive "
+        "convention (DroNet's positive is a turn to the left).",
+    )
+    add_options(imp, ImportDronetSettings)
+    imp.set_defaults(func=_import_dronet)
 
     ds = msub.add_parser(
         "dataset",
@@ -67,8 +81,9 @@ def register(sub: argparse._SubParsersAction[Any]) -> None:
     ev = msub.add_parser(
         "eval",
         help="accuracy for every resolution x JPEG quality on held-out routes",
-        description="Steering RMSE/EVA and collision accuracy/F1 for 112/224/448 px x "
-        "{raw, JPEG 95, 60, 10}. Frames are rendered on the fly from held-out routes "
+        description="Steering RMSE/EVA and collision accuracy/F1 for the weight set's "
+        "resolutions (112/224/448 px; 200 for the original DroNet) x {raw, JPEG 95, 60, "
+        "10}. Frames are rendered on the fly from held-out routes "
         "(or read from --data shards); nothing is downloaded.",
     )
     add_options(ev, EvalSettings)
@@ -92,6 +107,13 @@ def _info(ns: argparse.Namespace) -> int:
     from train.nav.commands import info
 
     info(build(InfoSettings, ns))
+    return 0
+
+
+def _import_dronet(ns: argparse.Namespace) -> int:
+    from train.nav.commands import import_dronet
+
+    import_dronet(build(ImportDronetSettings, ns))
     return 0
 
 

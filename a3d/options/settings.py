@@ -193,6 +193,8 @@ def add_options(
         if b.opt.positional:
             if not b.required and b.opt.nargs is None:
                 kw["nargs"] = "?"
+                if "type" in kw:  # argparse runs a left-out '?' positional's default
+                    kw["type"] = _passing_suppress(kw["type"])  # through its type
             action: Any = target.add_argument(b.dest, help=b.opt.help, **kw)
         else:
             if b.required:
@@ -201,6 +203,17 @@ def add_options(
             action = add_aliased(target, flags, b.opt.aliases, dest=b.dest, help=b.opt.help, **kw)
         action.shown_default = b.default()
         action.a3d_field = f"{cls.__name__}.{b.field.name}"
+
+
+def _passing_suppress(kind: Callable[[str], Any]) -> Callable[[str], Any]:
+    """``kind``, but SUPPRESS (the default of a left-out optional positional, which
+    argparse converts as if given; Python 3.11) comes back as it is, so nothing is set."""
+
+    def parse(text: str) -> Any:
+        return text if text is argparse.SUPPRESS else kind(text)
+
+    parse.__name__ = getattr(kind, "__name__", "value")
+    return parse
 
 
 def add_config_options(

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from a3d.engine_kinds import DEFAULT_ENGINE_KIND, ENGINE_KINDS
 from a3d.options.settings import option
-from a3d.options.types import NON_NEGATIVE, input_file
+from a3d.options.types import NON_NEGATIVE, input_dir, input_file
 from onboard.config import SPEED_M_S, YAW_GAIN_PER_S
 from onboard.core.command_law import COMMAND_LAWS
 
@@ -39,6 +39,15 @@ class ReplaySettings:
     )
     engine: str = field(
         default=DEFAULT_ENGINE_KIND, metadata=option("inference engine", choices=ENGINE_KINDS)
+    )
+    # None: the weight set the log says the flight flew
+    weights: Path | None = field(
+        default=None,
+        metadata=option(
+            "the weight set to re-run the decisions with (default: the one the log says "
+            "the flight flew)",
+            type=input_dir("weight set"),
+        ),
     )
     v_max: float | None = field(
         default=None,
@@ -71,9 +80,10 @@ def run_replay(s: ReplaySettings) -> int:
     import json
 
     from a3d.nav.engines import load_engine
-    from hil.scenario.replay import replay
+    from hil.scenario.replay import replay, weights_of_log
 
-    with load_engine(s.engine, threads=1) as engine:
+    weights = s.weights if s.weights is not None else weights_of_log(s.log)
+    with load_engine(s.engine, threads=1, weights_dir=weights) as engine:
         law: dict[str, float] = {}
         if s.v_max is not None:
             law["v_max_m_s"] = s.v_max

@@ -131,6 +131,7 @@ class HilFlight:
                 edge_cores=s.edge_cores,
                 edge_profile=s.edge_profile,
                 ready_file=ready,
+                **({"weights": s.weights} if s.weights else {}),
                 stats_interval_s=30,
             ),
         ]

@@ -22,6 +22,7 @@ from pathlib import Path
 from a3d.clock import ns_to_s, s_to_ns
 from a3d.device_profile import load_edge_profile, load_onboard_profile
 from a3d.flight_log import SUMMARY_METADATA, FlightLogWriter
+from a3d.nav.artifacts import load_weight_set
 from a3d.nav.engines import NavEngine
 from a3d.qon import EPSILON_RAD
 from a3d.scheduler.actions import Action
@@ -225,6 +226,8 @@ def _run(
     limit = spec.time_limit(route.length_m)
     drones: list[VirtualDrone] = []
     renderer, appearance, model = ground_truth_world(route, spec, engine)
+    # from the manifest, not the engine: a label pilot's flight may carry no model
+    model_meta = load_weight_set(spec.weights).log_metadata(spec.weights)
     t_wall = time.monotonic()
     flight = FlightConfig(
         law=CommandLawConfig(
@@ -258,6 +261,7 @@ def _run(
                 "device_profile": spec.device_profile,
                 "edge_profile": spec.edge_profile,
                 "pilot": spec.pilot,
+                **model_meta,
             },
         )
         log.attach("map.json", "application/json", json.dumps(route_map_json(route)).encode())

@@ -17,6 +17,7 @@ from train.nav.settings import (
     EvalSettings,
     ExportSettings,
     FlightCheckSettings,
+    ImportDronetSettings,
     InfoSettings,
     describe_labels,
     label_config,
@@ -45,6 +46,9 @@ def info(s: InfoSettings) -> None:
                     "weights": str(ws.root),
                     "trained": ws.trained,
                     "model": m.get("model"),
+                    "architecture": ws.architecture,
+                    "resolutions_px": list(ws.resolutions_px),
+                    "crop": ws.crop,
                     "parameters": m.get("parameters"),
                     "macs": m.get("macs", {}),
                     "info": m.get("info", {}),
@@ -57,9 +61,16 @@ def info(s: InfoSettings) -> None:
         return
     print(f"weight set: {ws.describe()}")
     print(f"model: {m.get('model')}; {m.get('parameters')} parameters")
+    print(f"input: {', '.join(map(str, ws.resolutions_px))} px, {ws.crop} crop")
     for r, macs in m.get("macs", {}).items():
         print(f"  {r} px: {int(macs) / 1e6:.1f} M multiply-adds")
     info = m.get("info", {})
+    for key in ("source", "trained_on", "steering", "preprocessing"):
+        if key in info:
+            print(f"{key.replace('_', ' ')}: {info[key]}")
+    note = ws.resolution_note()
+    if note:
+        print(note)
     if "train_minutes" in info:
         print(f"trained {info['train_minutes']} min on {info['train_frames']} frames")
     for name in checked:
@@ -171,6 +182,18 @@ def dataset_from_logs(s: DatasetSettings, out: Path) -> None:
     )
 
 
+def import_dronet(s: ImportDronetSettings) -> None:
+    """``a3d model import-dronet``: DroNet's Keras weights as a weight set."""
+    from a3d.nav.artifacts import load_weight_set
+    from train.nav.dronet_import import import_dronet as port
+
+    out = port(s.h5, s.out, s.steering_scale)
+    ws = load_weight_set(out)
+    print(f"wrote {ws.describe()}: {ws.manifest['info']['source']}")
+    print(f"  {ws.manifest['info']['steering']}")
+    print(f"  {ws.resolution_note()}")
+
+
 def export(s: ExportSettings) -> None:
     from a3d.nav.artifacts import load_model, load_weight_set
     from train.nav.checkpoint import load_road_pose_head, save_road_pose_head
@@ -178,7 +201,12 @@ def export(s: ExportSettings) -> None:
 
     ws = load_weight_set(s.weights)
     export_weight_set(
-        load_model(s.weights), s.out, trained=ws.trained, info=ws.manifest.get("info")
+        load_model(s.weights),
+        s.out,
+        trained=ws.trained,
+        info=ws.manifest.get("info"),
+        resolutions_px=ws.resolutions_px,
+        crop=ws.crop,
     )
     head = load_road_pose_head(Path(str(ws.root)))
     save_road_pose_head(head, s.out)  # training only: a fine-tune goes on with it
@@ -209,13 +237,14 @@ def evaluate(s: EvalSettings) -> None:
         )
         source += f", labels {describe_labels(labels)}"
     with load_engine(s.engine, threads=s.threads, weights_dir=s.weights) as engine:
-        rows = evaluate_grid(engine, data, quiet=s.quiet)
+        crop = s.crop or engine.crop
+        rows = evaluate_grid(engine, data, quiet=s.quiet, crop=crop)
         desc = engine.describe()
     if s.json:
-        json.dump([m.as_json() for m in rows], sys.stdout, indent=2)
+        json.dump([{**m.as_json(), "crop": crop} for m in rows], sys.stdout, indent=2)
         print()
         return
-    print(f"{desc}\non {source}, in {time.monotonic() - t0:.0f} s\n")
+    print(f"{desc}\non {source}, {crop} crop, in {time.monotonic() - t0:.0f} s\n")
     print(format_table(rows))
     print()
     print(format_angle_table(rows))

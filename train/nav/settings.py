@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
+from a3d.crops import CROPS
 from a3d.engine_kinds import ENGINE_KINDS
 from a3d.options.settings import option
 from a3d.options.types import (
@@ -253,6 +254,32 @@ class DatasetSettings:
 
 
 @dataclass(frozen=True, kw_only=True)
+class ImportDronetSettings:
+    # None: the published real-world weights shipped in train/nav/third_party/dronet
+    h5: Path | None = field(
+        default=None,
+        metadata=option(
+            "Keras weights of DroNet's resnet8 (default: the published ones, shipped)",
+            positional=True,
+            type=input_file("DroNet weights"),
+            metavar="H5",
+        ),
+    )
+    out: Path = field(
+        metadata=option("destination folder", type=output_path("weight-set folder", folder=True))
+    )
+    steering_scale: float = field(
+        default=1.0,
+        metadata=option(
+            "steering in rad = -SCALE x DroNet's output (its unit is the Udacity car's "
+            "steering-wheel angle in rad; its authors fly it as a yaw command clipped to "
+            "[-1, 1]) (default: 1)",
+            type=Number(lo=0.01, hi=10.0),
+        ),
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
 class ExportSettings:
     weights: Path | None = field(
         default=None, metadata=option("source weight set (default: shipped)", type=WEIGHTS)
@@ -308,6 +335,16 @@ class EvalSettings:
         ),
     )
     label_far_m: float | None = field(default=None, metadata=LABEL_FAR)
+    # None: the weight set's own crop
+    crop: str | None = field(
+        default=None,
+        metadata=option(
+            "how a frame is cut before the model: DroNet's (resized to 320 x 240, the "
+            "bottom-centre 200 x 200) or the project's centre square (default: the weight "
+            "set's)",
+            choices=CROPS,
+        ),
+    )
     engine: str = field(default="onnx", metadata=option("inference engine", choices=ENGINE_KINDS))
     threads: int = field(default=1, metadata=option("inference threads", type=COUNT))
     weights: Path | None = field(

@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from train.nav.loop import NavTrainConfig
     from train.nav.recipe import Recipe
 
-PRESET_NAMES = ("shipped", "scratch", "short", "teach")
+PRESET_NAMES = ("shipped", "scratch", "short", "teach", "dronet-trunk")
 
 
 def _recipe_s(help_text: str, kind: Any) -> Any:
@@ -86,11 +86,27 @@ class NavTrainSettings:
         default=None,
         metadata=option(
             "recipe: the shipped weights' (one DAgger round from model v2's, ~15 min on 2 "
-            "cores), the full one from scratch (about 80 min), a minutes-long one (tests) or "
+            "cores), the full one from scratch (about 80 min), a minutes-long one (tests), "
             "the fine-tune of a new road's frames, 10 epochs x 100 steps of 32 frames (the "
-            "default with --from-weights and --data; docs/teach_your_road.md)",
+            "default with --from-weights and --data; docs/teach_your_road.md), or v3's way "
+            "from the original DroNet's real-world trunk (v2's round 0, then the shipped DAgger "
+            "round)",
             choices=PRESET_NAMES,
         ),
+    )
+    init_trunk: str | None = field(
+        default=None,
+        metadata=option(
+            "round 0 starts its trunk (10 convolutions, 6 batch norms) from DroNet's "
+            "published real-world weights or from a weight set, with new heads (default: the "
+            "recipe's; --preset dronet-trunk: published)",
+            metavar="published|DIR",
+        ),
+    )
+    trunk_lr_scale: float | None = _recipe_s(
+        "the trunk's learning rate as a share of the heads', in every round; 0 "
+        "freezes it, its batch norms' statistics too (default: the recipe's, 1)",
+        FRACTION,
     )
     rounds: int | None = _recipe_s("DAgger rounds after round 0", COUNT_OR_ZERO)
     from_weights: Path | None = field(
@@ -216,6 +232,8 @@ class NavTrainSettings:
             )
         if self.data and self.teachers:
             raise ConfigError("--teacher distils into the rendered recipe, not --data")
+        if self.data and self.init_trunk is not None:
+            raise ConfigError("--init-trunk starts the rendered recipe's round 0, not --data")
         if not self.data:
             self.recipe().check_start(self.from_weights)
             if self.resume:
@@ -237,6 +255,7 @@ class NavTrainSettings:
             "label_balance",
             "road_pose_weight",
             "dropout",
+            "trunk_lr_scale",
         ):
             value = getattr(self, name)
             if value is not None:
@@ -277,6 +296,7 @@ class NavTrainSettings:
             ("label_balance", self.label_balance),
             ("road_pose_weight", self.road_pose_weight),
             ("dropout", self.dropout),
+            ("trunk_lr_scale", self.trunk_lr_scale),
             ("lr", self.finetune_lr),
             ("epochs", self.finetune_epochs),
         )
@@ -303,6 +323,9 @@ class NavTrainSettings:
                 finetune=replace(recipe.finetune, teacher_weight=share),
             )
         recipe = replace(recipe, labels=label_config(self, recipe.labels))
+        if self.init_trunk is not None:
+            # round 0 is trained from the trunk, so the recipe's parent (v2) is not copied in
+            recipe = replace(recipe, trunk_from=trunk_source(self.init_trunk), parent=None)
         if self.rounds is not None:
             if self.rounds < 0:
                 raise ConfigError(f"--rounds must be >= 0, got {self.rounds}")
@@ -321,3 +344,14 @@ def check_resumable(out: Path) -> None:
             f"--resume: nothing to resume in {out} (no round-K/{CHECKPOINT_NAME} or "
             f"{MANIFEST_NAME}); drop --resume to start a run there"
         )
+
+
+def trunk_source(text: str) -> str:
+    """``published`` or a weight set's folder (checked now, before any work)."""
+    from a3d.nav.artifacts import load_weight_set
+    from train.nav.dronet_import import PUBLISHED
+
+    if text == PUBLISHED:
+        return text
+    load_weight_set(text).verify()
+    return text

@@ -497,3 +497,20 @@ def test_a_head_without_labels_has_no_loss_and_no_metrics() -> None:
     half = np.arange(len(d)) % 2
     m = nav_metrics(112, 0, d.steering_rad + 1.0, d.steering_rad, d.collision, d.collision, half)
     assert m.samples == len(d) and m.rmse == pytest.approx(1.0)
+
+
+def test_a_trunk_starts_a_run_with_new_heads_and_can_stay_frozen() -> None:
+    from a3d.nav.model import DroNetSPP
+
+    torch.manual_seed(3)
+    donor = DroNetSPP().state_dict()
+    trunk = {k: v for k, v in donor.items() if not k.startswith(("steering.", "collision."))}
+    d = synthetic(32)
+    frozen, _ = train(tiny(epochs=1, steps_per_epoch=4, trunk_lr_scale=0.0), d, init_state=trunk)
+    after = frozen.state_dict()
+    assert all(torch.equal(after[k], v) for k, v in trunk.items())  # weights and BN stats
+    assert not torch.equal(after["steering.weight"], donor["steering.weight"])  # new heads
+    slow, _ = train(tiny(epochs=1, steps_per_epoch=4, trunk_lr_scale=0.1), d, init_state=trunk)
+    assert not torch.equal(slow.state_dict()["stem.weight"], trunk["stem.weight"])
+    with pytest.raises(ConfigError, match="do not fit"):
+        train(tiny(epochs=1, steps_per_epoch=1), d, init_state={"stem.weight": torch.zeros(1)})
