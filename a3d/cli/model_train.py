@@ -213,7 +213,7 @@ def train_config(ns: argparse.Namespace) -> Any:
 
     from train.nav.recipe import PRESETS
 
-    cfg = replace(PRESETS[ns.preset].first, threads=ns.threads, seed=ns.seed)
+    cfg = replace(PRESETS[preset_of(ns)].first, threads=ns.threads, seed=ns.seed)
     for field in (
         "epochs",
         "steps_per_epoch",
@@ -239,7 +239,7 @@ def recipe_of(ns: argparse.Namespace) -> Any:
 
     from train.nav.recipe import PRESETS
 
-    recipe = replace(PRESETS[ns.preset], first=train_config(ns))
+    recipe = replace(PRESETS[preset_of(ns)], first=train_config(ns))
     for field, name in (
         ("label_balance", "label_balance"),
         ("road_pose_weight", "road_pose_weight"),
@@ -339,7 +339,7 @@ def finetune_config(ns: argparse.Namespace) -> Any:
 
     from train.nav.recipe import PRESETS
 
-    cfg = replace(PRESETS[ns.preset].finetune, threads=ns.threads, seed=ns.seed)
+    cfg = replace(PRESETS[preset_of(ns)].finetune, threads=ns.threads, seed=ns.seed)
     for field, name in (
         ("epochs", "epochs"),
         ("epochs", "finetune_epochs"),
@@ -366,7 +366,7 @@ def _finetune(ns: argparse.Namespace) -> int:
     )
     from train.nav.recipe import PRESETS
 
-    recipe = PRESETS[ns.preset]
+    recipe = PRESETS[preset_of(ns)]
     cfg = finetune_config(ns)
     train_shards = [p for d in ns.data for p in split_shards(d, "train")]
     val_shards = [p for d in ns.data for p in split_shards(d, "val")]
@@ -394,12 +394,20 @@ def _finetune(ns: argparse.Namespace) -> int:
     return 0
 
 
+def preset_of(ns: argparse.Namespace) -> str:
+    """The recipe's name: ``--preset``, else ``teach`` for a fine-tune of a weight set on
+    a new road's frames (--from-weights and --data), else ``shipped``."""
+    if ns.preset is not None:
+        return str(ns.preset)
+    fine_tune = getattr(ns, "data", None) is not None and ns.from_weights is not None
+    return "teach" if fine_tune else "shipped"
+
+
 def _train(ns: argparse.Namespace) -> int:
     from train.nav.pipeline import train_and_export
     from train.nav.recipe import PRESETS
 
-    if ns.preset is None:
-        ns.preset = "teach" if ns.data is not None and ns.from_weights is not None else "shipped"
+    ns.preset = preset_of(ns)
     if ns.seed is None:
         ns.seed = PRESETS[ns.preset].seed
     if ns.data is not None and ns.preset == "teach" and ns.from_weights is None:
