@@ -123,17 +123,19 @@ def _cmd_replay(ns: argparse.Namespace) -> int:
     import dataclasses
     import json
 
+    from a3d.flight_log import FlightLogReader
     from a3d.nav.engines import load_engine
     from hil.scenario.replay import replay, weights_of_log
 
-    weights = ns.weights if ns.weights is not None else weights_of_log(ns.log)
+    reader = FlightLogReader(ns.log)  # one read: a damaged log is reported once
+    weights = ns.weights if ns.weights is not None else weights_of_log(reader)
     with load_engine(ns.engine, threads=1, weights_dir=weights) as engine:
         law: dict[str, float] = {}
         if ns.v_max is not None:
             law["v_max_m_s"] = ns.v_max
         if ns.yaw_gain is not None:
             law["yaw_gain_per_s"] = ns.yaw_gain
-        report = replay(ns.log, engine, ns.steering_tol, ns.collision_tol, ns.command_law, **law)
+        report = replay(reader, engine, ns.steering_tol, ns.collision_tol, ns.command_law, **law)
     if ns.json:
         print(json.dumps({**dataclasses.asdict(report), "ok": report.ok}, indent=2))
     else:

@@ -103,10 +103,13 @@ def _as_input(image: np.ndarray, d: msgs.NavDecision, engine: NavEngine) -> tupl
     return edge_view(image, r, d.action.jpeg_quality, engine.crop).image, r
 
 
-def weights_of_log(log_path: str | Path) -> Path | None:
+def weights_of_log(log: str | Path | FlightLogReader) -> Path | None:
     """The weight set a flight flew, from its log's metadata (None: the shipped one). A
-    folder that is not here is a ConfigError naming it."""
-    named = FlightLogReader(log_path).flight_metadata().get("weights", "shipped")
+    folder that is not here is a ConfigError naming it. Give the reader the replay will
+    use, so a damaged log is read (and its damage reported) once."""
+    reader = log if isinstance(log, FlightLogReader) else FlightLogReader(log)
+    log_path = reader.path
+    named = reader.flight_metadata().get("weights", "shipped")
     if named in ("", "shipped"):
         return None
     if not Path(named).is_dir():
@@ -118,7 +121,7 @@ def weights_of_log(log_path: str | Path) -> Path | None:
 
 
 def replay(
-    log_path: str | Path,
+    log_path: str | Path | FlightLogReader,
     engine: NavEngine,
     steering_tol_rad: float | None = None,
     collision_tol: float | None = None,
@@ -128,8 +131,8 @@ def replay(
     """Replay a flight log; ``command_law`` and ``law_override`` (``v_max_m_s``,
     ``yaw_gain_per_s``, ``altitude_m``) replace what the log's metadata says the law
     flew with."""
-    reader = FlightLogReader(log_path)
-    report = ReplayReport(str(log_path))
+    reader = log_path if isinstance(log_path, FlightLogReader) else FlightLogReader(log_path)
+    report = ReplayReport(str(reader.path))
     frames = {r.time_ns: r.msg for r in reader.messages("/camera/image")}
     if not frames:
         why = (
@@ -138,7 +141,7 @@ def replay(
             else "the flight was logged with --log-frames none?"
         )
         raise ConfigError(
-            f"{log_path}: no readable frames (/camera/image): nothing to replay ({why})"
+            f"{reader.path}: no readable frames (/camera/image): nothing to replay ({why})"
         )
     report.damage_note = reader.damage_note
     report.lossy_frames = any(getattr(f, "format", "") != "png" for f in frames.values())
