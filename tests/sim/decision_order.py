@@ -77,7 +77,7 @@ LATENCY = LatencyModel(
 )
 TRACE = "const:40"
 CAMERA_TIMEOUT_S = 0.5
-KILL_CAMERA_S = 19.2  # after the virtual flight's time 0 (its take-off)
+KILL_CAMERA_S = 19.2  # after the drone is airborne, as --kill counts in both clocks
 WINDOWS = (
     Action(112, True, 60),
     Action(448, False),
@@ -231,6 +231,7 @@ class RecordingLog:
 class VirtualRun:
     transcript: list[Instruction]
     start_ns: int  # offboard began (the loop's first iteration)
+    camera_killed_ns: int  # the kill: KILL_CAMERA_S after the drone was airborne
     edge_cores: float  # what the edge's allocation gave the drone
     log_path: Path
 
@@ -267,8 +268,9 @@ def virtual_flight(tmp: Path) -> VirtualRun:
         fly([d], spec)
     finally:
         d.log.close()
-    assert d.started_ns is not None
-    return VirtualRun(transcript, d.started_ns, d.edge.cores, spec.log_path())
+    assert d.started_ns is not None and d.monitor.airborne
+    killed_ns = d.monitor.airborne_ns + round(KILL_CAMERA_S * NS_PER_S)
+    return VirtualRun(transcript, d.started_ns, killed_ns, d.edge.cores, spec.log_path())
 
 
 @dataclass
@@ -305,7 +307,7 @@ def app_flight(virtual: VirtualRun) -> AppRun:
         await app._warm_up_edge(CameraFrame(IMAGE, clock.now_ns(), 0, "order"))
         start = clock.now_ns()
         app.camera = ClockedCamera(
-            clock, start, start + round(KILL_CAMERA_S * NS_PER_S) - virtual.start_ns
+            clock, start, start + virtual.camera_killed_ns - virtual.start_ns
         )
         await app.camera.start()
         try:
