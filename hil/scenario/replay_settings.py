@@ -79,17 +79,19 @@ def run_replay(s: ReplaySettings) -> int:
     import dataclasses
     import json
 
+    from a3d.flight_log import FlightLogReader
     from a3d.nav.engines import load_engine
     from hil.scenario.replay import replay, weights_of_log
 
-    weights = s.weights if s.weights is not None else weights_of_log(s.log)
+    reader = FlightLogReader(s.log)  # one read: a damaged log is reported once
+    weights = s.weights if s.weights is not None else weights_of_log(reader)
     with load_engine(s.engine, threads=1, weights_dir=weights) as engine:
         law: dict[str, float] = {}
         if s.v_max is not None:
             law["v_max_m_s"] = s.v_max
         if s.yaw_gain is not None:
             law["yaw_gain_per_s"] = s.yaw_gain
-        report = replay(s.log, engine, s.steering_tol, s.collision_tol, s.command_law, **law)
+        report = replay(reader, engine, s.steering_tol, s.collision_tol, s.command_law, **law)
     if s.json:
         print(json.dumps({**dataclasses.asdict(report), "ok": report.ok}, indent=2))
     else:
