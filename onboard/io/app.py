@@ -19,7 +19,9 @@ import contextlib
 import logging
 import signal
 import time
+from collections.abc import Coroutine
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import zmq.asyncio
@@ -51,6 +53,7 @@ from onboard.io.camera import CameraError, CameraFrame, open_camera
 from onboard.io.executor import Executor
 from onboard.io.flight import CommandLawConfig, FlightConfig, FlightController
 from onboard.io.flight.controller import State
+from onboard.io.guarded_task import spawn_guarded
 from onboard.io.local_inference import LocalInference
 from onboard.io.offload_client import OffloadClient, OffloadClientConfig
 from onboard.io.telemetry_log import log_interface, log_vehicle_state, record_topic
@@ -331,21 +334,8 @@ class OnboardApp:
             log.info("flight log: %s", self.log.path)
         self._zctx.term()
 
-    def _spawn(self, coro: object, name: str) -> asyncio.Task[None]:
-        async def guarded() -> None:
-            try:
-                await coro  # type: ignore[misc]
-            except asyncio.CancelledError:
-                raise
-            except CameraError as exc:
-                self.stop(f"camera: {exc}")
-            except Exception as exc:
-                log.exception("%s failed", name)
-                self.stop(f"{name} failed: {exc}")
-
-        task = asyncio.create_task(guarded(), name=name)
-        self._tasks.append(task)
-        return task
+    def _spawn(self, coro: Coroutine[Any, Any, Any], name: str) -> asyncio.Task[None]:
+        return spawn_guarded(coro, name, self.stop, self._tasks)
 
     # -- the decision loop -------------------------------------------------------------
     async def _decision_loop(self) -> None:

@@ -24,7 +24,7 @@ import logging
 import math
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Coroutine
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,6 +37,7 @@ from a3d.errors import A3DError, ConfigError
 from a3d.flight_log import BackgroundFlightLog, FlightLogWriter
 from onboard.core.camera_faults import CAMERA_TIMEOUT_S, CameraFaults
 from onboard.io.camera import CameraError, open_camera
+from onboard.io.guarded_task import spawn_guarded
 from onboard.io.telemetry_log import log_vehicle_state, record_topic
 
 log = logging.getLogger(__name__)
@@ -277,21 +278,8 @@ class Recorder:
             self.log.write(PILOT_SETPOINT_TOPIC, sp)
             self.stats.pilot_setpoints += 1
 
-    def _spawn(self, coro: Any, name: str) -> asyncio.Task[None]:
-        async def guarded() -> None:
-            try:
-                await coro
-            except asyncio.CancelledError:
-                raise
-            except CameraError as exc:
-                self.stop(f"camera: {exc}")
-            except Exception as exc:
-                log.exception("%s failed", name)
-                self.stop(f"{name} failed: {exc}")
-
-        task = asyncio.create_task(guarded(), name=name)
-        self._tasks.append(task)
-        return task
+    def _spawn(self, coro: Coroutine[Any, Any, Any], name: str) -> asyncio.Task[None]:
+        return spawn_guarded(coro, name, self.stop, self._tasks)
 
     async def _shutdown(self) -> None:
         for t in self._tasks:
