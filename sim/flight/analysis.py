@@ -187,22 +187,9 @@ def _interp_pose(times: list[int], states: list[msgs.VehicleState], t: int) -> D
     a, b = states[i - 1], states[i]
     w = (t - t0) / (t1 - t0) if t1 > t0 else 0.0
 
-    def lerp(x: float, y: float) -> float:
-        return x + w * (y - x)
-
-    def lerp_angle(x: float, y: float) -> float:
-        d = math.atan2(math.sin(y - x), math.cos(y - x))
-        return x + w * d
-
     pa, pb = a.position_ned_m, b.position_ned_m
-    return DronePose(
-        lerp(pa.x, pb.x),
-        lerp(pa.y, pb.y),
-        lerp(pa.z, pb.z),
-        lerp_angle(a.yaw_rad, b.yaw_rad),
-        lerp(a.pitch_rad, b.pitch_rad),
-        lerp(a.roll_rad, b.roll_rad),
-    )
+    pose_a = DronePose(pa.x, pa.y, pa.z, a.yaw_rad, a.pitch_rad, a.roll_rad)
+    return pose_a.toward(DronePose(pb.x, pb.y, pb.z, b.yaw_rad, b.pitch_rad, b.roll_rad), w)
 
 
 def truth_at(

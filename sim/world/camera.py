@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from a3d.errors import ConfigError
+from sim.world.geometry import wrap_angle
 
 F64 = NDArray[np.float64]
 
@@ -48,6 +49,25 @@ class DronePose:
         north_m: float, east_m: float, yaw_rad: float, altitude_m: float = DEFAULT_ALTITUDE_M
     ) -> DronePose:
         return DronePose(north_m, east_m, -altitude_m, yaw_rad)
+
+    def toward(self, other: DronePose, w: float) -> DronePose:
+        """The pose the share ``w`` of the way to ``other`` (linear; the yaw the shorter
+        way round, wrapped): a pose between two samples of a flight."""
+
+        def lin(x: float, y: float) -> float:
+            return x + w * (y - x)
+
+        def turn(x: float, y: float) -> float:
+            return wrap_angle(x + w * wrap_angle(y - x))
+
+        return DronePose(
+            lin(self.north_m, other.north_m),
+            lin(self.east_m, other.east_m),
+            lin(self.down_m, other.down_m),
+            turn(self.yaw_rad, other.yaw_rad),
+            lin(self.pitch_rad, other.pitch_rad),
+            lin(self.roll_rad, other.roll_rad),
+        )
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,6 @@ from typing import Generic, TypeVar
 
 from a3d.errors import ConfigError
 from sim.world.camera import DronePose
-from sim.world.geometry import wrap_angle
 from sim.world.labels import LabelConfig, Labels, labels_for
 from sim.world.route import Route
 
@@ -91,22 +90,7 @@ def interpolate(a: PoseSample, b: PoseSample, t_ns: int) -> DronePose:
     if b.t_ns == a.t_ns:
         return a.pose
     w = (t_ns - a.t_ns) / (b.t_ns - a.t_ns)
-    p, q = a.pose, b.pose
-
-    def lin(x: float, y: float) -> float:
-        return x + w * (y - x)
-
-    def ang(x: float, y: float) -> float:
-        return wrap_angle(x + w * wrap_angle(y - x))
-
-    return DronePose(
-        lin(p.north_m, q.north_m),
-        lin(p.east_m, q.east_m),
-        lin(p.down_m, q.down_m),
-        ang(p.yaw_rad, q.yaw_rad),
-        lin(p.pitch_rad, q.pitch_rad),
-        lin(p.roll_rad, q.roll_rad),
-    )
+    return a.pose.toward(b.pose, w)
 
 
 @dataclass(frozen=True)
