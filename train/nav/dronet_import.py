@@ -28,7 +28,7 @@ import torch
 from torch import Tensor
 
 from a3d.errors import ConfigError
-from a3d.nav.artifacts import sha256_hex
+from a3d.nav.artifacts import MANIFEST_NAME, sha256_hex
 from a3d.nav.dronet import DRONET_FEATURE_SIDE, KERAS_BN_EPSILON, DroNet
 from a3d.nav.model import BLOCK_FILTERS
 
@@ -219,6 +219,11 @@ def import_dronet(
 
     if not (math.isfinite(steering_scale) and steering_scale > 0):
         raise ConfigError(f"steering scale must be a finite number > 0, got {steering_scale}")
+    if (Path(out_dir) / MANIFEST_NAME).exists():  # a weight set the user may mean to keep
+        raise ConfigError(
+            f"{out_dir} already holds a weight set ({MANIFEST_NAME}): give a new folder "
+            "for --out, or remove that one first"
+        )
     model, info = load_dronet(path, steering_scale)
     out = export_weight_set(model, out_dir, trained=True, info=info)
     if info["published_weights"]:

@@ -234,3 +234,13 @@ def test_a_file_that_is_not_dronet_is_refused_by_name(tmp_path: Path) -> None:
     junk.write_bytes(b"not hdf5")
     with pytest.raises(ConfigError, match="not a Keras HDF5"):
         read_keras_h5(junk.read_bytes(), junk)
+
+
+def test_an_import_never_writes_over_a_weight_set(tmp_path: Path) -> None:
+
+    out = tmp_path / "kept"
+    out.mkdir()
+    (out / "manifest.json").write_text('{"kept": true}\n')
+    with pytest.raises(ConfigError, match="already holds a weight set"):
+        import_dronet(None, out)
+    assert (out / "manifest.json").read_text() == '{"kept": true}\n'
